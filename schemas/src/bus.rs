@@ -1,0 +1,374 @@
+//! The iceoryx2 plumbing every process shares.
+//!
+//! Wire format (a choice, written down): each service carries a `[u8]` slice
+//! holding the postcard encoding of one message, behind a `#[repr(C)]`
+//! [`WireHeader`] user header with the channel sequence number and the two
+//! timestamps that go into MCAP. A byte slice keeps the messages' variable,
+//! sparse class data (hundreds of classes after aggregation) with no fixed cap
+//! and lets every message type share one service definition; postcard encodes
+//! f64 bit for bit, so replay sees exactly what the live run saw.
+//!
+//! Settings (the same in every process, because [`Bus::service`] is the only
+//! place a service is opened):
+//! * lossless: no safe overflow, publishers retry until delivered;
+//! * a backpressure handler gives up on a subscriber that has not taken a
+//!   sample for [`BACKPRESSURE_TIMEOUT`] (a dead or stuck peer), so a publisher
+//!   never hangs forever; the send then fails and the caller reports it;
+//! * iceoryx2's own signal handling is disabled; processes use `ctrlc`;
+//! * service names are prefixed by the run id, so two runs never meet.
+
+use std::marker::PhantomData;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use thiserror::Error;
+
+use crate::topics::{ChannelInfo, Message, Process, Topic};
+
+/// iceoryx2 service flavour: inter-process.
+pub type Ipc = ipc::Service;
+
+/// Samples a subscriber may hold unread before the publisher waits.
+pub const SUBSCRIBER_BUFFER: usize = 256;
+/// A subscriber that takes nothing for this long is given up on.
+pub const BACKPRESSURE_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a publisher waits for its subscribers to connect.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Header in front of every message on the bus.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("fbagg::WireHeader")]
+pub struct WireHeader {
+    /// Per-channel sequence number, from 0, gapless.
+    pub sequence: u64,
+    /// Simulation time of the message, ns (MCAP `log_time`).
+    pub log_time_ns: u64,
+    /// Wall clock at publication, ns since the Unix epoch (MCAP `publish_time`).
+    pub publish_time_ns: u64,
+}
+
+#[derive(Debug, Error)]
+pub enum BusError {
+    #[error("iceoryx2 {what} failed: {detail}")]
+    Iceoryx { what: String, detail: String },
+    #[error("message on {topic} could not be encoded or decoded: {detail}")]
+    Codec { topic: String, detail: String },
+    #[error(
+        "{topic}: no {missing} subscribed within {timeout_s} s (is it running with the same --run-id?)"
+    )]
+    NoSubscriber {
+        topic: String,
+        missing: String,
+        timeout_s: u64,
+    },
+    #[error("{topic}: a subscriber took nothing for {timeout_s} s; the message was not delivered")]
+    Undelivered { topic: String, timeout_s: u64 },
+    #[error("stopped while waiting on {topic}")]
+    Stopped { topic: String },
+}
+
+fn ice(what: impl Into<String>, e: impl std::fmt::Debug) -> BusError {
+    BusError::Iceoryx {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    }
+}
+
+/// One process's connection to the bus of one run.
+pub struct Bus {
+    node: Node<Ipc>,
+    run_id: String,
+    process: Process,
+    stop: Arc<AtomicBool>,
+}
+
+type Service =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], WireHeader>;
+
+impl Bus {
+    /// Joins the bus of `run_id` as `process`. `stop` is the process's Ctrl-C
+    /// flag: waits on the bus give up when it is set.
+    pub fn new(process: Process, run_id: &str, stop: Arc<AtomicBool>) -> Result<Self, BusError> {
+        validate_run_id(run_id)?;
+        let name = format!("{}-{}", process.name(), run_id);
+        let node_name = NodeName::new(&name).map_err(|e| ice("node name", e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| ice("node creation", e))?;
+        Ok(Bus {
+            node,
+            run_id: run_id.to_owned(),
+            process,
+            stop,
+        })
+    }
+
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    pub fn process(&self) -> Process {
+        self.process
+    }
+
+    pub fn stop_flag(&self) -> &Arc<AtomicBool> {
+        &self.stop
+    }
+
+    /// The one place a service is opened: same settings in every process.
+    fn service(&self, topic: &str) -> Result<Service, BusError> {
+        let name = format!("fbagg/{}{}", self.run_id, topic);
+        let service_name: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| ice("service name", e))?;
+        self.node
+            .service_builder(&service_name)
+            .publish_subscribe::<[u8]>()
+            .user_header::<WireHeader>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(2)
+            .history_size(0)
+            .max_publishers(2)
+            .max_subscribers(6)
+            .max_nodes(8)
+            .open_or_create()
+            .map_err(|e| ice(format!("opening service {name}"), e))
+    }
+
+    /// A publisher for `topic`, which this process must own.
+    pub fn publisher<M: Message>(&self, topic: Topic<M>) -> Result<Publisher<M>, BusError> {
+        let channel = topic.channel();
+        debug_assert_eq!(channel.publisher, self.process, "{}", channel.topic);
+        let service = self.service(topic.name)?;
+        let stop = self.stop.clone();
+        let handler = move |info: &BackpressureInfo| {
+            if info.elapsed_time > BACKPRESSURE_TIMEOUT
+                || stop.load(Ordering::Relaxed) && info.elapsed_time > Duration::from_secs(1)
+            {
+                BackpressureAction::DiscardDataAndFail
+            } else {
+                BackpressureAction::Retry
+            }
+        };
+        let port = service
+            .publisher_builder()
+            .initial_max_slice_len(16 * 1024)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(2)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(handler)
+            .create()
+            .map_err(|e| ice(format!("publisher on {}", topic.name), e))?;
+        Ok(Publisher {
+            port,
+            service,
+            channel,
+            next_sequence: 0,
+            _message: PhantomData,
+        })
+    }
+
+    /// A typed subscriber for `topic`.
+    pub fn subscriber<M: Message>(&self, topic: Topic<M>) -> Result<Subscriber<M>, BusError> {
+        Ok(Subscriber {
+            raw: self.raw_subscriber(topic.channel())?,
+            _message: PhantomData,
+        })
+    }
+
+    /// An untyped subscriber (the recorder's).
+    pub fn raw_subscriber(&self, channel: &'static ChannelInfo) -> Result<RawSubscriber, BusError> {
+        let service = self.service(channel.topic)?;
+        let port = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ice(format!("subscriber on {}", channel.topic), e))?;
+        Ok(RawSubscriber {
+            port,
+            _service: service,
+            channel,
+        })
+    }
+
+    /// Names of live iceoryx2 nodes of this run (for peer checks).
+    pub fn live_peers(&self) -> Vec<String> {
+        let mut names = Vec::new();
+        let suffix = format!("-{}", self.run_id);
+        let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+            if let NodeState::Alive(view) = &state
+                && let Some(details) = view.details()
+            {
+                let n = details.name().to_string();
+                if n.ends_with(&suffix) {
+                    names.push(n.trim_end_matches(&suffix).to_owned());
+                }
+            }
+            CallbackProgression::Continue
+        });
+        names
+    }
+}
+
+/// Run ids become part of service and node names: keep them plain.
+pub fn validate_run_id(run_id: &str) -> Result<(), BusError> {
+    let ok = !run_id.is_empty()
+        && run_id.len() <= 64
+        && run_id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if ok {
+        Ok(())
+    } else {
+        Err(BusError::Iceoryx {
+            what: "run id".into(),
+            detail: format!("{run_id:?} must be 1-64 characters of [A-Za-z0-9_-]"),
+        })
+    }
+}
+
+/// What was sent: the recorder writes exactly this.
+#[derive(Debug, Clone)]
+pub struct Sent {
+    pub header: WireHeader,
+    pub postcard: Vec<u8>,
+}
+
+pub struct Publisher<M> {
+    port: iceoryx2::port::publisher::Publisher<Ipc, [u8], WireHeader>,
+    service: Service,
+    channel: &'static ChannelInfo,
+    next_sequence: u64,
+    _message: PhantomData<fn(M)>,
+}
+
+impl<M: Message> Publisher<M> {
+    pub fn topic(&self) -> &'static str {
+        self.channel.topic
+    }
+
+    /// Messages sent so far (= the next sequence number).
+    pub fn published(&self) -> u64 {
+        self.next_sequence
+    }
+
+    /// Waits until every process listed as a subscriber of this channel has
+    /// connected, so the first message cannot be missed.
+    pub fn wait_for_subscribers(&self, stop: &AtomicBool) -> Result<(), BusError> {
+        let want = self.channel.subscribers.len();
+        let start = Instant::now();
+        loop {
+            let have = self.service.dynamic_config().number_of_subscribers();
+            if have >= want {
+                return Ok(());
+            }
+            if stop.load(Ordering::Relaxed) {
+                return Err(BusError::Stopped {
+                    topic: self.channel.topic.into(),
+                });
+            }
+            if start.elapsed() > CONNECT_TIMEOUT {
+                let names: Vec<_> = self.channel.subscribers.iter().map(|p| p.name()).collect();
+                return Err(BusError::NoSubscriber {
+                    topic: self.channel.topic.into(),
+                    missing: format!("{} of {}", want - have, names.join(", ")),
+                    timeout_s: CONNECT_TIMEOUT.as_secs(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Sends `msg` stamped with sim time `log_time_ns`; returns what was sent.
+    pub fn send(&mut self, log_time_ns: u64, msg: &M) -> Result<Sent, BusError> {
+        let postcard = postcard::to_stdvec(msg).map_err(|e| BusError::Codec {
+            topic: self.channel.topic.into(),
+            detail: e.to_string(),
+        })?;
+        let header = WireHeader {
+            sequence: self.next_sequence,
+            log_time_ns,
+            publish_time_ns: crate::wall_clock_ns(),
+        };
+        let mut sample = self
+            .port
+            .loan_slice_uninit(postcard.len())
+            .map_err(|e| ice(format!("loan on {}", self.channel.topic), e))?;
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_slice(&postcard);
+        match sample.send() {
+            Ok(_) => {}
+            Err(iceoryx2::port::SendError::UnableToDeliver) => {
+                return Err(BusError::Undelivered {
+                    topic: self.channel.topic.into(),
+                    timeout_s: BACKPRESSURE_TIMEOUT.as_secs(),
+                });
+            }
+            Err(e) => return Err(ice(format!("send on {}", self.channel.topic), e)),
+        }
+        self.next_sequence += 1;
+        Ok(Sent { header, postcard })
+    }
+}
+
+/// A received message with its header and its bytes as they travelled.
+#[derive(Debug, Clone)]
+pub struct Received<M> {
+    pub header: WireHeader,
+    pub message: M,
+    pub postcard: Vec<u8>,
+}
+
+pub struct RawSubscriber {
+    port: iceoryx2::port::subscriber::Subscriber<Ipc, [u8], WireHeader>,
+    _service: Service,
+    channel: &'static ChannelInfo,
+}
+
+impl RawSubscriber {
+    pub fn channel(&self) -> &'static ChannelInfo {
+        self.channel
+    }
+
+    /// The next message's header and postcard bytes, if one is waiting.
+    pub fn try_recv(&self) -> Result<Option<Sent>, BusError> {
+        let sample = self
+            .port
+            .receive()
+            .map_err(|e| ice(format!("receive on {}", self.channel.topic), e))?;
+        Ok(sample.map(|s| Sent {
+            header: *s.user_header(),
+            postcard: s.payload().to_vec(),
+        }))
+    }
+}
+
+pub struct Subscriber<M> {
+    raw: RawSubscriber,
+    _message: PhantomData<fn() -> M>,
+}
+
+impl<M: Message> Subscriber<M> {
+    pub fn try_recv(&self) -> Result<Option<Received<M>>, BusError> {
+        let Some(sent) = self.raw.try_recv()? else {
+            return Ok(None);
+        };
+        let message = postcard::from_bytes(&sent.postcard).map_err(|e| BusError::Codec {
+            topic: self.raw.channel.topic.into(),
+            detail: e.to_string(),
+        })?;
+        Ok(Some(Received {
+            header: sent.header,
+            message,
+            postcard: sent.postcard,
+        }))
+    }
+}

@@ -1,0 +1,34 @@
+//! The contract between the three processes of the co-simulation.
+//!
+//! * [`messages`]: every message type exchanged (defined once, used by all).
+//! * [`topics`]: the channel table: names, who publishes, who must subscribe.
+//! * [`bus`]: iceoryx2 plumbing; one function opens each service so that every
+//!   process uses the same settings.
+//! * [`jsonschema`]: JSON schemas for MCAP channels, in the subset Foxglove reads.
+//! * [`recording`]: the MCAP recorder (sink trait, file sink on a writer thread,
+//!   memory sink for tests) and [`reader`], which turns a recording back into
+//!   typed messages.
+//! * [`scene`]: the scene file every process reads.
+//! * [`exposure`]: the pair exposures ∫N_i N_j dt reconstructed from a window.
+
+pub mod bus;
+pub mod exposure;
+pub mod jsonschema;
+pub mod messages;
+pub mod reader;
+pub mod recording;
+pub mod scene;
+pub mod topics;
+
+/// Wall clock in nanoseconds since the Unix epoch.
+pub fn wall_clock_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// Simulation time in seconds to the nanoseconds used for MCAP `log_time`.
+pub fn sim_time_ns(t_s: f64) -> u64 {
+    (t_s.max(0.0) * 1e9).round() as u64
+}

@@ -1,0 +1,266 @@
+//! Every message exchanged between the processes, defined once.
+//!
+//! Rules that keep these types on both wires (postcard over iceoryx2, JSON in
+//! MCAP) and readable by Foxglove:
+//! * no `Option` (Foxglove's JSON-schema subset has no nullable unions);
+//! * enums are unit-only (a string in JSON, a varint in postcard);
+//! * no `#[serde(flatten)]`, `untagged` or `skip_serializing_if` (postcard is
+//!   not self-describing);
+//! * SI units, with the unit in the field name.
+//!
+//! Size classes are volume based [MODEL.md §2.4]: class `k` holds particles of
+//! volume `k·V0`. Class data is sparse and unbounded (`Vec`), because
+//! aggregation grows particles to hundreds of `V0`.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Number of particles in one size class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct ClassCount {
+    /// Class index k ≥ 1: particle volume k·V0.
+    pub class: u32,
+    /// Number of particles of the class in the bed.
+    pub count: u64,
+}
+
+/// Geometry of the bed (or of the well-mixed box).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct BedGeometry {
+    pub width_m: f64,
+    pub depth_m: f64,
+    pub height_m: f64,
+}
+
+/// Published once by micro-dpm before the first window: what this run is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RunDescription {
+    pub run_id: String,
+    pub scene_name: String,
+    /// The micro model, e.g. `well-mixed`.
+    pub model: String,
+    pub seed: u64,
+    /// Volume of the smallest particle (class 1), m³.
+    pub v0_m3: f64,
+    pub bed: BedGeometry,
+    /// Class numbers at t = 0 (also at the first window's start, since
+    /// aggregation cannot start before the statistics).
+    pub initial: Vec<ClassCount>,
+    pub statistics_from_s: f64,
+    pub aggregation_from_s: f64,
+    pub end_s: f64,
+    pub window_s: f64,
+    /// Number of statistics windows the micro side will publish.
+    pub windows: u32,
+}
+
+/// Collisions and aggregation outcomes of one unordered class pair (i ≤ j).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct PairCount {
+    pub i: u32,
+    pub j: u32,
+    /// Collisions between a class-i and a class-j particle (same-class pairs
+    /// are counted once per collision).
+    pub collisions: u64,
+    /// Collisions that merged the two particles.
+    pub aggregations: u64,
+    /// Collisions drawn to merge that rebounded for lack of room [MODEL.md §2.5].
+    pub refusals: u64,
+}
+
+/// One aggregation inside a window: at `t_s` a class-i and a class-j particle
+/// became one class-(i+j) particle. With the window's starting class numbers
+/// this gives N_k(t) exactly, and so the exposures ∫N_i N_j dt.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Merge {
+    pub t_s: f64,
+    pub i: u32,
+    pub j: u32,
+}
+
+/// A statistics window of the micro side, sim-time interval [t0, t1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct StatsWindow {
+    /// Window index, 0 for the first window after `statistics_from_s`.
+    pub window: u32,
+    pub t0_s: f64,
+    pub t1_s: f64,
+    /// Class numbers at t0 (classes with count > 0, ascending).
+    pub counts_t0: Vec<ClassCount>,
+    /// Aggregations in time order; exposures follow from these and `counts_t0`.
+    pub merges: Vec<Merge>,
+    /// Pairs with at least one collision, ascending (i, j).
+    pub pairs: Vec<PairCount>,
+    /// Class numbers at t1.
+    pub counts_t1: Vec<ClassCount>,
+    /// Bed volume used to turn numbers into concentrations [T4, remark 4.1], m³.
+    pub bed_volume_m3: f64,
+    /// Mean particle height averaged over the window's steps, m.
+    pub mean_bed_height_m: f64,
+    /// Events (collision candidates or flow steps) the micro model processed.
+    pub events: u64,
+    /// Wall time the micro side spent on this window, s.
+    pub wall_s: f64,
+}
+
+/// Functional form of the aggregation efficiency K0(t) [T2.7, T6.2].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum K0Kind {
+    /// K0 = c0
+    Constant,
+    /// K0 = c0 + c1 t
+    Linear,
+    /// K0 = c0 + c1 t + c2 t²
+    Quadratic,
+    /// K0 = c0 exp(c1 t)
+    Exponential,
+}
+
+/// K0(t) as fed to the macro solver; `coefficients` are c0, c1, c2 (unused ones 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct K0Model {
+    pub kind: K0Kind,
+    pub coefficients: [f64; 3],
+}
+
+impl K0Model {
+    pub const ZERO: K0Model = K0Model::constant(0.0);
+
+    pub const fn constant(value: f64) -> Self {
+        K0Model {
+            kind: K0Kind::Constant,
+            coefficients: [value, 0.0, 0.0],
+        }
+    }
+
+    /// K0 at sim time `t_s`.
+    pub fn at(&self, t_s: f64) -> f64 {
+        let [c0, c1, c2] = self.coefficients;
+        match self.kind {
+            K0Kind::Constant => c0,
+            K0Kind::Linear => c0 + c1 * t_s,
+            K0Kind::Quadratic => c0 + c1 * t_s + c2 * t_s * t_s,
+            K0Kind::Exponential => c0 * (c1 * t_s).exp(),
+        }
+    }
+}
+
+/// A closed interval [lo, hi].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Interval {
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl Interval {
+    pub fn contains(&self, x: f64) -> bool {
+        self.lo <= x && x <= self.hi
+    }
+}
+
+/// The coupler's kernel for the macro solver over [t0, t1):
+/// β_ij(t) = K0(t) · η · V0 (i^⅓ + j^⅓)³ / V_bed  [T2.7, T4.4, MODEL.md §1 units].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct KernelUpdate {
+    /// The statistics window this update answers.
+    pub window: u32,
+    pub t0_s: f64,
+    pub t1_s: f64,
+    /// Bed parameter η fed to the solver (Poisson maximum likelihood), 1/s.
+    pub eta_per_s: f64,
+    /// 95 % interval of η (exact Poisson bounds).
+    pub eta_ci95: Interval,
+    /// The study's least-squares η [T5.6] and its relative error [T5.7].
+    pub eta_ls_per_s: f64,
+    pub eta_ls_rel_err: f64,
+    /// Collisions behind the η estimate.
+    pub collisions: u64,
+    /// Aggregation efficiency fed to the solver.
+    pub k0: K0Model,
+    /// 95 % interval of the efficiency estimate (Clopper–Pearson).
+    pub k0_ci95: Interval,
+    /// Aggregations behind the K0 estimate.
+    pub aggregations: u64,
+    /// Bed volume the kernel is divided by, m³.
+    pub bed_volume_m3: f64,
+}
+
+/// Step statistics of the macro solver for one interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SolverStats {
+    /// Method and integrator, e.g. `exact-discrete/dopri5`.
+    pub method: String,
+    pub steps: u64,
+    pub rejected_steps: u64,
+    pub rhs_evals: u64,
+    /// Wall time of this interval, s (not part of the replay comparison).
+    pub wall_s: f64,
+}
+
+/// The macro solver's particle size distribution at `t_s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PsdSnapshot {
+    pub window: u32,
+    pub t_s: f64,
+    /// Pivot volumes of the grid cells, m³.
+    pub pivots_m3: Vec<f64>,
+    /// Number of particles in each cell (continuous).
+    pub numbers: Vec<f64>,
+    /// μ0 = Σ N_i, μ1 = Σ N_i x_i (m³), μ2 = Σ N_i x_i² (m⁶).
+    pub mu0: f64,
+    pub mu1_m3: f64,
+    pub mu2_m6: f64,
+    /// Volume carried past the last cell since the start, m³.
+    pub volume_lost_m3: f64,
+    pub solver: SolverStats,
+}
+
+/// Macro versus micro at `t_s` (the end of a window).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Comparison {
+    pub window: u32,
+    pub t_s: f64,
+    /// Relative differences (macro − micro)/micro of μ0, μ1, μ2.
+    pub rel_diff_mu0: f64,
+    pub rel_diff_mu1: f64,
+    pub rel_diff_mu2: f64,
+    /// Σ_k |N_k^macro − N_k^micro| / Σ_k sqrt(max(N_k^micro, 1)): the L1
+    /// distance in units of the micro side's Poisson noise.
+    pub l1_over_poisson: f64,
+    /// Per class k = 1.. : N_k^macro − N_k^micro.
+    pub diff_per_class: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LifecycleEvent {
+    Started,
+    Heartbeat,
+    Finished,
+    Failed,
+    /// A peer was seen to die; `reason` names it.
+    PeerLost,
+}
+
+/// How many messages a process published on one of its channels.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct TopicCount {
+    pub topic: String,
+    pub count: u64,
+}
+
+/// Lifecycle of one process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Lifecycle {
+    /// `micro-dpm`, `coupler` or `macro-pbe`.
+    pub process: String,
+    pub event: LifecycleEvent,
+    pub version: String,
+    pub sim_time_s: f64,
+    pub wall_time_ns: u64,
+    /// Why it failed, or who was lost; empty otherwise.
+    pub reason: String,
+    /// Messages published before this one, per channel (on `finished`).
+    pub published: Vec<TopicCount>,
+}

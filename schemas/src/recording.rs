@@ -1,0 +1,335 @@
+//! Recording: every message of a run into one MCAP file.
+//!
+//! Channels carry JSON messages with `jsonschema` schemas generated from the
+//! Rust types ([`crate::jsonschema`]), zstd-compressed chunks. `log_time` is
+//! simulation time in ns, `publish_time` the wall clock; the MCAP `sequence`
+//! is the publisher's channel sequence number, so gaps would show.
+//!
+//! [`RecordSink`] is the seam: [`FileSink`] writes on its own thread so the
+//! caller's loop never waits on the disk; [`MemorySink`] keeps messages for
+//! tests.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use thiserror::Error;
+
+use crate::bus::{Sent, WireHeader};
+use crate::topics::{CHANNELS, ChannelInfo};
+
+/// MCAP profile string of these recordings.
+pub const PROFILE: &str = "fbagg";
+/// Target uncompressed chunk size: a killed recorder loses at most this much.
+pub const CHUNK_SIZE: u64 = 64 * 1024;
+
+#[derive(Debug, Error)]
+pub enum RecordError {
+    #[error("{path}: {detail}")]
+    Io { path: PathBuf, detail: String },
+    #[error("message on {topic} (sequence {sequence}) could not be turned into JSON: {detail}")]
+    Encode {
+        topic: String,
+        sequence: u64,
+        detail: String,
+    },
+    #[error("the recorder thread is gone: {0}")]
+    WriterGone(String),
+}
+
+/// One message ready for the recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedMessage {
+    pub topic: &'static str,
+    pub header: WireHeader,
+    pub json: Vec<u8>,
+}
+
+impl RecordedMessage {
+    /// Turns what travelled on the bus into its recorded JSON form.
+    pub fn from_sent(channel: &'static ChannelInfo, sent: &Sent) -> Result<Self, RecordError> {
+        let json =
+            (channel.postcard_to_json)(&sent.postcard).map_err(|detail| RecordError::Encode {
+                topic: channel.topic.into(),
+                sequence: sent.header.sequence,
+                detail,
+            })?;
+        Ok(RecordedMessage {
+            topic: channel.topic,
+            header: sent.header,
+            json,
+        })
+    }
+}
+
+/// Where recorded messages go.
+pub trait RecordSink {
+    fn message(&mut self, msg: RecordedMessage) -> Result<(), RecordError>;
+    fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), RecordError>;
+    fn attachment(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: Vec<u8>,
+    ) -> Result<(), RecordError>;
+    /// Writes the summary and closes the file; later calls are errors.
+    fn finish(&mut self) -> Result<(), RecordError>;
+}
+
+/// Synchronous MCAP writer with every channel of [`CHANNELS`] declared.
+pub struct McapFile {
+    path: PathBuf,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    channel_ids: BTreeMap<&'static str, u16>,
+}
+
+impl McapFile {
+    pub fn create(path: &Path) -> Result<Self, RecordError> {
+        let io = |e: &dyn std::fmt::Display| RecordError::Io {
+            path: path.to_owned(),
+            detail: e.to_string(),
+        };
+        let file = File::create(path).map_err(|e| io(&e))?;
+        let mut writer = mcap::WriteOptions::new()
+            .profile(PROFILE)
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(CHUNK_SIZE))
+            .create(BufWriter::new(file))
+            .map_err(|e| io(&e))?;
+        let mut channel_ids = BTreeMap::new();
+        for c in &CHANNELS {
+            let schema = serde_json::to_vec(&(c.json_schema)()).map_err(|e| io(&e))?;
+            let schema_id = writer
+                .add_schema(c.schema_name, "jsonschema", &schema)
+                .map_err(|e| io(&e))?;
+            let mut meta = BTreeMap::new();
+            meta.insert("publisher".to_owned(), c.publisher.name().to_owned());
+            let id = writer
+                .add_channel(schema_id, c.topic, "json", &meta)
+                .map_err(|e| io(&e))?;
+            channel_ids.insert(c.topic, id);
+        }
+        Ok(McapFile {
+            path: path.to_owned(),
+            writer: Some(writer),
+            channel_ids,
+        })
+    }
+
+    fn io(&self, e: impl std::fmt::Display) -> RecordError {
+        RecordError::Io {
+            path: self.path.clone(),
+            detail: e.to_string(),
+        }
+    }
+
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, RecordError> {
+        let path = self.path.clone();
+        self.writer.as_mut().ok_or(RecordError::Io {
+            path,
+            detail: "recording already finished".into(),
+        })
+    }
+}
+
+impl RecordSink for McapFile {
+    fn message(&mut self, msg: RecordedMessage) -> Result<(), RecordError> {
+        let channel_id = self.channel_ids[msg.topic];
+        let sequence = u32::try_from(msg.header.sequence).map_err(|e| self.io(e))?;
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence,
+            log_time: msg.header.log_time_ns,
+            publish_time: msg.header.publish_time_ns,
+        };
+        let r = self.writer()?.write_to_known_channel(&header, &msg.json);
+        r.map_err(|e| self.io(e))
+    }
+
+    fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
+        let m = mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata: entries,
+        };
+        let r = self.writer()?.write_metadata(&m);
+        r.map_err(|e| self.io(e))
+    }
+
+    fn attachment(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: Vec<u8>,
+    ) -> Result<(), RecordError> {
+        let now = crate::wall_clock_ns();
+        let a = mcap::Attachment {
+            log_time: 0,
+            create_time: now,
+            name: name.to_owned(),
+            media_type: media_type.to_owned(),
+            data: data.into(),
+        };
+        let r = self.writer()?.attach(&a);
+        r.map_err(|e| self.io(e))
+    }
+
+    fn finish(&mut self) -> Result<(), RecordError> {
+        let mut w = self
+            .writer
+            .take()
+            .ok_or_else(|| self.io("recording already finished"))?;
+        w.finish().map_err(|e| self.io(e))?;
+        let mut inner = w.into_inner();
+        std::io::Write::flush(&mut inner).map_err(|e| self.io(e))?;
+        inner.get_ref().sync_all().map_err(|e| self.io(e))
+    }
+}
+
+enum Command {
+    Message(RecordedMessage),
+    Metadata(String, BTreeMap<String, String>),
+    Attachment(String, String, Vec<u8>),
+    Finish(mpsc::Sender<Result<(), RecordError>>),
+}
+
+/// An MCAP file written on a writer thread.
+pub struct FileSink {
+    tx: Option<mpsc::Sender<Command>>,
+    thread: Option<JoinHandle<Result<(), RecordError>>>,
+}
+
+impl FileSink {
+    pub fn create(path: &Path) -> Result<Self, RecordError> {
+        let mut file = McapFile::create(path)?;
+        let (tx, rx) = mpsc::channel::<Command>();
+        let thread = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || {
+                // The first error stops writing; it is reported on finish.
+                let mut result = Ok(());
+                for cmd in rx {
+                    match cmd {
+                        Command::Finish(reply) => {
+                            let r = result.and_then(|()| file.finish());
+                            let _ = reply.send(r);
+                            return Ok(());
+                        }
+                        _ if result.is_err() => {}
+                        Command::Message(m) => result = file.message(m),
+                        Command::Metadata(n, e) => result = file.metadata(&n, e),
+                        Command::Attachment(n, t, d) => result = file.attachment(&n, &t, d),
+                    }
+                }
+                // Sender dropped without finish (a panic upstream): still close the file.
+                result.and_then(|()| file.finish())
+            })
+            .map_err(|e| RecordError::WriterGone(e.to_string()))?;
+        Ok(FileSink {
+            tx: Some(tx),
+            thread: Some(thread),
+        })
+    }
+
+    fn send(&self, cmd: Command) -> Result<(), RecordError> {
+        self.tx
+            .as_ref()
+            .ok_or_else(|| RecordError::WriterGone("finished".into()))?
+            .send(cmd)
+            .map_err(|e| RecordError::WriterGone(e.to_string()))
+    }
+}
+
+impl RecordSink for FileSink {
+    fn message(&mut self, msg: RecordedMessage) -> Result<(), RecordError> {
+        self.send(Command::Message(msg))
+    }
+    fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
+        self.send(Command::Metadata(name.into(), entries))
+    }
+    fn attachment(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: Vec<u8>,
+    ) -> Result<(), RecordError> {
+        self.send(Command::Attachment(name.into(), media_type.into(), data))
+    }
+    fn finish(&mut self) -> Result<(), RecordError> {
+        let (reply_tx, reply_rx) = mpsc::channel();
+        self.send(Command::Finish(reply_tx))?;
+        self.tx = None;
+        let r = reply_rx
+            .recv()
+            .map_err(|e| RecordError::WriterGone(e.to_string()))?;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        r
+    }
+}
+
+impl Drop for FileSink {
+    fn drop(&mut self) {
+        if self.tx.is_some() {
+            let _ = self.finish();
+        }
+    }
+}
+
+/// Everything recorded, kept in memory (tests).
+#[derive(Debug, Default, Clone)]
+pub struct MemoryRecording {
+    pub messages: Vec<RecordedMessage>,
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    pub attachments: Vec<(String, String, Vec<u8>)>,
+    pub finished: bool,
+}
+
+/// A sink whose recording can be inspected while it is written.
+#[derive(Debug, Default, Clone)]
+pub struct MemorySink(pub Arc<Mutex<MemoryRecording>>);
+
+impl RecordSink for MemorySink {
+    fn message(&mut self, msg: RecordedMessage) -> Result<(), RecordError> {
+        self.0.lock().unwrap().messages.push(msg);
+        Ok(())
+    }
+    fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
+        self.0.lock().unwrap().metadata.push((name.into(), entries));
+        Ok(())
+    }
+    fn attachment(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: Vec<u8>,
+    ) -> Result<(), RecordError> {
+        let mut r = self.0.lock().unwrap();
+        r.attachments.push((name.into(), media_type.into(), data));
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), RecordError> {
+        self.0.lock().unwrap().finished = true;
+        Ok(())
+    }
+}

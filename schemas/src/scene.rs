@@ -1,0 +1,311 @@
+//! Scene files (TOML): what every process of a run reads.
+//!
+//! Unknown keys are errors (a typo must not silently fall back to a default),
+//! and every error names the file and the key and says what to do.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use thiserror::Error;
+
+/// The scene used when none is given (`coupler live` with no argument).
+pub const QUICKSTART: &str = include_str!("../../scenes/quickstart.toml");
+
+#[derive(Debug, Error)]
+#[error("{file}: {message}")]
+pub struct SceneError {
+    pub file: String,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    pub scene: SceneMeta,
+    pub time: TimeSpec,
+    pub particles: Particles,
+    /// Present when `scene.model = "well-mixed"`.
+    pub well_mixed: Option<WellMixed>,
+    #[serde(rename = "macro", default)]
+    pub macro_solver: MacroSpec,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneMeta {
+    pub name: String,
+    pub model: MicroModel,
+    /// The run is a pure function of the scene and this seed.
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MicroModel {
+    /// No geometry, no gas: the exact Marcus–Lushnikov process [MODEL.md §1].
+    WellMixed,
+}
+
+impl MicroModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            MicroModel::WellMixed => "well-mixed",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSpec {
+    /// End of the run, s.
+    pub end_s: f64,
+    /// Length of a statistics window, s.
+    pub window_s: f64,
+    /// Windows start here, s (the study: 5 s).
+    #[serde(default)]
+    pub statistics_from_s: f64,
+    /// Collisions may merge from here on, s (the study: 3 s). Must not be
+    /// before `statistics_from_s` and must fall on a window boundary.
+    pub aggregation_from_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Particles {
+    /// Diameter of a class-1 particle (volume V0), m.
+    pub smallest_diameter_m: f64,
+    /// Particle density, kg/m³ (glass: 2500).
+    #[serde(default = "glass")]
+    pub density_kg_m3: f64,
+    /// Initial number of particles per class, class 1 first.
+    pub initial_counts: Vec<u64>,
+}
+
+fn glass() -> f64 {
+    2500.0
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WellMixed {
+    /// Volume of the well-mixed box, m³.
+    pub volume_m3: f64,
+    /// True bed parameter of the shear kernel η (x^⅓+y^⅓)³, 1/s.
+    pub eta_true_per_s: f64,
+    /// Probability that a collision merges the pair.
+    pub success_probability: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MacroSpec {
+    /// Number of classes of the macro grid (class k has volume k·V0);
+    /// 0 picks 4 × the largest initial class, at least 64.
+    #[serde(default)]
+    pub max_class: u32,
+    #[serde(default = "rtol")]
+    pub rtol: f64,
+    #[serde(default = "atol")]
+    pub atol: f64,
+}
+
+fn rtol() -> f64 {
+    1e-8
+}
+fn atol() -> f64 {
+    1e-6
+}
+
+impl Default for MacroSpec {
+    fn default() -> Self {
+        MacroSpec {
+            max_class: 0,
+            rtol: rtol(),
+            atol: atol(),
+        }
+    }
+}
+
+impl Scene {
+    /// Reads and checks a scene file.
+    pub fn from_file(path: &Path) -> Result<Self, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+            file: path.display().to_string(),
+            message: format!("cannot read the scene file: {e}"),
+        })?;
+        Self::from_toml(&path.display().to_string(), &text)
+    }
+
+    /// Parses and checks scene text; `file` names it in errors.
+    pub fn from_toml(file: &str, text: &str) -> Result<Self, SceneError> {
+        let err = |message: String| SceneError {
+            file: file.to_owned(),
+            message,
+        };
+        let scene: Scene =
+            toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_owned()))?;
+        scene.validate().map_err(err)?;
+        Ok(scene)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("`{key}` = {v}: must be a finite number > 0"))
+            }
+        };
+        let t = &self.time;
+        positive("time.end_s", t.end_s)?;
+        positive("time.window_s", t.window_s)?;
+        if !(t.statistics_from_s.is_finite()
+            && t.statistics_from_s >= 0.0
+            && t.statistics_from_s < t.end_s)
+        {
+            return Err(format!(
+                "`time.statistics_from_s` = {}: must be in [0, time.end_s = {})",
+                t.statistics_from_s, t.end_s
+            ));
+        }
+        if !(t.aggregation_from_s.is_finite() && t.aggregation_from_s >= t.statistics_from_s) {
+            return Err(format!(
+                "`time.aggregation_from_s` = {}: must be ≥ time.statistics_from_s = {} (the macro solver starts from the class numbers at the first window)",
+                t.aggregation_from_s, t.statistics_from_s
+            ));
+        }
+        let k = (t.aggregation_from_s - t.statistics_from_s) / t.window_s;
+        if t.aggregation_from_s < t.end_s && (k - k.round()).abs() > 1e-9 {
+            return Err(format!(
+                "`time.aggregation_from_s` = {}: must fall on a window boundary (statistics_from_s + k · window_s)",
+                t.aggregation_from_s
+            ));
+        }
+        let w = (t.end_s - t.statistics_from_s) / t.window_s;
+        if (w - w.round()).abs() > 1e-9 {
+            return Err(format!(
+                "`time.end_s` = {}: end_s − statistics_from_s must be a whole number of windows of {} s",
+                t.end_s, t.window_s
+            ));
+        }
+        let p = &self.particles;
+        positive("particles.smallest_diameter_m", p.smallest_diameter_m)?;
+        positive("particles.density_kg_m3", p.density_kg_m3)?;
+        if p.initial_counts.iter().sum::<u64>() < 2 {
+            return Err("`particles.initial_counts`: needs at least two particles in all".into());
+        }
+        match self.scene.model {
+            MicroModel::WellMixed => {
+                let w = self.well_mixed.as_ref().ok_or(
+                    "`scene.model` = \"well-mixed\" needs a [well_mixed] table with volume_m3, eta_true_per_s and success_probability",
+                )?;
+                positive("well_mixed.volume_m3", w.volume_m3)?;
+                positive("well_mixed.eta_true_per_s", w.eta_true_per_s)?;
+                if !(0.0..=1.0).contains(&w.success_probability) {
+                    return Err(format!(
+                        "`well_mixed.success_probability` = {}: must be in [0, 1]",
+                        w.success_probability
+                    ));
+                }
+            }
+        }
+        let m = &self.macro_solver;
+        positive("macro.rtol", m.rtol)?;
+        positive("macro.atol", m.atol)?;
+        if m.max_class != 0 && (m.max_class as usize) < p.initial_counts.len() {
+            return Err(format!(
+                "`macro.max_class` = {}: smaller than the {} initial classes; raise it or set 0 for automatic",
+                m.max_class,
+                p.initial_counts.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Volume of a class-1 particle, m³.
+    pub fn v0_m3(&self) -> f64 {
+        std::f64::consts::PI / 6.0 * self.particles.smallest_diameter_m.powi(3)
+    }
+
+    /// Number of statistics windows.
+    pub fn windows(&self) -> u32 {
+        ((self.time.end_s - self.time.statistics_from_s) / self.time.window_s).round() as u32
+    }
+
+    /// Start of window `k`, s.
+    pub fn window_start_s(&self, k: u32) -> f64 {
+        self.time.statistics_from_s + k as f64 * self.time.window_s
+    }
+
+    /// Number of classes of the macro grid.
+    pub fn macro_classes(&self) -> usize {
+        match self.macro_solver.max_class {
+            0 => (4 * self.particles.initial_counts.len()).max(64),
+            n => n as usize,
+        }
+    }
+}
+
+/// A scene given on the command line, or the embedded quickstart.
+#[derive(Debug, Clone)]
+pub struct SceneSource {
+    pub path: Option<PathBuf>,
+    pub text: String,
+    pub scene: Scene,
+}
+
+impl SceneSource {
+    pub fn load(path: Option<&Path>) -> Result<Self, SceneError> {
+        match path {
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| SceneError {
+                    file: p.display().to_string(),
+                    message: format!("cannot read the scene file: {e}"),
+                })?;
+                let scene = Scene::from_toml(&p.display().to_string(), &text)?;
+                Ok(SceneSource {
+                    path: Some(p.to_owned()),
+                    text,
+                    scene,
+                })
+            }
+            None => Ok(SceneSource {
+                path: None,
+                text: QUICKSTART.to_owned(),
+                scene: Scene::from_toml("<embedded quickstart>", QUICKSTART)?,
+            }),
+        }
+    }
+
+    pub fn display_name(&self) -> String {
+        self.path
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|| "<embedded quickstart>".into())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_quickstart_parses() {
+        let s = Scene::from_toml("q", QUICKSTART).unwrap();
+        assert!(s.windows() >= 2);
+    }
+
+    #[test]
+    fn a_typo_names_the_key() {
+        let bad = QUICKSTART.replace("window_s", "windw_s");
+        let e = Scene::from_toml("q.toml", &bad).unwrap_err().to_string();
+        assert!(e.starts_with("q.toml: ") && e.contains("windw_s"), "{e}");
+    }
+
+    #[test]
+    fn a_negative_volume_names_the_key() {
+        let bad = QUICKSTART.replace("volume_m3 = ", "volume_m3 = -");
+        let e = Scene::from_toml("q.toml", &bad).unwrap_err().to_string();
+        assert!(e.contains("well_mixed.volume_m3"), "{e}");
+    }
+}
