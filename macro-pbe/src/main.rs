@@ -1,1 +1,13 @@
-fn main() {}
+use std::process::ExitCode;
+
+mod run;
+
+fn main() -> ExitCode {
+    match run::main() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("macro-pbe: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

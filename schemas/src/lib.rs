@@ -14,6 +14,7 @@
 pub mod bus;
 pub mod exposure;
 pub mod jsonschema;
+pub mod lifecycle;
 pub mod messages;
 pub mod reader;
 pub mod recording;

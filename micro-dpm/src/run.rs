@@ -1,0 +1,150 @@
+//! `micro-dpm run`: simulate the scene and publish its windows on the bus.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use schemas::bus::Bus;
+use schemas::lifecycle::LifecyclePublisher;
+use schemas::messages::{BedGeometry, LifecycleEvent, RunDescription, TopicCount};
+use schemas::scene::SceneSource;
+use schemas::topics::{COUPLER_LIFECYCLE, Process, RUN, STATS};
+
+use micro_dpm::well_mixed::WellMixed;
+
+#[derive(Parser)]
+#[command(
+    name = "micro-dpm",
+    version,
+    about = "Micro side: simulates particles and publishes collision statistics"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene and publish its statistics windows on the bus of RUN_ID.
+    Run {
+        /// Scene file (TOML); the embedded quickstart when omitted.
+        scene: Option<PathBuf>,
+        /// Run id shared by the three processes of one run.
+        #[arg(long)]
+        run_id: String,
+    },
+}
+
+pub fn main() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run { scene, run_id } => {
+            let scene = SceneSource::load(scene.as_deref())?;
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+                .context("installing the Ctrl-C handler")?;
+            run(&scene, &run_id, stop)
+        }
+    }
+}
+
+fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+    let scene = &source.scene;
+    let params = micro_dpm::well_mixed_params(scene).context("the scene has no micro model")?;
+    let bus = Bus::new(Process::Micro, run_id, stop.clone())?;
+    let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
+    let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
+    let mut run_pub = bus.publisher(RUN)?;
+    let mut stats_pub = bus.publisher(STATS)?;
+    for wait in [
+        life.publisher().wait_for_subscribers(&stop),
+        run_pub.wait_for_subscribers(&stop),
+        stats_pub.wait_for_subscribers(&stop),
+    ] {
+        wait?;
+    }
+    life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
+
+    let side = params.volume_m3.cbrt();
+    let description = RunDescription {
+        run_id: run_id.to_owned(),
+        scene_name: scene.scene.name.clone(),
+        model: scene.scene.model.name().to_owned(),
+        seed: scene.scene.seed,
+        v0_m3: params.v0_m3,
+        bed: BedGeometry {
+            width_m: side,
+            depth_m: side,
+            height_m: side,
+        },
+        initial: Vec::new(),
+        statistics_from_s: scene.time.statistics_from_s,
+        aggregation_from_s: scene.time.aggregation_from_s,
+        end_s: scene.time.end_s,
+        window_s: scene.time.window_s,
+        windows: scene.windows(),
+    };
+    let mut sim = WellMixed::new(params);
+    let description = RunDescription {
+        initial: sim.class_counts(),
+        ..description
+    };
+    run_pub.send(0, &description)?;
+
+    let counts = |run_pub: &schemas::bus::Publisher<_>, stats_pub: &schemas::bus::Publisher<_>| {
+        vec![
+            TopicCount {
+                topic: run_pub.topic().into(),
+                count: run_pub.published(),
+            },
+            TopicCount {
+                topic: stats_pub.topic().into(),
+                count: stats_pub.published(),
+            },
+        ]
+    };
+
+    // warm-up before the statistics start: simulate, publish nothing
+    if scene.time.statistics_from_s > 0.0 {
+        sim.run_window(u32::MAX, scene.time.statistics_from_s, false);
+    }
+    for k in 0..scene.windows() {
+        if stop.load(Ordering::Relaxed) {
+            life.send(
+                LifecycleEvent::Failed,
+                sim.time_s(),
+                "interrupted (Ctrl-C)",
+                counts(&run_pub, &stats_pub),
+            )?;
+            return Ok(ExitCode::from(130));
+        }
+        while let Some(m) = coupler_life.try_recv()? {
+            if matches!(m.message.event, LifecycleEvent::Failed) {
+                let why = format!("the coupler failed: {}", m.message.reason);
+                life.send(
+                    LifecycleEvent::Failed,
+                    sim.time_s(),
+                    &why,
+                    counts(&run_pub, &stats_pub),
+                )?;
+                anyhow::bail!(why);
+            }
+        }
+        let t0 = scene.window_start_s(k);
+        let t1 = scene.window_start_s(k + 1);
+        let aggregate = t0 >= scene.time.aggregation_from_s;
+        let window = sim.run_window(k, t1, aggregate);
+        stats_pub.send(schemas::sim_time_ns(t1), &window)?;
+    }
+    life.send(
+        LifecycleEvent::Finished,
+        sim.time_s(),
+        "",
+        counts(&run_pub, &stats_pub),
+    )?;
+    Ok(ExitCode::SUCCESS)
+}
