@@ -1,1 +1,19 @@
+//! coupler: turns the micro side's collision counts into the kernel the
+//! macro solver runs on, and records everything.
+//!
+//! Pure numerics (no I/O) here; the process orchestration and the recorder
+//! loop are in the binary (`src/live.rs`).
+//!
+//! * [`tally`]: cumulative per-pair counts and exposures.
+//! * [`eta_fit`]: the bed parameter η, least squares [T5.6, T5.7] and Poisson ML.
+//! * [`efficiency`]: the aggregation efficiency K0.
+//! * [`intervals`]: exact Poisson and binomial intervals.
+//! * [`feed`]: the kernel update for a window.
+//! * [`comparison`]: macro versus micro class numbers.
 
+pub mod comparison;
+pub mod efficiency;
+pub mod eta_fit;
+pub mod feed;
+pub mod intervals;
+pub mod tally;

@@ -1,1 +1,92 @@
-fn main() {}
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use schemas::scene::SceneSource;
+
+mod live;
+
+#[derive(Parser)]
+#[command(
+    name = "coupler",
+    version,
+    about = "Fits η and K0 online, feeds the PBE, records every message to MCAP"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run micro-dpm, coupler and macro-pbe together and record to DIR/run.mcap.
+    Live {
+        /// Scene file (TOML); the embedded quickstart when omitted.
+        scene: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "runs/latest")]
+        out: PathBuf,
+        /// Run id (service-name prefix); a fresh one when omitted.
+        #[arg(long)]
+        run_id: Option<String>,
+        /// Connect to micro-dpm and macro-pbe started by hand with the same --run-id.
+        #[arg(long)]
+        attach: bool,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("coupler: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Live {
+            scene,
+            out,
+            run_id,
+            attach,
+            quiet,
+        } => {
+            let scene = SceneSource::load(scene.as_deref())?;
+            let run_id = match run_id {
+                Some(id) => id,
+                None if attach => anyhow::bail!(
+                    "--attach needs --run-id (the one the other two were started with)"
+                ),
+                None => format!(
+                    "run-{}-{}",
+                    std::process::id(),
+                    schemas::wall_clock_ns() % 1_000_000_000
+                ),
+            };
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+                .context("installing the Ctrl-C handler")?;
+            live::live(
+                live::LiveArgs {
+                    scene,
+                    out_dir: out,
+                    run_id,
+                    attach,
+                    quiet,
+                },
+                stop,
+            )
+        }
+    }
+}

@@ -95,6 +95,8 @@ impl Bus {
     /// flag: waits on the bus give up when it is set.
     pub fn new(process: Process, run_id: &str, stop: Arc<AtomicBool>) -> Result<Self, BusError> {
         validate_run_id(run_id)?;
+        // iceoryx2 warns that it runs on its default config; keep its log for errors
+        set_log_level_from_env_or(LogLevel::Error);
         let name = format!("{}-{}", process.name(), run_id);
         let node_name = NodeName::new(&name).map_err(|e| ice("node name", e))?;
         let node = NodeBuilder::new()
@@ -371,4 +373,12 @@ impl<M: Message> Subscriber<M> {
             postcard: sent.postcard,
         }))
     }
+}
+
+/// Decodes the postcard bytes of a message received raw.
+pub fn decode<M: Message>(topic: &str, bytes: &[u8]) -> Result<M, BusError> {
+    postcard::from_bytes(bytes).map_err(|e| BusError::Codec {
+        topic: topic.into(),
+        detail: e.to_string(),
+    })
 }

@@ -1,0 +1,51 @@
+//! The aggregation efficiency K0 [T2.7, MODEL.md §2.5]: observed
+//! aggregations over the collisions the fitted kernel predicts while
+//! aggregation was on. For random coalescence it estimates p (less refusals).
+//!
+//! Given the collisions, aggregations are binomial; the interval is the
+//! Clopper–Pearson interval of A out of the observed active collisions,
+//! scaled by observed/predicted collisions (≈ 1 when η fits).
+
+use schemas::messages::Interval;
+
+use crate::eta_fit::{EtaFit, shear_kernel_m3};
+use crate::intervals::binomial_proportion;
+use crate::tally::Tally;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Efficiency {
+    pub k0: f64,
+    pub ci95: Interval,
+    pub aggregations: u64,
+    /// Collisions the fitted kernel predicts while aggregation was on.
+    pub predicted_collisions: f64,
+}
+
+pub fn fit_efficiency(t: &Tally, eta: &EtaFit, v0_m3: f64) -> Efficiency {
+    let per_eta: f64 = t
+        .pairs
+        .iter()
+        .map(|(&(i, j), p)| shear_kernel_m3(i, j, v0_m3) * p.active_exposure_per_volume)
+        .sum();
+    let predicted = eta.ml_per_s * per_eta;
+    let a = t.aggregations;
+    if predicted <= 0.0 || t.active_collisions == 0 {
+        return Efficiency {
+            k0: 0.0,
+            ci95: Interval { lo: 0.0, hi: 1.0 },
+            aggregations: a,
+            predicted_collisions: predicted,
+        };
+    }
+    let scale = t.active_collisions as f64 / predicted;
+    let cp = binomial_proportion(a, t.active_collisions, 0.05);
+    Efficiency {
+        k0: a as f64 / predicted,
+        ci95: Interval {
+            lo: cp.lo * scale,
+            hi: cp.hi * scale,
+        },
+        aggregations: a,
+        predicted_collisions: predicted,
+    }
+}

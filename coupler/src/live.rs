@@ -1,0 +1,426 @@
+//! `coupler live`: start (or attach to) micro-dpm and macro-pbe, fit and feed
+//! the kernel, and record every message of all three into one MCAP.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use schemas::bus::{Bus, Publisher, RawSubscriber, Sent, decode};
+use schemas::lifecycle::LifecyclePublisher;
+use schemas::messages::{ClassCount, Lifecycle, LifecycleEvent, RunDescription, TopicCount};
+use schemas::recording::{FileSink, RecordSink, RecordedMessage};
+use schemas::scene::SceneSource;
+use schemas::topics::{
+    CHANNELS, COMPARISON, COUPLER_LIFECYCLE, KERNEL, MACRO_LIFECYCLE, MICRO_LIFECYCLE, Message,
+    PSD, Process, RUN, STATS,
+};
+
+use coupler::comparison::compare;
+use coupler::feed::Feeder;
+
+/// How long the coupler waits for its peers to say their last word after it
+/// has asked them to stop.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
+
+pub struct LiveArgs {
+    pub scene: SceneSource,
+    pub out_dir: PathBuf,
+    pub run_id: String,
+    pub attach: bool,
+    pub quiet: bool,
+}
+
+/// A child process of the run.
+struct Peer {
+    process: Process,
+    child: Child,
+}
+
+fn sibling_binary(name: &str) -> Result<PathBuf> {
+    let me = std::env::current_exe().context("locating the coupler binary")?;
+    let path = me.with_file_name(name);
+    if path.exists() {
+        Ok(path)
+    } else {
+        bail!(
+            "{} not found next to the coupler; build all three with `cargo build --release` (or use --attach and start it by hand)",
+            path.display()
+        )
+    }
+}
+
+fn spawn(process: Process, scene: &SceneSource, run_id: &str, scene_path: &Path) -> Result<Peer> {
+    let bin = sibling_binary(process.name())?;
+    let child = Command::new(&bin)
+        .arg("run")
+        .arg(scene_path)
+        .arg("--run-id")
+        .arg(run_id)
+        .stdin(Stdio::null())
+        .spawn()
+        .with_context(|| {
+            format!(
+                "starting {} for scene {}",
+                bin.display(),
+                scene.display_name()
+            )
+        })?;
+    Ok(Peer { process, child })
+}
+
+fn interrupt(peers: &mut [Peer]) {
+    for p in peers.iter() {
+        // SAFETY: plain kill(2) on a child pid we own.
+        unsafe {
+            libc::kill(p.child.id() as libc::pid_t, libc::SIGINT);
+        }
+    }
+}
+
+/// The recorder and every publication of the coupler go through here, so
+/// that what it sends is recorded exactly as sent.
+struct Recorder {
+    sink: Box<dyn RecordSink>,
+    counts: BTreeMap<&'static str, u64>,
+}
+
+impl Recorder {
+    fn record(
+        &mut self,
+        channel: &'static schemas::topics::ChannelInfo,
+        sent: &Sent,
+    ) -> Result<()> {
+        self.sink
+            .message(RecordedMessage::from_sent(channel, sent)?)?;
+        *self.counts.entry(channel.topic).or_default() += 1;
+        Ok(())
+    }
+
+    fn publish<M: Message>(
+        &mut self,
+        publisher: &mut Publisher<M>,
+        log_time_ns: u64,
+        msg: &M,
+    ) -> Result<()> {
+        let sent = publisher.send(log_time_ns, msg)?;
+        let channel = schemas::topics::channel(publisher.topic()).expect("known topic");
+        self.record(channel, &sent)
+    }
+}
+
+/// State of the run as the coupler sees it.
+#[derive(Default)]
+struct RunState {
+    run: Option<RunDescription>,
+    micro_counts_by_window: BTreeMap<u32, Vec<ClassCount>>,
+    windows_seen: u32,
+    psd_seen: u32,
+    micro_finished: Option<Lifecycle>,
+    macro_finished: Option<Lifecycle>,
+    failure: Option<String>,
+    versions: BTreeMap<String, String>,
+    sim_time_s: f64,
+}
+
+pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+    let wall = Instant::now();
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("creating the output directory {}", args.out_dir.display()))?;
+    let mcap_path = args.out_dir.join("run.mcap");
+    // the children read the same scene text, so write it where they can
+    let scene_path = args.out_dir.join("scene.toml");
+    std::fs::write(&scene_path, &args.scene.text)
+        .with_context(|| format!("writing {}", scene_path.display()))?;
+
+    let mut rec = Recorder {
+        sink: Box::new(FileSink::create(&mcap_path)?),
+        counts: BTreeMap::new(),
+    };
+    let scene = &args.scene.scene;
+    let mut run_meta = BTreeMap::new();
+    run_meta.insert("run_id".into(), args.run_id.clone());
+    run_meta.insert("scene_name".into(), scene.scene.name.clone());
+    run_meta.insert("scene_file".into(), args.scene.display_name());
+    run_meta.insert("scene".into(), args.scene.text.clone());
+    run_meta.insert("seed".into(), scene.scene.seed.to_string());
+    run_meta.insert("coupler_version".into(), env!("CARGO_PKG_VERSION").into());
+    rec.sink.metadata("run", run_meta)?;
+    rec.sink.attachment(
+        "scene.toml",
+        "application/toml",
+        args.scene.text.clone().into_bytes(),
+    )?;
+
+    let result = run_loop(&args, &scene_path, &mut rec, &stop);
+
+    let (code, state) = match result {
+        Ok((code, state)) => (Ok(code), Some(state)),
+        Err(e) => (Err(e), None),
+    };
+    let mut summary = BTreeMap::new();
+    summary.insert(
+        "wall_s".into(),
+        format!("{:.3}", wall.elapsed().as_secs_f64()),
+    );
+    for (topic, n) in &rec.counts {
+        summary.insert(format!("recorded{topic}"), n.to_string());
+    }
+    if let Some(s) = &state {
+        for (p, v) in &s.versions {
+            summary.insert(format!("{p}_version"), v.clone());
+        }
+    }
+    rec.sink.metadata("summary", summary)?;
+    rec.sink.finish()?;
+    if !args.quiet {
+        eprintln!("coupler: recording finished: {}", mcap_path.display());
+    }
+    code
+}
+
+fn run_loop(
+    args: &LiveArgs,
+    scene_path: &Path,
+    rec: &mut Recorder,
+    stop: &Arc<AtomicBool>,
+) -> Result<(ExitCode, RunState)> {
+    let scene = &args.scene.scene;
+    let bus = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
+    let subs: Vec<RawSubscriber> = CHANNELS
+        .iter()
+        .filter(|c| c.publisher != Process::Coupler)
+        .map(|c| bus.raw_subscriber(c))
+        .collect::<Result<_, _>>()?;
+    let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
+    let mut kernel_pub = bus.publisher(KERNEL)?;
+    let mut comparison_pub = bus.publisher(COMPARISON)?;
+
+    let mut peers = Vec::new();
+    if !args.attach {
+        for p in [Process::Macro, Process::Micro] {
+            peers.push(spawn(p, &args.scene, &args.run_id, scene_path)?);
+        }
+    } else if !args.quiet {
+        eprintln!(
+            "coupler: waiting for micro-dpm and macro-pbe with --run-id {} (see README: three terminals)",
+            args.run_id
+        );
+    }
+    let connect = life
+        .publisher()
+        .wait_for_subscribers(stop)
+        .and_then(|()| kernel_pub.wait_for_subscribers(stop));
+    if let Err(e) = connect {
+        interrupt(&mut peers);
+        reap(&mut peers);
+        return Err(e.into());
+    }
+    let sent = life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
+    rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+
+    let mut feeder = Feeder::new(scene.v0_m3(), scene.time.aggregation_from_s);
+    let mut state = RunState::default();
+    state
+        .versions
+        .insert("coupler".into(), env!("CARGO_PKG_VERSION").into());
+    let progress = progress_bar(args.quiet, scene.time.end_s);
+    let windows = scene.windows();
+    let mut coupler_finished = false;
+    let mut interrupted_at: Option<Instant> = None;
+
+    loop {
+        let mut worked = false;
+        for sub in &subs {
+            while let Some(sent) = sub.try_recv()? {
+                worked = true;
+                rec.record(sub.channel(), &sent)?;
+                handle(
+                    sub.channel().topic,
+                    &sent,
+                    &mut state,
+                    &mut feeder,
+                    &mut kernel_pub,
+                    &mut comparison_pub,
+                    rec,
+                    scene.v0_m3(),
+                )?;
+            }
+        }
+        progress.set_position((state.sim_time_s * 1000.0) as u64);
+
+        if state.failure.is_some() && interrupted_at.is_none() && !stop.load(Ordering::Relaxed) {
+            interrupted_at = Some(Instant::now());
+            let why = state.failure.clone().unwrap_or_default();
+            let sent = life.send(
+                LifecycleEvent::Failed,
+                state.sim_time_s,
+                &why,
+                published(&kernel_pub, &comparison_pub),
+            )?;
+            rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+            interrupt(&mut peers);
+        }
+        if stop.load(Ordering::Relaxed) && interrupted_at.is_none() {
+            interrupted_at = Some(Instant::now());
+            let sent = life.send(
+                LifecycleEvent::Failed,
+                state.sim_time_s,
+                "interrupted (Ctrl-C)",
+                published(&kernel_pub, &comparison_pub),
+            )?;
+            rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+            interrupt(&mut peers);
+        }
+        if let Some(at) = interrupted_at {
+            let peers_done = peers
+                .iter_mut()
+                .all(|p| matches!(p.child.try_wait(), Ok(Some(_))));
+            if (peers_done && !worked) || at.elapsed() > SHUTDOWN_GRACE {
+                break;
+            }
+        }
+        // normal end: the micro side finished, every window was answered and compared
+        if interrupted_at.is_none()
+            && !coupler_finished
+            && state.micro_finished.is_some()
+            && state.windows_seen == windows
+            && state.psd_seen == windows
+        {
+            let sent = life.send(
+                LifecycleEvent::Finished,
+                state.sim_time_s,
+                "",
+                published(&kernel_pub, &comparison_pub),
+            )?;
+            rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+            coupler_finished = true;
+        }
+        if coupler_finished && state.macro_finished.is_some() {
+            break;
+        }
+        if interrupted_at.is_none() {
+            for p in peers.iter_mut() {
+                if let Ok(Some(status)) = p.child.try_wait()
+                    && !status.success()
+                    && state.failure.is_none()
+                {
+                    state.failure = Some(format!("{} exited with {status}", p.process.name()));
+                }
+            }
+        }
+        if !worked {
+            std::thread::sleep(Duration::from_micros(100));
+        }
+    }
+    progress.finish_and_clear();
+    reap(&mut peers);
+    if stop.load(Ordering::Relaxed) {
+        if !args.quiet {
+            eprintln!("coupler: interrupted at t = {:.3} s", state.sim_time_s);
+        }
+        return Ok((ExitCode::from(130), state));
+    }
+    if let Some(why) = &state.failure {
+        return Err(anyhow!("the run failed: {why}"));
+    }
+    Ok((ExitCode::SUCCESS, state))
+}
+
+fn published<A: Message, B: Message>(a: &Publisher<A>, b: &Publisher<B>) -> Vec<TopicCount> {
+    vec![
+        TopicCount {
+            topic: a.topic().into(),
+            count: a.published(),
+        },
+        TopicCount {
+            topic: b.topic().into(),
+            count: b.published(),
+        },
+    ]
+}
+
+fn reap(peers: &mut [Peer]) {
+    let deadline = Instant::now() + SHUTDOWN_GRACE;
+    for p in peers.iter_mut() {
+        loop {
+            match p.child.try_wait() {
+                Ok(Some(_)) | Err(_) => break,
+                Ok(None) if Instant::now() > deadline => {
+                    let _ = p.child.kill();
+                    let _ = p.child.wait();
+                    break;
+                }
+                Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+            }
+        }
+    }
+}
+
+fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(
+        Some((end_s * 1000.0) as u64),
+        if quiet {
+            ProgressDrawTarget::hidden()
+        } else {
+            ProgressDrawTarget::stderr()
+        },
+    );
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} sim {msg} {pos}/{len} ms  elapsed {elapsed}  eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+#[allow(clippy::too_many_arguments)]
+fn handle(
+    topic: &str,
+    sent: &Sent,
+    state: &mut RunState,
+    feeder: &mut Feeder,
+    kernel_pub: &mut Publisher<schemas::messages::KernelUpdate>,
+    comparison_pub: &mut Publisher<schemas::messages::Comparison>,
+    rec: &mut Recorder,
+    v0_m3: f64,
+) -> Result<()> {
+    if topic == RUN.name {
+        state.run = Some(decode(topic, &sent.postcard)?);
+    } else if topic == STATS.name {
+        let w: schemas::messages::StatsWindow = decode(topic, &sent.postcard)?;
+        let (update, _) = feeder.window(&w);
+        rec.publish(kernel_pub, sent.header.log_time_ns, &update)?;
+        state
+            .micro_counts_by_window
+            .insert(w.window, w.counts_t1.clone());
+        state.windows_seen += 1;
+        state.sim_time_s = w.t1_s;
+    } else if topic == PSD.name {
+        let snap: schemas::messages::PsdSnapshot = decode(topic, &sent.postcard)?;
+        if let Some(micro) = state.micro_counts_by_window.remove(&snap.window) {
+            let c = compare(&snap, &micro, v0_m3);
+            rec.publish(comparison_pub, sent.header.log_time_ns, &c)?;
+        }
+        state.psd_seen += 1;
+    } else if topic == MICRO_LIFECYCLE.name || topic == MACRO_LIFECYCLE.name {
+        let l: Lifecycle = decode(topic, &sent.postcard)?;
+        state.versions.insert(l.process.clone(), l.version.clone());
+        match l.event {
+            LifecycleEvent::Finished if topic == MICRO_LIFECYCLE.name => {
+                state.micro_finished = Some(l)
+            }
+            LifecycleEvent::Finished => state.macro_finished = Some(l),
+            LifecycleEvent::Failed if state.failure.is_none() => {
+                state.failure = Some(format!("{} failed: {}", l.process, l.reason));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
