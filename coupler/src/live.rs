@@ -125,6 +125,18 @@ struct RunState {
     failure: Option<String>,
     versions: BTreeMap<String, String>,
     sim_time_s: f64,
+    /// One-way bus latency of each statistics window (publish → receive), ns.
+    stats_latency_ns: Vec<u64>,
+}
+
+/// The p-th percentile (0..=100) of `v`, nearest rank.
+fn percentile(v: &mut [u64], p: f64) -> u64 {
+    if v.is_empty() {
+        return 0;
+    }
+    v.sort_unstable();
+    let rank = ((p / 100.0) * v.len() as f64).ceil().max(1.0) as usize;
+    v[rank.min(v.len()) - 1]
 }
 
 pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
@@ -170,9 +182,29 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     for (topic, n) in &rec.counts {
         summary.insert(format!("recorded{topic}"), n.to_string());
     }
-    if let Some(s) = &state {
+    if let Some(mut s) = state {
         for (p, v) in &s.versions {
             summary.insert(format!("{p}_version"), v.clone());
+        }
+        let p50 = percentile(&mut s.stats_latency_ns, 50.0);
+        let p99 = percentile(&mut s.stats_latency_ns, 99.0);
+        summary.insert(
+            "stats_latency_p50_us".into(),
+            format!("{:.1}", p50 as f64 / 1e3),
+        );
+        summary.insert(
+            "stats_latency_p99_us".into(),
+            format!("{:.1}", p99 as f64 / 1e3),
+        );
+        if !args.quiet {
+            eprintln!(
+                "coupler: {} windows to t = {} s in {:.3} s wall; statistics-window latency p50 {:.1} µs, p99 {:.1} µs",
+                s.windows_seen,
+                s.sim_time_s,
+                wall.elapsed().as_secs_f64(),
+                p50 as f64 / 1e3,
+                p99 as f64 / 1e3
+            );
         }
     }
     rec.sink.metadata("summary", summary)?;
@@ -238,6 +270,12 @@ fn run_loop(
         for sub in &subs {
             while let Some(sent) = sub.try_recv()? {
                 worked = true;
+                if sub.channel().topic == STATS.name {
+                    let now = schemas::wall_clock_ns();
+                    state
+                        .stats_latency_ns
+                        .push(now.saturating_sub(sent.header.publish_time_ns));
+                }
                 rec.record(sub.channel(), &sent)?;
                 handle(
                     sub.channel().topic,

@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use schemas::scene::SceneSource;
 
+mod bench;
 mod live;
 
 #[derive(Parser)]
@@ -38,6 +39,13 @@ enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Measure the recorder: messages per second through the MCAP file sink.
+    BenchRecorder {
+        #[arg(long, default_value_t = 20000)]
+        messages: u32,
+        #[arg(long, default_value = "/tmp/fbagg-bench-recorder.mcap")]
+        out: PathBuf,
     },
 }
 
@@ -77,7 +85,7 @@ fn run() -> Result<ExitCode> {
             let flag = stop.clone();
             ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
                 .context("installing the Ctrl-C handler")?;
-            live::live(
+            return live::live(
                 live::LiveArgs {
                     scene,
                     out_dir: out,
@@ -86,7 +94,9 @@ fn run() -> Result<ExitCode> {
                     quiet,
                 },
                 stop,
-            )
+            );
         }
+        Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, &out)?,
     }
+    Ok(ExitCode::SUCCESS)
 }

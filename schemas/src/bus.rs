@@ -382,3 +382,8 @@ pub fn decode<M: Message>(topic: &str, bytes: &[u8]) -> Result<M, BusError> {
         detail: e.to_string(),
     })
 }
+
+/// The postcard bytes of a message, as they travel on the bus.
+pub fn encode<M: Message>(msg: &M) -> Result<Vec<u8>, postcard::Error> {
+    postcard::to_stdvec(msg)
+}

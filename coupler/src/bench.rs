@@ -1,0 +1,80 @@
+//! `coupler bench-recorder`: how many messages per second the recorder takes.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+use schemas::bus::{Sent, WireHeader};
+use schemas::messages::{ClassCount, PairCount, StatsWindow};
+use schemas::recording::{FileSink, RecordSink, RecordedMessage};
+use schemas::topics::STATS;
+
+/// A statistics window of the size a 10-class bed produces.
+fn window(k: u32) -> StatsWindow {
+    let counts: Vec<ClassCount> = (1..=10)
+        .map(|c| ClassCount {
+            class: c,
+            count: 1500 - 10 * c as u64 + k as u64,
+        })
+        .collect();
+    let pairs = (1..=10)
+        .flat_map(|i| {
+            (i..=10).map(move |j| PairCount {
+                i,
+                j,
+                collisions: 1000 + (i * j) as u64,
+                aggregations: 1,
+                refusals: 0,
+            })
+        })
+        .collect();
+    StatsWindow {
+        window: k,
+        t0_s: k as f64 * 0.1,
+        t1_s: (k + 1) as f64 * 0.1,
+        counts_t0: counts.clone(),
+        merges: vec![],
+        pairs,
+        counts_t1: counts,
+        bed_volume_m3: 6e-5,
+        mean_bed_height_m: 0.06,
+        events: 1_000_000,
+        wall_s: 0.01,
+    }
+}
+
+pub fn bench_recorder(messages: u32, path: &Path) -> Result<()> {
+    let channel = STATS.channel();
+    let sent: Vec<Sent> = (0..messages)
+        .map(|k| Sent {
+            header: WireHeader {
+                sequence: k as u64,
+                log_time_ns: schemas::sim_time_ns(k as f64 * 0.1),
+                publish_time_ns: 0,
+            },
+            postcard: postcard_bytes(&window(k)),
+        })
+        .collect();
+    let started = Instant::now();
+    let mut sink = FileSink::create(path)?;
+    let mut json_bytes = 0usize;
+    for s in &sent {
+        let m = RecordedMessage::from_sent(channel, s)?;
+        json_bytes += m.json.len();
+        sink.message(m)?;
+    }
+    sink.finish()?;
+    let wall = started.elapsed().as_secs_f64();
+    let size = std::fs::metadata(path)?.len();
+    println!(
+        "{{\"messages\": {messages}, \"wall_s\": {wall:.4}, \"messages_per_s\": {:.0}, \"json_mb\": {:.2}, \"file_mb\": {:.2}}}",
+        messages as f64 / wall,
+        json_bytes as f64 / 1e6,
+        size as f64 / 1e6
+    );
+    Ok(())
+}
+
+fn postcard_bytes(w: &StatsWindow) -> Vec<u8> {
+    schemas::bus::encode(w).expect("a window encodes")
+}

@@ -1,0 +1,199 @@
+//! End to end: the three real processes over iceoryx2, the recording they
+//! leave, and the PBE replayed alone from it.
+//!
+//! The binaries must be built in the same profile first; the README's test
+//! command (`cargo build --release --workspace --bins && cargo test --release --workspace`)
+//! does that.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use schemas::messages::StatsWindow;
+use schemas::reader::Recording;
+use schemas::scene::Scene;
+use schemas::topics::{CHANNELS, KERNEL, PSD, RUN, STATS};
+
+fn bin(name: &str) -> PathBuf {
+    // target/<profile>/deps/<this test> -> target/<profile>/<name>
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap();
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: build the binaries first (cargo build --release --workspace --bins)",
+        path.display()
+    );
+    path
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_owned()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fbagg-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(cmd: &mut Command) -> Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed with {}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn live(scene: &Path, out: &Path, run_id: &str) -> Output {
+    run(Command::new(bin("coupler"))
+        .arg("live")
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .arg("--run-id")
+        .arg(run_id)
+        .arg("--quiet"))
+}
+
+#[test]
+fn live_run_records_everything_and_replays_bit_for_bit() {
+    let dir = scratch("live");
+    let scene_path = repo().join("scenes/quickstart.toml");
+    let scene = Scene::from_file(&scene_path).unwrap();
+    live(&scene_path, &dir, &format!("e2e-{}", std::process::id()));
+    let mcap = dir.join("run.mcap");
+
+    // an independent reader: Python mcap + jsonschema
+    let py = run(Command::new("python3")
+        .arg(repo().join("tests/py/check_mcap.py"))
+        .arg(&mcap));
+    let summary: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let windows = scene.windows() as u64;
+    assert_eq!(summary["channels"]["/micro/stats"], windows);
+    assert_eq!(summary["channels"]["/coupler/kernel"], windows);
+    assert_eq!(summary["channels"]["/macro/psd"], windows);
+    assert_eq!(
+        summary["finished"],
+        serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])
+    );
+
+    // the Rust reader: every channel gapless, every message typed
+    let rec = Recording::open(&mcap).unwrap();
+    for c in &CHANNELS {
+        let seq: Vec<u64> = rec
+            .entries
+            .iter()
+            .filter(|e| e.topic == c.topic)
+            .map(|e| e.header.sequence)
+            .collect();
+        assert_eq!(
+            seq,
+            (0..seq.len() as u64).collect::<Vec<_>>(),
+            "{}",
+            c.topic
+        );
+    }
+    let stats: Vec<StatsWindow> = rec
+        .messages(STATS)
+        .unwrap()
+        .into_iter()
+        .map(|(_, m)| m)
+        .collect();
+    assert_eq!(rec.messages(RUN).unwrap().len(), 1);
+    // log_time is simulation time: each window's message at its t1
+    for (h, w) in rec.messages(STATS).unwrap() {
+        assert_eq!(h.log_time_ns, schemas::sim_time_ns(w.t1_s));
+    }
+    assert!(
+        stats.iter().map(|w| w.merges.len()).sum::<usize>() > 100,
+        "the scene must aggregate"
+    );
+
+    // the estimates cover the truth
+    let wm = scene.well_mixed.as_ref().unwrap();
+    let last = rec.messages(KERNEL).unwrap().pop().unwrap().1;
+    assert!(
+        last.eta_ci95.contains(wm.eta_true_per_s),
+        "η_true = {} outside {:?}",
+        wm.eta_true_per_s,
+        last.eta_ci95
+    );
+    assert!(
+        last.k0_ci95.contains(wm.success_probability),
+        "p_true = {} outside {:?} (K0 = {:?})",
+        wm.success_probability,
+        last.k0_ci95,
+        last.k0
+    );
+    assert!(
+        last.eta_ci95.hi - last.eta_ci95.lo < 0.05 * wm.eta_true_per_s,
+        "{:?}",
+        last.eta_ci95
+    );
+
+    // the macro side followed the micro side: number within 5 % at the end
+    let psd = rec.messages(PSD).unwrap().pop().unwrap().1;
+    let micro_n: u64 = stats
+        .last()
+        .unwrap()
+        .counts_t1
+        .iter()
+        .map(|c| c.count)
+        .sum();
+    assert!(
+        (psd.mu0 - micro_n as f64).abs() < 0.05 * micro_n as f64,
+        "{} vs {micro_n}",
+        psd.mu0
+    );
+
+    // replay: the PBE alone reproduces the live snapshots bit for bit
+    let out = run(Command::new(bin("macro-pbe"))
+        .arg("replay")
+        .arg(&mcap)
+        .arg("--expect-identical"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn two_runs_at_once_never_see_each_other() {
+    let a_dir = scratch("a");
+    let b_dir = scratch("b");
+    let base = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
+    let a_scene = a_dir.join("a.toml");
+    let b_scene = b_dir.join("b.toml");
+    std::fs::write(&a_scene, base.replace("seed = 20261212", "seed = 1")).unwrap();
+    std::fs::write(
+        &b_scene,
+        base.replace("seed = 20261212", "seed = 2")
+            .replace("end_s = 6.0", "end_s = 4.0"),
+    )
+    .unwrap();
+    let pid = std::process::id();
+    let (a_id, b_id) = (format!("twin-a-{pid}"), format!("twin-b-{pid}"));
+    let (a, b) = std::thread::scope(|s| {
+        let a = s.spawn(|| live(&a_scene, &a_dir.join("out"), &a_id));
+        let b = s.spawn(|| live(&b_scene, &b_dir.join("out"), &b_id));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert!(a.status.success() && b.status.success());
+    for (dir, id, seed, windows) in [(&a_dir, &a_id, 1, 12), (&b_dir, &b_id, 2, 8)] {
+        let rec = Recording::open(&dir.join("out/run.mcap")).unwrap();
+        let runs = rec.messages(RUN).unwrap();
+        assert_eq!(runs.len(), 1);
+        assert_eq!(&runs[0].1.run_id, id);
+        assert_eq!(runs[0].1.seed, seed);
+        assert_eq!(rec.messages(STATS).unwrap().len(), windows);
+    }
+    let _ = std::fs::remove_dir_all(&a_dir);
+    let _ = std::fs::remove_dir_all(&b_dir);
+}
