@@ -1,13 +1,23 @@
 //! macro-pbe: population balance solver for aggregation, driven by the
 //! kernel the coupler fits. The numerical core is a pure library (no I/O);
-//! the bus loop and `replay` are in the binary (`src/run.rs`).
+//! the bus loop, `replay` and `bench` are in the binary (`src/run.rs`).
 //!
-//! * [`kernel`]: the fed kernel β_ij(t) = K0(t) η V0 (i^⅓ + j^⅓)³ / V_bed.
-//! * [`discrete`]: the exact discrete (Smoluchowski) right-hand side on
-//!   integer classes [T2.3].
-//! * [`solver`]: advances the distribution over one kernel update's interval
-//!   with an adaptive Dormand–Prince 5(4) and reports a PSD snapshot.
+//! * [`kernels`]: the collision kernels of MODEL.md's table.
+//! * [`grid`]: uniform and geometric grids, and the transfer of integer
+//!   classes onto them.
+//! * [`scheme`]: the pair tables and the right-hand side of the three methods;
+//!   [`cell_average`] and [`fixed_pivot`] hold their birth terms.
+//! * [`integrate`]: explicit (Tsit45) and implicit (BDF) integration (diffsol).
+//! * [`solver`]: advances over each kernel update, checks the state.
+//! * [`exact`]: analytic solutions; [`problems`] pairs them with kernels and
+//!   starts for the tests and the bench.
 
-pub mod discrete;
-pub mod kernel;
+pub mod cell_average;
+pub mod exact;
+pub mod fixed_pivot;
+pub mod grid;
+pub mod integrate;
+pub mod kernels;
+pub mod problems;
+pub mod scheme;
 pub mod solver;

@@ -15,7 +15,9 @@ use schemas::reader::Recording;
 use schemas::scene::{Scene, SceneSource};
 use schemas::topics::{COUPLER_LIFECYCLE, KERNEL, PSD, Process, RUN};
 
-use macro_pbe::solver::{PbeSolver, Tolerances};
+use macro_pbe::kernels::Shape;
+use macro_pbe::solver::{PbeSolver, SolverConfig};
+use schemas::scene::{GridChoice, IntegratorChoice, MacroSpec, PbeMethod};
 
 #[derive(Parser)]
 #[command(
@@ -45,7 +47,46 @@ enum Command {
         /// Fail (exit 1) unless every snapshot is reproduced bit for bit.
         #[arg(long)]
         expect_identical: bool,
+        /// Replay with another method than the recorded scene's.
+        #[arg(long, value_parser = parse_method)]
+        method: Option<PbeMethod>,
+        /// Another grid: uniform or geometric.
+        #[arg(long, value_parser = parse_grid)]
+        grid: Option<GridChoice>,
+        /// Another number of cells.
+        #[arg(long)]
+        cells: Option<u32>,
+        /// Another pivot ratio (geometric grid).
+        #[arg(long)]
+        ratio: Option<f64>,
+        /// Another integrator: tsit45, bdf or auto.
+        #[arg(long, value_parser = parse_integrator)]
+        integrator: Option<IntegratorChoice>,
+        #[arg(long)]
+        rtol: Option<f64>,
+        #[arg(long)]
+        atol: Option<f64>,
     },
+}
+
+fn parse_enum<T: serde::de::DeserializeOwned>(
+    s: &str,
+    what: &str,
+    names: &str,
+) -> Result<T, String> {
+    serde::Deserialize::deserialize(
+        serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s),
+    )
+    .map_err(|_| format!("unknown {what} {s:?}; use one of {names}"))
+}
+fn parse_method(s: &str) -> Result<PbeMethod, String> {
+    parse_enum(s, "method", "exact-discrete, cell-average, fixed-pivot")
+}
+fn parse_grid(s: &str) -> Result<GridChoice, String> {
+    parse_enum(s, "grid", "uniform, geometric")
+}
+fn parse_integrator(s: &str) -> Result<IntegratorChoice, String> {
+    parse_enum(s, "integrator", "tsit45, bdf, auto")
 }
 
 pub fn main() -> Result<ExitCode> {
@@ -62,20 +103,55 @@ pub fn main() -> Result<ExitCode> {
         Command::Replay {
             recording,
             expect_identical,
-        } => replay(&recording, expect_identical),
+            method,
+            grid,
+            cells,
+            ratio,
+            integrator,
+            rtol,
+            atol,
+        } => {
+            let overrides = move |spec: &mut MacroSpec| {
+                if let Some(m) = method {
+                    spec.method = m;
+                }
+                if let Some(g) = grid {
+                    spec.grid = g;
+                }
+                if let Some(c) = cells {
+                    spec.cells = c;
+                }
+                if let Some(r) = ratio {
+                    spec.ratio = r;
+                }
+                if let Some(i) = integrator {
+                    spec.integrator = i;
+                }
+                if let Some(r) = rtol {
+                    spec.rtol = r;
+                }
+                if let Some(a) = atol {
+                    spec.atol = a;
+                }
+            };
+            replay(&recording, expect_identical, overrides)
+        }
     }
 }
 
-/// The solver for a run, from the scene's settings and the run's start.
-fn solver_for(scene: &Scene, run: &RunDescription) -> Result<PbeSolver> {
-    let tol = Tolerances {
-        rtol: scene.macro_solver.rtol,
-        atol: scene.macro_solver.atol,
-    };
+/// The solver for a run, from the `[macro]` settings and the run's start.
+fn solver_for(spec: &MacroSpec, run: &RunDescription) -> Result<PbeSolver> {
+    let classes = run
+        .initial
+        .iter()
+        .map(|c| c.class as usize)
+        .max()
+        .unwrap_or(1);
+    let config = SolverConfig::from_spec(spec, classes);
     Ok(PbeSolver::new(
-        scene.macro_classes(),
+        config,
+        Shape::Shear,
         run.v0_m3,
-        tol,
         run.statistics_from_s,
         &run.initial,
     )?)
@@ -132,7 +208,7 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
         if solver.is_none()
             && let Some(r) = run_sub.try_recv()?
         {
-            solver = Some(solver_for(scene, &r.message)?);
+            solver = Some(solver_for(&scene.macro_solver, &r.message)?);
         }
         let mut worked = false;
         if let Some(s) = solver.as_mut() {
@@ -173,7 +249,11 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     Ok(ExitCode::SUCCESS)
 }
 
-fn replay(path: &Path, expect_identical: bool) -> Result<ExitCode> {
+fn replay(
+    path: &Path,
+    expect_identical: bool,
+    overrides: impl Fn(&mut MacroSpec),
+) -> Result<ExitCode> {
     let rec = Recording::open(path)?;
     let scene_text = rec.attachments.get("scene.toml").with_context(|| {
         format!(
@@ -194,7 +274,21 @@ fn replay(path: &Path, expect_identical: bool) -> Result<ExitCode> {
         .with_context(|| format!("{}: no message on {}", path.display(), RUN.name))?
         .1;
     let recorded = rec.messages(PSD)?;
-    let mut solver = solver_for(&scene, &run)?;
+    let mut spec = scene.macro_solver.clone();
+    overrides(&mut spec);
+    let classes = run
+        .initial
+        .iter()
+        .map(|c| c.class as usize)
+        .max()
+        .unwrap_or(1);
+    spec.validate(classes)
+        .map_err(|e| anyhow::anyhow!("replay options: {e}"))?;
+    let same_grid = spec.grid == scene.macro_solver.grid
+        && spec.cells_for(classes) == scene.macro_solver.cells_for(classes)
+        && (spec.grid == GridChoice::Uniform || spec.ratio == scene.macro_solver.ratio);
+    let mut solver = solver_for(&spec, &run)?;
+    let mut max_moment = [0.0f64; 3];
     let mut max_abs = 0.0f64;
     let mut max_rel = 0.0f64;
     let mut compared = 0usize;
@@ -202,13 +296,18 @@ fn replay(path: &Path, expect_identical: bool) -> Result<ExitCode> {
     for (_, update) in rec.messages(KERNEL)? {
         let snap = solver.advance(&update)?;
         if let Some((_, live)) = recorded.iter().find(|(_, s)| s.window == snap.window) {
-            if live.numbers.len() != snap.numbers.len() {
-                bail!(
-                    "window {}: the recording has {} classes, this solver {}",
-                    snap.window,
-                    live.numbers.len(),
-                    snap.numbers.len()
-                );
+            for (m, (a, b)) in max_moment.iter_mut().zip([
+                (live.mu0, snap.mu0),
+                (live.mu1_m3, snap.mu1_m3),
+                (live.mu2_m6, snap.mu2_m6),
+            ]) {
+                if a != b {
+                    *m = m.max((a - b).abs() / a.abs().max(b.abs()));
+                }
+            }
+            compared += 1;
+            if !same_grid {
+                continue;
             }
             for (a, b) in live.numbers.iter().zip(&snap.numbers) {
                 let d = (a - b).abs();
@@ -217,7 +316,6 @@ fn replay(path: &Path, expect_identical: bool) -> Result<ExitCode> {
                     max_rel = max_rel.max(d / a.abs().max(b.abs()));
                 }
             }
-            compared += 1;
         }
     }
     println!(
@@ -228,13 +326,24 @@ fn replay(path: &Path, expect_identical: bool) -> Result<ExitCode> {
         max_abs,
         max_rel
     );
+    println!(
+        "largest relative difference of the moments: mu0 {:e}, mu1 {:e}, mu2 {:e}{}",
+        max_moment[0],
+        max_moment[1],
+        max_moment[2],
+        if same_grid {
+            ""
+        } else {
+            " (other grid: class numbers not compared)"
+        }
+    );
     if compared == 0 {
         bail!(
             "{}: no recorded snapshot matched a replayed window",
             path.display()
         );
     }
-    if expect_identical && max_abs != 0.0 {
+    if expect_identical && (max_abs != 0.0 || !same_grid || max_moment.iter().any(|&m| m != 0.0)) {
         eprintln!("macro-pbe: replay differs from the live run (expected identical)");
         return Ok(ExitCode::from(1));
     }

@@ -1,24 +1,23 @@
-//! Advances the size distribution over each kernel update's interval.
+//! Advances the size distribution over each kernel update's interval and
+//! watches for the ways a run goes wrong.
 
 use std::time::Instant;
 
-use ode_solvers::dop_shared::{IntegrationError, OutputType};
-use ode_solvers::{DVector, Dopri5, System};
-use schemas::messages::{ClassCount, KernelUpdate, PsdSnapshot, SolverStats};
+use schemas::messages::{ClassCount, K0Model, KernelUpdate, PsdSnapshot, SolverStats};
+use schemas::scene::{GridChoice, MacroSpec};
 use thiserror::Error;
 
-use crate::discrete::DiscreteRhs;
-use crate::kernel::{ShearKernel, shear_shape};
-
-/// Name of the method in snapshots.
-pub const METHOD: &str = "exact-discrete/dopri5";
+use crate::grid::{Grid, GridError};
+use crate::integrate::{Integrator, Tolerances, integrate};
+use crate::kernels::Shape;
+use crate::scheme::{Method, NeedsUniformGrid, Scheme};
 
 #[derive(Debug, Error, PartialEq)]
 pub enum SolveError {
-    #[error(
-        "class {class} of the initial distribution is past the grid's {classes} classes; raise `macro.max_class`"
-    )]
-    GridTooShort { class: u32, classes: usize },
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    #[error(transparent)]
+    Method(#[from] NeedsUniformGrid),
     #[error(
         "kernel update {window} starts at t = {t0_s} s but the solver is at t = {t_s} s (an update is missing)"
     )]
@@ -29,77 +28,152 @@ pub enum SolveError {
         what: &'static str,
         value: f64,
     },
-    #[error("integration over window {window} [{t0_s}, {t1_s}) s failed: {detail}")]
+    #[error("integration over [{t0_s}, {t1_s}) s failed: {detail}")]
     Integration {
-        window: u32,
         t0_s: f64,
         t1_s: f64,
         detail: String,
     },
-    #[error("at t = {t_s} s, class {class}: N = {value} ({what})")]
+    #[error("at t = {t_s} s, cell {cell}: N = {value} ({what})")]
     BadState {
         t_s: f64,
-        class: usize,
+        cell: usize,
         value: f64,
         what: &'static str,
     },
+    #[error(
+        "at t = {t_s} s, {percent:.3} % of the volume has left the grid past cell {cells} (limit {limit_percent} %): \
+the grid is too short for this run, or the kernel has gelled (product-like kernels past t_g = 1/(β μ2(0))); \
+the numbers would look fine but no longer keep volume"
+    )]
+    VolumeLost {
+        t_s: f64,
+        percent: f64,
+        cells: usize,
+        limit_percent: f64,
+    },
 }
 
-/// Tolerances of the integrator.
+/// Everything that defines a solver, from the scene's `[macro]` table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverConfig {
+    pub method: Method,
+    pub grid: GridChoice,
+    pub cells: usize,
+    pub ratio: f64,
+    pub integrator: Integrator,
+    pub tol: Tolerances,
+    pub max_lost_volume_fraction: f64,
+}
+
+impl SolverConfig {
+    pub fn from_spec(spec: &MacroSpec, initial_classes: usize) -> Self {
+        SolverConfig {
+            method: spec.method,
+            grid: spec.grid,
+            cells: spec.cells_for(initial_classes),
+            ratio: spec.ratio,
+            integrator: spec.integrator,
+            tol: Tolerances {
+                rtol: spec.rtol,
+                atol: spec.atol,
+            },
+            max_lost_volume_fraction: spec.max_lost_volume_fraction,
+        }
+    }
+
+    pub fn grid(&self, v0_m3: f64) -> Result<Grid, GridError> {
+        match self.grid {
+            GridChoice::Uniform => Grid::uniform(self.cells, v0_m3),
+            GridChoice::Geometric => Grid::geometric(self.cells, self.ratio, v0_m3),
+        }
+    }
+
+    /// e.g. `cell-average/geometric(r=1.25)x60`.
+    pub fn label(&self) -> String {
+        match self.grid {
+            GridChoice::Uniform => format!("{}/uniform x{}", self.method.name(), self.cells),
+            GridChoice::Geometric => format!(
+                "{}/geometric(r={})x{}",
+                self.method.name(),
+                self.ratio,
+                self.cells
+            ),
+        }
+    }
+}
+
+/// The rate constants of one interval: β_jk(t) = K0(t) · c · shape(x_j, x_k) / V_bed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tolerances {
-    pub rtol: f64,
-    pub atol: f64,
+pub struct Rate {
+    pub k0: K0Model,
+    /// The kernel's coefficient c (η for the shear kernel), in the units that
+    /// make c · shape m³/s.
+    pub coefficient: f64,
+    pub bed_volume_m3: f64,
+}
+
+impl Rate {
+    pub fn scale(&self, t_s: f64) -> f64 {
+        self.k0.at(t_s) * self.coefficient / self.bed_volume_m3
+    }
 }
 
 /// The macro solver's state.
 pub struct PbeSolver {
-    rhs: DiscreteRhs,
-    v0_m3: f64,
-    tol: Tolerances,
+    config: SolverConfig,
+    scheme: Scheme,
     t_s: f64,
-    /// N_1..N_C then the lost volume in units of V0.
+    /// Cell numbers, then the volume lost in units of V0.
     y: Vec<f64>,
-}
-
-struct Interval<'a> {
-    rhs: &'a DiscreteRhs,
-    kernel: ShearKernel,
-}
-
-impl System<f64, DVector<f64>> for Interval<'_> {
-    fn system(&self, t: f64, y: &DVector<f64>, dy: &mut DVector<f64>) {
-        self.rhs
-            .eval(self.kernel.scale(t), y.as_slice(), dy.as_mut_slice());
-    }
+    initial_volume_m3: f64,
 }
 
 impl PbeSolver {
-    /// A solver on classes 1..=classes, starting at `t0_s` from `initial`.
+    /// A solver for `shape` starting at `t0_s` from the micro side's classes.
     pub fn new(
-        classes: usize,
+        config: SolverConfig,
+        shape: Shape,
         v0_m3: f64,
-        tol: Tolerances,
         t0_s: f64,
         initial: &[ClassCount],
     ) -> Result<Self, SolveError> {
-        let rhs = DiscreteRhs::new(classes, shear_shape);
-        let mut y = vec![0.0; rhs.state_len()];
-        for c in initial {
-            if c.class == 0 || c.class as usize > classes {
-                return Err(SolveError::GridTooShort {
-                    class: c.class,
-                    classes,
-                });
-            }
-            y[c.class as usize - 1] = c.count as f64;
-        }
+        let grid = config.grid(v0_m3)?;
+        let mut y = grid.transfer(initial)?;
+        y.push(0.0);
+        let scheme = Scheme::new(config.method, grid, shape)?;
+        Self::with_state(config, scheme, t0_s, y)
+    }
+
+    /// A solver from cell numbers given directly on the grid (`numbers.len()` = cells).
+    pub fn from_numbers(
+        config: SolverConfig,
+        shape: Shape,
+        v0_m3: f64,
+        t0_s: f64,
+        numbers: &[f64],
+    ) -> Result<Self, SolveError> {
+        let grid = config.grid(v0_m3)?;
+        let mut y = numbers.to_vec();
+        y.resize(grid.cells(), 0.0);
+        y.push(0.0);
+        let scheme = Scheme::new(config.method, grid, shape)?;
+        Self::with_state(config, scheme, t0_s, y)
+    }
+
+    fn with_state(
+        config: SolverConfig,
+        scheme: Scheme,
+        t_s: f64,
+        y: Vec<f64>,
+    ) -> Result<Self, SolveError> {
+        let initial_volume_m3 = y.iter().zip(&scheme.grid.pivots).map(|(n, x)| n * x).sum();
         Ok(PbeSolver {
-            rhs,
-            v0_m3,
-            tol,
-            t_s: t0_s,
+            config,
+            scheme,
+            t_s,
             y,
+            initial_volume_m3,
         })
     }
 
@@ -107,14 +181,55 @@ impl PbeSolver {
         self.t_s
     }
 
-    pub fn numbers(&self) -> &[f64] {
-        &self.y[..self.rhs.classes()]
+    pub fn grid(&self) -> &Grid {
+        &self.scheme.grid
     }
 
-    /// Integrates over the update's interval [t0, t1) with its kernel and
-    /// returns the snapshot at t1.
-    pub fn advance(&mut self, update: &KernelUpdate) -> Result<PsdSnapshot, SolveError> {
+    pub fn numbers(&self) -> &[f64] {
+        &self.y[..self.scheme.cells()]
+    }
+
+    /// Integrates to `t1_s` with `rate`; returns the step statistics.
+    pub fn advance_to(&mut self, t1_s: f64, rate: Rate) -> Result<SolverStats, SolveError> {
         let started = Instant::now();
+        let t0 = self.t_s;
+        let mut stats = SolverStats {
+            method: format!("{}/{}", self.config.label(), self.config.integrator.name()),
+            steps: 0,
+            rejected_steps: 0,
+            rhs_evals: 0,
+            wall_s: 0.0,
+        };
+        if rate.scale(t0) != 0.0 || rate.scale(t1_s) != 0.0 {
+            let scale = |t: f64| rate.scale(t);
+            let steps = integrate(
+                &self.scheme,
+                &scale,
+                &mut self.y,
+                t0,
+                t1_s,
+                self.config.tol,
+                self.config.integrator,
+            )
+            .map_err(|detail| SolveError::Integration {
+                t0_s: t0,
+                t1_s,
+                detail,
+            })?;
+            stats.method = format!("{}/{}", self.config.label(), steps.integrator.name());
+            stats.steps = steps.steps;
+            stats.rejected_steps = steps.rejected;
+            stats.rhs_evals = steps.rhs_evals;
+        }
+        self.t_s = t1_s;
+        self.check_state()?;
+        stats.wall_s = started.elapsed().as_secs_f64();
+        Ok(stats)
+    }
+
+    /// Integrates over a kernel update's interval [t0, t1) with the shear
+    /// kernel it carries and returns the snapshot at t1.
+    pub fn advance(&mut self, update: &KernelUpdate) -> Result<PsdSnapshot, SolveError> {
         let w = update.window;
         if (update.t0_s - self.t_s).abs() > 1e-9 * self.t_s.abs().max(1.0) {
             return Err(SolveError::Gap {
@@ -137,72 +252,45 @@ impl PbeSolver {
                 });
             }
         }
-        let kernel = ShearKernel::from_update(update, self.v0_m3);
-        let (t0, t1) = (self.t_s, update.t1_s);
-        let mut stats = SolverStats {
-            method: METHOD.to_owned(),
-            steps: 0,
-            rejected_steps: 0,
-            rhs_evals: 0,
-            wall_s: 0.0,
+        let rate = Rate {
+            k0: update.k0,
+            coefficient: update.eta_per_s,
+            bed_volume_m3: update.bed_volume_m3,
         };
-        if kernel.scale(t0) != 0.0 || kernel.scale(t1) != 0.0 {
-            let system = Interval {
-                rhs: &self.rhs,
-                kernel,
-            };
-            let y0 = DVector::from_column_slice(&self.y);
-            let mut stepper =
-                Dopri5::new(system, t0, t1, t1 - t0, y0, self.tol.rtol, self.tol.atol);
-            // ode_solvers 0.6.2's Dense output returns a wrong end point
-            // (y' = −y over [1, 2]: 0.3749 instead of e⁻¹ at rtol 1e-10);
-            // Sparse output ends exactly on the last accepted step at t1.
-            stepper.set_output(OutputType::Sparse);
-            let st =
-                stepper
-                    .integrate()
-                    .map_err(|e: IntegrationError| SolveError::Integration {
-                        window: w,
-                        t0_s: t0,
-                        t1_s: t1,
-                        detail: e.to_string(),
-                    })?;
-            let last = stepper
-                .y_out()
-                .last()
-                .ok_or_else(|| SolveError::Integration {
-                    window: w,
-                    t0_s: t0,
-                    t1_s: t1,
-                    detail: "no output".into(),
-                })?;
-            self.y.copy_from_slice(last.as_slice());
-            stats.steps = st.accepted_steps as u64;
-            stats.rejected_steps = st.rejected_steps as u64;
-            stats.rhs_evals = st.num_eval as u64;
-        }
-        self.t_s = t1;
-        self.check_state()?;
-        stats.wall_s = started.elapsed().as_secs_f64();
+        let stats = self.advance_to(update.t1_s, rate)?;
         Ok(self.snapshot(w, stats))
     }
 
-    /// Non-finite values, or negative numbers beyond the integrator's
-    /// absolute tolerance, stop the run.
+    /// Volume carried off the grid so far, m³.
+    pub fn volume_lost_m3(&self) -> f64 {
+        self.y[self.scheme.cells()] * self.scheme.grid.v0_m3
+    }
+
+    /// Non-finite values, negative numbers beyond the integrator's absolute
+    /// tolerance, and volume leaving the grid beyond the limit stop the run.
     fn check_state(&self) -> Result<(), SolveError> {
         for (k, &n) in self.numbers().iter().enumerate() {
             let what = if !n.is_finite() {
                 "not finite"
-            } else if n < -10.0 * self.tol.atol {
+            } else if n < -10.0 * self.config.tol.atol {
                 "negative beyond tolerance"
             } else {
                 continue;
             };
             return Err(SolveError::BadState {
                 t_s: self.t_s,
-                class: k + 1,
+                cell: k + 1,
                 value: n,
                 what,
+            });
+        }
+        let lost = self.volume_lost_m3() / self.initial_volume_m3;
+        if lost > self.config.max_lost_volume_fraction {
+            return Err(SolveError::VolumeLost {
+                t_s: self.t_s,
+                percent: 100.0 * lost,
+                cells: self.scheme.cells(),
+                limit_percent: 100.0 * self.config.max_lost_volume_fraction,
             });
         }
         Ok(())
@@ -210,9 +298,8 @@ impl PbeSolver {
 
     /// The distribution now.
     pub fn snapshot(&self, window: u32, solver: SolverStats) -> PsdSnapshot {
-        let v0 = self.v0_m3;
         let numbers = self.numbers().to_vec();
-        let pivots_m3: Vec<f64> = (1..=numbers.len()).map(|k| k as f64 * v0).collect();
+        let pivots_m3 = self.scheme.grid.pivots.clone();
         let moment = |p: i32| {
             numbers
                 .iter()
@@ -226,7 +313,7 @@ impl PbeSolver {
             mu0: moment(0),
             mu1_m3: moment(1),
             mu2_m6: moment(2),
-            volume_lost_m3: self.y[self.rhs.classes()] * v0,
+            volume_lost_m3: self.volume_lost_m3(),
             pivots_m3,
             numbers,
             solver,
@@ -237,7 +324,7 @@ impl PbeSolver {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use schemas::messages::{Interval as Ci, K0Model};
+    use schemas::messages::Interval as Ci;
 
     fn update(window: u32, t0_s: f64, t1_s: f64, k0: f64) -> KernelUpdate {
         KernelUpdate {
@@ -256,6 +343,21 @@ mod tests {
         }
     }
 
+    fn config(method: Method, grid: GridChoice, cells: usize) -> SolverConfig {
+        SolverConfig {
+            method,
+            grid,
+            cells,
+            ratio: 1.3,
+            integrator: Integrator::Auto,
+            tol: Tolerances {
+                rtol: 1e-10,
+                atol: 1e-10,
+            },
+            max_lost_volume_fraction: 1e-3,
+        }
+    }
+
     #[test]
     fn volume_is_kept_to_round_off_and_a_gap_is_an_error() {
         let init = [
@@ -268,35 +370,41 @@ mod tests {
                 count: 200,
             },
         ];
-        let tol = Tolerances {
-            rtol: 1e-10,
-            atol: 1e-10,
-        };
-        let mut s = PbeSolver::new(200, 1e-9, tol, 0.0, &init).unwrap();
-        let a = s.advance(&update(0, 0.0, 1.0, 0.0)).unwrap();
-        assert_eq!(a.solver.rhs_evals, 0);
-        let b = s.advance(&update(1, 1.0, 2.0, 1.0)).unwrap();
-        assert!(b.mu0 < a.mu0 * 0.9, "{} vs {}", b.mu0, a.mu0);
-        let v = b.mu1_m3 + b.volume_lost_m3;
-        assert!(
-            (v - a.mu1_m3).abs() < 1e-12 * a.mu1_m3,
-            "{v} vs {}",
-            a.mu1_m3
-        );
-        assert!(matches!(
-            s.advance(&update(3, 3.0, 4.0, 1.0)),
-            Err(SolveError::Gap { .. })
-        ));
+        for (m, g, n) in [
+            (Method::ExactDiscrete, GridChoice::Uniform, 300),
+            (Method::CellAverage, GridChoice::Geometric, 60),
+            (Method::FixedPivot, GridChoice::Geometric, 60),
+        ] {
+            let mut s = PbeSolver::new(config(m, g, n), Shape::Shear, 1e-9, 0.0, &init).unwrap();
+            let a = s.advance(&update(0, 0.0, 1.0, 0.0)).unwrap();
+            assert_eq!(a.solver.rhs_evals, 0);
+            let b = s.advance(&update(1, 1.0, 2.0, 0.2)).unwrap();
+            assert!(b.mu0 < a.mu0 * 0.9, "{m:?}: {} vs {}", b.mu0, a.mu0);
+            let v = b.mu1_m3 + b.volume_lost_m3;
+            assert!(
+                (v - a.mu1_m3).abs() < 1e-12 * a.mu1_m3,
+                "{m:?}: {v} vs {}",
+                a.mu1_m3
+            );
+            assert!(matches!(
+                s.advance(&update(3, 3.0, 4.0, 1.0)),
+                Err(SolveError::Gap { .. })
+            ));
+        }
     }
 
     #[test]
     fn a_grid_too_short_for_the_start_is_named() {
         let init = [ClassCount { class: 9, count: 1 }];
-        let tol = Tolerances {
-            rtol: 1e-6,
-            atol: 1e-6,
-        };
-        let e = PbeSolver::new(8, 1e-9, tol, 0.0, &init).err().unwrap();
-        assert!(e.to_string().contains("macro.max_class"), "{e}");
+        let e = PbeSolver::new(
+            config(Method::ExactDiscrete, GridChoice::Uniform, 8),
+            Shape::Shear,
+            1e-9,
+            0.0,
+            &init,
+        )
+        .err()
+        .unwrap();
+        assert!(e.to_string().contains("macro.cells"), "{e}");
     }
 }

@@ -96,32 +96,162 @@ pub struct WellMixed {
     pub success_probability: f64,
 }
 
+/// Discretisation of the population balance [MODEL.md §1.1].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PbeMethod {
+    /// The discrete equation on integer classes (uniform grid only) [T2.3].
+    ExactDiscrete,
+    /// The study's cell average technique [T6.14–T6.22].
+    CellAverage,
+    /// Kumar & Ramakrishna's fixed pivot technique.
+    FixedPivot,
+}
+
+impl PbeMethod {
+    pub fn name(self) -> &'static str {
+        match self {
+            PbeMethod::ExactDiscrete => "exact-discrete",
+            PbeMethod::CellAverage => "cell-average",
+            PbeMethod::FixedPivot => "fixed-pivot",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GridChoice {
+    /// Pivots k·V0, k = 1..cells.
+    Uniform,
+    /// Pivots V0·ratio^(i−1), i = 1..cells.
+    Geometric,
+}
+
+/// Time integrator of the macro solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntegratorChoice {
+    /// Explicit adaptive Tsitouras 5(4).
+    Tsit45,
+    /// Implicit BDF.
+    Bdf,
+    /// Tsit45 unless the interval is stiff, then BDF.
+    Auto,
+}
+
+impl IntegratorChoice {
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorChoice::Tsit45 => "tsit45",
+            IntegratorChoice::Bdf => "bdf",
+            IntegratorChoice::Auto => "auto",
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MacroSpec {
-    /// Number of classes of the macro grid (class k has volume k·V0);
-    /// 0 picks 4 × the largest initial class, at least 64.
+    #[serde(default = "exact")]
+    pub method: PbeMethod,
+    #[serde(default = "uniform")]
+    pub grid: GridChoice,
+    /// Number of cells; 0 picks 4 × the largest initial class (at least 64)
+    /// on a uniform grid, 60 on a geometric one.
     #[serde(default)]
-    pub max_class: u32,
+    pub cells: u32,
+    /// Ratio of neighbouring pivots of a geometric grid.
+    #[serde(default = "ratio")]
+    pub ratio: f64,
+    #[serde(default = "auto")]
+    pub integrator: IntegratorChoice,
     #[serde(default = "rtol")]
     pub rtol: f64,
     #[serde(default = "atol")]
     pub atol: f64,
+    /// The run stops when more than this fraction of the volume has left the grid.
+    #[serde(default = "max_lost")]
+    pub max_lost_volume_fraction: f64,
 }
 
+fn exact() -> PbeMethod {
+    PbeMethod::ExactDiscrete
+}
+fn uniform() -> GridChoice {
+    GridChoice::Uniform
+}
+fn ratio() -> f64 {
+    1.25
+}
+fn auto() -> IntegratorChoice {
+    IntegratorChoice::Auto
+}
 fn rtol() -> f64 {
     1e-8
 }
 fn atol() -> f64 {
     1e-6
 }
+fn max_lost() -> f64 {
+    1e-3
+}
 
 impl Default for MacroSpec {
     fn default() -> Self {
         MacroSpec {
-            max_class: 0,
+            method: exact(),
+            grid: uniform(),
+            cells: 0,
+            ratio: ratio(),
+            integrator: auto(),
             rtol: rtol(),
             atol: atol(),
+            max_lost_volume_fraction: max_lost(),
+        }
+    }
+}
+
+impl MacroSpec {
+    /// Checks the combination; the message names the key.
+    pub fn validate(&self, initial_classes: usize) -> Result<(), String> {
+        for (key, v) in [("macro.rtol", self.rtol), ("macro.atol", self.atol)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("`{key}` = {v}: must be a finite number > 0"));
+            }
+        }
+        if !(self.max_lost_volume_fraction > 0.0 && self.max_lost_volume_fraction <= 1.0) {
+            return Err(format!(
+                "`macro.max_lost_volume_fraction` = {}: must be in (0, 1]",
+                self.max_lost_volume_fraction
+            ));
+        }
+        if self.method == PbeMethod::ExactDiscrete && self.grid != GridChoice::Uniform {
+            return Err("`macro.method` = \"exact-discrete\" needs `macro.grid` = \"uniform\" (pivots k·V0); use \"cell-average\" or \"fixed-pivot\" on a geometric grid".into());
+        }
+        if self.grid == GridChoice::Geometric && !(self.ratio > 1.0 && self.ratio.is_finite()) {
+            return Err(format!("`macro.ratio` = {}: must be > 1", self.ratio));
+        }
+        if self.cells == 1 {
+            return Err("`macro.cells` = 1: needs at least 2 cells (or 0 for automatic)".into());
+        }
+        if self.grid == GridChoice::Uniform
+            && self.cells != 0
+            && (self.cells as usize) < initial_classes
+        {
+            return Err(format!(
+                "`macro.cells` = {}: smaller than the {initial_classes} initial classes; raise it or set 0 for automatic",
+                self.cells
+            ));
+        }
+        Ok(())
+    }
+
+    /// Number of cells for a start with `initial_classes` classes.
+    pub fn cells_for(&self, initial_classes: usize) -> usize {
+        match (self.cells, self.grid) {
+            (0, GridChoice::Uniform) => (4 * initial_classes).max(64),
+            (0, GridChoice::Geometric) => 60,
+            (n, _) => n as usize,
         }
     }
 }
@@ -209,16 +339,7 @@ impl Scene {
                 }
             }
         }
-        let m = &self.macro_solver;
-        positive("macro.rtol", m.rtol)?;
-        positive("macro.atol", m.atol)?;
-        if m.max_class != 0 && (m.max_class as usize) < p.initial_counts.len() {
-            return Err(format!(
-                "`macro.max_class` = {}: smaller than the {} initial classes; raise it or set 0 for automatic",
-                m.max_class,
-                p.initial_counts.len()
-            ));
-        }
+        self.macro_solver.validate(p.initial_counts.len())?;
         Ok(())
     }
 
@@ -237,12 +358,10 @@ impl Scene {
         self.time.statistics_from_s + k as f64 * self.time.window_s
     }
 
-    /// Number of classes of the macro grid.
-    pub fn macro_classes(&self) -> usize {
-        match self.macro_solver.max_class {
-            0 => (4 * self.particles.initial_counts.len()).max(64),
-            n => n as usize,
-        }
+    /// Number of cells of the macro grid.
+    pub fn macro_cells(&self) -> usize {
+        self.macro_solver
+            .cells_for(self.particles.initial_counts.len())
     }
 }
 

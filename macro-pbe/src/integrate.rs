@@ -1,0 +1,170 @@
+//! Time integration of a scheme over one interval, with diffsol.
+//!
+//! Why diffsol (0.19, nalgebra backend): one well-kept crate gives both an
+//! adaptive explicit method (Tsitouras 5(4), `tsit45`) and implicit ones
+//! (BDF, with the Jacobian formed from the Jacobian-vector product we give),
+//! behind one stepping API with step statistics, and it stops exactly at a
+//! requested time. ode_solvers (first used here) has Dopri5 but no implicit
+//! method, and its 0.6.2 dense output returned a wrong end point.
+//!
+//! The Jacobian-vector product is a forward difference of the right-hand
+//! side (the cell-average redistribution is not smooth in the state, so an
+//! exact Jacobian buys little; Newton converges with this one).
+
+use std::cell::{Cell, RefCell};
+
+use crate::scheme::Scheme;
+use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+
+pub use schemas::scene::IntegratorChoice as Integrator;
+
+/// Auto picks BDF when Δt · max_i |∂ḟ_i/∂N_i| exceeds this: an explicit
+/// method's stability limit (|hλ| ≲ 3.5 for Tsit45) would then need over
+/// ~30 steps however loose the tolerance, each step costing 7 right-hand
+/// sides, while BDF needs a few steps and a Jacobian.
+pub const STIFF: f64 = 100.0;
+
+/// An explicit run gives up after this many steps (and says the problem is stiff).
+pub const MAX_STEPS: usize = 200_000;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    pub rtol: f64,
+    pub atol: f64,
+}
+
+/// What one interval cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Steps {
+    /// The integrator actually used.
+    pub integrator: Integrator,
+    pub steps: u64,
+    pub rejected: u64,
+    pub rhs_evals: u64,
+}
+
+/// The stiffness measure Δt · max_i (largest loss-rate coefficient of cell i).
+pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64) -> f64 {
+    let n = scheme.cells();
+    let mut d = vec![0.0; n];
+    for p in 0..scheme.pairs() {
+        let (j, k) = (scheme.j[p] as usize, scheme.k[p] as usize);
+        let c = scale * scheme.w[p];
+        d[j] += c * y[k].abs();
+        d[k] += c * y[j].abs();
+    }
+    dt * d.into_iter().fold(0.0, f64::max)
+}
+
+/// Integrates y' = f(t, y) of `scheme` with β = scale(t) · shape from t0 to t1,
+/// overwriting `y`.
+pub fn integrate(
+    scheme: &Scheme,
+    scale: &dyn Fn(f64) -> f64,
+    y: &mut [f64],
+    t0: f64,
+    t1: f64,
+    tol: Tolerances,
+    integrator: Integrator,
+) -> Result<Steps, String> {
+    let chosen = match integrator {
+        Integrator::Auto => {
+            let s = scale(t0).abs().max(scale(t1).abs());
+            if stiffness(scheme, s, y, t1 - t0) > STIFF {
+                Integrator::Bdf
+            } else {
+                Integrator::Tsit45
+            }
+        }
+        other => other,
+    };
+    let n = scheme.state_len();
+    let work = RefCell::new((vec![0.0; 2 * scheme.cells()], vec![0.0; n], vec![0.0; n]));
+    let evals = Cell::new(0u64);
+    let y0 = y.to_vec();
+    let f = |x: &[f64], _p: &[f64], t: f64, out: &mut [f64]| {
+        evals.set(evals.get() + 1);
+        let mut w = work.borrow_mut();
+        scheme.eval(scale(t), x, out, &mut w.0);
+    };
+    let jvp = |x: &[f64], _p: &[f64], t: f64, v: &[f64], out: &mut [f64]| {
+        evals.set(evals.get() + 2);
+        let mut w = work.borrow_mut();
+        let (ca, shifted, base) = &mut *w;
+        let vnorm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if vnorm == 0.0 {
+            out.fill(0.0);
+            return;
+        }
+        let xnorm = x.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let eps = f64::EPSILON.sqrt() * (1.0 + xnorm) / vnorm;
+        for i in 0..x.len() {
+            shifted[i] = x[i] + eps * v[i];
+        }
+        let s = scale(t);
+        scheme.eval(s, x, base, ca);
+        scheme.eval(s, shifted, out, ca);
+        for i in 0..out.len() {
+            out[i] = (out[i] - base[i]) / eps;
+        }
+    };
+    let mut problem = OdeBuilder::<NalgebraMat<f64>>::new()
+        .t0(t0)
+        .rtol(tol.rtol)
+        .atol([tol.atol])
+        .rhs_implicit(f, jvp)
+        .init(
+            |_p: &[f64], _t: f64, out: &mut [f64]| out.copy_from_slice(&y0),
+            n,
+        )
+        .build()
+        .map_err(|e| e.to_string())?;
+    problem.ode_options.max_number_timesteps = MAX_STEPS;
+    let stats = match chosen {
+        Integrator::Tsit45 => {
+            let mut s = problem.tsit45().map_err(|e| e.to_string())?;
+            run_to(&mut s, t1)?;
+            y.copy_from_slice(&s.state().y.clone_as_vec());
+            s.get_statistics().clone()
+        }
+        _ => {
+            let mut s = problem
+                .bdf::<NalgebraLU<f64>>()
+                .map_err(|e| e.to_string())?;
+            run_to(&mut s, t1)?;
+            y.copy_from_slice(&s.state().y.clone_as_vec());
+            s.get_statistics().clone()
+        }
+    };
+    Ok(Steps {
+        integrator: chosen,
+        steps: stats.number_of_steps as u64,
+        rejected: stats.number_of_error_test_failures as u64,
+        rhs_evals: evals.get(),
+    })
+}
+
+fn run_to<'a, Eqn, S>(s: &mut S, t1: f64) -> Result<(), String>
+where
+    Eqn: diffsol::OdeEquations<T = f64> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    s.set_stop_time(t1).map_err(|e| e.to_string())?;
+    loop {
+        match s.step() {
+            Ok(OdeSolverStopReason::TstopReached) => return Ok(()),
+            Ok(_) => {}
+            Err(e) => {
+                let steps = s.get_statistics().number_of_steps;
+                return Err(if steps >= MAX_STEPS {
+                    format!(
+                        "{e} after {steps} steps at t = {}: the problem is stiff for an explicit method; use integrator = \"bdf\" or \"auto\"",
+                        s.state().t
+                    )
+                } else {
+                    format!("{e} at t = {}", s.state().t)
+                });
+            }
+        }
+    }
+}

@@ -1,0 +1,249 @@
+//! The solver against the exact results of MODEL.md §1.2, and where methods fail.
+
+use macro_pbe::exact;
+use macro_pbe::grid::Grid;
+use macro_pbe::integrate::{Integrator, Tolerances};
+use macro_pbe::kernels::Shape;
+use macro_pbe::problems::{Problem, relative_l1, solve};
+use macro_pbe::scheme::Method;
+use macro_pbe::solver::{PbeSolver, Rate, SolveError, SolverConfig};
+use schemas::messages::K0Model;
+use schemas::scene::GridChoice;
+
+fn config(method: Method, grid: GridChoice, cells: usize, ratio: f64, rtol: f64) -> SolverConfig {
+    SolverConfig {
+        method,
+        grid,
+        cells,
+        ratio,
+        integrator: Integrator::Tsit45,
+        tol: Tolerances {
+            rtol,
+            atol: rtol * 1e-3,
+        },
+        max_lost_volume_fraction: 1e-3,
+    }
+}
+
+fn geometric(p: Problem, method: Method, ratio: f64) -> SolverConfig {
+    config(
+        method,
+        GridChoice::Geometric,
+        p.cells_for_ratio(ratio),
+        ratio,
+        1e-10,
+    )
+}
+
+#[test]
+fn constant_kernel_discrete_is_exact_to_1e_10() {
+    let p = Problem::ConstantDiscrete;
+    for integrator in [Integrator::Tsit45, Integrator::Bdf] {
+        let mut c = config(Method::ExactDiscrete, GridChoice::Uniform, 400, 1.0, 1e-13);
+        c.integrator = integrator;
+        c.tol.atol = 1e-14;
+        let out = solve(p, c).unwrap();
+        let exact = p.exact_cells(&out.grid).unwrap();
+        let worst = (0..30)
+            .map(|k| (out.numbers[k] - exact[k]).abs() / exact[k])
+            .fold(0.0, f64::max);
+        let limit = if integrator == Integrator::Bdf {
+            1e-8
+        } else {
+            1e-10
+        };
+        assert!(
+            worst < limit,
+            "{integrator:?}: largest relative error over k ≤ 30: {worst:e}"
+        );
+    }
+}
+
+/// Relative L1 error of cell numbers at t_end on geometric grids of ratio
+/// 2^(1/q), q = 1, 2, 4, 8.
+fn errors(p: Problem, method: Method) -> Vec<f64> {
+    [1.0, 2.0, 4.0, 8.0]
+        .iter()
+        .map(|q| {
+            let out = solve(p, geometric(p, method, 2f64.powf(1.0 / q))).unwrap();
+            relative_l1(&out.numbers, &p.exact_cells(&out.grid).unwrap())
+        })
+        .collect()
+}
+
+fn orders(e: &[f64]) -> Vec<f64> {
+    e.windows(2).map(|w| (w[0] / w[1]).log2()).collect()
+}
+
+#[test]
+fn cell_average_and_fixed_pivot_converge_on_scott_and_golovin() {
+    for p in [Problem::ConstantScott, Problem::SumGolovin] {
+        let ca = errors(p, Method::CellAverage);
+        let fp = errors(p, Method::FixedPivot);
+        let (oca, ofp) = (orders(&ca), orders(&fp));
+        eprintln!(
+            "{}: CA errors {ca:?} orders {oca:?}; FP errors {fp:?} orders {ofp:?}",
+            p.name()
+        );
+        // both converge, at an observed order near or above 1 on the finer grids
+        assert!(ca[3] < ca[0] / 4.0 && fp[3] < fp[0] / 4.0, "{}", p.name());
+        assert!(
+            *oca.last().unwrap() > 0.8 && *ofp.last().unwrap() > 0.8,
+            "{}: {oca:?} {ofp:?}",
+            p.name()
+        );
+        // CA at least as accurate as FP on the coarse grids (r = 2, √2)
+        assert!(
+            ca[0] <= fp[0] && ca[1] <= fp[1],
+            "{}: CA {ca:?} FP {fp:?}",
+            p.name()
+        );
+    }
+}
+
+#[test]
+fn moments_follow_scott_and_golovin() {
+    let p = Problem::SumGolovin;
+    let out = solve(p, geometric(p, Method::CellAverage, 2f64.powf(0.125))).unwrap();
+    let mu0: f64 = out.numbers.iter().sum();
+    let mu1: f64 = out
+        .numbers
+        .iter()
+        .zip(&out.grid.pivots)
+        .map(|(n, x)| n * x)
+        .sum();
+    let exact0 = exact::sum_mu0(1.0, 1.0, 1.0, p.t_end());
+    assert!((mu0 - exact0).abs() < 1e-3 * exact0, "μ0 {mu0} vs {exact0}");
+    // μ1 of the start on the grid is kept to round-off
+    let g = out.grid.clone();
+    let start: f64 = p
+        .initial(&g)
+        .iter()
+        .zip(&g.pivots)
+        .map(|(n, x)| n * x)
+        .sum();
+    assert!((mu1 - start).abs() < 1e-10 * start, "μ1 {mu1} vs {start}");
+    let p = Problem::ConstantScott;
+    let out = solve(p, geometric(p, Method::CellAverage, 2f64.powf(0.25))).unwrap();
+    let mu0: f64 = out.numbers.iter().sum();
+    let exact0 = 1.0 / (1.0 + p.t_end() / 2.0);
+    assert!(
+        (mu0 - exact0).abs() < 1e-3 * exact0,
+        "Scott μ0 {mu0} vs {exact0}"
+    );
+}
+
+fn product_solver(method: Method, cells: usize) -> (PbeSolver, Rate, [f64; 3]) {
+    // exponential start, β2 = 1: μ2(0) = 2, t_g = 0.5
+    let mut c = config(method, GridChoice::Geometric, cells, 2f64.powf(0.5), 1e-9);
+    c.integrator = Integrator::Auto;
+    let grid = Grid::geometric(cells, c.ratio, 1e-3).unwrap();
+    let n = Problem::ConstantScott.initial(&grid);
+    let m: Vec<f64> = (0..3)
+        .map(|p| n.iter().zip(&grid.pivots).map(|(a, x)| a * x.powi(p)).sum())
+        .collect();
+    let s = PbeSolver::from_numbers(c, Shape::Product, 1e-3, 0.0, &n).unwrap();
+    let rate = Rate {
+        k0: K0Model::constant(1.0),
+        coefficient: 1.0,
+        bed_volume_m3: 1.0,
+    };
+    (s, rate, [m[0], m[1], m[2]])
+}
+
+#[test]
+fn product_kernel_moments_before_gelation() {
+    let (mut s, rate, m) = product_solver(Method::CellAverage, 70);
+    let t = 0.2; // t_g = 1/(β2 μ2(0)) ≈ 0.5
+    s.advance_to(t, rate).unwrap();
+    let n = s.numbers();
+    let x = &s.grid().pivots;
+    let mu0: f64 = n.iter().sum();
+    let mu2: f64 = n.iter().zip(x).map(|(a, x)| a * x * x).sum();
+    let (e0, e2) = exact::product_moments(m[0], m[1], m[2], 1.0, t);
+    assert!((mu0 - e0).abs() < 2e-3 * e0, "μ0 {mu0} vs {e0}");
+    assert!((mu2 - e2).abs() < 3e-2 * e2, "μ2 {mu2} vs {e2}");
+}
+
+/// Past the gel time a finite grid cannot keep μ1: every method must stop
+/// with the volume-lost error instead of returning numbers.
+#[test]
+fn past_the_gel_time_every_method_says_so() {
+    for method in [Method::CellAverage, Method::FixedPivot] {
+        let (mut s, rate, m) = product_solver(method, 70);
+        let tg = 1.0 / m[2];
+        let mut t = 0.0;
+        let err = loop {
+            t += 0.1 * tg;
+            match s.advance_to(t, rate) {
+                Ok(_) if t < 5.0 * tg => continue,
+                Ok(_) => panic!("{method:?}: no failure reported by 5 t_g"),
+                Err(e) => break e,
+            }
+        };
+        assert!(
+            matches!(
+                err,
+                SolveError::VolumeLost { .. } | SolveError::Integration { .. }
+            ),
+            "{method:?}: {err}"
+        );
+        assert!(
+            t > 0.9 * tg,
+            "{method:?}: failed at t = {t} before t_g = {tg}: {err}"
+        );
+        eprintln!("{method:?}: stopped at t = {t:.3} (t_g = {tg:.3}): {err}");
+    }
+}
+
+/// A large K0·N makes the explicit method crawl where time scales separate:
+/// Brownian kernel, 1000 small particles (V0) among 1000 large ones
+/// (2^40 V0). The large ones sweep up the small ones ~10^4 times faster
+/// ((x_L/x_s)^⅓ = 2^(40/3)) than they collide among themselves; once the
+/// small ones are gone their decay mode stays, so an explicit step is held to
+/// |hλ| ≲ 3.5 for the whole run while BDF's is not. Auto picks BDF.
+#[test]
+fn stiffness_explicit_crawls_implicit_does_not_and_auto_chooses_bdf() {
+    let run = |integrator, k0: f64| {
+        let mut c = config(Method::CellAverage, GridChoice::Geometric, 56, 2.0, 1e-6);
+        c.integrator = integrator;
+        c.tol.atol = 1e-9;
+        let mut n = vec![0.0; 56];
+        n[0] = 1e3;
+        n[40] = 1e3;
+        let mut s = PbeSolver::from_numbers(c, Shape::Brownian, 1.0, 0.0, &n).unwrap();
+        // large–large: 4 c N_L t / 2 = k0 over the run
+        let rate = Rate {
+            k0: K0Model::constant(k0),
+            coefficient: 5e-5,
+            bed_volume_m3: 1.0,
+        };
+        let stats = s.advance_to(10.0, rate).unwrap();
+        (stats, s.numbers().to_vec())
+    };
+    let (ex, nex) = run(Integrator::Tsit45, 1.0);
+    let (im, nim) = run(Integrator::Bdf, 1.0);
+    let (auto, _) = run(Integrator::Auto, 1.0);
+    eprintln!(
+        "stiff: tsit45 {} steps {} rhs; bdf {} steps {} rhs; auto picked {}",
+        ex.steps, ex.rhs_evals, im.steps, im.rhs_evals, auto.method
+    );
+    assert!(
+        ex.steps > 3 * im.steps,
+        "tsit45 {} vs bdf {}",
+        ex.steps,
+        im.steps
+    );
+    assert!(
+        ex.rhs_evals > 4 * im.rhs_evals,
+        "tsit45 {} vs bdf {}",
+        ex.rhs_evals,
+        im.rhs_evals
+    );
+    // the same answer
+    let (m0e, m0i): (f64, f64) = (nex.iter().sum(), nim.iter().sum());
+    assert!((m0e - m0i).abs() < 1e-4 * m0e, "{m0e} vs {m0i}");
+    assert!(auto.method.ends_with("/bdf"), "{}", auto.method);
+    let (mild, _) = run(Integrator::Auto, 1e-6);
+    assert!(mild.method.ends_with("/tsit45"), "{}", mild.method);
+}
