@@ -43,8 +43,11 @@ pub struct Steps {
     pub rhs_evals: u64,
 }
 
-/// The stiffness measure Δt · max_i (largest loss-rate coefficient of cell i).
-pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64) -> f64 {
+/// The stiffness measure Δt · max_i d_i over the *occupied* cells
+/// (N_i > atol), d_i = Σ_k β_ik N_k the loss-rate coefficient of cell i. Empty
+/// cells are left out: their fast modes start at zero and stay there until
+/// something is born into them, so they do not hold an explicit step back.
+pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64, atol: f64) -> f64 {
     let n = scheme.cells();
     let mut d = vec![0.0; n];
     for p in 0..scheme.pairs() {
@@ -53,7 +56,12 @@ pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64) -> f64 {
         d[j] += c * y[k].abs();
         d[k] += c * y[j].abs();
     }
-    dt * d.into_iter().fold(0.0, f64::max)
+    dt * d
+        .into_iter()
+        .zip(y)
+        .filter(|(_, n)| n.abs() > atol)
+        .map(|(d, _)| d)
+        .fold(0.0, f64::max)
 }
 
 /// Integrates y' = f(t, y) of `scheme` with β = scale(t) · shape from t0 to t1,
@@ -70,7 +78,7 @@ pub fn integrate(
     let chosen = match integrator {
         Integrator::Auto => {
             let s = scale(t0).abs().max(scale(t1).abs());
-            if stiffness(scheme, s, y, t1 - t0) > STIFF {
+            if stiffness(scheme, s, y, t1 - t0, tol.atol) > STIFF {
                 Integrator::Bdf
             } else {
                 Integrator::Tsit45

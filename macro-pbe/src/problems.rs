@@ -23,7 +23,7 @@ pub enum Problem {
     ConstantScott,
     /// Sum kernel β1 = 1, exponential start, t = 1.5 (T = 0.78) (Golovin).
     SumGolovin,
-    /// Shear kernel η = 1, exponential start, t = 2; no closed form: the
+    /// Shear kernel η = 1, exponential start, t = 0.5; no closed form: the
     /// reference is a converged fine-grid run ([`reference_cells`]).
     Shear,
 }
@@ -58,7 +58,7 @@ impl Problem {
             Problem::ConstantDiscrete => 1.0,
             Problem::ConstantScott => 10.0,
             Problem::SumGolovin => 1.5,
-            Problem::Shear => 2.0,
+            Problem::Shear => 0.5,
         }
     }
 
@@ -77,7 +77,7 @@ impl Problem {
             Problem::ConstantDiscrete => 400.0,
             Problem::ConstantScott => 200.0,
             Problem::SumGolovin => 1e5,
-            Problem::Shear => 400.0,
+            Problem::Shear => 1e5,
         }
     }
 
@@ -170,33 +170,33 @@ pub fn solve(problem: Problem, config: SolverConfig) -> Result<Outcome, SolveErr
     })
 }
 
-/// Cell numbers of a converged reference, mapped onto `grid`: a run on a
-/// grid 8× finer in log-volume (ratio r^(1/8)) with the cell-average method,
-/// its cells summed into the coarse cells that contain their pivots.
-pub fn reference_cells(
-    problem: Problem,
-    grid: &Grid,
-    config: &SolverConfig,
-) -> Result<Vec<f64>, SolveError> {
-    let crate::grid::GridKind::Geometric { ratio } = grid.kind else {
-        return Err(SolveError::Grid(crate::grid::GridError::Invalid(
-            "references are on geometric grids".into(),
-        )));
-    };
-    let fine_ratio = ratio.powf(1.0 / 8.0);
-    let fine = SolverConfig {
+/// A converged reference for problems without a closed form: a run on a
+/// geometric grid of ratio 2^(1/16) with the cell-average method at
+/// rtol 1e-10 (Tsit45).
+pub fn reference(problem: Problem) -> Result<Outcome, SolveError> {
+    let ratio = 2f64.powf(1.0 / 16.0);
+    let config = SolverConfig {
         method: crate::scheme::Method::CellAverage,
         grid: schemas::scene::GridChoice::Geometric,
-        cells: problem.cells_for_ratio(fine_ratio),
-        ratio: fine_ratio,
-        ..config.clone()
+        cells: problem.cells_for_ratio(ratio),
+        ratio,
+        integrator: crate::integrate::Integrator::Tsit45,
+        tol: crate::integrate::Tolerances {
+            rtol: 1e-10,
+            atol: 1e-13,
+        },
+        max_lost_volume_fraction: 1e-3,
     };
-    let out = solve(problem, fine)?;
+    solve(problem, config)
+}
+
+/// The reference's numbers summed into the cells of `grid` that hold their pivots.
+pub fn on_grid(reference: &Outcome, grid: &Grid) -> Vec<f64> {
     let mut coarse = vec![0.0; grid.cells()];
-    for (x, n) in out.grid.pivots.iter().zip(&out.numbers) {
+    for (x, n) in reference.grid.pivots.iter().zip(&reference.numbers) {
         if let Some(c) = grid.cell_of(*x) {
             coarse[c] += n;
         }
     }
-    Ok(coarse)
+    coarse
 }

@@ -67,6 +67,16 @@ enum Command {
         #[arg(long)]
         atol: Option<f64>,
     },
+    /// Work-precision study: methods × grids × tolerances for the constant,
+    /// sum and shear kernels, one JSON object per run, and a chart.
+    Bench {
+        /// JSON lines only (no message about the chart).
+        #[arg(long)]
+        json: bool,
+        /// Where the chart goes.
+        #[arg(long, default_value = "runs/bench")]
+        out: PathBuf,
+    },
 }
 
 fn parse_enum<T: serde::de::DeserializeOwned>(
@@ -99,6 +109,10 @@ pub fn main() -> Result<ExitCode> {
             ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
                 .context("installing the Ctrl-C handler")?;
             live(&scene.scene, &run_id, stop)
+        }
+        Command::Bench { json, out } => {
+            crate::bench::bench(json, &out)?;
+            Ok(ExitCode::SUCCESS)
         }
         Command::Replay {
             recording,

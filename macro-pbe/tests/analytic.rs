@@ -170,7 +170,7 @@ fn product_kernel_moments_before_gelation() {
 #[test]
 fn past_the_gel_time_every_method_says_so() {
     for method in [Method::CellAverage, Method::FixedPivot] {
-        let (mut s, rate, m) = product_solver(method, 70);
+        let (mut s, rate, m) = product_solver(method, 56);
         let tg = 1.0 / m[2];
         let mut t = 0.0;
         let err = loop {
