@@ -195,21 +195,28 @@ fn draw(runs: &[Run], path: &Path) -> Result<()> {
             .configure_mesh()
             .x_desc("wall time (s)")
             .y_desc("relative L1 error")
-            .x_labels(5)
-            .y_labels(5)
+            .x_labels(6)
+            .y_labels(8)
             .x_label_formatter(&|v| format!("{v:.0e}"))
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()?;
         for (method, color) in [("cell-average", RED), ("fixed-pivot", BLUE)] {
-            // at each grid, the tightest tolerance: the method's frontier
+            // every run a dot; the line is the method's frontier: the
+            // smallest error reached within each wall time
             let mut pts: Vec<(f64, f64)> = sel
                 .iter()
                 .filter(|r| r.method == method)
                 .map(|r| (r.wall_s, r.error))
                 .collect();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let mut frontier: Vec<(f64, f64)> = Vec::new();
+            for &(w, e) in &pts {
+                if frontier.last().is_none_or(|&(_, best)| e < best) {
+                    frontier.push((w, e));
+                }
+            }
             chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+                .draw_series(LineSeries::new(frontier, color.stroke_width(2)))?
                 .label(method)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
             chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))?;

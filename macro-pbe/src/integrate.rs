@@ -66,6 +66,12 @@ pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64, atol: f64) -> 
 
 /// Integrates y' = f(t, y) of `scheme` with β = scale(t) · shape from t0 to t1,
 /// overwriting `y`.
+///
+/// Auto starts with BDF when the interval is stiff at its start, else with
+/// Tsit45; stiffness can also appear within the interval (a method that
+/// spreads newborns into the grid's far, fast cells, as fixed pivot does), so
+/// a Tsit45 run that needs more than [`AUTO_SWITCH`] steps is abandoned and
+/// the interval is redone with BDF (the wasted work is counted).
 pub fn integrate(
     scheme: &Scheme,
     scale: &dyn Fn(f64) -> f64,
@@ -75,21 +81,80 @@ pub fn integrate(
     tol: Tolerances,
     integrator: Integrator,
 ) -> Result<Steps, String> {
-    let chosen = match integrator {
+    let y0 = y.to_vec();
+    match integrator {
         Integrator::Auto => {
             let s = scale(t0).abs().max(scale(t1).abs());
             if stiffness(scheme, s, y, t1 - t0, tol.atol) > STIFF {
-                Integrator::Bdf
-            } else {
-                Integrator::Tsit45
+                return run(
+                    scheme,
+                    scale,
+                    &y0,
+                    y,
+                    t0,
+                    t1,
+                    tol,
+                    Integrator::Bdf,
+                    MAX_STEPS,
+                )
+                .map_err(|e| e.0);
+            }
+            match run(
+                scheme,
+                scale,
+                &y0,
+                y,
+                t0,
+                t1,
+                tol,
+                Integrator::Tsit45,
+                AUTO_SWITCH,
+            ) {
+                Ok(steps) => Ok(steps),
+                Err(Failure(_, true, wasted)) => {
+                    let mut steps = run(
+                        scheme,
+                        scale,
+                        &y0,
+                        y,
+                        t0,
+                        t1,
+                        tol,
+                        Integrator::Bdf,
+                        MAX_STEPS,
+                    )
+                    .map_err(|e| e.0)?;
+                    steps.rhs_evals += wasted;
+                    Ok(steps)
+                }
+                Err(e) => Err(e.0),
             }
         }
-        other => other,
-    };
+        chosen => run(scheme, scale, &y0, y, t0, t1, tol, chosen, MAX_STEPS).map_err(|e| e.0),
+    }
+}
+
+/// Auto gives up on Tsit45 for an interval after this many steps.
+pub const AUTO_SWITCH: usize = 300;
+
+/// Why a run failed, whether it ran out of steps, and the RHS evaluations spent.
+struct Failure(String, bool, u64);
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    scheme: &Scheme,
+    scale: &dyn Fn(f64) -> f64,
+    y0: &[f64],
+    y: &mut [f64],
+    t0: f64,
+    t1: f64,
+    tol: Tolerances,
+    chosen: Integrator,
+    max_steps: usize,
+) -> Result<Steps, Failure> {
     let n = scheme.state_len();
     let work = RefCell::new((vec![0.0; 2 * scheme.cells()], vec![0.0; n], vec![0.0; n]));
     let evals = Cell::new(0u64);
-    let y0 = y.to_vec();
     let f = |x: &[f64], _p: &[f64], t: f64, out: &mut [f64]| {
         evals.set(evals.get() + 1);
         let mut w = work.borrow_mut();
@@ -116,30 +181,31 @@ pub fn integrate(
             out[i] = (out[i] - base[i]) / eps;
         }
     };
+    let fail = |e: String, out_of_steps: bool| Failure(e, out_of_steps, evals.get());
     let mut problem = OdeBuilder::<NalgebraMat<f64>>::new()
         .t0(t0)
         .rtol(tol.rtol)
         .atol([tol.atol])
         .rhs_implicit(f, jvp)
         .init(
-            |_p: &[f64], _t: f64, out: &mut [f64]| out.copy_from_slice(&y0),
+            |_p: &[f64], _t: f64, out: &mut [f64]| out.copy_from_slice(y0),
             n,
         )
         .build()
-        .map_err(|e| e.to_string())?;
-    problem.ode_options.max_number_timesteps = MAX_STEPS;
+        .map_err(|e| fail(e.to_string(), false))?;
+    problem.ode_options.max_number_timesteps = max_steps;
     let stats = match chosen {
         Integrator::Tsit45 => {
-            let mut s = problem.tsit45().map_err(|e| e.to_string())?;
-            run_to(&mut s, t1)?;
+            let mut s = problem.tsit45().map_err(|e| fail(e.to_string(), false))?;
+            run_to(&mut s, t1, max_steps).map_err(|(e, out)| fail(e, out))?;
             y.copy_from_slice(&s.state().y.clone_as_vec());
             s.get_statistics().clone()
         }
         _ => {
             let mut s = problem
                 .bdf::<NalgebraLU<f64>>()
-                .map_err(|e| e.to_string())?;
-            run_to(&mut s, t1)?;
+                .map_err(|e| fail(e.to_string(), false))?;
+            run_to(&mut s, t1, max_steps).map_err(|(e, out)| fail(e, out))?;
             y.copy_from_slice(&s.state().y.clone_as_vec());
             s.get_statistics().clone()
         }
@@ -152,25 +218,26 @@ pub fn integrate(
     })
 }
 
-fn run_to<'a, Eqn, S>(s: &mut S, t1: f64) -> Result<(), String>
+fn run_to<'a, Eqn, S>(s: &mut S, t1: f64, max_steps: usize) -> Result<(), (String, bool)>
 where
     Eqn: diffsol::OdeEquations<T = f64> + 'a,
     S: OdeSolverMethod<'a, Eqn>,
 {
-    s.set_stop_time(t1).map_err(|e| e.to_string())?;
+    s.set_stop_time(t1).map_err(|e| (e.to_string(), false))?;
     loop {
         match s.step() {
             Ok(OdeSolverStopReason::TstopReached) => return Ok(()),
             Ok(_) => {}
             Err(e) => {
                 let steps = s.get_statistics().number_of_steps;
-                return Err(if steps >= MAX_STEPS {
-                    format!(
+                return Err(if steps >= max_steps {
+                    let msg = format!(
                         "{e} after {steps} steps at t = {}: the problem is stiff for an explicit method; use integrator = \"bdf\" or \"auto\"",
                         s.state().t
-                    )
+                    );
+                    (msg, true)
                 } else {
-                    format!("{e} at t = {}", s.state().t)
+                    (format!("{e} at t = {}", s.state().t), false)
                 });
             }
         }

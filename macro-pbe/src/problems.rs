@@ -190,12 +190,19 @@ pub fn reference(problem: Problem) -> Result<Outcome, SolveError> {
     solve(problem, config)
 }
 
-/// The reference's numbers summed into the cells of `grid` that hold their pivots.
+/// The reference's numbers on the cells of `grid`: each fine cell's number
+/// is spread uniformly over its volume interval and shared among the coarse
+/// cells it overlaps.
 pub fn on_grid(reference: &Outcome, grid: &Grid) -> Vec<f64> {
     let mut coarse = vec![0.0; grid.cells()];
-    for (x, n) in reference.grid.pivots.iter().zip(&reference.numbers) {
-        if let Some(c) = grid.cell_of(*x) {
-            coarse[c] += n;
+    let fine = &reference.grid;
+    for (i, &n) in reference.numbers.iter().enumerate() {
+        let (a, b) = (fine.edges[i], fine.edges[i + 1]);
+        for (c, out) in coarse.iter_mut().enumerate() {
+            let (lo, hi) = (a.max(grid.edges[c]), b.min(grid.edges[c + 1]));
+            if hi > lo {
+                *out += n * (hi - lo) / (b - a);
+            }
         }
     }
     coarse
