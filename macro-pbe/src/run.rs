@@ -332,13 +332,17 @@ fn replay(
             }
         }
     }
+    let numbers = if same_grid {
+        format!("max_abs_diff = {max_abs:e}, max_rel_diff = {max_rel:e}")
+    } else {
+        "class numbers not compared (another grid)".to_owned()
+    };
     println!(
-        "replayed {} ({} snapshots compared) in {:.3} s: largest difference from the live run: max_abs_diff = {:e}, max_rel_diff = {:e}",
+        "replayed {} ({} snapshots compared) in {:.3} s with {}: largest difference from the live run: {numbers}",
         path.display(),
         compared,
         started.elapsed().as_secs_f64(),
-        max_abs,
-        max_rel
+        spec.method.name(),
     );
     println!(
         "largest relative difference of the moments: mu0 {:e}, mu1 {:e}, mu2 {:e}{}",
