@@ -4,7 +4,13 @@
 //! Two estimators over the pairs (i, j) with K_ij = V0 (i^⅓ + j^⅓)³:
 //! * the study's least squares [T5.6]: with the measured collision frequency
 //!   K'_ij = N_ij / Σ_w (E_ij,w / V_bed,w) [MODEL.md §2.4],
-//!   η = Σ K'_ij K_ij / Σ K_ij², relative error ‖K' − ηK‖₂ / ‖K'‖₂ [T5.7];
+//!   η = Σ K'_ij K_ij / Σ K_ij², relative error ‖K' − ηK‖₂ / ‖K'‖₂ [T5.7].
+//!   The sum runs over the pairs the study fits: those with enough exposure
+//!   to measure K' at all, here an expected count (under the ML η) of at
+//!   least [`LS_MIN_EXPECTED`]. Selecting on exposure, not on the count,
+//!   keeps the fit unbiased; without it the rare classes that aggregation
+//!   creates (one particle, tiny exposure, large K_ij) dominate the
+//!   unweighted sum and its scatter grows by two orders of magnitude;
 //! * Poisson maximum likelihood: counts N_ij ~ Poisson(η K_ij X_ij) with
 //!   X_ij = Σ_w E_ij,w / V_bed,w, so η̂ = Σ N_ij / Σ K_ij X_ij, and since
 //!   Σ N_ij is Poisson too, the exact (Garwood) bounds of its mean divided by
@@ -33,15 +39,28 @@ pub fn shear_kernel_m3(i: u32, j: u32, v0_m3: f64) -> f64 {
     v0_m3 * s * s * s
 }
 
+/// Pairs enter the least-squares fit when the ML kernel expects at least
+/// this many collisions from their exposure.
+pub const LS_MIN_EXPECTED: f64 = 10.0;
+
 /// Fits η to everything tallied so far.
 pub fn fit_eta(t: &Tally, v0_m3: f64) -> EtaFit {
-    let mut expected = 0.0;
+    let expected: f64 = t
+        .pairs
+        .iter()
+        .map(|(&(i, j), p)| shear_kernel_m3(i, j, v0_m3) * p.exposure_per_volume)
+        .sum();
+    let n = t.collisions;
+    let ml = if expected > 0.0 {
+        n as f64 / expected
+    } else {
+        0.0
+    };
     let (mut kk, mut kpk, mut kpkp) = (0.0, 0.0, 0.0);
     let mut fitted_pairs = Vec::new();
     for (&(i, j), p) in &t.pairs {
         let k = shear_kernel_m3(i, j, v0_m3);
-        expected += k * p.exposure_per_volume;
-        if p.exposure_per_volume > 0.0 {
+        if p.exposure_per_volume > 0.0 && ml * k * p.exposure_per_volume >= LS_MIN_EXPECTED {
             let measured = p.collisions as f64 / p.exposure_per_volume;
             kk += k * k;
             kpk += measured * k;

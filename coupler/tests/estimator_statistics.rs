@@ -1,0 +1,147 @@
+//! The estimators against ground truth: the well-mixed micro model with known
+//! η and p, over many seeds. Runs are deterministic (fixed seeds), so these
+//! are not flaky: they either hold for these 1000 samples or not.
+
+use coupler::eta_fit::shear_kernel_m3;
+use coupler::feed::Feeder;
+use micro_dpm::well_mixed::{WellMixed, WellMixedParams};
+use schemas::messages::StatsWindow;
+
+const ETA: f64 = 50.0;
+const P: f64 = 0.005;
+const V0: f64 = 5.0e-10;
+const VOLUME: f64 = 1.0e-6;
+const SEEDS: u64 = 1000;
+
+/// 400 particles over three classes, one 1 s window with aggregation on:
+/// thousands of collisions and tens of merges, so the class numbers change
+/// within the window.
+fn window(seed: u64) -> StatsWindow {
+    let mut sim = WellMixed::new(WellMixedParams {
+        v0_m3: V0,
+        volume_m3: VOLUME,
+        eta_per_s: ETA,
+        success_probability: P,
+        initial_counts: vec![200, 120, 80],
+        seed,
+    });
+    sim.run_window(0, 1.0, true)
+}
+
+struct Sample {
+    eta_covered: bool,
+    k0_covered: bool,
+    naive_covered: bool,
+    ml: f64,
+    ls: f64,
+    ml_half_width: f64,
+    collisions: u64,
+    merges: usize,
+}
+
+fn sample(seed: u64) -> Sample {
+    let w = window(seed);
+    let mut f = Feeder::new(V0, 0.0);
+    let (update, est) = f.window(&w);
+    // the biased estimator: exposure from the class numbers at t0, as if
+    // nothing merged within the window
+    let naive_expected: f64 = {
+        let c = &w.counts_t0;
+        let mut s = 0.0;
+        for (a, ca) in c.iter().enumerate() {
+            for cb in &c[a..] {
+                let pairs = if ca.class == cb.class {
+                    ca.count as f64 * (ca.count as f64 - 1.0) / 2.0
+                } else {
+                    ca.count as f64 * cb.count as f64
+                };
+                s += shear_kernel_m3(ca.class, cb.class, V0) * pairs * (w.t1_s - w.t0_s)
+                    / w.bed_volume_m3;
+            }
+        }
+        s
+    };
+    let n = est.eta.collisions;
+    let ci = coupler::intervals::poisson_mean(n, 0.05);
+    let naive = schemas::messages::Interval {
+        lo: ci.lo / naive_expected,
+        hi: ci.hi / naive_expected,
+    };
+    Sample {
+        eta_covered: update.eta_ci95.contains(ETA),
+        k0_covered: update.k0_ci95.contains(P),
+        naive_covered: naive.contains(ETA),
+        ml: est.eta.ml_per_s,
+        ls: est.eta.ls_per_s,
+        ml_half_width: (update.eta_ci95.hi - update.eta_ci95.lo) / 2.0,
+        collisions: n,
+        merges: w.merges.len(),
+    }
+}
+
+fn samples() -> Vec<Sample> {
+    (0..SEEDS).map(|s| sample(1000 + s)).collect()
+}
+
+fn rate(v: &[Sample], f: impl Fn(&Sample) -> bool) -> f64 {
+    v.iter().filter(|s| f(s)).count() as f64 / v.len() as f64
+}
+
+#[test]
+fn intervals_cover_the_truth_at_their_level_and_a_biased_estimator_does_not() {
+    let v = samples();
+    let mean_n = v.iter().map(|s| s.collisions as f64).sum::<f64>() / v.len() as f64;
+    let mean_m = v.iter().map(|s| s.merges as f64).sum::<f64>() / v.len() as f64;
+    let eta = rate(&v, |s| s.eta_covered);
+    let k0 = rate(&v, |s| s.k0_covered);
+    let naive = rate(&v, |s| s.naive_covered);
+    eprintln!(
+        "{SEEDS} seeds, {mean_n:.0} collisions and {mean_m:.1} merges per run: η covered {:.1} %, K0 covered {:.1} %, t0-exposure η covered {:.1} %",
+        100.0 * eta,
+        100.0 * k0,
+        100.0 * naive
+    );
+    assert!(mean_m > 30.0, "the scene must aggregate within the window");
+    // binomial sampling error of a coverage over 1000 seeds: ±0.7 % (1σ)
+    assert!((0.93..=0.97).contains(&eta), "η coverage {eta}");
+    assert!((0.93..=0.97).contains(&k0), "K0 coverage {k0}");
+    assert!(
+        naive < 0.80,
+        "the t0-exposure estimator should be visibly biased: coverage {naive}"
+    );
+}
+
+#[test]
+fn least_squares_and_maximum_likelihood_agree_within_their_errors() {
+    let v = samples();
+    let sd = |f: &dyn Fn(&Sample) -> f64| {
+        let m = v.iter().map(f).sum::<f64>() / v.len() as f64;
+        (
+            m,
+            (v.iter().map(|s| (f(s) - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt(),
+        )
+    };
+    let (ml_mean, ml_sd) = sd(&|s: &Sample| s.ml);
+    let (ls_mean, ls_sd) = sd(&|s: &Sample| s.ls);
+    let (d_mean, d_sd) = sd(&|s: &Sample| s.ls - s.ml);
+    let half = v.iter().map(|s| s.ml_half_width).sum::<f64>() / v.len() as f64;
+    eprintln!(
+        "ML {ml_mean:.3} ± {ml_sd:.3}, LS {ls_mean:.3} ± {ls_sd:.3}, LS − ML {d_mean:.3} ± {d_sd:.3}; mean 95 % half-width {half:.3}"
+    );
+    // ML is unbiased to within its standard error over 1000 seeds
+    assert!(
+        (ml_mean - ETA).abs() < 4.0 * ml_sd / (SEEDS as f64).sqrt(),
+        "ML mean {ml_mean}"
+    );
+    // the interval's width matches the scatter (half-width ≈ 1.96 σ)
+    assert!(
+        (half / (1.96 * ml_sd) - 1.0).abs() < 0.1,
+        "half-width {half} vs 1.96 σ {}",
+        1.96 * ml_sd
+    );
+    // LS and ML differ by less than their combined scatter, on average and per seed
+    let combined = (ml_sd.powi(2) + ls_sd.powi(2)).sqrt();
+    assert!(d_mean.abs() < 2.0 * combined, "mean LS − ML {d_mean}");
+    let within = rate(&v, |s| (s.ls - s.ml).abs() < 2.0 * combined);
+    assert!(within > 0.95, "LS within 2σ of ML in {within}");
+}
