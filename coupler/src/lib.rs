@@ -8,6 +8,7 @@
 //! * [`eta_fit`]: the bed parameter η, least squares [T5.6, T5.7] and Poisson ML.
 //! * [`efficiency`]: the aggregation efficiency K0.
 //! * [`intervals`]: exact Poisson and binomial intervals.
+//! * [`rate_fit`]: the study's line, quadratic and exponential fits of the aggregation rate [T6.2].
 //! * [`feed`]: the kernel update for a window.
 //! * [`comparison`]: macro versus micro class numbers.
 
@@ -16,4 +17,5 @@ pub mod efficiency;
 pub mod eta_fit;
 pub mod feed;
 pub mod intervals;
+pub mod rate_fit;
 pub mod tally;
