@@ -1,14 +1,25 @@
 //! What the coupler feeds the macro solver for each window.
 //!
-//! The choice (issue: "a documented choice"): for window k the kernel uses η
-//! fitted on all windows up to and including k (Poisson ML, cumulative from
-//! the statistics start), and K0 constant over the window at the cumulative
-//! efficiency since aggregation started; K0 = 0 before aggregation starts.
+//! For window k the kernel update carries:
+//! * η fitted on all windows up to and including k (Poisson ML and the
+//!   study's least squares, cumulative from the statistics start), and the ML
+//!   η over a sliding window (the last `eta_sliding_s` seconds);
+//! * the efficiency K0, as the scene's `coupler.k0_feed` chooses
+//!   (a documented choice): `cumulative` (default: aggregations over the
+//!   collisions the fitted kernel predicts since aggregation started,
+//!   constant over the window), `latest` (this window's alone), or `fitted`
+//!   (the chosen fit of the aggregation rate [T6.2] over the window's
+//!   predicted collision rate, so K0(t) keeps the fit's form; until four
+//!   windows with aggregation exist it falls back to `cumulative`);
+//! * K0 = 0 before aggregation starts, whatever the choice.
+//!
+//! η fed to the solver is the cumulative ML estimate.
 
-use schemas::messages::{K0Model, KernelUpdate, StatsWindow};
+use schemas::messages::{K0Feed, K0Kind, K0Model, KernelUpdate, RateFitRecord, StatsWindow};
 
 use crate::efficiency::{Efficiency, fit_efficiency};
-use crate::eta_fit::{EtaFit, fit_eta};
+use crate::eta_fit::{EtaFit, fit_eta, shear_kernel_m3};
+use crate::rate_fit::{Choice, choose, fit_all};
 use crate::tally::Tally;
 
 /// The online estimator: feed it windows in order.
@@ -16,6 +27,17 @@ use crate::tally::Tally;
 pub struct Feeder {
     v0_m3: f64,
     aggregation_from_s: f64,
+    k0_feed: K0Feed,
+    eta_sliding_s: f64,
+    tally: Tally,
+    windows: Vec<WindowTally>,
+}
+
+#[derive(Debug, Clone)]
+struct WindowTally {
+    t0_s: f64,
+    t1_s: f64,
+    active: bool,
     tally: Tally,
 }
 
@@ -23,15 +45,29 @@ pub struct Feeder {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimates {
     pub eta: EtaFit,
+    pub eta_sliding: EtaFit,
     pub efficiency: Efficiency,
+    pub window_efficiency: Efficiency,
 }
 
 impl Feeder {
     pub fn new(v0_m3: f64, aggregation_from_s: f64) -> Self {
+        Self::with_options(v0_m3, aggregation_from_s, K0Feed::Cumulative, 5.0)
+    }
+
+    pub fn with_options(
+        v0_m3: f64,
+        aggregation_from_s: f64,
+        k0_feed: K0Feed,
+        eta_sliding_s: f64,
+    ) -> Self {
         Feeder {
             v0_m3,
             aggregation_from_s,
+            k0_feed,
+            eta_sliding_s,
             tally: Tally::default(),
+            windows: Vec::new(),
         }
     }
 
@@ -39,16 +75,72 @@ impl Feeder {
         &self.tally
     }
 
+    /// Collisions per second the kernel `eta` predicts over a window's tally.
+    fn predicted_rate(&self, w: &WindowTally, eta: f64) -> f64 {
+        let per_eta: f64 = w
+            .tally
+            .pairs
+            .iter()
+            .map(|(&(i, j), p)| shear_kernel_m3(i, j, self.v0_m3) * p.exposure_per_volume)
+            .sum();
+        eta * per_eta / (w.t1_s - w.t0_s)
+    }
+
     /// Takes window `w` and returns the kernel update for its interval.
     pub fn window(&mut self, w: &StatsWindow) -> (KernelUpdate, Estimates) {
         let on = w.t0_s >= self.aggregation_from_s;
-        self.tally.add(w, on);
+        let mut this = Tally::default();
+        this.add(w, on);
+        self.tally.merge(&this);
+        self.windows.push(WindowTally {
+            t0_s: w.t0_s,
+            t1_s: w.t1_s,
+            active: on,
+            tally: this,
+        });
         let eta = fit_eta(&self.tally, self.v0_m3);
+        let mut sliding = Tally::default();
+        for wt in self
+            .windows
+            .iter()
+            .rev()
+            .take_while(|wt| wt.t1_s > w.t1_s - self.eta_sliding_s - 1e-12)
+        {
+            sliding.merge(&wt.tally);
+        }
+        let eta_sliding = fit_eta(&sliding, self.v0_m3);
         let efficiency = fit_efficiency(&self.tally, &eta, self.v0_m3);
-        let k0 = if on {
-            K0Model::constant(efficiency.k0)
+        let current = self.windows.last().expect("just pushed");
+        let window_efficiency = fit_efficiency(&current.tally, &eta, self.v0_m3);
+
+        // the rate fits over the windows with aggregation on
+        let active: Vec<&WindowTally> = self.windows.iter().filter(|wt| wt.active).collect();
+        let t: Vec<f64> = active.iter().map(|wt| 0.5 * (wt.t0_s + wt.t1_s)).collect();
+        let y: Vec<f64> = active
+            .iter()
+            .map(|wt| wt.tally.aggregations as f64 / (wt.t1_s - wt.t0_s))
+            .collect();
+        let fits = if active.len() >= 4 {
+            fit_all(&t, &y)
         } else {
+            Vec::new()
+        };
+        let chosen = choose(&fits, t.len(), Choice::Aicc);
+        let chosen_index = chosen
+            .and_then(|c| fits.iter().position(|f| f.model == c.model))
+            .unwrap_or(0) as u32;
+
+        let k0 = if !on {
             K0Model::ZERO
+        } else {
+            match (self.k0_feed, chosen) {
+                (K0Feed::Latest, _) => K0Model::constant(window_efficiency.k0),
+                (K0Feed::Fitted, Some(fit)) => {
+                    let c = self.predicted_rate(current, eta.ml_per_s);
+                    scale_model(fit.model, if c > 0.0 { 1.0 / c } else { 0.0 })
+                }
+                _ => K0Model::constant(efficiency.k0),
+            }
         };
         let update = KernelUpdate {
             window: w.window,
@@ -63,7 +155,41 @@ impl Feeder {
             k0_ci95: efficiency.ci95,
             aggregations: efficiency.aggregations,
             bed_volume_m3: w.bed_volume_m3,
+            eta_sliding_per_s: eta_sliding.ml_per_s,
+            eta_sliding_ci95: eta_sliding.ml_ci95,
+            k0_window: window_efficiency.k0,
+            k0_window_ci95: window_efficiency.ci95,
+            k0_feed: self.k0_feed,
+            rate_fits: fits
+                .iter()
+                .map(|f| RateFitRecord {
+                    rate: f.model,
+                    rel_err: f.rel_err,
+                })
+                .collect(),
+            rate_fit_chosen: chosen_index,
         };
-        (update, Estimates { eta, efficiency })
+        (
+            update,
+            Estimates {
+                eta,
+                eta_sliding,
+                efficiency,
+                window_efficiency,
+            },
+        )
+    }
+}
+
+/// The model times a constant.
+fn scale_model(m: K0Model, f: f64) -> K0Model {
+    let [c0, c1, c2] = m.coefficients;
+    let coefficients = match m.kind {
+        K0Kind::Exponential => [c0 * f, c1, 0.0],
+        _ => [c0 * f, c1 * f, c2 * f],
+    };
+    K0Model {
+        kind: m.kind,
+        coefficients,
     }
 }

@@ -255,7 +255,12 @@ fn run_loop(
     let sent = life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
     rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
 
-    let mut feeder = Feeder::new(scene.v0_m3(), scene.time.aggregation_from_s);
+    let mut feeder = Feeder::with_options(
+        scene.v0_m3(),
+        scene.time.aggregation_from_s,
+        scene.coupler.k0_feed,
+        scene.coupler.eta_sliding_s,
+    );
     let mut state = RunState::default();
     state
         .versions

@@ -54,4 +54,21 @@ impl Tally {
         }
         self.windows += 1;
     }
+
+    /// Adds everything tallied in `other`.
+    pub fn merge(&mut self, other: &Tally) {
+        for (k, o) in &other.pairs {
+            let p = self.pairs.entry(*k).or_default();
+            p.collisions += o.collisions;
+            p.aggregations += o.aggregations;
+            p.refusals += o.refusals;
+            p.exposure_per_volume += o.exposure_per_volume;
+            p.active_exposure_per_volume += o.active_exposure_per_volume;
+        }
+        self.windows += other.windows;
+        self.collisions += other.collisions;
+        self.active_collisions += other.active_collisions;
+        self.aggregations += other.aggregations;
+        self.refusals += other.refusals;
+    }
 }

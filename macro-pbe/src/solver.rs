@@ -340,6 +340,13 @@ mod tests {
             k0_ci95: Ci { lo: 0.0, hi: 1.0 },
             aggregations: 0,
             bed_volume_m3: 1e-5,
+            eta_sliding_per_s: 10.0,
+            eta_sliding_ci95: Ci { lo: 9.0, hi: 11.0 },
+            k0_window: k0,
+            k0_window_ci95: Ci { lo: 0.0, hi: 1.0 },
+            k0_feed: schemas::messages::K0Feed::Cumulative,
+            rate_fits: vec![],
+            rate_fit_chosen: 0,
         }
     }
 

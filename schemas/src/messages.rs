@@ -184,6 +184,41 @@ pub struct KernelUpdate {
     pub aggregations: u64,
     /// Bed volume the kernel is divided by, m³.
     pub bed_volume_m3: f64,
+    /// Poisson ML η over the sliding window (the last `eta_sliding_s` of windows).
+    pub eta_sliding_per_s: f64,
+    pub eta_sliding_ci95: Interval,
+    /// This window's own efficiency and its interval.
+    pub k0_window: f64,
+    pub k0_window_ci95: Interval,
+    /// What `k0` is: the cumulative efficiency, this window's, or the
+    /// rate fit divided by the predicted collision rate.
+    pub k0_feed: K0Feed,
+    /// The study's fits of aggregations per second over time [T6.2] (empty
+    /// until there are enough windows), and the chosen one's index.
+    pub rate_fits: Vec<RateFitRecord>,
+    pub rate_fit_chosen: u32,
+}
+
+/// Which efficiency the coupler feeds the macro solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum K0Feed {
+    /// Aggregations over predicted collisions since aggregation started.
+    Cumulative,
+    /// This window's aggregations over its predicted collisions.
+    Latest,
+    /// The chosen fit of the aggregation rate over the predicted collision
+    /// rate of the window: K0(t) with the fit's form.
+    Fitted,
+}
+
+/// One fit of the aggregation rate (aggregations per second) over time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RateFitRecord {
+    /// The fitted rate, 1/s, as a function of sim time.
+    pub rate: K0Model,
+    /// ‖y − f‖₂ / ‖y‖₂ [T6.2].
+    pub rel_err: f64,
 }
 
 /// Step statistics of the macro solver for one interval.

@@ -154,6 +154,16 @@ mod tests {
             k0_ci95: Interval { lo: 0.0, hi: 1.0 },
             aggregations: 7,
             bed_volume_m3: 1.5e-5,
+            eta_sliding_per_s: 1.0,
+            eta_sliding_ci95: Interval { lo: 0.5, hi: 2.0 },
+            k0_window: 2e-3,
+            k0_window_ci95: Interval { lo: 0.0, hi: 1.0 },
+            k0_feed: crate::messages::K0Feed::Fitted,
+            rate_fits: vec![crate::messages::RateFitRecord {
+                rate: K0Model::constant(3.0),
+                rel_err: 0.25,
+            }],
+            rate_fit_chosen: 0,
         };
         let sent = Sent {
             header: WireHeader {

@@ -28,6 +28,36 @@ pub struct Scene {
     pub well_mixed: Option<WellMixed>,
     #[serde(rename = "macro", default)]
     pub macro_solver: MacroSpec,
+    #[serde(default)]
+    pub coupler: CouplerSpec,
+}
+
+/// How the coupler fits and feeds [MODEL.md §2.4–2.5].
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplerSpec {
+    /// Which efficiency is fed to the macro solver.
+    #[serde(default = "cumulative")]
+    pub k0_feed: crate::messages::K0Feed,
+    /// Length of the sliding window of the second η estimate, s.
+    #[serde(default = "sliding")]
+    pub eta_sliding_s: f64,
+}
+
+fn cumulative() -> crate::messages::K0Feed {
+    crate::messages::K0Feed::Cumulative
+}
+fn sliding() -> f64 {
+    5.0
+}
+
+impl Default for CouplerSpec {
+    fn default() -> Self {
+        CouplerSpec {
+            k0_feed: cumulative(),
+            eta_sliding_s: sliding(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -340,6 +370,7 @@ impl Scene {
             }
         }
         self.macro_solver.validate(p.initial_counts.len())?;
+        positive("coupler.eta_sliding_s", self.coupler.eta_sliding_s)?;
         Ok(())
     }
 
