@@ -62,9 +62,9 @@ enum Command {
         /// Another integrator: tsit45, bdf or auto.
         #[arg(long, value_parser = parse_integrator)]
         integrator: Option<IntegratorChoice>,
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         rtol: Option<f64>,
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         atol: Option<f64>,
     },
     /// Work-precision study: methods × grids × tolerances for the constant,

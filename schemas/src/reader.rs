@@ -15,7 +15,7 @@ pub enum ReadError {
     #[error("{path}: not a readable MCAP recording: {detail}")]
     Format { path: PathBuf, detail: String },
     #[error(
-        "{path}: the recording has no summary (its writer did not finish); recover it with `coupler recover`"
+        "{path}: not a finished MCAP recording: it has no summary section (its writer did not finish: killed or out of disk?)"
     )]
     Unfinished { path: PathBuf },
     #[error("{path}: message {sequence} on {topic} does not decode as {schema}: {detail}")]
@@ -56,11 +56,34 @@ impl Recording {
         Self::from_bytes(path, &bytes)
     }
 
+    /// Parses a recording held in memory. Corrupt input can make the mcap
+    /// crate panic (seen with mcap 0.26 on a chunk with flipped bytes); that
+    /// is caught here and reported as a format error, like any other.
     pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Self, ReadError> {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        let result =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Self::parse(path, bytes)));
+        std::panic::set_hook(previous);
+        result.unwrap_or_else(|payload| {
+            let detail = payload
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "the MCAP reader gave up".into());
+            Err(ReadError::Format {
+                path: path.to_owned(),
+                detail: format!("corrupt data ({detail})"),
+            })
+        })
+    }
+
+    fn parse(path: &Path, bytes: &[u8]) -> Result<Self, ReadError> {
         let format = |e: &dyn std::fmt::Display| ReadError::Format {
             path: path.to_owned(),
             detail: e.to_string(),
         };
+        check_record_lengths(bytes).map_err(|e| format(&e))?;
         let summary = mcap::Summary::read(bytes)
             .map_err(|e| format(&e))?
             .ok_or_else(|| ReadError::Unfinished {
@@ -122,6 +145,92 @@ impl Recording {
             })
             .collect()
     }
+}
+
+const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+const OP_FOOTER: u8 = 0x02;
+const OP_CHUNK: u8 = 0x06;
+
+/// Walks the top-level records and checks every length against the file,
+/// and every chunk against its CRC, before the mcap crate trusts them: mcap
+/// 0.26 allocates whatever a corrupt length inside a chunk says (an abort,
+/// not an error, when it is exabytes), and does not check chunk CRCs while
+/// streaming messages.
+fn check_record_lengths(bytes: &[u8]) -> Result<(), String> {
+    if bytes.len() < 2 * MAGIC.len() || &bytes[..8] != MAGIC {
+        return Err("no MCAP magic at the start (is this an MCAP file?)".into());
+    }
+    let end = bytes.len() - MAGIC.len();
+    let mut at = MAGIC.len();
+    let u64_at = |i: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(bytes.get(i..i + 8)?.try_into().ok()?))
+    };
+    while at < end {
+        let op = bytes[at];
+        let len = u64_at(at + 1).ok_or_else(|| format!("record at byte {at} is cut off"))?;
+        let body = at + 9;
+        if len > (end - body.min(end)) as u64 {
+            return Err(format!(
+                "record at byte {at} (opcode {op:#04x}) claims {len} bytes but the file has {} left (truncated or corrupt)",
+                end.saturating_sub(body)
+            ));
+        }
+        if op == OP_CHUNK {
+            check_chunk(&bytes[body..body + len as usize])
+                .map_err(|e| format!("chunk at byte {at}: {e}"))?;
+        }
+        at = body + len as usize;
+        if op == OP_FOOTER {
+            break;
+        }
+    }
+    Ok(())
+}
+
+fn check_chunk(c: &[u8]) -> Result<(), String> {
+    let cut = || "cut off".to_string();
+    let u64_at = |i: usize| {
+        c.get(i..i + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+    };
+    let u32_at = |i: usize| {
+        c.get(i..i + 4)
+            .map(|b| u32::from_le_bytes(b.try_into().unwrap()))
+    };
+    let size = u64_at(16).ok_or_else(cut)?;
+    let crc = u32_at(24).ok_or_else(cut)?;
+    let name_len = u32_at(28).ok_or_else(cut)? as usize;
+    let name = c.get(32..32 + name_len).ok_or_else(cut)?;
+    let rec_len = u64_at(32 + name_len).ok_or_else(cut)? as usize;
+    let records = c
+        .get(40 + name_len..40 + name_len + rec_len)
+        .ok_or_else(cut)?;
+    if size > (1u64 << 32) || size > 1000 * (rec_len as u64).max(1) {
+        return Err(format!(
+            "claims {size} uncompressed bytes from {rec_len} (corrupt)"
+        ));
+    }
+    let data = match name {
+        b"" => records.to_vec(),
+        b"zstd" => zstd::bulk::decompress(records, size as usize)
+            .map_err(|e| format!("does not decompress: {e}"))?,
+        other => {
+            return Err(format!(
+                "compression {:?} is not one this project writes",
+                String::from_utf8_lossy(other)
+            ));
+        }
+    };
+    if data.len() as u64 != size {
+        return Err(format!(
+            "decompresses to {} bytes, not the {size} it claims",
+            data.len()
+        ));
+    }
+    if crc != 0 && crc32fast::hash(&data) != crc {
+        return Err("CRC mismatch (corrupt)".into());
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -5,63 +5,15 @@
 //! command (`cargo build --release --workspace --bins && cargo test --release --workspace`)
 //! does that.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
+
+mod common;
+use common::{bin, live, repo, run_ok as run, scratch};
 
 use schemas::messages::StatsWindow;
 use schemas::reader::Recording;
 use schemas::scene::Scene;
 use schemas::topics::{CHANNELS, KERNEL, PSD, RUN, STATS};
-
-fn bin(name: &str) -> PathBuf {
-    // target/<profile>/deps/<this test> -> target/<profile>/<name>
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().unwrap().parent().unwrap();
-    let path = dir.join(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the binaries first (cargo build --release --workspace --bins)",
-        path.display()
-    );
-    path
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_owned()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("fbagg-e2e-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(cmd: &mut Command) -> Output {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed with {}\nstdout:\n{}\nstderr:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn live(scene: &Path, out: &Path, run_id: &str) -> Output {
-    run(Command::new(bin("coupler"))
-        .arg("live")
-        .arg(scene)
-        .arg("--out")
-        .arg(out)
-        .arg("--run-id")
-        .arg(run_id)
-        .arg("--quiet"))
-}
 
 #[test]
 fn live_run_records_everything_and_replays_bit_for_bit() {
