@@ -172,6 +172,8 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
 
     let (code, state) = match result {
         Ok((code, state)) => (Ok(code), Some(state)),
+        // Ctrl-C while waiting on the bus is an interruption, not an error
+        Err(_) if stop.load(Ordering::SeqCst) => (Ok(ExitCode::from(130)), None),
         Err(e) => (Err(e), None),
     };
     let mut summary = BTreeMap::new();

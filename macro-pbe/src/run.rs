@@ -108,7 +108,11 @@ pub fn main() -> Result<ExitCode> {
             let flag = stop.clone();
             ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
                 .context("installing the Ctrl-C handler")?;
-            live(&scene.scene, &run_id, stop)
+            match live(&scene.scene, &run_id, stop.clone()) {
+                // Ctrl-C while waiting on the bus is an interruption, not an error
+                Err(_) if stop.load(Ordering::SeqCst) => Ok(ExitCode::from(130)),
+                other => other,
+            }
         }
         Command::Bench { json, out } => {
             crate::bench::bench(json, &out)?;

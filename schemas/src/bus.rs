@@ -220,6 +220,42 @@ impl Bus {
     }
 }
 
+/// Every iceoryx2 node of `run_id` on this machine, alive or dead, as
+/// (process name, alive): what a finished run must not leave behind.
+pub fn run_nodes(run_id: &str) -> Vec<(String, bool)> {
+    let suffix = format!("-{run_id}");
+    let mut found = Vec::new();
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        let (details, alive) = match &state {
+            NodeState::Alive(v) => (v.details().clone(), true),
+            NodeState::Dead(v) => (v.details().clone(), false),
+            _ => (None, false),
+        };
+        if let Some(d) = details {
+            let n = d.name().to_string();
+            if n.ends_with(&suffix) {
+                found.push((n.trim_end_matches(&suffix).to_owned(), alive));
+            }
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
+/// Names of the iceoryx2 services of `run_id` that still exist.
+pub fn run_services(run_id: &str) -> Vec<String> {
+    let prefix = format!("fbagg/{run_id}/");
+    let mut found = Vec::new();
+    let _ = <Ipc as iceoryx2::service::Service>::list(Config::global_config(), |s| {
+        let name = s.static_details.name().to_string();
+        if name.starts_with(&prefix) {
+            found.push(name);
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
 /// Run ids become part of service and node names: keep them plain.
 pub fn validate_run_id(run_id: &str) -> Result<(), BusError> {
     let ok = !run_id.is_empty()
