@@ -152,10 +152,18 @@ fn performance() -> Result<serde_json::Value> {
         scheme.eval(1e-6, std::hint::black_box(&y), &mut dy, &mut work);
     }
     let per_rhs = started.elapsed().as_secs_f64() / reps as f64;
+    // and with every cell occupied (no empty rows to skip): the cost per pair
+    let full = vec![1.0; y.len()];
+    let started = Instant::now();
+    for _ in 0..reps {
+        scheme.eval(1e-6, std::hint::black_box(&full), &mut dy, &mut work);
+    }
+    let per_full_rhs = started.elapsed().as_secs_f64() / reps as f64;
     Ok(json!({
         "performance": "shear, 100 geometric cells (r = 1.1), 15000 particles, 3 s to 30 s",
         "wall_s": best, "steps": st.steps, "rhs_evals": st.rhs_evals, "method": st.method,
-        "rhs_s": per_rhs, "pairs": scheme.pairs(), "ns_per_pair": per_rhs / scheme.pairs() as f64 * 1e9,
+        "rhs_s_at_start": per_rhs, "rhs_s_all_cells_occupied": per_full_rhs, "pairs": scheme.pairs(),
+        "ns_per_pair": per_full_rhs / scheme.pairs() as f64 * 1e9,
     }))
 }
 

@@ -114,44 +114,45 @@ impl Scheme {
         }
         let inv_v0 = 1.0 / self.grid.v0_m3;
         let mut lost = 0.0;
-        match self.method {
-            Method::ExactDiscrete | Method::FixedPivot => {
-                for p in 0..self.w.len() {
-                    let (j, k) = (self.j[p] as usize, self.k[p] as usize);
-                    let r = scale * self.w[p] * y[j] * y[k];
-                    dy[j] -= r;
-                    dy[k] -= r;
-                    let d = self.dest[p];
-                    if d == OUT {
-                        lost += r * self.v[p];
-                    } else {
-                        let f = self.frac[p];
-                        dy[d as usize] += r * f;
-                        if f < 1.0 {
-                            dy[d as usize + 1] += r * (1.0 - f);
-                        }
+        // The table is row-major (j, then k ≥ j): row j's deaths accumulate
+        // in a register, and empty rows (most of a grid early on) are skipped.
+        let (births, volumes) = work.split_at_mut(n);
+        if self.method == Method::CellAverage {
+            births.fill(0.0);
+            volumes.fill(0.0);
+        }
+        let mut p = 0;
+        for j in 0..n {
+            let row = n - j;
+            let yj = scale * y[j];
+            if yj == 0.0 {
+                p += row;
+                continue;
+            }
+            let mut dj = 0.0;
+            for k in j..n {
+                let r = yj * self.w[p] * y[k];
+                dj += r;
+                dy[k] -= r;
+                let d = self.dest[p];
+                if d == OUT {
+                    lost += r * self.v[p];
+                } else if self.method == Method::CellAverage {
+                    births[d as usize] += r;
+                    volumes[d as usize] += r * self.v[p];
+                } else {
+                    let f = self.frac[p];
+                    dy[d as usize] += r * f;
+                    if f < 1.0 {
+                        dy[d as usize + 1] += r * (1.0 - f);
                     }
                 }
+                p += 1;
             }
-            Method::CellAverage => {
-                let (births, volumes) = work.split_at_mut(n);
-                births.fill(0.0);
-                volumes.fill(0.0);
-                for p in 0..self.w.len() {
-                    let (j, k) = (self.j[p] as usize, self.k[p] as usize);
-                    let r = scale * self.w[p] * y[j] * y[k];
-                    dy[j] -= r;
-                    dy[k] -= r;
-                    let d = self.dest[p];
-                    if d == OUT {
-                        lost += r * self.v[p];
-                    } else {
-                        births[d as usize] += r;
-                        volumes[d as usize] += r * self.v[p];
-                    }
-                }
-                lost += crate::cell_average::distribute(&self.grid, births, volumes, dy);
-            }
+            dy[j] -= dj;
+        }
+        if self.method == Method::CellAverage {
+            lost += crate::cell_average::distribute(&self.grid, births, volumes, dy);
         }
         dy[n] = lost * inv_v0;
     }
