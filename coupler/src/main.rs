@@ -9,6 +9,7 @@ use schemas::scene::SceneSource;
 
 mod bench;
 mod live;
+mod report;
 
 #[derive(Parser)]
 #[command(
@@ -40,6 +41,15 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Write an HTML report with SVG figures of a recording.
+    Report {
+        recording: PathBuf,
+        /// Output directory (index.html and the figures).
+        #[arg(long, default_value = "runs/report")]
+        out: PathBuf,
+    },
+    /// Print the differences of two recordings (say, a live run and its replay).
+    Compare { a: PathBuf, b: PathBuf },
     /// Measure the recorder: messages per second through the MCAP file sink.
     BenchRecorder {
         #[arg(long, default_value_t = 20000)]
@@ -97,6 +107,14 @@ fn run() -> Result<ExitCode> {
             );
         }
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, &out)?,
+        Command::Report { recording, out } => {
+            report::report(&recording, &out)?;
+            eprintln!(
+                "coupler: report written to {}",
+                out.join("index.html").display()
+            );
+        }
+        Command::Compare { a, b } => report::compare(&a, &b)?,
     }
     Ok(ExitCode::SUCCESS)
 }

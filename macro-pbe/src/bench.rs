@@ -168,14 +168,9 @@ fn performance() -> Result<serde_json::Value> {
 }
 
 fn draw(runs: &[Run], path: &Path) -> Result<()> {
-    let font = std::env::var("FBAGG_FONT")
-        .unwrap_or_else(|_| "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".into());
-    let bytes = std::fs::read(&font).with_context(|| {
-        format!("reading the chart font {font} (install fonts-dejavu-core, or point FBAGG_FONT at a .ttf)")
-    })?;
-    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    let bytes = schemas::chart::font_bytes().map_err(anyhow::Error::msg)?;
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-        .map_err(|_| anyhow::anyhow!("{font} is not a usable TrueType font"))?;
+        .map_err(|_| anyhow::anyhow!("the chart font is not a usable TrueType font"))?;
     let root = SVGBackend::new(path, (1200, 420)).into_drawing_area();
     root.fill(&WHITE)?;
     let panels = root.split_evenly((1, 3));

@@ -12,6 +12,7 @@
 //! * [`exposure`]: the pair exposures ∫N_i N_j dt reconstructed from a window.
 
 pub mod bus;
+pub mod chart;
 pub mod exposure;
 pub mod jsonschema;
 pub mod lifecycle;

@@ -113,6 +113,40 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
         .arg("--expect-identical"));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+
+    // the report renders: a page and six figures with real content
+    let report = dir.join("report");
+    run(Command::new(bin("coupler"))
+        .arg("report")
+        .arg(&mcap)
+        .arg("--out")
+        .arg(&report));
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    for fig in [
+        "collision-surface",
+        "eta",
+        "aggregation-rate",
+        "distributions",
+        "moments",
+        "wall-time",
+    ] {
+        let svg = std::fs::read_to_string(report.join(format!("{fig}.svg"))).unwrap();
+        assert!(
+            html.contains(&format!("{fig}.svg")),
+            "{fig} not on the page"
+        );
+        assert!(
+            svg.len() > 5000 && (svg.contains("<polyline") || svg.contains("<rect")),
+            "{fig}.svg is empty"
+        );
+    }
+    // a recording compared with itself differs by nothing
+    let out = run(Command::new(bin("coupler"))
+        .arg("compare")
+        .arg(&mcap)
+        .arg(&mcap));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("mu0 0.000e0, mu2 0.000e0"), "{text}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -1,0 +1,589 @@
+//! `coupler report RUN.mcap --out DIR`: an HTML page with SVG figures of a
+//! recording, and `coupler compare A.mcap B.mcap`: the differences of two.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use plotters::prelude::*;
+use schemas::messages::{KernelUpdate, PsdSnapshot, RunDescription, StatsWindow};
+use schemas::reader::Recording;
+use schemas::topics::{KERNEL, PSD, RUN, STATS};
+
+use coupler::eta_fit::shear_kernel_m3;
+use coupler::tally::Tally;
+
+type Plot<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
+
+struct Data {
+    run: RunDescription,
+    stats: Vec<StatsWindow>,
+    kernels: Vec<KernelUpdate>,
+    psd: Vec<PsdSnapshot>,
+    summary: std::collections::BTreeMap<String, String>,
+}
+
+fn strip<M>(v: Vec<(schemas::bus::WireHeader, M)>) -> Vec<M> {
+    v.into_iter().map(|(_, m)| m).collect()
+}
+
+fn load(path: &Path) -> Result<Data> {
+    let rec = Recording::open(path)?;
+    let run = rec
+        .messages(RUN)?
+        .into_iter()
+        .next()
+        .with_context(|| format!("{}: no run description (/micro/run)", path.display()))?
+        .1;
+    Ok(Data {
+        run,
+        stats: strip(rec.messages(STATS)?),
+        kernels: strip(rec.messages(KERNEL)?),
+        psd: strip(rec.messages(PSD)?),
+        summary: rec.metadata.get("summary").cloned().unwrap_or_default(),
+    })
+}
+
+fn font() -> Result<()> {
+    let bytes = schemas::chart::font_bytes().map_err(anyhow::Error::msg)?;
+    plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+        .map_err(|_| anyhow::anyhow!("the chart font is not a usable TrueType font"))
+}
+
+fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = v
+        .filter(|x| x.is_finite())
+        .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+    if lo > hi {
+        (0.0, 1.0)
+    } else if lo == hi {
+        (
+            lo - 0.5 * lo.abs().max(1e-300),
+            hi + 0.5 * hi.abs().max(1e-300),
+        )
+    } else {
+        let pad = 0.05 * (hi - lo);
+        (lo - pad, hi + pad)
+    }
+}
+
+/// Measured collision frequency K'_ij and fitted ηK_ij over the classes
+/// present at the start (the pairs the study fits), as two heat maps.
+fn collision_surface(d: &Data, area: &Plot) -> Result<()> {
+    let mut t = Tally::default();
+    for w in &d.stats {
+        t.add(w, w.t0_s >= d.run.aggregation_from_s);
+    }
+    let classes = d.run.initial.iter().map(|c| c.class).max().unwrap_or(1);
+    let eta = d.kernels.last().map_or(0.0, |k| k.eta_per_s);
+    let mut measured = vec![vec![f64::NAN; classes as usize]; classes as usize];
+    for (&(i, j), p) in &t.pairs {
+        if i <= classes && j <= classes && p.exposure_per_volume > 0.0 {
+            let k = p.collisions as f64 / p.exposure_per_volume;
+            measured[i as usize - 1][j as usize - 1] = k;
+            measured[j as usize - 1][i as usize - 1] = k;
+        }
+    }
+    let fitted: Vec<Vec<f64>> = (1..=classes)
+        .map(|i| {
+            (1..=classes)
+                .map(|j| eta * shear_kernel_m3(i, j, d.run.v0_m3))
+                .collect()
+        })
+        .collect();
+    let all = measured
+        .iter()
+        .chain(&fitted)
+        .flatten()
+        .copied()
+        .filter(|x| x.is_finite() && *x > 0.0);
+    let (lo, hi) = all.fold((f64::MAX, 0f64), |(a, b), x| (a.min(x), b.max(x)));
+    let halves = area.split_evenly((1, 2));
+    for (panel, (title, m)) in halves.iter().zip([
+        ("measured K'(i,j) (m³/s)", &measured),
+        ("fitted ηK(i,j) (m³/s)", &fitted),
+    ]) {
+        let mut chart = ChartBuilder::on(panel)
+            .caption(title, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(30)
+            .build_cartesian_2d(0.5..classes as f64 + 0.5, 0.5..classes as f64 + 0.5)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("class i")
+            .y_desc("class j")
+            .draw()?;
+        chart.draw_series(
+            (0..classes as usize)
+                .flat_map(|i| (0..classes as usize).map(move |j| (i, j)))
+                .map(|(i, j)| {
+                    let v = m[i][j];
+                    let color = if v.is_finite() && v > 0.0 && hi > lo {
+                        let f = ((v.ln() - lo.ln()) / (hi.ln() - lo.ln())).clamp(0.0, 1.0);
+                        HSLColor(0.7 * (1.0 - f), 0.85, 0.5).to_rgba()
+                    } else {
+                        RGBAColor(220, 220, 220, 1.0)
+                    };
+                    let (x, y) = (i as f64 + 1.0, j as f64 + 1.0);
+                    Rectangle::new([(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)], color.filled())
+                }),
+        )?;
+    }
+    Ok(())
+}
+
+fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
+    let t: Vec<f64> = d.kernels.iter().map(|k| k.t1_s).collect();
+    let (x0, x1) = range(t.iter().copied());
+    let vals = d.kernels.iter().flat_map(|k| {
+        [
+            k.eta_ci95.lo,
+            k.eta_ci95.hi,
+            k.eta_sliding_ci95.lo,
+            k.eta_sliding_ci95.hi,
+            k.eta_ls_per_s,
+        ]
+    });
+    let (y0, y1) = range(vals.filter(|v| *v < f64::MAX / 2.0));
+    let mut chart = ChartBuilder::on(area)
+        .caption("bed parameter η with its 95 % interval", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("η (1/s)")
+        .draw()?;
+    let band = |lo: Vec<(f64, f64)>, hi: Vec<(f64, f64)>| {
+        let mut poly = lo;
+        poly.extend(hi.into_iter().rev());
+        poly
+    };
+    let k = &d.kernels;
+    chart.draw_series(std::iter::once(Polygon::new(
+        band(
+            k.iter().map(|k| (k.t1_s, k.eta_ci95.lo)).collect(),
+            k.iter().map(|k| (k.t1_s, k.eta_ci95.hi)).collect(),
+        ),
+        RED.mix(0.25).filled(),
+    )))?;
+    chart
+        .draw_series(LineSeries::new(
+            k.iter().map(|k| (k.t1_s, k.eta_per_s)),
+            RED.stroke_width(2),
+        ))?
+        .label("ML, cumulative")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    chart.draw_series(std::iter::once(Polygon::new(
+        band(
+            k.iter().map(|k| (k.t1_s, k.eta_sliding_ci95.lo)).collect(),
+            k.iter().map(|k| (k.t1_s, k.eta_sliding_ci95.hi)).collect(),
+        ),
+        BLUE.mix(0.15).filled(),
+    )))?;
+    chart
+        .draw_series(LineSeries::new(
+            k.iter().map(|k| (k.t1_s, k.eta_sliding_per_s)),
+            BLUE,
+        ))?
+        .label("ML, sliding window")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart
+        .draw_series(LineSeries::new(
+            k.iter().map(|k| (k.t1_s, k.eta_ls_per_s)),
+            GREEN.stroke_width(2),
+        ))?
+        .label("least squares [T5.6]")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
+    let pts: Vec<(f64, f64)> = d
+        .stats
+        .iter()
+        .filter(|w| w.t0_s >= d.run.aggregation_from_s)
+        .map(|w| {
+            (
+                0.5 * (w.t0_s + w.t1_s),
+                w.pairs.iter().map(|p| p.aggregations).sum::<u64>() as f64 / (w.t1_s - w.t0_s),
+            )
+        })
+        .collect();
+    let (x0, x1) = range(d.stats.iter().flat_map(|w| [w.t0_s, w.t1_s]));
+    let (_, y1) = range(pts.iter().map(|p| p.1));
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            "aggregations per second and the study's fits [T6.2]",
+            ("sans-serif", 16),
+        )
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x0..x1, 0.0..y1.max(1e-9) * 1.1)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("aggregations / s")
+        .draw()?;
+    chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
+    if let Some(k) = d.kernels.last() {
+        for (n, (f, color)) in k.rate_fits.iter().zip([RED, BLUE, GREEN]).enumerate() {
+            let chosen = n as u32 == k.rate_fit_chosen;
+            let label = format!(
+                "{:?}: rel. error {:.3}{}",
+                f.rate.kind,
+                f.rel_err,
+                if chosen { " (chosen, AICc)" } else { "" }
+            );
+            let line = (0..=100).map(|s| {
+                let t = x0 + (x1 - x0) * s as f64 / 100.0;
+                (t, f.rate.at(t))
+            });
+            chart
+                .draw_series(LineSeries::new(
+                    line,
+                    color.stroke_width(if chosen { 3 } else { 1 }),
+                ))?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    Ok(())
+}
+
+fn distributions(d: &Data, area: &Plot) -> Result<()> {
+    let (Some(first), Some(last_w), Some(last_p)) = (d.stats.first(), d.stats.last(), d.psd.last())
+    else {
+        return Ok(());
+    };
+    let max_class = last_w
+        .counts_t1
+        .iter()
+        .chain(&first.counts_t0)
+        .map(|c| c.class)
+        .max()
+        .unwrap_or(1) as f64;
+    let v0 = d.run.v0_m3;
+    let macro_pts: Vec<(f64, f64)> = last_p
+        .pivots_m3
+        .iter()
+        .zip(&last_p.numbers)
+        .map(|(x, n)| (x / v0, *n))
+        .filter(|(c, n)| *c <= max_class * 1.2 && *n > 1e-3)
+        .collect();
+    let y1 = first
+        .counts_t0
+        .iter()
+        .map(|c| c.count as f64)
+        .fold(1.0, f64::max)
+        * 1.5;
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!(
+                "class numbers at t = {} s and t = {} s",
+                first.t0_s, last_w.t1_s
+            ),
+            ("sans-serif", 16),
+        )
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d((0.8..max_class * 1.3).log_scale(), (1e-1..y1).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("class (volume / V0)")
+        .y_desc("N")
+        .draw()?;
+    let series = |counts: &[schemas::messages::ClassCount]| -> Vec<(f64, f64)> {
+        counts
+            .iter()
+            .map(|c| (c.class as f64, c.count as f64))
+            .collect()
+    };
+    chart
+        .draw_series(
+            series(&first.counts_t0)
+                .into_iter()
+                .map(|p| Circle::new(p, 3, BLACK.filled())),
+        )?
+        .label("start")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, BLACK.filled()));
+    chart
+        .draw_series(
+            series(&last_w.counts_t1)
+                .into_iter()
+                .map(|p| Circle::new(p, 2, RED.filled())),
+        )?
+        .label("micro, end")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, RED.filled()));
+    chart
+        .draw_series(LineSeries::new(macro_pts, BLUE.stroke_width(2)))?
+        .label("macro, end")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+fn moments(d: &Data, area: &Plot) -> Result<()> {
+    let v0 = d.run.v0_m3;
+    let micro: Vec<(f64, [f64; 3])> = d
+        .stats
+        .iter()
+        .map(|w| {
+            let mut m = [0.0; 3];
+            for c in &w.counts_t1 {
+                let x = c.class as f64 * v0;
+                m[0] += c.count as f64;
+                m[1] += c.count as f64 * x;
+                m[2] += c.count as f64 * x * x;
+            }
+            (w.t1_s, m)
+        })
+        .collect();
+    let Some(&(_, m_start)) = micro.first() else {
+        return Ok(());
+    };
+    let rel = |i: usize, v: f64| v / m_start[i];
+    let (x0, x1) = range(micro.iter().map(|p| p.0));
+    let all = micro
+        .iter()
+        .flat_map(|(_, m)| (0..3).map(move |i| m[i] / m_start[i]))
+        .chain(d.psd.iter().flat_map(|p| {
+            [
+                p.mu0 / m_start[0],
+                p.mu1_m3 / m_start[1],
+                p.mu2_m6 / m_start[2],
+            ]
+        }));
+    let (y0, y1) = range(all);
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            "moments μ0, μ1, μ2 (relative to the first window's end)",
+            ("sans-serif", 16),
+        )
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("μ / μ(t_1)")
+        .draw()?;
+    for (i, color) in [RED, GREEN, BLUE].into_iter().enumerate() {
+        chart
+            .draw_series(
+                micro
+                    .iter()
+                    .map(|(t, m)| Circle::new((*t, rel(i, m[i])), 3, color.filled())),
+            )?
+            .label(format!("μ{i} micro (dots), macro (line)"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        let macro_line = d
+            .psd
+            .iter()
+            .map(|p| (p.t_s, rel(i, [p.mu0, p.mu1_m3, p.mu2_m6][i])));
+        chart.draw_series(LineSeries::new(macro_line, color))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+fn wall_times(d: &Data, area: &Plot) -> Result<()> {
+    let micro: f64 = d.stats.iter().map(|w| w.wall_s).sum();
+    let macro_s: f64 = d.psd.iter().map(|p| p.solver.wall_s).sum();
+    let total: f64 = d
+        .summary
+        .get("wall_s")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(micro.max(macro_s));
+    let bars = [
+        ("micro-dpm (simulation)", micro),
+        ("macro-pbe (solver)", macro_s),
+        ("whole run (coupler)", total),
+    ];
+    let mut chart = ChartBuilder::on(area)
+        .caption("wall time per process", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(160)
+        .build_cartesian_2d(0.0..total.max(1e-6) * 1.15, 0.0..bars.len() as f64)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_label_formatter(&|y| {
+            let i = y.floor() as usize;
+            if (y - i as f64 - 0.5).abs() < 1e-9 {
+                bars.get(i).map_or(String::new(), |b| b.0.to_owned())
+            } else {
+                String::new()
+            }
+        })
+        .y_labels(2 * bars.len() + 1)
+        .x_desc("s")
+        .draw()?;
+    chart.draw_series(bars.iter().enumerate().map(|(i, (_, v))| {
+        Rectangle::new(
+            [(0.0, i as f64 + 0.2), (*v, i as f64 + 0.8)],
+            BLUE.mix(0.6).filled(),
+        )
+    }))?;
+    Ok(())
+}
+
+/// Writes DIR/index.html and its figures.
+pub fn report(recording: &Path, out: &Path) -> Result<()> {
+    let d = load(recording)?;
+    if d.stats.is_empty() {
+        bail!(
+            "{}: no statistics windows to report on",
+            recording.display()
+        );
+    }
+    font()?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    type Figure = fn(&Data, &Plot) -> Result<()>;
+    let figures: [(&str, &str, (u32, u32), Figure); 6] = [
+        (
+            "collision-surface.svg",
+            "Collision frequency per class pair: measured (exposure-corrected counts, [MODEL.md §2.4]) beside the fitted shear kernel. Grey: no exposure.",
+            (1000, 450),
+            collision_surface,
+        ),
+        (
+            "eta.svg",
+            "η over time: cumulative and sliding Poisson ML with their exact 95 % bands, and the study's least squares.",
+            (900, 450),
+            eta_over_time,
+        ),
+        (
+            "aggregation-rate.svg",
+            "Successful aggregations per second, with the study's straight-line, quadratic and exponential fits.",
+            (900, 450),
+            aggregation_rate,
+        ),
+        (
+            "distributions.svg",
+            "Class numbers: start, and micro and macro at the end.",
+            (900, 450),
+            distributions,
+        ),
+        (
+            "moments.svg",
+            "Moments over time, micro (dots) and macro (lines).",
+            (900, 450),
+            moments,
+        ),
+        (
+            "wall-time.svg",
+            "Wall time spent by each process.",
+            (900, 300),
+            wall_times,
+        ),
+    ];
+    let mut html = String::new();
+    let k = d.kernels.last();
+    let _ = write!(
+        html,
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>{0} — fbagg report</title>\
+<style>body{{font-family:sans-serif;max-width:1050px;margin:2em auto}} td,th{{padding:2px 10px;text-align:left}}</style></head><body>\
+<h1>Run {0}: scene {1} ({2}, seed {3})</h1>",
+        d.run.run_id, d.run.scene_name, d.run.model, d.run.seed
+    );
+    if let Some(k) = k {
+        let _ = write!(
+            html,
+            "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}]</td></tr>\
+<tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}</td></tr>\
+<tr><th>K0 fed (last window)</th><td>{:?} {:?}, 95 % [{:.3e}, {:.3e}]</td></tr>\
+<tr><th>collisions, aggregations</th><td>{}, {}</td></tr></table>",
+            k.eta_per_s,
+            k.eta_ci95.lo,
+            k.eta_ci95.hi,
+            k.eta_ls_per_s,
+            k.eta_ls_rel_err,
+            k.k0.kind,
+            k.k0.coefficients,
+            k.k0_ci95.lo,
+            k.k0_ci95.hi,
+            k.collisions,
+            k.aggregations
+        );
+    }
+    for (file, caption, size, draw) in figures {
+        let path = out.join(file);
+        {
+            let area = SVGBackend::new(&path, size).into_drawing_area();
+            area.fill(&WHITE)?;
+            draw(&d, &area).with_context(|| format!("drawing {file}"))?;
+            area.present()?;
+        }
+        let _ = write!(
+            html,
+            "<figure><img src=\"{file}\" alt=\"{caption}\"><figcaption>{caption}</figcaption></figure>"
+        );
+    }
+    html.push_str("</body></html>\n");
+    std::fs::write(out.join("index.html"), html)
+        .with_context(|| format!("writing {}/index.html", out.display()))?;
+    Ok(())
+}
+
+/// Prints the differences of two recordings' PSD snapshots and kernels.
+pub fn compare(a: &Path, b: &Path) -> Result<()> {
+    let (da, db) = (load(a)?, load(b)?);
+    println!("window  t_s  mu0_a  mu0_b  rel_diff_mu0  rel_diff_mu2  eta_a  eta_b");
+    let mut worst = [0.0f64; 2];
+    for (pa, pb) in da.psd.iter().zip(&db.psd) {
+        let r0 = (pb.mu0 - pa.mu0) / pa.mu0;
+        let r2 = (pb.mu2_m6 - pa.mu2_m6) / pa.mu2_m6;
+        worst[0] = worst[0].max(r0.abs());
+        worst[1] = worst[1].max(r2.abs());
+        let ea = da
+            .kernels
+            .iter()
+            .find(|k| k.window == pa.window)
+            .map_or(f64::NAN, |k| k.eta_per_s);
+        let eb = db
+            .kernels
+            .iter()
+            .find(|k| k.window == pb.window)
+            .map_or(f64::NAN, |k| k.eta_per_s);
+        println!(
+            "{:>6} {:>5} {:.6e} {:.6e} {:+.3e} {:+.3e} {:.5} {:.5}",
+            pa.window, pa.t_s, pa.mu0, pb.mu0, r0, r2, ea, eb
+        );
+    }
+    println!(
+        "largest relative difference over {} snapshots: mu0 {:.3e}, mu2 {:.3e} ({} vs {})",
+        da.psd.len().min(db.psd.len()),
+        worst[0],
+        worst[1],
+        da.psd.first().map_or("?", |p| p.solver.method.as_str()),
+        db.psd.first().map_or("?", |p| p.solver.method.as_str())
+    );
+    Ok(())
+}
