@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use schemas::scene::SceneSource;
 
 mod bench;
+mod info;
 mod live;
 mod report;
 
@@ -47,6 +48,15 @@ enum Command {
         /// Output directory (index.html and the figures).
         #[arg(long, default_value = "runs/report")]
         out: PathBuf,
+    },
+    /// Channels, message counts, time range, scene and versions of a recording.
+    Info { recording: PathBuf },
+    /// Rewrite what survives of a recording whose writer was killed as a finished file.
+    Recover {
+        recording: PathBuf,
+        /// The finished copy (default: RECORDING with `.recovered.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Print the differences of two recordings (say, a live run and its replay).
     Compare { a: PathBuf, b: PathBuf },
@@ -115,6 +125,11 @@ fn run() -> Result<ExitCode> {
             );
         }
         Command::Compare { a, b } => report::compare(&a, &b)?,
+        Command::Info { recording } => info::info(&recording)?,
+        Command::Recover { recording, out } => {
+            let out = out.unwrap_or_else(|| recording.with_extension("recovered.mcap"));
+            info::recover(&recording, &out)?;
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -187,6 +187,137 @@ fn check_record_lengths(bytes: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
+/// The length of the longest prefix of `bytes` made of whole, valid
+/// top-level records (magic, then records whose lengths fit and whose
+/// chunks pass their CRC): what survives of a recording whose writer died.
+pub fn complete_prefix(bytes: &[u8]) -> Result<usize, String> {
+    if bytes.len() < MAGIC.len() || &bytes[..8] != MAGIC {
+        return Err("no MCAP magic at the start (is this an MCAP file?)".into());
+    }
+    let mut at = MAGIC.len();
+    loop {
+        let Some(len) = bytes
+            .get(at + 1..at + 9)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+        else {
+            return Ok(at);
+        };
+        let body = at + 9;
+        if len > (bytes.len() - body.min(bytes.len())) as u64 {
+            return Ok(at);
+        }
+        if bytes[at] == OP_CHUNK && check_chunk(&bytes[body..body + len as usize]).is_err() {
+            return Ok(at);
+        }
+        at = body + len as usize;
+    }
+}
+
+/// What [`recover`] kept.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Recovered {
+    pub messages: usize,
+    pub metadata: usize,
+    pub attachments: usize,
+    /// Bytes of the damaged file that could not be used.
+    pub lost_bytes: usize,
+}
+
+/// Rewrites what survives of an unfinished or damaged recording `input` as
+/// a finished MCAP at `output`: every message of every whole chunk, and the
+/// metadata and attachments written before the damage.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
+    let io = |p: &Path, e: &dyn std::fmt::Display| ReadError::Io {
+        path: p.to_owned(),
+        detail: e.to_string(),
+    };
+    let bytes = std::fs::read(input).map_err(|e| io(input, &e))?;
+    let format = |e: &dyn std::fmt::Display| ReadError::Format {
+        path: input.to_owned(),
+        detail: e.to_string(),
+    };
+    let cut = complete_prefix(&bytes).map_err(|e| format(&e))?;
+    let good = &bytes[..cut];
+    let file = std::fs::File::create(output).map_err(|e| io(output, &e))?;
+    let mut w = mcap::WriteOptions::new()
+        .profile(crate::recording::PROFILE)
+        .compression(Some(mcap::Compression::Zstd))
+        .create(std::io::BufWriter::new(file))
+        .map_err(|e| io(output, &e))?;
+    let mut out = Recovered {
+        messages: 0,
+        metadata: 0,
+        attachments: 0,
+        lost_bytes: bytes.len() - cut,
+    };
+    // metadata and attachments are top-level records
+    let records = mcap::read::LinearReader::new_with_options(
+        good,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .map_err(|e| format(&e))?;
+    for r in records {
+        match r {
+            Ok(mcap::records::Record::Metadata(m)) => {
+                w.write_metadata(&m).map_err(|e| io(output, &e))?;
+                out.metadata += 1;
+            }
+            Ok(mcap::records::Record::Attachment { header, data, .. }) => {
+                let a = mcap::Attachment {
+                    log_time: header.log_time,
+                    create_time: header.create_time,
+                    name: header.name,
+                    media_type: header.media_type,
+                    data,
+                };
+                w.attach(&a).map_err(|e| io(output, &e))?;
+                out.attachments += 1;
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    let mut channels = BTreeMap::new();
+    let stream =
+        mcap::MessageStream::new_with_options(good, mcap::read::Options::IgnoreEndMagic.into())
+            .map_err(|e| format(&e))?;
+    for m in stream {
+        let Ok(m) = m else { break };
+        let id = match channels.get(&m.channel.id) {
+            Some(&id) => id,
+            None => {
+                let schema_id = match &m.channel.schema {
+                    Some(s) => w
+                        .add_schema(&s.name, &s.encoding, &s.data)
+                        .map_err(|e| io(output, &e))?,
+                    None => 0,
+                };
+                let id = w
+                    .add_channel(
+                        schema_id,
+                        &m.channel.topic,
+                        &m.channel.message_encoding,
+                        &m.channel.metadata,
+                    )
+                    .map_err(|e| io(output, &e))?;
+                channels.insert(m.channel.id, id);
+                id
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &m.data)
+            .map_err(|e| io(output, &e))?;
+        out.messages += 1;
+    }
+    w.finish().map_err(|e| io(output, &e))?;
+    Ok(out)
+}
+
 fn check_chunk(c: &[u8]) -> Result<(), String> {
     let cut = || "cut off".to_string();
     let u64_at = |i: usize| {
@@ -296,6 +427,67 @@ mod tests {
         assert_eq!(rec.metadata["run"]["seed"], "1");
         assert_eq!(rec.attachments["scene.toml"], b"x = 1");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_cut_recording_is_recovered_up_to_its_last_whole_chunk() {
+        let dir = std::env::temp_dir().join(format!("fbagg-recover-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (full, cut, fixed) = (
+            dir.join("full.mcap"),
+            dir.join("cut.mcap"),
+            dir.join("fixed.mcap"),
+        );
+        let mut file = McapFile::create(&full).unwrap();
+        file.attachment("scene.toml", "application/toml", b"x = 1".to_vec())
+            .unwrap();
+        // enough messages for several 64 KiB chunks
+        let n = 3000u64;
+        for k in 0..n {
+            let msg = schemas_test_lifecycle(k);
+            let sent = Sent {
+                header: WireHeader {
+                    sequence: k,
+                    log_time_ns: k,
+                    publish_time_ns: k,
+                },
+                postcard: postcard::to_stdvec(&msg).unwrap(),
+            };
+            file.message(
+                RecordedMessage::from_sent(crate::topics::MICRO_LIFECYCLE.channel(), &sent)
+                    .unwrap(),
+            )
+            .unwrap();
+        }
+        file.finish().unwrap();
+        let bytes = std::fs::read(&full).unwrap();
+        // a writer killed two thirds of the way through
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        assert!(matches!(
+            Recording::open(&cut),
+            Err(ReadError::Format { .. } | ReadError::Unfinished { .. })
+        ));
+        let r = recover(&cut, &fixed).unwrap();
+        let rec = Recording::open(&fixed).unwrap();
+        assert_eq!(rec.entries.len(), r.messages);
+        assert!(r.messages > 1000 && (r.messages as u64) < n, "{r:?}");
+        // gapless from 0: only the tail is lost
+        let seq: Vec<u64> = rec.entries.iter().map(|e| e.header.sequence).collect();
+        assert_eq!(seq, (0..seq.len() as u64).collect::<Vec<_>>());
+        assert_eq!(rec.attachments["scene.toml"], b"x = 1");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn schemas_test_lifecycle(k: u64) -> crate::messages::Lifecycle {
+        crate::messages::Lifecycle {
+            process: "micro-dpm".into(),
+            event: crate::messages::LifecycleEvent::Heartbeat,
+            version: "0".into(),
+            sim_time_s: k as f64 * 1e-3,
+            wall_time_ns: k,
+            reason: format!("heartbeat number {k} with some text to fill the chunk"),
+            published: vec![],
+        }
     }
 
     #[test]

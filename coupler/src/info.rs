@@ -1,0 +1,83 @@
+//! `coupler info` and `coupler recover`: tools around recordings.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Result;
+use schemas::reader::Recording;
+
+/// Prints channels, counts, the sim-time range, the scene and the versions.
+pub fn info(path: &Path) -> Result<()> {
+    let rec = Recording::open(path)?;
+    let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    println!(
+        "{}: {:.3} MB, {} messages",
+        path.display(),
+        size as f64 / 1e6,
+        rec.entries.len()
+    );
+    let mut per: BTreeMap<&str, (usize, u64, u64, &str)> = BTreeMap::new();
+    for e in &rec.entries {
+        let p = per
+            .entry(&e.topic)
+            .or_insert((0, u64::MAX, 0, &e.schema_name));
+        p.0 += 1;
+        p.1 = p.1.min(e.header.log_time_ns);
+        p.2 = p.2.max(e.header.log_time_ns);
+    }
+    println!(
+        "{:<22} {:>8}  {:>10} {:>10}  schema",
+        "channel", "messages", "from (s)", "to (s)"
+    );
+    for (topic, (n, lo, hi, schema)) in &per {
+        println!(
+            "{topic:<22} {n:>8}  {:>10.3} {:>10.3}  {schema}",
+            *lo as f64 / 1e9,
+            *hi as f64 / 1e9
+        );
+    }
+    if let Some(run) = rec.metadata.get("run") {
+        for key in [
+            "run_id",
+            "scene_name",
+            "scene_file",
+            "seed",
+            "coupler_version",
+        ] {
+            if let Some(v) = run.get(key) {
+                println!("{key}: {v}");
+            }
+        }
+    }
+    if let Some(summary) = rec.metadata.get("summary") {
+        for (k, v) in summary {
+            if k.ends_with("_version") || k == "wall_s" || k.starts_with("stats_latency") {
+                println!("{k}: {v}");
+            }
+        }
+    }
+    println!(
+        "attachments: {}",
+        rec.attachments
+            .keys()
+            .cloned()
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
+}
+
+/// Writes what survives of a damaged recording as a finished one.
+pub fn recover(input: &Path, output: &Path) -> Result<()> {
+    let r = schemas::reader::recover(input, output)?;
+    println!(
+        "{} → {}: kept {} messages, {} metadata records, {} attachments; {} bytes at the end could not be used",
+        input.display(),
+        output.display(),
+        r.messages,
+        r.metadata,
+        r.attachments,
+        r.lost_bytes
+    );
+    Ok(())
+}
