@@ -15,7 +15,9 @@
 //!
 //! η fed to the solver is the cumulative ML estimate.
 
-use schemas::messages::{K0Feed, K0Kind, K0Model, KernelUpdate, RateFitRecord, StatsWindow};
+use schemas::messages::{
+    K0Feed, K0Kind, K0Model, KernelUpdate, RateFitChoice, RateFitRecord, StatsWindow,
+};
 
 use crate::efficiency::{Efficiency, fit_efficiency};
 use crate::eta_fit::{EtaFit, fit_eta, shear_kernel_m3};
@@ -29,6 +31,7 @@ pub struct Feeder {
     aggregation_from_s: f64,
     k0_feed: K0Feed,
     eta_sliding_s: f64,
+    rate_fit_choice: Choice,
     tally: Tally,
     windows: Vec<WindowTally>,
 }
@@ -52,7 +55,13 @@ pub struct Estimates {
 
 impl Feeder {
     pub fn new(v0_m3: f64, aggregation_from_s: f64) -> Self {
-        Self::with_options(v0_m3, aggregation_from_s, K0Feed::Cumulative, 5.0)
+        Self::with_options(
+            v0_m3,
+            aggregation_from_s,
+            K0Feed::Cumulative,
+            5.0,
+            RateFitChoice::Aicc,
+        )
     }
 
     pub fn with_options(
@@ -60,12 +69,17 @@ impl Feeder {
         aggregation_from_s: f64,
         k0_feed: K0Feed,
         eta_sliding_s: f64,
+        rate_fit_choice: RateFitChoice,
     ) -> Self {
         Feeder {
             v0_m3,
             aggregation_from_s,
             k0_feed,
             eta_sliding_s,
+            rate_fit_choice: match rate_fit_choice {
+                RateFitChoice::Aicc => Choice::Aicc,
+                RateFitChoice::SmallestError => Choice::SmallestError,
+            },
             tally: Tally::default(),
             windows: Vec::new(),
         }
@@ -125,7 +139,7 @@ impl Feeder {
         } else {
             Vec::new()
         };
-        let chosen = choose(&fits, t.len(), Choice::Aicc);
+        let chosen = choose(&fits, t.len(), self.rate_fit_choice);
         let chosen_index = chosen
             .and_then(|c| fits.iter().position(|f| f.model == c.model))
             .unwrap_or(0) as u32;
@@ -157,6 +171,8 @@ impl Feeder {
             bed_volume_m3: w.bed_volume_m3,
             eta_sliding_per_s: eta_sliding.ml_per_s,
             eta_sliding_ci95: eta_sliding.ml_ci95,
+            eta_sliding_ls_per_s: eta_sliding.ls_per_s,
+            eta_sliding_ls_rel_err: eta_sliding.ls_rel_err,
             k0_window: window_efficiency.k0,
             k0_window_ci95: window_efficiency.ci95,
             k0_feed: self.k0_feed,

@@ -262,6 +262,7 @@ fn run_loop(
         scene.time.aggregation_from_s,
         scene.coupler.k0_feed,
         scene.coupler.eta_sliding_s,
+        scene.coupler.rate_fit_choice,
     );
     let mut state = RunState::default();
     state

@@ -342,6 +342,8 @@ mod tests {
             bed_volume_m3: 1e-5,
             eta_sliding_per_s: 10.0,
             eta_sliding_ci95: Ci { lo: 9.0, hi: 11.0 },
+            eta_sliding_ls_per_s: 10.0,
+            eta_sliding_ls_rel_err: 0.0,
             k0_window: k0,
             k0_window_ci95: Ci { lo: 0.0, hi: 1.0 },
             k0_feed: schemas::messages::K0Feed::Cumulative,
@@ -397,6 +399,47 @@ mod tests {
                 s.advance(&update(3, 3.0, 4.0, 1.0)),
                 Err(SolveError::Gap { .. })
             ));
+        }
+    }
+
+    #[test]
+    fn a_bad_kernel_or_state_is_reported_with_time_and_cell() {
+        let init = [ClassCount {
+            class: 1,
+            count: 100,
+        }];
+        let c = config(Method::ExactDiscrete, GridChoice::Uniform, 20);
+        let mut s = PbeSolver::new(c.clone(), Shape::Shear, 1e-9, 0.0, &init).unwrap();
+        let mut u = update(0, 0.0, 1.0, 1.0);
+        u.eta_per_s = f64::NAN;
+        assert!(matches!(
+            s.advance(&u),
+            Err(SolveError::BadKernel {
+                window: 0,
+                what: "eta_per_s",
+                ..
+            })
+        ));
+        // a negative number beyond tolerance, and a non-finite one, in cell 4
+        for (bad, what) in [
+            (-1.0, "negative beyond tolerance"),
+            (f64::INFINITY, "not finite"),
+        ] {
+            let mut n = vec![10.0; 20];
+            n[3] = bad;
+            let mut s = PbeSolver::from_numbers(c.clone(), Shape::Shear, 1e-9, 2.0, &n).unwrap();
+            let e = s.advance(&update(0, 2.0, 3.0, 0.0)).unwrap_err();
+            assert_eq!(
+                e,
+                SolveError::BadState {
+                    t_s: 3.0,
+                    cell: 4,
+                    value: bad,
+                    what
+                },
+                "{e}"
+            );
+            assert!(e.to_string().contains("t = 3 s, cell 4"), "{e}");
         }
     }
 

@@ -187,6 +187,9 @@ pub struct KernelUpdate {
     /// Poisson ML η over the sliding window (the last `eta_sliding_s` of windows).
     pub eta_sliding_per_s: f64,
     pub eta_sliding_ci95: Interval,
+    /// The study's least squares over the same sliding window.
+    pub eta_sliding_ls_per_s: f64,
+    pub eta_sliding_ls_rel_err: f64,
     /// This window's own efficiency and its interval.
     pub k0_window: f64,
     pub k0_window_ci95: Interval,
@@ -194,7 +197,8 @@ pub struct KernelUpdate {
     /// rate fit divided by the predicted collision rate.
     pub k0_feed: K0Feed,
     /// The study's fits of aggregations per second over time [T6.2] (empty
-    /// until there are enough windows), and the chosen one's index.
+    /// until there are enough windows), and the chosen one's index (by the
+    /// scene's `coupler.rate_fit_choice`).
     pub rate_fits: Vec<RateFitRecord>,
     pub rate_fit_chosen: u32,
 }
@@ -210,6 +214,16 @@ pub enum K0Feed {
     /// The chosen fit of the aggregation rate over the predicted collision
     /// rate of the window: K0(t) with the fit's form.
     Fitted,
+}
+
+/// How the rate fit is chosen among the three forms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum RateFitChoice {
+    /// Corrected Akaike criterion: charges the quadratic's extra coefficient.
+    Aicc,
+    /// The study's rule [T6.2]: the smallest relative error.
+    SmallestError,
 }
 
 /// One fit of the aggregation rate (aggregations per second) over time.

@@ -396,6 +396,8 @@ mod tests {
             bed_volume_m3: 1.5e-5,
             eta_sliding_per_s: 1.0,
             eta_sliding_ci95: Interval { lo: 0.5, hi: 2.0 },
+            eta_sliding_ls_per_s: 1.0,
+            eta_sliding_ls_rel_err: 0.5,
             k0_window: 2e-3,
             k0_window_ci95: Interval { lo: 0.0, hi: 1.0 },
             k0_feed: crate::messages::K0Feed::Fitted,

@@ -42,6 +42,13 @@ pub struct CouplerSpec {
     /// Length of the sliding window of the second η estimate, s.
     #[serde(default = "sliding")]
     pub eta_sliding_s: f64,
+    /// How the aggregation-rate fit is chosen.
+    #[serde(default = "aicc")]
+    pub rate_fit_choice: crate::messages::RateFitChoice,
+}
+
+fn aicc() -> crate::messages::RateFitChoice {
+    crate::messages::RateFitChoice::Aicc
 }
 
 fn cumulative() -> crate::messages::K0Feed {
@@ -56,6 +63,7 @@ impl Default for CouplerSpec {
         CouplerSpec {
             k0_feed: cumulative(),
             eta_sliding_s: sliding(),
+            rate_fit_choice: aicc(),
         }
     }
 }
