@@ -5,9 +5,11 @@
 //! * [`well_mixed`]: the well-mixed scene, an exact Marcus–Lushnikov sample
 //!   (no geometry, no gas).
 //! * [`fenwick`]: weighted class sampling in O(log K).
+//! * [`collision`]: the hard-sphere three-parameter collision model [T3.15–T3.29].
 //!
 //! The bus loop is in the binary (`src/run.rs`); this library does no I/O.
 
+pub mod collision;
 pub mod fenwick;
 pub mod well_mixed;
 
