@@ -10,7 +10,9 @@
 //! The bus loop is in the binary (`src/run.rs`); this library does no I/O.
 
 pub mod collision;
+pub mod event_driven;
 pub mod fenwick;
+pub mod kinetic_theory;
 pub mod well_mixed;
 
 use schemas::scene::{MicroModel, Scene};
