@@ -272,6 +272,11 @@ fn run_loop(
     let windows = scene.windows();
     let mut coupler_finished = false;
     let mut interrupted_at: Option<Instant> = None;
+    let mut last_check = Instant::now();
+    let mut lost_peer: Option<Process> = None;
+    let mut suspect: Option<Process> = None;
+    // asked to stop (Failed published): peers get a moment to stop on their own
+    let mut failed_at: Option<Instant> = None;
 
     loop {
         let mut worked = false;
@@ -299,8 +304,35 @@ fn run_loop(
         }
         progress.set_position((state.sim_time_s * 1000.0) as u64);
 
-        if state.failure.is_some() && interrupted_at.is_none() && !stop.load(Ordering::Relaxed) {
-            interrupted_at = Some(Instant::now());
+        if state.failure.is_none()
+            && !coupler_finished
+            && let Some((dead, how)) = bus.lost_peer_every(&expected_peers(&state), &mut last_check)
+        {
+            // A node that is merely gone may belong to a peer whose
+            // `finished` is still in flight: only a second sighting, a check
+            // later and after another drain, counts. A dead node counts at once.
+            if how == "dead" || suspect == Some(dead) {
+                let how = format!("(its iceoryx2 node is {how}: killed?)");
+                let why = peer_lost(
+                    dead,
+                    &how,
+                    &state,
+                    &mut life,
+                    rec,
+                    &kernel_pub,
+                    &comparison_pub,
+                )?;
+                state.failure = Some(why);
+            } else {
+                suspect = Some(dead);
+            }
+        }
+        if state.failure.is_some()
+            && failed_at.is_none()
+            && interrupted_at.is_none()
+            && !stop.load(Ordering::Relaxed)
+        {
+            failed_at = Some(Instant::now());
             let why = state.failure.clone().unwrap_or_default();
             let sent = life.send(
                 LifecycleEvent::Failed,
@@ -309,7 +341,19 @@ fn run_loop(
                 published(&kernel_pub, &comparison_pub),
             )?;
             rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
-            interrupt(&mut peers);
+        }
+        // peers told of the failure stop by themselves; those that do not
+        // within half a second are interrupted
+        if let Some(at) = failed_at
+            && interrupted_at.is_none()
+        {
+            let peers_done = peers
+                .iter_mut()
+                .all(|p| matches!(p.child.try_wait(), Ok(Some(_))));
+            if peers_done || at.elapsed() > Duration::from_millis(500) {
+                interrupted_at = Some(Instant::now());
+                interrupt(&mut peers);
+            }
         }
         if stop.load(Ordering::Relaxed) && interrupted_at.is_none() {
             interrupted_at = Some(Instant::now());
@@ -349,14 +393,28 @@ fn run_loop(
         if coupler_finished && state.macro_finished.is_some() {
             break;
         }
-        if interrupted_at.is_none() {
+        if interrupted_at.is_none() && failed_at.is_none() && state.failure.is_none() {
+            let mut lost = None;
             for p in peers.iter_mut() {
                 if let Ok(Some(status)) = p.child.try_wait()
                     && !status.success()
-                    && state.failure.is_none()
                 {
-                    state.failure = Some(format!("{} exited with {status}", p.process.name()));
+                    lost = Some(format!("({status})"));
+                    lost_peer = Some(p.process);
+                    break;
                 }
+            }
+            if let (Some(how), Some(who)) = (lost, lost_peer) {
+                let why = peer_lost(
+                    who,
+                    &how,
+                    &state,
+                    &mut life,
+                    rec,
+                    &kernel_pub,
+                    &comparison_pub,
+                )?;
+                state.failure = Some(why);
             }
         }
         if !worked {
@@ -375,6 +433,45 @@ fn run_loop(
         return Err(anyhow!("the run failed: {why}"));
     }
     Ok((ExitCode::SUCCESS, state))
+}
+
+/// The peers that should still be on the bus: those that have not said
+/// they finished.
+fn expected_peers(state: &RunState) -> Vec<Process> {
+    let mut p = Vec::new();
+    if state.micro_finished.is_none() {
+        p.push(Process::Micro);
+    }
+    if state.macro_finished.is_none() {
+        p.push(Process::Macro);
+    }
+    p
+}
+
+/// Records who died and when; returns the reason.
+fn peer_lost(
+    who: Process,
+    how: &str,
+    state: &RunState,
+    life: &mut LifecyclePublisher,
+    rec: &mut Recorder,
+    kernel_pub: &Publisher<schemas::messages::KernelUpdate>,
+    comparison_pub: &Publisher<schemas::messages::Comparison>,
+) -> Result<String> {
+    let why = format!(
+        "{} died {how} at sim time {} s, wall clock {} ns",
+        who.name(),
+        state.sim_time_s,
+        schemas::wall_clock_ns()
+    );
+    let sent = life.send(
+        LifecycleEvent::PeerLost,
+        state.sim_time_s,
+        &why,
+        published(kernel_pub, comparison_pub),
+    )?;
+    rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+    Ok(why)
 }
 
 fn published<A: Message, B: Message>(a: &Publisher<A>, b: &Publisher<B>) -> Vec<TopicCount> {

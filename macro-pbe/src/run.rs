@@ -196,7 +196,18 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     // Some(n): the coupler finished after publishing n kernel updates
     let mut coupler_done: Option<u64> = None;
     let mut updates = 0u64;
+    let mut last_check = std::time::Instant::now();
     loop {
+        if let Some(dead) = bus.lost_peer_every(&[Process::Coupler], &mut last_check) {
+            let t = solver.as_ref().map_or(0.0, |s| s.time_s());
+            let why = format!(
+                "{} died (its iceoryx2 node is {}: killed?)",
+                dead.0.name(),
+                dead.1
+            );
+            let _ = life.send(LifecycleEvent::PeerLost, t, &why, counts(&psd_pub));
+            bail!("{why}; stopping at t = {t} s");
+        }
         if stop.load(Ordering::Relaxed) {
             let t = solver.as_ref().map_or(0.0, |s| s.time_s());
             life.send(

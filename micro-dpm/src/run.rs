@@ -116,7 +116,22 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     if scene.time.statistics_from_s > 0.0 {
         sim.run_window(u32::MAX, scene.time.statistics_from_s, false);
     }
+    let mut last_check = std::time::Instant::now();
     for k in 0..scene.windows() {
+        if let Some(dead) = bus.lost_peer_every(&[Process::Coupler], &mut last_check) {
+            let why = format!(
+                "{} died (its iceoryx2 node is {}: killed?)",
+                dead.0.name(),
+                dead.1
+            );
+            let _ = life.send(
+                LifecycleEvent::PeerLost,
+                sim.time_s(),
+                &why,
+                counts(&run_pub, &stats_pub),
+            );
+            anyhow::bail!("{why}; stopping at t = {} s", sim.time_s());
+        }
         if stop.load(Ordering::Relaxed) {
             life.send(
                 LifecycleEvent::Failed,

@@ -36,6 +36,8 @@ pub type Ipc = ipc::Service;
 pub const SUBSCRIBER_BUFFER: usize = 256;
 /// A subscriber that takes nothing for this long is given up on.
 pub const BACKPRESSURE_TIMEOUT: Duration = Duration::from_secs(5);
+/// How often processes look for dead peers.
+pub const PEER_CHECK: Duration = Duration::from_millis(100);
 /// How long a publisher waits for its subscribers to connect.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -199,6 +201,52 @@ impl Bus {
             _service: service,
             channel,
         })
+    }
+
+    /// Whether `peer`'s iceoryx2 node of this run is gone: `Some("dead")`
+    /// when its process ended without closing it (killed; its stale
+    /// resources are removed here), `Some("gone")` when there is no node at
+    /// all (another survivor removed the dead one first, or the peer ended
+    /// normally: callers ask only while they expect the peer to be there).
+    pub fn peer_gone(&self, peer: Process) -> Option<&'static str> {
+        let name = format!("{}-{}", peer.name(), self.run_id);
+        let mut state: Option<&'static str> = Some("gone");
+        let _ = Node::<Ipc>::list(Config::global_config(), |node| {
+            let (details, alive) = match &node {
+                NodeState::Alive(v) => (v.details().clone(), true),
+                NodeState::Dead(v) => (v.details().clone(), false),
+                _ => (None, true),
+            };
+            if details.is_some_and(|d| d.name().to_string() == name) {
+                if alive {
+                    state = None;
+                } else {
+                    if let NodeState::Dead(v) = node {
+                        let _ = v.try_remove_stale_resources();
+                    }
+                    state = Some("dead");
+                }
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        state
+    }
+
+    /// The first of `peers` that is gone (see [`Bus::peer_gone`]), checked at
+    /// most every [`PEER_CHECK`]; `last` is the caller's time of the last check.
+    pub fn lost_peer_every(
+        &self,
+        peers: &[Process],
+        last: &mut Instant,
+    ) -> Option<(Process, &'static str)> {
+        if last.elapsed() < PEER_CHECK {
+            return None;
+        }
+        *last = Instant::now();
+        peers
+            .iter()
+            .find_map(|&p| self.peer_gone(p).map(|how| (p, how)))
     }
 
     /// Names of live iceoryx2 nodes of this run (for peer checks).
