@@ -331,12 +331,13 @@ fn check_chunk(c: &[u8]) -> Result<(), String> {
     let size = u64_at(16).ok_or_else(cut)?;
     let crc = u32_at(24).ok_or_else(cut)?;
     let name_len = u32_at(28).ok_or_else(cut)? as usize;
-    let name = c.get(32..32 + name_len).ok_or_else(cut)?;
-    let rec_len = u64_at(32 + name_len).ok_or_else(cut)? as usize;
-    let records = c
-        .get(40 + name_len..40 + name_len + rec_len)
-        .ok_or_else(cut)?;
-    if size > (1u64 << 32) || size > 1000 * (rec_len as u64).max(1) {
+    // lengths come from the file: add them without overflow
+    let span = |start: usize, len: usize| start.checked_add(len).and_then(|end| c.get(start..end));
+    let name = span(32, name_len).ok_or_else(cut)?;
+    let rec_len = u64_at(32 + name_len).ok_or_else(cut)?;
+    let records =
+        span(40 + name_len, usize::try_from(rec_len).map_err(|_| cut())?).ok_or_else(cut)?;
+    if size > (1u64 << 32) || size > rec_len.max(1).saturating_mul(1000) {
         return Err(format!(
             "claims {size} uncompressed bytes from {rec_len} (corrupt)"
         ));
@@ -490,6 +491,15 @@ mod tests {
             reason: format!("heartbeat number {k} with some text to fill the chunk"),
             published: vec![],
         }
+    }
+
+    /// Found by the fuzzer: a chunk whose record length overflowed an add.
+    #[test]
+    fn fuzz_regressions_are_errors_not_panics() {
+        let bytes =
+            include_bytes!("../../fuzz/corpus/recording_reader/regression-chunk-length-overflow");
+        assert!(Recording::from_bytes(Path::new("x.mcap"), bytes).is_err());
+        let _ = complete_prefix(bytes);
     }
 
     #[test]

@@ -1,0 +1,10 @@
+//! Any text given as a scene: an error or a scene, never a panic.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    if let Ok(text) = std::str::from_utf8(data) {
+        let _ = schemas::scene::Scene::from_toml("fuzz.toml", text);
+    }
+});
