@@ -172,9 +172,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
 
     let (code, state) = match result {
         Ok((code, state)) => (Ok(code), Some(state)),
-        // Ctrl-C while waiting on the bus is an interruption, not an error
-        Err(_) if stop.load(Ordering::SeqCst) => (Ok(ExitCode::from(130)), None),
-        Err(e) => (Err(e), None),
+        Err(e) => (schemas::signals::unless_interrupted(Err(e), &stop), None),
     };
     let mut summary = BTreeMap::new();
     summary.insert(
@@ -245,13 +243,28 @@ fn run_loop(
             args.run_id
         );
     }
+    let mut acks = Acks::default();
     let connect = life
         .publisher()
         .wait_for_subscribers(stop)
         .and_then(|()| kernel_pub.wait_for_subscribers(stop));
     if let Err(e) = connect {
+        // stopped (or a peer missing) before the run began: whatever the
+        // peers already published still goes into the recording
         interrupt(&mut peers);
+        let deadline = Instant::now() + SHUTDOWN_GRACE;
+        loop {
+            let worked = drain_into(&subs, rec, &mut acks, &mut life)? > 0;
+            let peers_done = peers
+                .iter_mut()
+                .all(|p| matches!(p.child.try_wait(), Ok(Some(_))));
+            if (peers_done && !worked) || Instant::now() > deadline {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
         reap(&mut peers);
+        drain_into(&subs, rec, &mut acks, &mut life)?;
         return Err(e.into());
     }
     let sent = life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
@@ -290,6 +303,11 @@ fn run_loop(
                         .push(now.saturating_sub(sent.header.publish_time_ns));
                 }
                 rec.record(sub.channel(), &sent)?;
+                acks.note(sub.channel().topic, &sent);
+                // once stopping, record but feed no more
+                let feeding = interrupted_at.is_none()
+                    && failed_at.is_none()
+                    && !stop.load(Ordering::Relaxed);
                 handle(
                     sub.channel().topic,
                     &sent,
@@ -299,9 +317,11 @@ fn run_loop(
                     &mut comparison_pub,
                     rec,
                     scene.v0_m3(),
+                    feeding,
                 )?;
             }
         }
+        acks.send(&mut life, rec)?;
         progress.set_position((state.sim_time_s * 1000.0) as u64);
 
         if state.failure.is_none()
@@ -371,13 +391,17 @@ fn run_loop(
                 .iter_mut()
                 .all(|p| matches!(p.child.try_wait(), Ok(Some(_))));
             if (peers_done && !worked) || at.elapsed() > SHUTDOWN_GRACE {
+                // what the peers sent between this pass's drain and their exit
+                drain_into(&subs, rec, &mut acks, &mut life)?;
                 break;
             }
         }
-        // normal end: the micro side finished, every window was answered and compared
+        // normal end: both peers finished (and were acknowledged), every
+        // window was answered and compared; the coupler's word is the last
         if interrupted_at.is_none()
             && !coupler_finished
             && state.micro_finished.is_some()
+            && state.macro_finished.is_some()
             && state.windows_seen == windows
             && state.psd_seen == windows
         {
@@ -390,7 +414,7 @@ fn run_loop(
             rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
             coupler_finished = true;
         }
-        if coupler_finished && state.macro_finished.is_some() {
+        if coupler_finished {
             break;
         }
         if interrupted_at.is_none() && failed_at.is_none() && state.failure.is_none() {
@@ -433,6 +457,82 @@ fn run_loop(
         return Err(anyhow!("the run failed: {why}"));
     }
     Ok((ExitCode::SUCCESS, state))
+}
+
+/// The coupler's receipts of its peers' last words (see
+/// [`schemas::lifecycle::await_ack`]).
+#[derive(Default)]
+struct Acks {
+    /// Peers that sent `finished` or `failed`.
+    finals: BTreeMap<String, Process>,
+    /// What was last acknowledged to each.
+    acked: BTreeMap<String, Vec<TopicCount>>,
+    /// Latest sim time seen, ns: acks are stamped with it (log_time never goes back).
+    t_ns: u64,
+}
+
+impl Acks {
+    /// Notes a peer's lifecycle message if it is a last word.
+    fn note(&mut self, topic: &str, sent: &Sent) {
+        self.t_ns = self.t_ns.max(sent.header.log_time_ns);
+        let Some(p) = Process::ALL
+            .into_iter()
+            .find(|p| schemas::topics::lifecycle_topic(*p).name == topic)
+        else {
+            return;
+        };
+        if let Ok(l) = decode::<Lifecycle>(topic, &sent.postcard)
+            && matches!(l.event, LifecycleEvent::Finished | LifecycleEvent::Failed)
+        {
+            self.finals.insert(l.process, p);
+        }
+    }
+
+    /// Acknowledges, to each peer that has said its last word, what has been
+    /// recorded of it, when that changed.
+    fn send(&mut self, life: &mut LifecyclePublisher, rec: &mut Recorder) -> Result<()> {
+        for (name, &p) in &self.finals {
+            let counts: Vec<TopicCount> = schemas::topics::published_by(p)
+                .map(|c| TopicCount {
+                    topic: c.topic.into(),
+                    count: rec.counts.get(c.topic).copied().unwrap_or(0),
+                })
+                .collect();
+            if self.acked.get(name) != Some(&counts) {
+                // the peer may be gone already: a failed ack is no error
+                if let Ok(sent) = life.send(
+                    LifecycleEvent::Ack,
+                    self.t_ns as f64 * 1e-9,
+                    name,
+                    counts.clone(),
+                ) {
+                    rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+                }
+                self.acked.insert(name.clone(), counts);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Records everything waiting on `subs` and acknowledges last words;
+/// returns how many messages there were.
+fn drain_into(
+    subs: &[RawSubscriber],
+    rec: &mut Recorder,
+    acks: &mut Acks,
+    life: &mut LifecyclePublisher,
+) -> Result<usize> {
+    let mut n = 0;
+    for sub in subs {
+        while let Some(sent) = sub.try_recv()? {
+            rec.record(sub.channel(), &sent)?;
+            acks.note(sub.channel().topic, &sent);
+            n += 1;
+        }
+    }
+    acks.send(life, rec)?;
+    Ok(n)
 }
 
 /// The peers that should still be on the bus: those that have not said
@@ -532,13 +632,16 @@ fn handle(
     comparison_pub: &mut Publisher<schemas::messages::Comparison>,
     rec: &mut Recorder,
     v0_m3: f64,
+    feeding: bool,
 ) -> Result<()> {
     if topic == RUN.name {
         state.run = Some(decode(topic, &sent.postcard)?);
     } else if topic == STATS.name {
         let w: schemas::messages::StatsWindow = decode(topic, &sent.postcard)?;
         let (update, _) = feeder.window(&w);
-        rec.publish(kernel_pub, sent.header.log_time_ns, &update)?;
+        if feeding {
+            rec.publish(kernel_pub, sent.header.log_time_ns, &update)?;
+        }
         state
             .micro_counts_by_window
             .insert(w.window, w.counts_t1.clone());
@@ -547,8 +650,10 @@ fn handle(
     } else if topic == PSD.name {
         let snap: schemas::messages::PsdSnapshot = decode(topic, &sent.postcard)?;
         if let Some(micro) = state.micro_counts_by_window.remove(&snap.window) {
-            let c = compare(&snap, &micro, v0_m3);
-            rec.publish(comparison_pub, sent.header.log_time_ns, &c)?;
+            if feeding {
+                let c = compare(&snap, &micro, v0_m3);
+                rec.publish(comparison_pub, sent.header.log_time_ns, &c)?;
+            }
         }
         state.psd_seen += 1;
     } else if topic == MICRO_LIFECYCLE.name || topic == MACRO_LIFECYCLE.name {

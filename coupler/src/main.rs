@@ -1,7 +1,5 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -101,10 +99,7 @@ fn run() -> Result<ExitCode> {
                     schemas::wall_clock_ns() % 1_000_000_000
                 ),
             };
-            let stop = Arc::new(AtomicBool::new(false));
-            let flag = stop.clone();
-            ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-                .context("installing the Ctrl-C handler")?;
+            let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
             return live::live(
                 live::LiveArgs {
                     scene,

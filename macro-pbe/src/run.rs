@@ -104,15 +104,8 @@ pub fn main() -> Result<ExitCode> {
     match cli.command {
         Command::Run { scene, run_id } => {
             let scene = SceneSource::load(scene.as_deref())?;
-            let stop = Arc::new(AtomicBool::new(false));
-            let flag = stop.clone();
-            ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-                .context("installing the Ctrl-C handler")?;
-            match live(&scene.scene, &run_id, stop.clone()) {
-                // Ctrl-C while waiting on the bus is an interruption, not an error
-                Err(_) if stop.load(Ordering::SeqCst) => Ok(ExitCode::from(130)),
-                other => other,
-            }
+            let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
+            schemas::signals::unless_interrupted(live(&scene.scene, &run_id, stop.clone()), &stop)
         }
         Command::Bench { json, out } => {
             crate::bench::bench(json, &out)?;
@@ -193,6 +186,8 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     };
 
     let mut solver: Option<PbeSolver> = None;
+    // the number of windows of the run, from its description
+    let mut windows: Option<u64> = None;
     // Some(n): the coupler finished after publishing n kernel updates
     let mut coupler_done: Option<u64> = None;
     let mut updates = 0u64;
@@ -210,12 +205,13 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
         }
         if stop.load(Ordering::Relaxed) {
             let t = solver.as_ref().map_or(0.0, |s| s.time_s());
-            life.send(
+            let last = life.send(
                 LifecycleEvent::Failed,
                 t,
                 "interrupted (Ctrl-C)",
                 counts(&psd_pub),
             )?;
+            schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last);
             return Ok(ExitCode::from(130));
         }
         // lifecycle first: every update sent before the coupler's last word is then already queued
@@ -228,7 +224,8 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
                 LifecycleEvent::Failed => {
                     let why = format!("the coupler failed: {}", m.message.reason);
                     let t = solver.as_ref().map_or(0.0, |s| s.time_s());
-                    life.send(LifecycleEvent::Failed, t, &why, counts(&psd_pub))?;
+                    let last = life.send(LifecycleEvent::Failed, t, &why, counts(&psd_pub))?;
+                    schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last);
                     bail!(why);
                 }
                 _ => {}
@@ -238,6 +235,7 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
             && let Some(r) = run_sub.try_recv()?
         {
             solver = Some(solver_for(&scene.macro_solver, &r.message)?);
+            windows = Some(r.message.windows as u64);
         }
         let mut worked = false;
         if let Some(s) = solver.as_mut() {
@@ -245,12 +243,13 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
                 let snap = match s.advance(&u.message) {
                     Ok(snap) => snap,
                     Err(e) => {
-                        life.send(
+                        let last = life.send(
                             LifecycleEvent::Failed,
                             s.time_s(),
                             &e.to_string(),
                             counts(&psd_pub),
                         )?;
+                        schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last);
                         return Err(e.into());
                     }
                 };
@@ -259,12 +258,17 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
                 worked = true;
             }
         }
+        // every window answered: done (the coupler speaks last)
+        if windows == Some(updates) {
+            break;
+        }
         if let Some(sent) = coupler_done
             && !worked
         {
             if updates != sent {
                 let why = format!("the coupler sent {sent} kernel updates but {updates} arrived");
-                life.send(LifecycleEvent::Failed, 0.0, &why, counts(&psd_pub))?;
+                let last = life.send(LifecycleEvent::Failed, 0.0, &why, counts(&psd_pub))?;
+                schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last);
                 bail!(why);
             }
             break;
@@ -274,7 +278,8 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
         }
     }
     let t = solver.as_ref().map_or(0.0, |s| s.time_s());
-    life.send(LifecycleEvent::Finished, t, "", counts(&psd_pub))?;
+    let last = life.send(LifecycleEvent::Finished, t, "", counts(&psd_pub))?;
+    schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last);
     Ok(ExitCode::SUCCESS)
 }
 

@@ -43,15 +43,8 @@ pub fn main() -> Result<ExitCode> {
     match cli.command {
         Command::Run { scene, run_id } => {
             let scene = SceneSource::load(scene.as_deref())?;
-            let stop = Arc::new(AtomicBool::new(false));
-            let flag = stop.clone();
-            ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-                .context("installing the Ctrl-C handler")?;
-            match run(&scene, &run_id, stop.clone()) {
-                // Ctrl-C while waiting on the bus is an interruption, not an error
-                Err(_) if stop.load(Ordering::SeqCst) => Ok(ExitCode::from(130)),
-                other => other,
-            }
+            let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
+            schemas::signals::unless_interrupted(run(&scene, &run_id, stop.clone()), &stop)
         }
     }
 }
@@ -133,23 +126,25 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
             anyhow::bail!("{why}; stopping at t = {} s", sim.time_s());
         }
         if stop.load(Ordering::Relaxed) {
-            life.send(
+            let last = life.send(
                 LifecycleEvent::Failed,
                 sim.time_s(),
                 "interrupted (Ctrl-C)",
                 counts(&run_pub, &stats_pub),
             )?;
+            schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
             return Ok(ExitCode::from(130));
         }
         while let Some(m) = coupler_life.try_recv()? {
             if matches!(m.message.event, LifecycleEvent::Failed) {
                 let why = format!("the coupler failed: {}", m.message.reason);
-                life.send(
+                let last = life.send(
                     LifecycleEvent::Failed,
                     sim.time_s(),
                     &why,
                     counts(&run_pub, &stats_pub),
                 )?;
+                schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
                 anyhow::bail!(why);
             }
         }
@@ -159,11 +154,12 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         let window = sim.run_window(k, t1, aggregate);
         stats_pub.send(schemas::sim_time_ns(t1), &window)?;
     }
-    life.send(
+    let last = life.send(
         LifecycleEvent::Finished,
         sim.time_s(),
         "",
         counts(&run_pub, &stats_pub),
     )?;
+    schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
     Ok(ExitCode::SUCCESS)
 }

@@ -20,6 +20,7 @@ pub mod messages;
 pub mod reader;
 pub mod recording;
 pub mod scene;
+pub mod signals;
 pub mod topics;
 
 /// Wall clock in nanoseconds since the Unix epoch.

@@ -1,6 +1,8 @@
 //! Lifecycle messages: how each process says it started, finished or failed.
 
-use crate::bus::{Bus, BusError, Publisher, Sent};
+use std::time::{Duration, Instant};
+
+use crate::bus::{Bus, BusError, Publisher, Sent, Subscriber};
 use crate::messages::{Lifecycle, LifecycleEvent, TopicCount};
 use crate::topics::{Process, lifecycle_topic};
 
@@ -48,4 +50,47 @@ impl LifecyclePublisher {
         };
         self.publisher.send(crate::sim_time_ns(sim_time_s), &msg)
     }
+}
+
+/// How long a stopping peer waits for the coupler's acknowledgement.
+pub const ACK_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// After a process's last lifecycle message (`last`, as sent): waits until
+/// the coupler acknowledges having recorded every message the process
+/// published, so that exiting cannot lose any (a publisher's samples go with
+/// it if the subscriber never mapped its memory). Returns whether the
+/// acknowledgement came before [`ACK_TIMEOUT`].
+pub fn await_ack(coupler_life: &Subscriber<Lifecycle>, process: Process, last: &Sent) -> bool {
+    let Ok(mine) = postcard::from_bytes::<Lifecycle>(&last.postcard) else {
+        return false;
+    };
+    // the last message counted those before it; it is recorded too
+    let want: Vec<(String, u64)> = mine
+        .published
+        .iter()
+        .map(|c| {
+            (
+                c.topic.clone(),
+                c.count + u64::from(c.topic.ends_with("/lifecycle")),
+            )
+        })
+        .collect();
+    let deadline = Instant::now() + ACK_TIMEOUT;
+    while Instant::now() < deadline {
+        while let Ok(Some(m)) = coupler_life.try_recv() {
+            let m = m.message;
+            if m.event == LifecycleEvent::Ack && m.reason == process.name() {
+                let covered = want.iter().all(|(topic, n)| {
+                    m.published
+                        .iter()
+                        .any(|c| &c.topic == topic && c.count >= *n)
+                });
+                if covered {
+                    return true;
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    false
 }

@@ -290,6 +290,11 @@ pub enum LifecycleEvent {
     Failed,
     /// A peer was seen to die; `reason` names it.
     PeerLost,
+    /// The coupler's receipt of a peer's last word: `reason` names the peer,
+    /// `published` the messages recorded from it per channel. A peer exits
+    /// only once its counts are acknowledged (or a timeout passes), so
+    /// nothing it published is lost when it stops.
+    Ack,
 }
 
 /// How many messages a process published on one of its channels.

@@ -362,6 +362,20 @@ fn check_chunk(c: &[u8]) -> Result<(), String> {
     if crc != 0 && crc32fast::hash(&data) != crc {
         return Err("CRC mismatch (corrupt)".into());
     }
+    // a chunk written without a CRC can still hold a corrupt record length
+    let mut at = 0usize;
+    while at < data.len() {
+        let len = data
+            .get(at + 1..at + 9)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+            .ok_or_else(|| format!("record at byte {at} of the chunk is cut off"))?;
+        if len > (data.len() - at - 9) as u64 {
+            return Err(format!(
+                "record at byte {at} of the chunk claims {len} bytes (corrupt)"
+            ));
+        }
+        at += 9 + len as usize;
+    }
     Ok(())
 }
 
@@ -493,7 +507,8 @@ mod tests {
         }
     }
 
-    /// Found by the fuzzer: a chunk whose record length overflowed an add.
+    /// Found by the fuzzer: a chunk whose record length overflowed an add,
+    /// and a chunk without CRC holding a corrupt record length.
     #[test]
     fn fuzz_regressions_are_errors_not_panics() {
         let bytes =

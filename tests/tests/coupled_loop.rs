@@ -13,7 +13,7 @@ use common::{bin, live, repo, run_ok as run, scratch};
 use schemas::messages::StatsWindow;
 use schemas::reader::Recording;
 use schemas::scene::Scene;
-use schemas::topics::{CHANNELS, KERNEL, PSD, RUN, STATS};
+use schemas::topics::{KERNEL, PSD, RUN, STATS};
 
 #[test]
 fn live_run_records_everything_and_replays_bit_for_bit() {
@@ -39,20 +39,7 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
 
     // the Rust reader: every channel gapless, every message typed
     let rec = Recording::open(&mcap).unwrap();
-    for c in &CHANNELS {
-        let seq: Vec<u64> = rec
-            .entries
-            .iter()
-            .filter(|e| e.topic == c.topic)
-            .map(|e| e.header.sequence)
-            .collect();
-        assert_eq!(
-            seq,
-            (0..seq.len() as u64).collect::<Vec<_>>(),
-            "{}",
-            c.topic
-        );
-    }
+    common::assert_gapless(&rec, "live run");
     let stats: Vec<StatsWindow> = rec
         .messages(STATS)
         .unwrap()

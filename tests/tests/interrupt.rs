@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use schemas::bus::{run_nodes, run_services};
 use schemas::messages::Lifecycle;
 use schemas::reader::Recording;
-use schemas::topics::{CHANNELS, MACRO_LIFECYCLE, MICRO_LIFECYCLE};
+use schemas::topics::{MACRO_LIFECYCLE, MICRO_LIFECYCLE};
 
 mod common;
 use common::{bin, repo, scratch};
@@ -88,20 +88,7 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
         // the recording: finished, gapless, and everything each peer published
         let rec = Recording::open(&out.join("run.mcap"))
             .unwrap_or_else(|e| panic!("rep {rep} ({delay:?}): {e}"));
-        for c in &CHANNELS {
-            let seq: Vec<u64> = rec
-                .entries
-                .iter()
-                .filter(|e| e.topic == c.topic)
-                .map(|e| e.header.sequence)
-                .collect();
-            assert_eq!(
-                seq,
-                (0..seq.len() as u64).collect::<Vec<_>>(),
-                "rep {rep}: {}",
-                c.topic
-            );
-        }
+        common::assert_gapless(&rec, &format!("rep {rep}"));
         for topic in [MICRO_LIFECYCLE, MACRO_LIFECYCLE] {
             let lives: Vec<Lifecycle> = rec
                 .messages(topic)

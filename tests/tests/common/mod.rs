@@ -59,3 +59,21 @@ pub fn live(scene: &Path, out: &Path, run_id: &str) -> Output {
             .arg("--quiet"),
     )
 }
+
+/// Every channel's sequence numbers in `rec` are 0, 1, 2, … with no gap.
+pub fn assert_gapless(rec: &schemas::reader::Recording, context: &str) {
+    for c in &schemas::topics::CHANNELS {
+        let seq: Vec<u64> = rec
+            .entries
+            .iter()
+            .filter(|e| e.topic == c.topic)
+            .map(|e| e.header.sequence)
+            .collect();
+        assert_eq!(
+            seq,
+            (0..seq.len() as u64).collect::<Vec<_>>(),
+            "{context}: {}",
+            c.topic
+        );
+    }
+}
