@@ -512,7 +512,7 @@ mod tests {
     #[test]
     fn fuzz_regressions_are_errors_not_panics() {
         let bytes =
-            include_bytes!("../../fuzz/corpus/recording_reader/regression-chunk-length-overflow");
+            include_bytes!("../tests/fuzz-regressions/regression-chunk-length-overflow");
         assert!(Recording::from_bytes(Path::new("x.mcap"), bytes).is_err());
         let _ = complete_prefix(bytes);
     }
