@@ -13,6 +13,7 @@ pub mod collision;
 pub mod event_driven;
 pub mod fenwick;
 pub mod kinetic_theory;
+pub mod shear_box;
 pub mod well_mixed;
 
 use schemas::scene::{MicroModel, Scene};

@@ -511,8 +511,7 @@ mod tests {
     /// and a chunk without CRC holding a corrupt record length.
     #[test]
     fn fuzz_regressions_are_errors_not_panics() {
-        let bytes =
-            include_bytes!("../tests/fuzz-regressions/regression-chunk-length-overflow");
+        let bytes = include_bytes!("../tests/fuzz-regressions/regression-chunk-length-overflow");
         assert!(Recording::from_bytes(Path::new("x.mcap"), bytes).is_err());
         let _ = complete_prefix(bytes);
     }
