@@ -248,24 +248,6 @@ impl Bus {
             .iter()
             .find_map(|&p| self.peer_gone(p).map(|how| (p, how)))
     }
-
-    /// Names of live iceoryx2 nodes of this run (for peer checks).
-    pub fn live_peers(&self) -> Vec<String> {
-        let mut names = Vec::new();
-        let suffix = format!("-{}", self.run_id);
-        let _ = Node::<Ipc>::list(Config::global_config(), |state| {
-            if let NodeState::Alive(view) = &state
-                && let Some(details) = view.details()
-            {
-                let n = details.name().to_string();
-                if n.ends_with(&suffix) {
-                    names.push(n.trim_end_matches(&suffix).to_owned());
-                }
-            }
-            CallbackProgression::Continue
-        });
-        names
-    }
 }
 
 /// Every iceoryx2 node of `run_id` on this machine, alive or dead, as

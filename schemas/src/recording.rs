@@ -333,3 +333,40 @@ impl RecordSink for MemorySink {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::topics::STATS;
+
+    /// The memory sink keeps what a file sink would write, in order.
+    #[test]
+    fn the_memory_sink_keeps_everything_in_order() {
+        let sink = MemorySink::default();
+        let mut s: Box<dyn RecordSink> = Box::new(sink.clone());
+        for k in 0..3u64 {
+            let m = RecordedMessage {
+                topic: STATS.name,
+                header: WireHeader {
+                    sequence: k,
+                    log_time_ns: k,
+                    publish_time_ns: 0,
+                },
+                json: format!("{{\"k\":{k}}}").into_bytes(),
+            };
+            s.message(m).unwrap();
+        }
+        s.metadata("run", BTreeMap::new()).unwrap();
+        s.finish().unwrap();
+        let r = sink.0.lock().unwrap();
+        assert!(r.finished);
+        assert_eq!(
+            r.messages
+                .iter()
+                .map(|m| m.header.sequence)
+                .collect::<Vec<_>>(),
+            vec![0, 1, 2]
+        );
+        assert_eq!(r.metadata.len(), 1);
+    }
+}
