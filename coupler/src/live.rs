@@ -16,8 +16,8 @@ use schemas::messages::{ClassCount, Lifecycle, LifecycleEvent, RunDescription, T
 use schemas::recording::{FileSink, RecordSink, RecordedMessage};
 use schemas::scene::SceneSource;
 use schemas::topics::{
-    CHANNELS, COMPARISON, COUPLER_LIFECYCLE, KERNEL, MACRO_LIFECYCLE, MICRO_LIFECYCLE, Message,
-    PSD, Process, RUN, STATS,
+    CHANNELS, COLLISION_GRID, COMPARISON, COUPLER_LIFECYCLE, KERNEL, LOG, MACRO_LIFECYCLE,
+    MICRO_LIFECYCLE, Message, PSD, Process, RUN, STATS,
 };
 
 use coupler::comparison::compare;
@@ -54,6 +54,10 @@ fn sibling_binary(name: &str) -> Result<PathBuf> {
     }
 }
 
+/// Starts a peer. Its stderr stays the terminal's (a pipe through the
+/// coupler would die with the coupler, and the survivors' last words with
+/// it); what it says on its lifecycle channel goes into the recording's
+/// foxglove.Log.
 fn spawn(process: Process, scene: &SceneSource, run_id: &str, scene_path: &Path) -> Result<Peer> {
     let bin = sibling_binary(process.name())?;
     let child = Command::new(&bin)
@@ -87,9 +91,46 @@ fn interrupt(peers: &mut [Peer]) {
 struct Recorder {
     sink: Box<dyn RecordSink>,
     counts: BTreeMap<&'static str, u64>,
+    /// Latest sim time recorded, ns: record-only channels are stamped with it.
+    t_ns: u64,
 }
 
 impl Recorder {
+    /// Records `msg` on a channel that only the recording has (Foxglove's
+    /// native types); its sequence numbers count from 0 like any other.
+    fn record_local<M: Message>(
+        &mut self,
+        topic: schemas::topics::Topic<M>,
+        log_time_ns: u64,
+        msg: &M,
+    ) -> Result<()> {
+        let channel = topic.channel();
+        let sequence = self.counts.get(channel.topic).copied().unwrap_or(0);
+        let sent = Sent {
+            header: schemas::bus::WireHeader {
+                sequence,
+                log_time_ns,
+                publish_time_ns: schemas::wall_clock_ns(),
+            },
+            postcard: schemas::bus::encode(msg)
+                .map_err(|e| anyhow!("encoding {}: {e}", channel.topic))?,
+        };
+        self.record(channel, &sent)
+    }
+
+    /// A foxglove.Log line from `process` at the latest sim time.
+    fn log(&mut self, process: &str, level: u8, message: &str) -> Result<()> {
+        let log = schemas::foxglove::Log {
+            timestamp: schemas::foxglove::Time::from_ns(self.t_ns),
+            level,
+            message: message.to_owned(),
+            name: process.to_owned(),
+            file: String::new(),
+            line: 0,
+        };
+        self.record_local(LOG, self.t_ns, &log)
+    }
+
     fn record(
         &mut self,
         channel: &'static schemas::topics::ChannelInfo,
@@ -98,6 +139,22 @@ impl Recorder {
         self.sink
             .message(RecordedMessage::from_sent(channel, sent)?)?;
         *self.counts.entry(channel.topic).or_default() += 1;
+        self.t_ns = self.t_ns.max(sent.header.log_time_ns);
+        // every lifecycle event is a log line too
+        if channel.topic.ends_with("/lifecycle")
+            && let Ok(l) = decode::<Lifecycle>(channel.topic, &sent.postcard)
+        {
+            let level = match l.event {
+                LifecycleEvent::Failed | LifecycleEvent::PeerLost => schemas::foxglove::ERROR,
+                _ => schemas::foxglove::INFO,
+            };
+            let text = if l.reason.is_empty() {
+                format!("{:?}", l.event)
+            } else {
+                format!("{:?}: {}", l.event, l.reason)
+            };
+            self.log(&l.process, level, &text)?;
+        }
         Ok(())
     }
 
@@ -152,6 +209,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let mut rec = Recorder {
         sink: Box::new(FileSink::create(&mcap_path)?),
         counts: BTreeMap::new(),
+        t_ns: 0,
     };
     let scene = &args.scene.scene;
     let mut run_meta = BTreeMap::new();
@@ -638,6 +696,11 @@ fn handle(
         state.run = Some(decode(topic, &sent.postcard)?);
     } else if topic == STATS.name {
         let w: schemas::messages::StatsWindow = decode(topic, &sent.postcard)?;
+        rec.record_local(
+            COLLISION_GRID,
+            sent.header.log_time_ns,
+            &schemas::foxglove::collision_grid(&w, sent.header.log_time_ns),
+        )?;
         let (update, _) = feeder.window(&w);
         if feeding {
             rec.publish(kernel_pub, sent.header.log_time_ns, &update)?;

@@ -72,12 +72,21 @@ fn walk(v: &Value, at: &str, found: &mut Vec<String>) {
                     "anyOf" | "oneOf" | "allOf" => {
                         found.push(format!("{here}: unions are not decoded"))
                     }
+                    "contentEncoding" if child != "base64" => {
+                        found.push(format!("{here}: bytes must be base64"))
+                    }
                     _ => {}
                 }
-                if k == "contentEncoding" && child != "base64" {
-                    found.push(format!("{here}: bytes must be base64"));
+                if k == "properties"
+                    && let Value::Object(props) = child
+                {
+                    // keys here are field names (a field may be called "type"), values schemas
+                    for (name, schema) in props {
+                        walk(schema, &format!("{here}/{name}"), found);
+                    }
+                } else {
+                    walk(child, &here, found);
                 }
-                walk(child, &here, found);
             }
         }
         Value::Array(items) => {

@@ -14,6 +14,7 @@
 pub mod bus;
 pub mod chart;
 pub mod exposure;
+pub mod foxglove;
 pub mod jsonschema;
 pub mod lifecycle;
 pub mod messages;

@@ -53,6 +53,13 @@ message!(
     Lifecycle
 );
 
+impl Message for crate::foxglove::Grid {
+    const SCHEMA_NAME: &'static str = "foxglove.Grid";
+}
+impl Message for crate::foxglove::Log {
+    const SCHEMA_NAME: &'static str = "foxglove.Log";
+}
+
 /// A typed topic name.
 pub struct Topic<M> {
     pub name: &'static str,
@@ -88,6 +95,9 @@ pub const COMPARISON: Topic<Comparison> = Topic::new("/coupler/comparison");
 pub const COUPLER_LIFECYCLE: Topic<Lifecycle> = Topic::new("/coupler/lifecycle");
 pub const PSD: Topic<PsdSnapshot> = Topic::new("/macro/psd");
 pub const MACRO_LIFECYCLE: Topic<Lifecycle> = Topic::new("/macro/lifecycle");
+/// Recorded by the coupler only (not on the bus): Foxglove's native types.
+pub const COLLISION_GRID: Topic<crate::foxglove::Grid> = Topic::new("/foxglove/collisions");
+pub const LOG: Topic<crate::foxglove::Log> = Topic::new("/foxglove/log");
 
 /// The lifecycle topic of a process.
 pub fn lifecycle_topic(process: Process) -> Topic<Lifecycle> {
@@ -134,7 +144,7 @@ const fn info<M: Message>(
 use Process::{Coupler, Macro, Micro};
 
 /// Every channel of a run.
-pub static CHANNELS: [ChannelInfo; 8] = [
+pub static CHANNELS: [ChannelInfo; 10] = [
     info(RUN, Micro, &[Coupler, Macro]),
     info(STATS, Micro, &[Coupler]),
     info(MICRO_LIFECYCLE, Micro, &[Coupler]),
@@ -143,6 +153,8 @@ pub static CHANNELS: [ChannelInfo; 8] = [
     info(COUPLER_LIFECYCLE, Coupler, &[Micro, Macro]),
     info(PSD, Macro, &[Coupler]),
     info(MACRO_LIFECYCLE, Macro, &[Coupler]),
+    info(COLLISION_GRID, Coupler, &[]),
+    info(LOG, Coupler, &[]),
 ];
 
 /// The channel table entry for a topic name.

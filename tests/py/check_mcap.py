@@ -11,6 +11,7 @@ on each of its channels.
 
 Prints a JSON summary on stdout; exits 1 with the reasons on any failure.
 """
+import base64
 import json
 import sys
 from collections import defaultdict
@@ -32,10 +33,58 @@ def foxglove_violations(schema, at=""):
                 out.append(f"{here}: unions are not decoded")
             if k == "contentEncoding" and v != "base64":
                 out.append(f"{here}: bytes must be base64")
-            out += foxglove_violations(v, here)
+            if k == "properties" and isinstance(v, dict):
+                # keys are field names (a field may be called "type"), values schemas
+                for name, sub in v.items():
+                    out += foxglove_violations(sub, f"{here}/{name}")
+            else:
+                out += foxglove_violations(v, here)
     elif isinstance(schema, list):
         for i, v in enumerate(schema):
             out += foxglove_violations(v, f"{at}/{i}")
+    return out
+
+
+# Foxglove's published definitions: field → JSON type of the decoded value
+FOXGLOVE_FIELDS = {
+    "foxglove.Grid": {
+        "timestamp": dict, "frame_id": str, "pose": dict, "column_count": int,
+        "cell_size": dict, "row_stride": int, "cell_stride": int, "fields": list, "data": str,
+    },
+    "foxglove.Log": {
+        "timestamp": dict, "level": int, "message": str, "name": str, "file": str, "line": int,
+    },
+}
+
+
+def check_foxglove(schema_name, schema, data, where):
+    """The well-known types carry exactly Foxglove's fields, well formed."""
+    want = FOXGLOVE_FIELDS[schema_name]
+    out = []
+    if set(data) != set(want):
+        out.append(f"{where}: fields {sorted(data)} are not {schema_name}'s {sorted(want)}")
+        return out
+    for k, t in want.items():
+        if not isinstance(data[k], t):
+            out.append(f"{where}: {k} is {type(data[k]).__name__}, want {t.__name__}")
+    ts = data["timestamp"]
+    if set(ts) != {"sec", "nsec"} or not (0 <= ts["nsec"] < 10**9):
+        out.append(f"{where}: timestamp {ts} is not {{sec, nsec}}")
+    if schema_name == "foxglove.Log" and not 0 <= data["level"] <= 5:
+        out.append(f"{where}: level {data['level']} not a foxglove.LogLevel")
+    if schema_name == "foxglove.Grid":
+        if schema["properties"]["data"].get("contentEncoding") != "base64":
+            out.append(f"{where}: data is not marked contentEncoding base64")
+        raw = base64.b64decode(data["data"], validate=True)
+        rows = len(raw) // data["row_stride"] if data["row_stride"] else 0
+        if rows * data["row_stride"] != len(raw) or data["column_count"] * data["cell_stride"] > data["row_stride"]:
+            out.append(f"{where}: {len(raw)} data bytes do not fit the strides")
+        for f in data["fields"]:
+            if set(f) != {"name", "offset", "type"} or not 1 <= f["type"] <= 8:
+                out.append(f"{where}: field {f} is not a foxglove.PackedElementField")
+        p = data["pose"]
+        if set(p) != {"position", "orientation"} or set(p["orientation"]) != {"x", "y", "z", "w"}:
+            out.append(f"{where}: pose {p} is not a foxglove.Pose")
     return out
 
 
@@ -48,6 +97,7 @@ def main(path):
             print(f"{path}: no summary section", file=sys.stderr)
             return 1
         validators = {}
+        schemas_by_channel = {}
         for cid, ch in summary.channels.items():
             schema = summary.schemas[ch.schema_id]
             if schema.encoding != "jsonschema" or ch.message_encoding != "json":
@@ -59,6 +109,7 @@ def main(path):
             errors += [f"{ch.topic}: {v}" for v in foxglove_violations(doc)]
             Draft7Validator.check_schema(doc)
             validators[cid] = Draft7Validator(doc)
+            schemas_by_channel[cid] = (schema.name, doc)
         seqs = defaultdict(list)
         last_log = {}
         finished = {}
@@ -67,6 +118,12 @@ def main(path):
             for e in validators[ch.id].iter_errors(data):
                 errors.append(f"{ch.topic} #{msg.sequence}: {e.message}")
             seqs[ch.topic].append(msg.sequence)
+            name, doc = schemas_by_channel[ch.id]
+            if name in FOXGLOVE_FIELDS:
+                errors += check_foxglove(name, doc, data, f"{ch.topic} #{msg.sequence}")
+            # log_time is simulation time: a window's at its end
+            if ch.topic == "/micro/stats" and msg.log_time != round(data["t1_s"] * 1e9):
+                errors.append(f"{ch.topic} #{msg.sequence}: log_time {msg.log_time} is not t1 = {data['t1_s']} s")
             if ch.topic in last_log and msg.log_time < last_log[ch.topic]:
                 errors.append(f"{ch.topic} #{msg.sequence}: log_time goes back")
             last_log[ch.topic] = msg.log_time

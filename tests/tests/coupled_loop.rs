@@ -32,6 +32,9 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
     assert_eq!(summary["channels"]["/micro/stats"], windows);
     assert_eq!(summary["channels"]["/coupler/kernel"], windows);
     assert_eq!(summary["channels"]["/macro/psd"], windows);
+    // Foxglove's native channels: a collision grid per window, and a log line per lifecycle event
+    assert_eq!(summary["channels"]["/foxglove/collisions"], windows);
+    assert!(summary["channels"]["/foxglove/log"].as_u64().unwrap() >= 6);
     assert_eq!(
         summary["finished"],
         serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])

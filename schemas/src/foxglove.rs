@@ -1,0 +1,159 @@
+//! Channels Foxglove shows natively, written by the coupler into every
+//! recording beside the project's own: the collision counts of each window
+//! as a `foxglove.Grid` (rows i, columns j, one float32 per unordered class
+//! pair, mirrored), and every process's log lines as `foxglove.Log`.
+//!
+//! Field names and types follow Foxglove's published message definitions
+//! (foxglove/schemas); JSON encoding with bytes as base64 strings marked
+//! `"contentEncoding": "base64"`. Enums are plain integers (Foxglove's own
+//! schemas write them as `oneOf` of consts, which the Foxglove-subset rule
+//! of this project avoids; the decoded values are the same).
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct Time {
+    pub sec: u32,
+    pub nsec: u32,
+}
+
+impl Time {
+    pub fn from_ns(ns: u64) -> Self {
+        Time {
+            sec: (ns / 1_000_000_000) as u32,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Vector2 {
+    pub x: f64,
+    pub y: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Pose {
+    pub position: Vector3,
+    pub orientation: Quaternion,
+}
+
+impl Pose {
+    pub const IDENTITY: Pose = Pose {
+        position: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+        },
+        orientation: Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        },
+    };
+}
+
+/// foxglove.NumericType values.
+pub const FLOAT32: u8 = 7;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PackedElementField {
+    pub name: String,
+    pub offset: u32,
+    /// foxglove.NumericType (7 = FLOAT32).
+    #[serde(rename = "type")]
+    pub numeric_type: u8,
+}
+
+mod base64_bytes {
+    use base64::Engine;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(b: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&base64::engine::general_purpose::STANDARD.encode(b))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let text = String::deserialize(d)?;
+        base64::engine::general_purpose::STANDARD
+            .decode(text)
+            .map_err(serde::de::Error::custom)
+    }
+}
+
+/// foxglove.Grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Grid {
+    pub timestamp: Time,
+    pub frame_id: String,
+    pub pose: Pose,
+    pub column_count: u32,
+    pub cell_size: Vector2,
+    pub row_stride: u32,
+    pub cell_stride: u32,
+    pub fields: Vec<PackedElementField>,
+    #[serde(with = "base64_bytes")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
+    pub data: Vec<u8>,
+}
+
+/// foxglove.LogLevel values.
+pub const INFO: u8 = 2;
+pub const WARNING: u8 = 3;
+pub const ERROR: u8 = 4;
+
+/// foxglove.Log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Log {
+    pub timestamp: Time,
+    /// foxglove.LogLevel: 1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL.
+    pub level: u8,
+    pub message: String,
+    pub name: String,
+    pub file: String,
+    pub line: u32,
+}
+
+/// The collision counts of a window as a square float32 grid over classes
+/// 1..=n (cell (i, j) at row i−1, column j−1; same value at (j, i)).
+pub fn collision_grid(w: &crate::messages::StatsWindow, timestamp_ns: u64) -> Grid {
+    let n = w.pairs.iter().map(|p| p.j).max().unwrap_or(1) as usize;
+    let mut cells = vec![0f32; n * n];
+    for p in &w.pairs {
+        let (i, j) = (p.i as usize - 1, p.j as usize - 1);
+        cells[i * n + j] = p.collisions as f32;
+        cells[j * n + i] = p.collisions as f32;
+    }
+    Grid {
+        timestamp: Time::from_ns(timestamp_ns),
+        frame_id: "collisions".into(),
+        pose: Pose::IDENTITY,
+        column_count: n as u32,
+        cell_size: Vector2 { x: 1.0, y: 1.0 },
+        row_stride: 4 * n as u32,
+        cell_stride: 4,
+        fields: vec![PackedElementField {
+            name: "collisions".into(),
+            offset: 0,
+            numeric_type: FLOAT32,
+        }],
+        data: cells.iter().flat_map(|c| c.to_le_bytes()).collect(),
+    }
+}
