@@ -712,11 +712,11 @@ fn handle(
         state.sim_time_s = w.t1_s;
     } else if topic == PSD.name {
         let snap: schemas::messages::PsdSnapshot = decode(topic, &sent.postcard)?;
-        if let Some(micro) = state.micro_counts_by_window.remove(&snap.window) {
-            if feeding {
-                let c = compare(&snap, &micro, v0_m3);
-                rec.publish(comparison_pub, sent.header.log_time_ns, &c)?;
-            }
+        if let Some(micro) = state.micro_counts_by_window.remove(&snap.window)
+            && feeding
+        {
+            let c = compare(&snap, &micro, v0_m3);
+            rec.publish(comparison_pub, sent.header.log_time_ns, &c)?;
         }
         state.psd_seen += 1;
     } else if topic == MICRO_LIFECYCLE.name || topic == MACRO_LIFECYCLE.name {
