@@ -345,7 +345,6 @@ fn run_loop(
     let mut interrupted_at: Option<Instant> = None;
     let mut last_check = Instant::now();
     let mut lost_peer: Option<Process> = None;
-    let mut suspect: Option<Process> = None;
     // asked to stop (Failed published): peers get a moment to stop on their own
     let mut failed_at: Option<Instant> = None;
 
@@ -386,24 +385,18 @@ fn run_loop(
             && !coupler_finished
             && let Some((dead, how)) = bus.lost_peer_every(&expected_peers(&state), &mut last_check)
         {
-            // A node that is merely gone may belong to a peer whose
-            // `finished` is still in flight: only a second sighting, a check
-            // later and after another drain, counts. A dead node counts at once.
-            if how == "dead" || suspect == Some(dead) {
-                let how = format!("(its iceoryx2 node is {how}: killed?)");
-                let why = peer_lost(
-                    dead,
-                    &how,
-                    &state,
-                    &mut life,
-                    rec,
-                    &kernel_pub,
-                    &comparison_pub,
-                )?;
-                state.failure = Some(why);
-            } else {
-                suspect = Some(dead);
-            }
+            // (a merely absent node counts only at its second sighting, see lost_peer_every)
+            let how = format!("(its iceoryx2 node is {how}: killed?)");
+            let why = peer_lost(
+                dead,
+                &how,
+                &state,
+                &mut life,
+                rec,
+                &kernel_pub,
+                &comparison_pub,
+            )?;
+            state.failure = Some(why);
         }
         if state.failure.is_some()
             && failed_at.is_none()

@@ -87,6 +87,8 @@ pub struct Bus {
     run_id: String,
     process: Process,
     stop: Arc<AtomicBool>,
+    /// A peer seen absent once (see [`Bus::lost_peer_every`]).
+    suspect: std::cell::Cell<Option<Process>>,
 }
 
 type Service =
@@ -111,6 +113,7 @@ impl Bus {
             run_id: run_id.to_owned(),
             process,
             stop,
+            suspect: std::cell::Cell::new(None),
         })
     }
 
@@ -235,6 +238,9 @@ impl Bus {
 
     /// The first of `peers` that is gone (see [`Bus::peer_gone`]), checked at
     /// most every [`PEER_CHECK`]; `last` is the caller's time of the last check.
+    /// A dead node counts at once; a node merely absent only when it is still
+    /// absent at the next check (a node just being created, or a peer whose
+    /// last message is still in flight, is not a death).
     pub fn lost_peer_every(
         &self,
         peers: &[Process],
@@ -244,9 +250,20 @@ impl Bus {
             return None;
         }
         *last = Instant::now();
-        peers
+        let found = peers
             .iter()
-            .find_map(|&p| self.peer_gone(p).map(|how| (p, how)))
+            .find_map(|&p| self.peer_gone(p).map(|how| (p, how)));
+        match found {
+            Some((p, "gone")) if self.suspect.get() != Some(p) => {
+                self.suspect.set(Some(p));
+                None
+            }
+            Some(lost) => Some(lost),
+            None => {
+                self.suspect.set(None);
+                None
+            }
+        }
     }
 }
 

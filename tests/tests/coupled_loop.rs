@@ -173,3 +173,46 @@ fn two_runs_at_once_never_see_each_other() {
     let _ = std::fs::remove_dir_all(&a_dir);
     let _ = std::fs::remove_dir_all(&b_dir);
 }
+
+/// The three-terminal way: micro-dpm and macro-pbe started by hand first,
+/// the coupler attaching to them.
+#[test]
+fn attach_to_processes_started_by_hand() {
+    let dir = scratch("attach");
+    let scene = repo().join("scenes/quickstart.toml");
+    let run_id = format!("attach-{}", std::process::id());
+    let mut peers: Vec<_> = ["macro-pbe", "micro-dpm"]
+        .iter()
+        .map(|p| {
+            Command::new(bin(p))
+                .arg("run")
+                .arg(&scene)
+                .arg("--run-id")
+                .arg(&run_id)
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    run(Command::new(bin("coupler"))
+        .arg("live")
+        .arg(&scene)
+        .arg("--attach")
+        .arg("--run-id")
+        .arg(&run_id)
+        .arg("--out")
+        .arg(&dir)
+        .arg("--quiet"));
+    for p in &mut peers {
+        assert!(p.wait().unwrap().success());
+    }
+    let py = run(Command::new("python3")
+        .arg(repo().join("tests/py/check_mcap.py"))
+        .arg(dir.join("run.mcap")));
+    let summary: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    assert_eq!(
+        summary["finished"],
+        serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
