@@ -37,7 +37,9 @@ fn a_slow_subscriber_loses_nothing_and_a_stuck_one_cannot_hang_the_publisher() {
         let sub = bus.subscriber(MICRO_LIFECYCLE).unwrap();
         ready_tx.send(()).unwrap();
         let mut got = Vec::new();
-        while (got.len() as u64) < total {
+        // bounded: a lost message must fail the test, not hang it
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while (got.len() as u64) < total && Instant::now() < deadline {
             match sub.try_recv().unwrap() {
                 Some(m) => {
                     got.push(m.header.sequence);
