@@ -82,55 +82,26 @@ pub fn integrate(
     integrator: Integrator,
 ) -> Result<Steps, String> {
     let y0 = y.to_vec();
+    let go = |which: Integrator, max_steps: usize, y: &mut [f64]| {
+        run(scheme, scale, &y0, y, t0, t1, tol, which, max_steps)
+    };
     match integrator {
         Integrator::Auto => {
             let s = scale(t0).abs().max(scale(t1).abs());
             if stiffness(scheme, s, y, t1 - t0, tol.atol) > STIFF {
-                return run(
-                    scheme,
-                    scale,
-                    &y0,
-                    y,
-                    t0,
-                    t1,
-                    tol,
-                    Integrator::Bdf,
-                    MAX_STEPS,
-                )
-                .map_err(|e| e.0);
+                return go(Integrator::Bdf, MAX_STEPS, y).map_err(|e| e.0);
             }
-            match run(
-                scheme,
-                scale,
-                &y0,
-                y,
-                t0,
-                t1,
-                tol,
-                Integrator::Tsit45,
-                AUTO_SWITCH,
-            ) {
+            match go(Integrator::Tsit45, AUTO_SWITCH, y) {
                 Ok(steps) => Ok(steps),
                 Err(Failure(_, true, wasted)) => {
-                    let mut steps = run(
-                        scheme,
-                        scale,
-                        &y0,
-                        y,
-                        t0,
-                        t1,
-                        tol,
-                        Integrator::Bdf,
-                        MAX_STEPS,
-                    )
-                    .map_err(|e| e.0)?;
+                    let mut steps = go(Integrator::Bdf, MAX_STEPS, y).map_err(|e| e.0)?;
                     steps.rhs_evals += wasted;
                     Ok(steps)
                 }
                 Err(e) => Err(e.0),
             }
         }
-        chosen => run(scheme, scale, &y0, y, t0, t1, tol, chosen, MAX_STEPS).map_err(|e| e.0),
+        chosen => go(chosen, MAX_STEPS, y).map_err(|e| e.0),
     }
 }
 
