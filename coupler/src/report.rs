@@ -50,6 +50,18 @@ fn font() -> Result<()> {
         .map_err(|_| anyhow::anyhow!("the chart font is not a usable TrueType font"))
 }
 
+/// The legend box every figure uses.
+fn legend<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, SVGBackend<'a>, CT>,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = v
         .filter(|x| x.is_finite())
@@ -199,11 +211,7 @@ fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
         ))?
         .label("least squares [T5.6]")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    legend(&mut chart)?;
     Ok(())
 }
 
@@ -257,11 +265,7 @@ fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart)?;
     }
     Ok(())
 }
@@ -335,11 +339,7 @@ fn distributions(d: &Data, area: &Plot) -> Result<()> {
         .draw_series(LineSeries::new(macro_pts, BLUE.stroke_width(2)))?
         .label("macro, end")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    legend(&mut chart)?;
     Ok(())
 }
 
@@ -404,11 +404,7 @@ fn moments(d: &Data, area: &Plot) -> Result<()> {
             .map(|p| (p.t_s, rel(i, [p.mu0, p.mu1_m3, p.mu2_m6][i])));
         chart.draw_series(LineSeries::new(macro_line, color))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    legend(&mut chart)?;
     Ok(())
 }
 

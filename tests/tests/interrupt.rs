@@ -4,7 +4,6 @@
 //! is left behind.
 
 use std::os::unix::process::CommandExt;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use schemas::bus::{run_nodes, run_services};
@@ -13,7 +12,7 @@ use schemas::reader::Recording;
 use schemas::topics::{MACRO_LIFECYCLE, MICRO_LIFECYCLE};
 
 mod common;
-use common::{bin, repo, scratch};
+use common::{repo, scratch};
 
 #[test]
 fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
@@ -39,14 +38,7 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
         let delay = Duration::from_millis(20 + (x >> 33) % 650);
         let run_id = format!("int-{}-{rep}", std::process::id());
         let out = dir.join(format!("r{rep}"));
-        let mut child = Command::new(bin("coupler"))
-            .arg("live")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&out)
-            .arg("--run-id")
-            .arg(&run_id)
-            .arg("--quiet")
+        let mut child = common::live_command(&scene, &out, &run_id)
             .process_group(0)
             .spawn()
             .unwrap();

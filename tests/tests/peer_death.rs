@@ -56,14 +56,7 @@ fn a_killed_peer_is_noticed_named_and_recorded() {
     for victim in ["micro-dpm", "macro-pbe", "coupler"] {
         let run_id = format!("kill-{}-{victim}", std::process::id());
         let out = dir.join(victim);
-        let mut coupler = Command::new(bin("coupler"))
-            .arg("live")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&out)
-            .arg("--run-id")
-            .arg(&run_id)
-            .arg("--quiet")
+        let mut coupler = common::live_command(&scene, &out, &run_id)
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();

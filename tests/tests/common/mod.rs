@@ -46,18 +46,22 @@ pub fn run_ok(cmd: &mut Command) -> Output {
     out
 }
 
+/// `coupler live SCENE --out OUT --run-id ID --quiet`, not yet started.
+pub fn live_command(scene: &Path, out: &Path, run_id: &str) -> Command {
+    let mut c = Command::new(bin("coupler"));
+    c.arg("live")
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .arg("--run-id")
+        .arg(run_id)
+        .arg("--quiet");
+    c
+}
+
 /// `coupler live SCENE --out OUT --run-id ID --quiet`, which must succeed.
 pub fn live(scene: &Path, out: &Path, run_id: &str) -> Output {
-    run_ok(
-        Command::new(bin("coupler"))
-            .arg("live")
-            .arg(scene)
-            .arg("--out")
-            .arg(out)
-            .arg("--run-id")
-            .arg(run_id)
-            .arg("--quiet"),
-    )
+    run_ok(&mut live_command(scene, out, run_id))
 }
 
 /// Every channel's sequence numbers in `rec` are 0, 1, 2, … with no gap.
