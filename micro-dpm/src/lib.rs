@@ -10,9 +10,12 @@
 //! The bus loop is in the binary (`src/run.rs`); this library does no I/O.
 
 pub mod collision;
+pub mod drag;
 pub mod event_driven;
 pub mod fenwick;
+pub mod gas;
 pub mod kinetic_theory;
+pub mod pressure_solve;
 pub mod shear_box;
 pub mod well_mixed;
 
@@ -33,5 +36,6 @@ pub fn well_mixed_params(scene: &Scene) -> Option<WellMixedParams> {
                 seed: scene.scene.seed,
             })
         }
+        MicroModel::Pseudo3dBed => None,
     }
 }

@@ -11,6 +11,7 @@
 //! * [`scene`]: the scene file every process reads.
 //! * [`exposure`]: the pair exposures ∫N_i N_j dt reconstructed from a window.
 
+pub mod bed_spec;
 pub mod bus;
 pub mod chart;
 pub mod exposure;

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use thiserror::Error;
 
+pub use crate::bed_spec::{BedSpec, ContactSpec, DragChoice};
+
 /// The scene used when none is given (`coupler live` with no argument).
 pub const QUICKSTART: &str = include_str!("../../scenes/quickstart.toml");
 
@@ -26,6 +28,10 @@ pub struct Scene {
     pub particles: Particles,
     /// Present when `scene.model = "well-mixed"`.
     pub well_mixed: Option<WellMixed>,
+    /// Present when `scene.model = "pseudo3d-bed"`.
+    pub bed: Option<BedSpec>,
+    /// Collision parameters of a bed scene (the study's text when absent).
+    pub contact: Option<ContactSpec>,
     #[serde(rename = "macro", default)]
     pub macro_solver: MacroSpec,
     #[serde(default)]
@@ -82,12 +88,16 @@ pub struct SceneMeta {
 pub enum MicroModel {
     /// No geometry, no gas: the exact Marcus–Lushnikov process [MODEL.md §1].
     WellMixed,
+    /// The pseudo-3D fluidized bed: hard spheres in 3D, gas in 2D [MODEL.md §2].
+    #[serde(rename = "pseudo3d-bed")]
+    Pseudo3dBed,
 }
 
 impl MicroModel {
     pub fn name(self) -> &'static str {
         match self {
             MicroModel::WellMixed => "well-mixed",
+            MicroModel::Pseudo3dBed => "pseudo3d-bed",
         }
     }
 }
@@ -376,6 +386,27 @@ impl Scene {
                     ));
                 }
             }
+            MicroModel::Pseudo3dBed => {
+                let b = self.bed.as_ref().ok_or(
+                    "`scene.model` = \"pseudo3d-bed\" needs a [bed] table (width_m, height_m, depth_m, cells_x, cells_z, inflow_m_s, ...); see scenes/pseudo3d-*.toml",
+                )?;
+                b.validate(p.smallest_diameter_m, p.initial_counts.len())?;
+                self.contact_spec().validate()?;
+            }
+        }
+        if self.scene.model != MicroModel::WellMixed && self.well_mixed.is_some() {
+            return Err(format!(
+                "[well_mixed] is only read when `scene.model` = \"well-mixed\" (here \"{}\"); remove it",
+                self.scene.model.name()
+            ));
+        }
+        if self.scene.model != MicroModel::Pseudo3dBed
+            && (self.bed.is_some() || self.contact.is_some())
+        {
+            return Err(format!(
+                "[bed] and [contact] are only read when `scene.model` = \"pseudo3d-bed\" (here \"{}\"); remove them",
+                self.scene.model.name()
+            ));
         }
         self.macro_solver.validate(p.initial_counts.len())?;
         positive("coupler.eta_sliding_s", self.coupler.eta_sliding_s)?;
@@ -385,6 +416,11 @@ impl Scene {
     /// Volume of a class-1 particle, m³.
     pub fn v0_m3(&self) -> f64 {
         std::f64::consts::PI / 6.0 * self.particles.smallest_diameter_m.powi(3)
+    }
+
+    /// The collision parameters: `[contact]`, or the study's text.
+    pub fn contact_spec(&self) -> ContactSpec {
+        self.contact.clone().unwrap_or(ContactSpec::STUDY_TEXT)
     }
 
     /// Number of statistics windows.

@@ -1,0 +1,250 @@
+//! The pressure-correction linear system: a symmetric positive definite
+//! five-point matrix on the nx × nz cell grid, solved by conjugate
+//! gradients with an incomplete-Cholesky IC(0) preconditioner (ICCG, the
+//! study's solver [MODEL.md §2.2]).
+//!
+//! Why a hand-written ICCG and not a library: the matrix changes every flow
+//! step (porosity and drag enter its coefficients), so a direct sparse
+//! Cholesky (nalgebra-sparse) would refactor each step at O(n·nx²), while
+//! the correction is small and a warm-started ICCG needs a few iterations
+//! of O(n). IC(0) of a five-point matrix is a diagonal recurrence of a few
+//! lines; the tests check it against a dense Cholesky solve.
+
+/// A · p = b with A = diag − west/east/south/north couplings; `w[c]` is the
+/// coupling of cell c with its west neighbour (0 on the west wall), `s[c]`
+/// with its south neighbour. East/north are the transposes.
+#[derive(Debug, Clone)]
+pub struct FivePoint {
+    pub nx: usize,
+    pub nz: usize,
+    pub diag: Vec<f64>,
+    pub west: Vec<f64>,
+    pub south: Vec<f64>,
+}
+
+/// Why a solve failed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveFailure {
+    pub iterations: usize,
+    pub relative_residual: f64,
+    /// Cell with the largest residual.
+    pub worst_cell: usize,
+}
+
+impl FivePoint {
+    pub fn new(nx: usize, nz: usize) -> Self {
+        FivePoint {
+            nx,
+            nz,
+            diag: vec![0.0; nx * nz],
+            west: vec![0.0; nx * nz],
+            south: vec![0.0; nx * nz],
+        }
+    }
+
+    /// y = A x
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let nx = self.nx;
+        for c in 0..x.len() {
+            let mut v = self.diag[c] * x[c];
+            if c % nx > 0 {
+                v -= self.west[c] * x[c - 1];
+            }
+            if c % nx + 1 < nx {
+                v -= self.west[c + 1] * x[c + 1];
+            }
+            if c >= nx {
+                v -= self.south[c] * x[c - nx];
+            }
+            if c + nx < x.len() {
+                v -= self.south[c + nx] * x[c + nx];
+            }
+            y[c] = v;
+        }
+    }
+
+    /// IC(0): the pivots d of L D Lᵀ with L's off-diagonals those of A.
+    fn ic0(&self) -> Vec<f64> {
+        let nx = self.nx;
+        let mut d = vec![0.0; self.diag.len()];
+        for c in 0..d.len() {
+            let mut v = self.diag[c];
+            if c % nx > 0 {
+                v -= self.west[c] * self.west[c] / d[c - 1];
+            }
+            if c >= nx {
+                v -= self.south[c] * self.south[c] / d[c - nx];
+            }
+            // a breakdown (never for an M-matrix) falls back to Jacobi
+            d[c] = if v > 0.0 { v } else { self.diag[c] };
+        }
+        d
+    }
+
+    /// z = (L D Lᵀ)⁻¹ r with L = D − lower couplings, scaled.
+    fn precondition(&self, d: &[f64], r: &[f64], z: &mut [f64]) {
+        let nx = self.nx;
+        let n = r.len();
+        // forward: (D + L) y = r
+        for c in 0..n {
+            let mut v = r[c];
+            if c % nx > 0 {
+                v += self.west[c] * z[c - 1];
+            }
+            if c >= nx {
+                v += self.south[c] * z[c - nx];
+            }
+            z[c] = v / d[c];
+        }
+        // backward: (D + Lᵀ) x = D y
+        for c in (0..n).rev() {
+            let mut v = z[c] * d[c];
+            if c % nx + 1 < nx {
+                v += self.west[c + 1] * z[c + 1];
+            }
+            if c + nx < n {
+                v += self.south[c + nx] * z[c + nx];
+            }
+            z[c] = v / d[c];
+        }
+    }
+
+    /// Solves A x = b from the initial guess in `x` to ‖r‖ ≤ rtol ‖b‖ (or
+    /// ‖r‖ ≤ atol). Returns the iterations used.
+    pub fn solve(
+        &self,
+        b: &[f64],
+        x: &mut [f64],
+        rtol: f64,
+        atol: f64,
+        max_iterations: usize,
+    ) -> Result<usize, SolveFailure> {
+        let n = b.len();
+        let d = self.ic0();
+        let mut r = vec![0.0; n];
+        self.apply(x, &mut r);
+        for c in 0..n {
+            r[c] = b[c] - r[c];
+        }
+        let bnorm = norm(b).max(f64::MIN_POSITIVE);
+        let goal = (rtol * bnorm).max(atol);
+        let mut z = vec![0.0; n];
+        self.precondition(&d, &r, &mut z);
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let mut q = vec![0.0; n];
+        for it in 0..=max_iterations {
+            let rn = norm(&r);
+            if !rn.is_finite() {
+                break;
+            }
+            if rn <= goal {
+                return Ok(it);
+            }
+            if it == max_iterations {
+                break;
+            }
+            self.apply(&p, &mut q);
+            let alpha = rz / dot(&p, &q);
+            for c in 0..n {
+                x[c] += alpha * p[c];
+                r[c] -= alpha * q[c];
+            }
+            self.precondition(&d, &r, &mut z);
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for c in 0..n {
+                p[c] = z[c] + beta * p[c];
+            }
+        }
+        let worst_cell = (0..n)
+            .max_by(|&a, &b| r[a].abs().total_cmp(&r[b].abs()))
+            .unwrap_or(0);
+        Err(SolveFailure {
+            iterations: max_iterations,
+            relative_residual: norm(&r) / bnorm,
+            worst_cell,
+        })
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn norm(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    fn random_system(nx: usize, nz: usize, seed: u64) -> FivePoint {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut a = FivePoint::new(nx, nz);
+        for c in 0..nx * nz {
+            if c % nx > 0 {
+                a.west[c] = rng.random_range(0.1..10.0);
+            }
+            if c >= nx {
+                a.south[c] = rng.random_range(0.1..10.0);
+            }
+        }
+        for c in 0..nx * nz {
+            let mut s = a.west[c] + a.south[c];
+            if c % nx + 1 < nx {
+                s += a.west[c + 1];
+            }
+            if c + nx < nx * nz {
+                s += a.south[c + nx];
+            } else {
+                s += 2.0 * rng.random_range(0.1..10.0); // Dirichlet on top
+            }
+            a.diag[c] = s;
+        }
+        a
+    }
+
+    #[test]
+    fn iccg_matches_a_dense_cholesky_solve() {
+        let (nx, nz) = (7, 11);
+        let a = random_system(nx, nz, 3);
+        let n = nx * nz;
+        let mut dense = nalgebra::DMatrix::<f64>::zeros(n, n);
+        for c in 0..n {
+            let mut e = vec![0.0; n];
+            e[c] = 1.0;
+            let mut col = vec![0.0; n];
+            a.apply(&e, &mut col);
+            for r in 0..n {
+                dense[(r, c)] = col[r];
+            }
+        }
+        let b: Vec<f64> = (0..n).map(|c| (c as f64 * 0.37).sin()).collect();
+        let exact = dense
+            .clone()
+            .cholesky()
+            .expect("SPD")
+            .solve(&nalgebra::DVector::from_vec(b.clone()));
+        let mut x = vec![0.0; n];
+        let its = a.solve(&b, &mut x, 1e-12, 0.0, 500).unwrap();
+        assert!(its < n, "{its}");
+        for c in 0..n {
+            assert!((x[c] - exact[c]).abs() < 1e-9 * exact.amax(), "cell {c}");
+        }
+    }
+
+    #[test]
+    fn a_singular_system_is_reported_with_its_worst_cell() {
+        let mut a = random_system(4, 4, 1);
+        a.diag[5] = f64::NAN;
+        let b = vec![1.0; 16];
+        let mut x = vec![0.0; 16];
+        let e = a.solve(&b, &mut x, 1e-10, 0.0, 50).unwrap_err();
+        assert!(!e.relative_residual.is_finite() || e.relative_residual > 1e-10);
+    }
+}

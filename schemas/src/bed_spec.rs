@@ -1,0 +1,197 @@
+//! The `[bed]` and `[contact]` tables of a fluidized-bed scene
+//! (`scene.model = "pseudo3d-bed"`) [MODEL.md §2, §4].
+
+use serde::Deserialize;
+
+/// Inter-phase momentum transfer closure [MODEL.md §2.1].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DragChoice {
+    /// Ergun below ε = 0.8, Wen & Yu above, each particle with its own diameter [T3.3–T3.4].
+    ErgunWenYu,
+    /// Beetstra, van der Hoef & Kuipers (2007) with the polydisperse correction [T3.5–T3.6].
+    Beetstra,
+}
+
+/// A rectangular bed: gas resolved in 2D (x width, z height), particles in
+/// 3D between front and back walls `depth_m` apart.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BedSpec {
+    pub width_m: f64,
+    pub height_m: f64,
+    pub depth_m: f64,
+    /// Gas cells across the width.
+    pub cells_x: u32,
+    /// Gas cells up the height.
+    pub cells_z: u32,
+    /// Superficial gas velocity fed uniformly at the bottom, m/s.
+    pub inflow_m_s: f64,
+    /// Flow time step δt_flow, s (the study: 1e-4).
+    #[serde(default = "flow_step")]
+    pub flow_step_s: f64,
+    #[serde(default = "ergun")]
+    pub drag: DragChoice,
+    #[serde(default = "air_viscosity")]
+    pub gas_viscosity_pa_s: f64,
+    #[serde(default = "air_density")]
+    pub gas_density_kg_m3: f64,
+    /// Gravity along −z, m/s² (0 for a scene without gravity).
+    #[serde(default = "gravity")]
+    pub gravity_m_s2: f64,
+    /// Probability that a collision merges the pair (when there is room) [MODEL.md §2.5].
+    #[serde(default)]
+    pub aggregation_probability: f64,
+    /// Particles are placed at random below this height, m (0: the height
+    /// at which they fill 25 % of the volume, at most 90 % of the bed).
+    #[serde(default)]
+    pub fill_height_m: f64,
+    /// Interval of the decimated particle snapshots on the bus, s (0: none).
+    #[serde(default)]
+    pub snapshot_every_s: f64,
+    /// Collisions per particle in one flow step above which the run stops
+    /// as an inelastic collapse.
+    #[serde(default = "collapse")]
+    pub max_collisions_per_particle_step: f64,
+}
+
+fn flow_step() -> f64 {
+    1.0e-4
+}
+fn ergun() -> DragChoice {
+    DragChoice::ErgunWenYu
+}
+fn air_viscosity() -> f64 {
+    1.82e-5
+}
+fn air_density() -> f64 {
+    1.21
+}
+fn gravity() -> f64 {
+    9.81
+}
+fn collapse() -> f64 {
+    50.0
+}
+
+/// The hard-sphere three-parameter collision model [MODEL.md §2.3].
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// Normal restitution e ∈ [0, 1].
+    pub restitution: f64,
+    /// Coulomb friction μ_f ≥ 0.
+    pub friction: f64,
+    /// Tangential restitution β0 ∈ [−1, 1].
+    pub tangential_restitution: f64,
+    /// Below this normal impact speed a collision is elastic (e = 1), the
+    /// remedy for inelastic collapse; m/s (0: off).
+    #[serde(default)]
+    pub elastic_below_m_s: f64,
+}
+
+impl BedSpec {
+    /// Checks the table; the message names the key.
+    pub fn validate(&self, smallest_diameter_m: f64, largest_class: usize) -> Result<(), String> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("`bed.{key}` = {v}: must be a finite number > 0"))
+            }
+        };
+        positive("width_m", self.width_m)?;
+        positive("height_m", self.height_m)?;
+        positive("depth_m", self.depth_m)?;
+        positive("flow_step_s", self.flow_step_s)?;
+        positive("gas_viscosity_pa_s", self.gas_viscosity_pa_s)?;
+        positive("gas_density_kg_m3", self.gas_density_kg_m3)?;
+        positive(
+            "max_collisions_per_particle_step",
+            self.max_collisions_per_particle_step,
+        )?;
+        for (key, v) in [
+            ("inflow_m_s", self.inflow_m_s),
+            ("gravity_m_s2", self.gravity_m_s2),
+            ("fill_height_m", self.fill_height_m),
+            ("snapshot_every_s", self.snapshot_every_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("`bed.{key}` = {v}: must be a finite number ≥ 0"));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.aggregation_probability) {
+            return Err(format!(
+                "`bed.aggregation_probability` = {}: must be in [0, 1]",
+                self.aggregation_probability
+            ));
+        }
+        for (key, n) in [("cells_x", self.cells_x), ("cells_z", self.cells_z)] {
+            if !(2..=4096).contains(&n) {
+                return Err(format!("`bed.{key}` = {n}: must be in 2..=4096"));
+            }
+        }
+        let largest_d = smallest_diameter_m * (largest_class.max(1) as f64).cbrt();
+        if self.depth_m < largest_d * 1.01 {
+            return Err(format!(
+                "`bed.depth_m` = {}: narrower than the largest particle ({largest_d:.3e} m); widen the bed or use fewer classes",
+                self.depth_m
+            ));
+        }
+        if self.fill_height_m > self.height_m {
+            return Err(format!(
+                "`bed.fill_height_m` = {}: above the bed height {}",
+                self.fill_height_m, self.height_m
+            ));
+        }
+        Ok(())
+    }
+
+    /// Height below which particles of total volume `solids_m3` are placed
+    /// at t = 0, m.
+    pub fn fill_height(&self, solids_m3: f64) -> f64 {
+        if self.fill_height_m > 0.0 {
+            self.fill_height_m
+        } else {
+            (solids_m3 / (0.25 * self.width_m * self.depth_m)).min(0.9 * self.height_m)
+        }
+    }
+}
+
+impl ContactSpec {
+    /// The study's text: e = 0.97, μ_f = 0.3, β0 = 0.1.
+    pub const STUDY_TEXT: ContactSpec = ContactSpec {
+        restitution: 0.97,
+        friction: 0.3,
+        tangential_restitution: 0.1,
+        elastic_below_m_s: 0.0,
+    };
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..=1.0).contains(&self.restitution) {
+            return Err(format!(
+                "`contact.restitution` = {}: must be in [0, 1]",
+                self.restitution
+            ));
+        }
+        if !(self.friction.is_finite() && self.friction >= 0.0) {
+            return Err(format!(
+                "`contact.friction` = {}: must be a finite number ≥ 0",
+                self.friction
+            ));
+        }
+        if !(-1.0..=1.0).contains(&self.tangential_restitution) {
+            return Err(format!(
+                "`contact.tangential_restitution` = {}: must be in [-1, 1]",
+                self.tangential_restitution
+            ));
+        }
+        if !(self.elastic_below_m_s.is_finite() && self.elastic_below_m_s >= 0.0) {
+            return Err(format!(
+                "`contact.elastic_below_m_s` = {}: must be a finite number ≥ 0",
+                self.elastic_below_m_s
+            ));
+        }
+        Ok(())
+    }
+}
