@@ -38,6 +38,7 @@ fn window(k: u32) -> StatsWindow {
         counts_t1: counts,
         bed_volume_m3: 6e-5,
         mean_bed_height_m: 0.06,
+        pressure_drop_pa: 0.0,
         events: 1_000_000,
         wall_s: 0.01,
     }

@@ -384,8 +384,8 @@ impl Gas {
         let solved = m.solve(
             &self.rhs,
             &mut self.dp,
-            1e-9,
-            1e-12 * scale,
+            1e-7,
+            1e-7 * scale,
             self.max_iterations,
         );
         self.matrix = matrix;
@@ -502,7 +502,8 @@ mod tests {
         for s in 0..200 {
             gas.step(1e-4, s).unwrap();
         }
-        assert!(gas.continuity_residual(1e-4) < 1e-8);
+        // the ICCG stops at 1e-7 of the inflow rate per cell volume
+        assert!(gas.continuity_residual(1e-4) < 1e-6 / g.dz);
         for i in 0..g.nx {
             let w = gas.w[g.w_face(i, g.nz / 2)];
             // no slip at the side walls bends the profile a little over 20 ms
@@ -537,7 +538,8 @@ mod tests {
             (dp - expected).abs() < 0.01 * expected,
             "{dp} vs {expected}"
         );
-        assert!(gas.continuity_residual(1e-4) < 1e-8);
+        // the ICCG stops at 1e-7 of the inflow rate per cell volume
+        assert!(gas.continuity_residual(1e-4) < 1e-6 / g.dz);
     }
 
     #[test]

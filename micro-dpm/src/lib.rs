@@ -9,12 +9,16 @@
 //!
 //! The bus loop is in the binary (`src/run.rs`); this library does no I/O.
 
+pub mod bed;
 pub mod collision;
+pub mod coupling;
 pub mod drag;
 pub mod event_driven;
 pub mod fenwick;
+pub mod hard_sphere_step;
 pub mod gas;
 pub mod kinetic_theory;
+pub mod placement;
 pub mod pressure_solve;
 pub mod shear_box;
 pub mod well_mixed;

@@ -1,5 +1,6 @@
 use std::process::ExitCode;
 
+mod bench;
 mod run;
 
 fn main() -> ExitCode {

@@ -36,6 +36,16 @@ enum Command {
         #[arg(long)]
         run_id: String,
     },
+    /// Simulate a bed scene without the bus and print speed figures.
+    Bench {
+        scene: PathBuf,
+        /// Simulated time, s (the scene's end when omitted).
+        #[arg(long)]
+        sim_time: Option<f64>,
+        /// One JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub fn main() -> Result<ExitCode> {
@@ -46,6 +56,11 @@ pub fn main() -> Result<ExitCode> {
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
             schemas::signals::unless_interrupted(run(&scene, &run_id, stop.clone()), &stop)
         }
+        Command::Bench {
+            scene,
+            sim_time,
+            json,
+        } => crate::bench::bench(&scene, sim_time, json).map(|()| ExitCode::SUCCESS),
     }
 }
 

@@ -199,6 +199,7 @@ impl WellMixed {
             counts_t1: self.class_counts(),
             bed_volume_m3: self.params.volume_m3,
             mean_bed_height_m: side,
+            pressure_drop_pa: 0.0,
             events,
             wall_s: started.elapsed().as_secs_f64(),
         }

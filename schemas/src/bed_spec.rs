@@ -43,7 +43,7 @@ pub struct BedSpec {
     #[serde(default)]
     pub aggregation_probability: f64,
     /// Particles are placed at random below this height, m (0: the height
-    /// at which they fill 25 % of the volume, at most 90 % of the bed).
+    /// at which they fill 33 % of the volume, at most 90 % of the bed).
     #[serde(default)]
     pub fill_height_m: f64,
     /// Interval of the decimated particle snapshots on the bus, s (0: none).
@@ -153,7 +153,7 @@ impl BedSpec {
         if self.fill_height_m > 0.0 {
             self.fill_height_m
         } else {
-            (solids_m3 / (0.25 * self.width_m * self.depth_m)).min(0.9 * self.height_m)
+            (solids_m3 / (0.33 * self.width_m * self.depth_m)).min(0.9 * self.height_m)
         }
     }
 }

@@ -122,6 +122,7 @@ mod tests {
             counts_t1: vec![],
             bed_volume_m3: 1.0,
             mean_bed_height_m: 1.0,
+            pressure_drop_pa: 0.0,
             events: 0,
             wall_s: 0.0,
         }

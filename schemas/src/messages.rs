@@ -97,6 +97,9 @@ pub struct StatsWindow {
     pub bed_volume_m3: f64,
     /// Mean particle height averaged over the window's steps, m.
     pub mean_bed_height_m: f64,
+    /// Gas pressure at the bottom minus the outlet's, averaged over the
+    /// window's flow steps, Pa (0 for a scene without gas).
+    pub pressure_drop_pa: f64,
     /// Events (collision candidates or flow steps) the micro model processed.
     pub events: u64,
     /// Wall time the micro side spent on this window, s.

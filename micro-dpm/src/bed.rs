@@ -1,0 +1,459 @@
+//! The pseudo-3D fluidized bed [MODEL.md §2, §4]: spheres in 3D between
+//! front and back walls, gas in 2D, one flow step at a time [T3.30–T3.31]:
+//!
+//! 1. forces from the gas of the step's start: gravity, drag V β/(1−ε)
+//!    (u − v) and −V ∇p [T3.1]; an explicit kick of every velocity;
+//! 2. the step's collisions in time order ([`crate::hard_sphere_step`]),
+//!    merging with probability p where there is room [T6.1];
+//! 3. the porosity of the moved particles, then the gas step
+//!    ([`crate::gas`]) with the drag implicit in the gas velocity.
+//!
+//! Statistics windows count collisions and merges per class pair, the mean
+//! particle height over the window's steps (bed volume [T4]) and the mean
+//! pressure drop.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
+use schemas::scene::{DragChoice, MicroModel, Scene};
+
+use crate::collision::{Contact, Vec3};
+use crate::coupling::{self, EPS_FLOOR};
+use crate::drag::{GasProps, drag_per_slip};
+use crate::gas::{Gas, GasError, GasGrid};
+use crate::hard_sphere_step::{Body, Collapse, CollisionRecord, HardSpheres, Outcome};
+use crate::placement::{PlacementError, place};
+
+/// Why a bed run stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BedError {
+    #[error("the scene has no [bed] table")]
+    NotABed,
+    #[error(transparent)]
+    Placement(#[from] PlacementError),
+    #[error(transparent)]
+    Gas(#[from] GasError),
+    #[error("flow step {step}: {collapse}")]
+    Collapse { step: u64, collapse: Collapse },
+    #[error(
+        "flow step {step}: particle {particle} (class {class}) moves {travel:.3e} m in one step at {speed:.3} m/s, more than half the smallest radius ({limit:.3e} m): the time step is too large for the particles; lower `bed.flow_step_s`"
+    )]
+    ParticleCourant {
+        step: u64,
+        particle: usize,
+        class: u32,
+        speed: f64,
+        travel: f64,
+        limit: f64,
+    },
+    #[error("flow step {step}: the velocity of particle {particle} is not finite (the coupling blew up; lower `bed.flow_step_s`)")]
+    NonFinite { step: u64, particle: usize },
+}
+
+/// Parameters of a bed, from a scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BedParams {
+    pub size: Vec3,
+    pub cells: (usize, usize),
+    pub inflow_m_s: f64,
+    pub dt_s: f64,
+    pub drag: DragChoice,
+    pub gas: GasProps,
+    pub gravity_m_s2: f64,
+    pub density_kg_m3: f64,
+    pub v0_m3: f64,
+    pub initial_counts: Vec<u64>,
+    pub contact: Contact,
+    pub elastic_below_m_s: f64,
+    pub max_collisions_per_particle_step: u32,
+    pub success_probability: f64,
+    pub fill_height_m: f64,
+    pub seed: u64,
+}
+
+impl BedParams {
+    pub fn from_scene(scene: &Scene) -> Option<Self> {
+        if scene.scene.model != MicroModel::Pseudo3dBed {
+            return None;
+        }
+        let b = scene.bed.as_ref()?;
+        let c = scene.contact_spec();
+        let v0 = scene.v0_m3();
+        let solids: f64 = scene
+            .particles
+            .initial_counts
+            .iter()
+            .enumerate()
+            .map(|(k, &n)| n as f64 * (k + 1) as f64 * v0)
+            .sum();
+        Some(BedParams {
+            size: Vec3::new(b.width_m, b.depth_m, b.height_m),
+            cells: (b.cells_x as usize, b.cells_z as usize),
+            inflow_m_s: b.inflow_m_s,
+            dt_s: b.flow_step_s,
+            drag: b.drag,
+            gas: GasProps {
+                viscosity_pa_s: b.gas_viscosity_pa_s,
+                density_kg_m3: b.gas_density_kg_m3,
+            },
+            gravity_m_s2: b.gravity_m_s2,
+            density_kg_m3: scene.particles.density_kg_m3,
+            v0_m3: v0,
+            initial_counts: scene.particles.initial_counts.clone(),
+            contact: Contact {
+                restitution: c.restitution,
+                friction: c.friction,
+                tangential_restitution: c.tangential_restitution,
+            },
+            elastic_below_m_s: c.elastic_below_m_s,
+            max_collisions_per_particle_step: b.max_collisions_per_particle_step.ceil() as u32,
+            success_probability: b.aggregation_probability,
+            fill_height_m: b.fill_height(solids),
+            seed: scene.scene.seed,
+        })
+    }
+}
+
+/// Running sums over a window's flow steps.
+#[derive(Debug, Default)]
+struct WindowSums {
+    steps: u64,
+    mean_height: f64,
+    pressure_drop: f64,
+}
+
+/// The bed and its gas.
+pub struct Bed {
+    pub params: BedParams,
+    pub spheres: HardSpheres,
+    pub gas: Gas,
+    rng: Pcg64,
+    step: u64,
+    log: Vec<CollisionRecord>,
+    kappa: Vec<f64>,
+    /// Class numbers now (index = class).
+    counts: Vec<u64>,
+    sums: WindowSums,
+}
+
+impl Bed {
+    pub fn new(params: BedParams) -> Result<Self, BedError> {
+        let mut rng = Pcg64::seed_from_u64(params.seed);
+        let mut classes = Vec::new();
+        for (k, &n) in params.initial_counts.iter().enumerate() {
+            classes.extend(std::iter::repeat_n(k as u32 + 1, n as usize));
+        }
+        let radius_of = |class: u32| (3.0 * class as f64 * params.v0_m3 / (4.0 * std::f64::consts::PI)).cbrt();
+        let radii: Vec<f64> = classes.iter().map(|&c| radius_of(c)).collect();
+        let centres = place(&radii, params.size, params.fill_height_m, 1e-3 * radii[0], &mut rng)?;
+        let bodies: Vec<Body> = (0..classes.len())
+            .map(|i| Body {
+                x: centres[i],
+                v: Vec3::new(
+                    rng.random_range(-0.05..0.05),
+                    rng.random_range(-0.05..0.05),
+                    rng.random_range(-0.05..0.05),
+                ),
+                radius: radii[i],
+                mass: params.density_kg_m3 * classes[i] as f64 * params.v0_m3,
+                class: classes[i],
+            })
+            .collect();
+        let spheres = HardSpheres::new(
+            params.size,
+            params.contact,
+            params.elastic_below_m_s,
+            params.max_collisions_per_particle_step,
+            &bodies,
+        );
+        let grid = GasGrid {
+            nx: params.cells.0,
+            nz: params.cells.1,
+            dx: params.size.x / params.cells.0 as f64,
+            dz: params.size.z / params.cells.1 as f64,
+            depth: params.size.y,
+        };
+        let eps = Self::porosity_of(&grid, &spheres, params.density_kg_m3);
+        let gas = Gas::new(
+            grid,
+            params.gas.density_kg_m3,
+            params.gas.viscosity_pa_s,
+            params.gravity_m_s2,
+            params.inflow_m_s,
+            eps,
+        );
+        let mut counts = vec![0u64; params.initial_counts.len() + 1];
+        for &c in &classes {
+            counts[c as usize] += 1;
+        }
+        let n = classes.len();
+        Ok(Bed {
+            params,
+            spheres,
+            gas,
+            rng,
+            step: 0,
+            log: Vec::new(),
+            kappa: vec![0.0; n],
+            counts,
+            sums: WindowSums::default(),
+        })
+    }
+
+    fn porosity_of(grid: &GasGrid, s: &HardSpheres, rho_p: f64) -> Vec<f64> {
+        coupling::porosity(
+            grid,
+            (0..s.len())
+                .filter(|&i| s.alive[i])
+                .map(|i| (s.x[i].x, s.x[i].z, s.mass[i] / rho_p)),
+        )
+        .into_iter()
+        .map(|e| e.max(EPS_FLOOR))
+        .collect()
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.step as f64 * self.params.dt_s
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    pub fn class_counts(&self) -> Vec<ClassCount> {
+        self.counts
+            .iter()
+            .enumerate()
+            .filter(|&(_, &n)| n > 0)
+            .map(|(k, &n)| ClassCount {
+                class: k as u32,
+                count: n,
+            })
+            .collect()
+    }
+
+    pub fn particles(&self) -> usize {
+        self.spheres.alive_count()
+    }
+
+    /// Forces of the step's start and the velocity kick; fills the gas's
+    /// implicit drag coefficients.
+    pub fn kick(&mut self) -> Result<(), BedError> {
+        let dt = self.params.dt_s;
+        let g = self.gas.grid;
+        let (gx, gz) = coupling::pressure_gradients(&g, &self.gas.p);
+        for a in [&mut self.gas.bu, &mut self.gas.cu, &mut self.gas.bw, &mut self.gas.cw] {
+            a.iter_mut().for_each(|x| *x = 0.0);
+        }
+        // Beetstra's local mixture diameter ⟨d⟩ = Σm / Σ(m/d) per cell
+        let s = &self.spheres;
+        let mean_d = if self.params.drag == DragChoice::Beetstra {
+            let mut m = vec![0.0; g.cells()];
+            let mut md = vec![0.0; g.cells()];
+            for i in (0..s.len()).filter(|&i| s.alive[i]) {
+                let st = g.centre_stencil(s.x[i].x, s.x[i].z);
+                st.deposit(&mut m, s.mass[i]);
+                st.deposit(&mut md, s.mass[i] / (2.0 * s.radius[i]));
+            }
+            m.iter()
+                .zip(&md)
+                .map(|(a, b)| if *b > 0.0 { a / b } else { 0.0 })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let vc = g.cell_volume();
+        let r_min = s
+            .radius
+            .iter()
+            .zip(&s.alive)
+            .filter(|(_, a)| **a)
+            .map(|(r, _)| *r)
+            .fold(f64::INFINITY, f64::min);
+        let rho_p = self.params.density_kg_m3;
+        for i in 0..s.len() {
+            if !self.spheres.alive[i] {
+                continue;
+            }
+            let s = &self.spheres;
+            let (x, z) = (s.x[i].x, s.x[i].z);
+            let (su, sw, sc) = (g.u_stencil(x, z), g.w_stencil(x, z), g.centre_stencil(x, z));
+            let ug = Vec3::new(su.sample(&self.gas.u), 0.0, sw.sample(&self.gas.w));
+            let eps = sc.sample(&self.gas.eps).clamp(EPS_FLOOR, 1.0);
+            let d = 2.0 * s.radius[i];
+            let md = if mean_d.is_empty() {
+                d
+            } else {
+                let v = sc.sample(&mean_d);
+                if v > 0.0 { v } else { d }
+            };
+            let slip = ug - s.v[i];
+            let kappa = drag_per_slip(self.params.drag, &self.params.gas, eps, slip.norm(), d, md);
+            let volume = s.mass[i] / rho_p;
+            let grad = Vec3::new(su.sample(&gx), 0.0, sw.sample(&gz));
+            let force = slip * kappa - grad * volume
+                + Vec3::new(0.0, 0.0, -self.params.gravity_m_s2 * s.mass[i]);
+            let v_new = s.v[i] + force * (dt / s.mass[i]);
+            if !v_new.iter().all(|c| c.is_finite()) {
+                return Err(BedError::NonFinite {
+                    step: self.step,
+                    particle: i,
+                });
+            }
+            let travel = v_new.norm() * dt;
+            if travel > 0.5 * r_min {
+                return Err(BedError::ParticleCourant {
+                    step: self.step,
+                    particle: i,
+                    class: s.class[i],
+                    speed: v_new.norm(),
+                    travel,
+                    limit: 0.5 * r_min,
+                });
+            }
+            self.kappa[i] = kappa;
+            self.spheres.v[i] = v_new;
+            // the gas feels −κ (u − v): implicit in u, explicit in v
+            su.deposit(&mut self.gas.bu, kappa / vc);
+            su.deposit(&mut self.gas.cu, kappa * v_new.x / vc);
+            sw.deposit(&mut self.gas.bw, kappa / vc);
+            sw.deposit(&mut self.gas.cw, kappa * v_new.z / vc);
+        }
+        Ok(())
+    }
+
+    /// One flow step; collisions merge (with the scene's probability) only
+    /// if `aggregate`. The step's collisions are left in `self.log`.
+    pub fn flow_step(&mut self, aggregate: bool) -> Result<(), BedError> {
+        self.kick()?;
+        self.log.clear();
+        let p = if aggregate {
+            self.params.success_probability
+        } else {
+            0.0
+        };
+        let rng = &mut self.rng;
+        let step = self.step;
+        self.spheres
+            .step(
+                self.params.dt_s,
+                |_, _| p > 0.0 && rng.random::<f64>() < p,
+                &mut self.log,
+            )
+            .map_err(|collapse| BedError::Collapse { step, collapse })?;
+        let eps = Self::porosity_of(&self.gas.grid, &self.spheres, self.params.density_kg_m3);
+        self.gas.set_porosity(&eps);
+        self.gas.step(self.params.dt_s, self.step)?;
+        self.step += 1;
+        // window sums
+        let s = &self.spheres;
+        let (mut zsum, mut n) = (0.0, 0usize);
+        for i in (0..s.len()).filter(|&i| s.alive[i]) {
+            zsum += s.x[i].z;
+            n += 1;
+        }
+        self.sums.steps += 1;
+        self.sums.mean_height += zsum / n.max(1) as f64;
+        self.sums.pressure_drop += self.gas.bottom_pressure();
+        Ok(())
+    }
+
+    /// Runs up to `t_s` without statistics.
+    pub fn advance_to(&mut self, t_s: f64, aggregate: bool) -> Result<(), BedError> {
+        let end = (t_s / self.params.dt_s).round() as u64;
+        while self.step < end {
+            self.flow_step(aggregate)?;
+            self.apply_merges();
+        }
+        Ok(())
+    }
+
+    fn apply_merges(&mut self) -> Vec<(f64, u32, u32)> {
+        let t0 = self.time_s() - self.params.dt_s;
+        let mut merges = Vec::new();
+        for r in &self.log {
+            if r.outcome == Outcome::Merged {
+                let (a, b) = (r.class_a as usize, r.class_b as usize);
+                self.counts[a] -= 1;
+                self.counts[b] -= 1;
+                if self.counts.len() <= a + b {
+                    self.counts.resize(a + b + 1, 0);
+                }
+                self.counts[a + b] += 1;
+                merges.push((t0 + r.t_s, r.class_a.min(r.class_b), r.class_a.max(r.class_b)));
+            }
+        }
+        merges
+    }
+
+    /// Runs the window [now, t1) and returns its statistics.
+    pub fn run_window(&mut self, window: u32, t1_s: f64, aggregate: bool) -> Result<StatsWindow, BedError> {
+        let started = Instant::now();
+        let t0_s = self.time_s();
+        let counts_t0 = self.class_counts();
+        let events0 = self.spheres.events;
+        self.sums = WindowSums::default();
+        let mut pairs: HashMap<(u32, u32), PairCount> = HashMap::new();
+        let mut merges = Vec::new();
+        let end = (t1_s / self.params.dt_s).round() as u64;
+        while self.step < end {
+            self.flow_step(aggregate)?;
+            for r in &self.log {
+                let (i, j) = (r.class_a.min(r.class_b), r.class_a.max(r.class_b));
+                let pc = pairs.entry((i, j)).or_insert(PairCount {
+                    i,
+                    j,
+                    collisions: 0,
+                    aggregations: 0,
+                    refusals: 0,
+                });
+                pc.collisions += 1;
+                match r.outcome {
+                    Outcome::Merged => pc.aggregations += 1,
+                    Outcome::Refused => pc.refusals += 1,
+                    Outcome::Rebound => {}
+                }
+            }
+            for (t_s, i, j) in self.apply_merges() {
+                merges.push(Merge { t_s, i, j });
+            }
+        }
+        let mut pairs: Vec<PairCount> = pairs.into_values().collect();
+        pairs.sort_by_key(|p| (p.i, p.j));
+        let steps = self.sums.steps.max(1) as f64;
+        let mean_height = self.sums.mean_height / steps;
+        Ok(StatsWindow {
+            window,
+            t0_s,
+            t1_s: self.time_s(),
+            counts_t0,
+            merges,
+            pairs,
+            counts_t1: self.class_counts(),
+            bed_volume_m3: self.params.size.x * self.params.size.y * mean_height,
+            mean_bed_height_m: mean_height,
+            pressure_drop_pa: self.sums.pressure_drop / steps,
+            events: self.spheres.events - events0,
+            wall_s: started.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Weight of the particles and the gas over the cross-section, Pa:
+    /// what the pressure drop of a fluidized bed must equal.
+    pub fn weight_per_area_pa(&self) -> f64 {
+        let s = &self.spheres;
+        let solids_mass: f64 = (0..s.len()).filter(|&i| s.alive[i]).map(|i| s.mass[i]).sum();
+        let solids_volume = solids_mass / self.params.density_kg_m3;
+        let size = self.params.size;
+        let gas_mass = self.params.gas.density_kg_m3 * (size.x * size.y * size.z - solids_volume);
+        (solids_mass + gas_mass) * self.params.gravity_m_s2 / (size.x * size.y)
+    }
+
+    /// Per-particle drag per unit slip of the last step, kg/s.
+    pub fn drag_coefficients(&self) -> &[f64] {
+        &self.kappa
+    }
+}

@@ -1,0 +1,62 @@
+//! `micro-dpm bench`: simulate a bed scene and print speed figures.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use micro_dpm::bed::{Bed, BedParams};
+use schemas::scene::SceneSource;
+
+pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
+    let source = SceneSource::load(Some(scene))?;
+    let Some(params) = BedParams::from_scene(&source.scene) else {
+        bail!(
+            "{}: `micro-dpm bench` needs a bed scene (scene.model = \"pseudo3d-bed\")",
+            source.display_name()
+        );
+    };
+    let sim_s = sim_time_s.unwrap_or(source.scene.time.end_s);
+    let started = Instant::now();
+    let mut bed = Bed::new(params).context("setting up the bed")?;
+    let setup_s = started.elapsed().as_secs_f64();
+    let particles = bed.particles();
+    let t0 = Instant::now();
+    let (mut dp_sum, mut dp_n) = (0.0, 0u64);
+    let steps = (sim_s / bed.params.dt_s).round() as u64;
+    for k in 0..steps {
+        bed.flow_step(false)
+            .with_context(|| format!("at t = {:.4} s", bed.time_s()))?;
+        if k >= steps / 2 {
+            dp_sum += bed.gas.bottom_pressure();
+            dp_n += 1;
+        }
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    let collisions = bed.spheres.collisions;
+    let threads = rayon_threads();
+    let particle_steps = particles as f64 * steps as f64;
+    let dp = dp_sum / dp_n.max(1) as f64;
+    let weight = bed.weight_per_area_pa();
+    if json {
+        println!(
+            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"pressure_drop_pa\": {dp:.2}, \"weight_pa\": {weight:.2}}}",
+            particle_steps / wall_s,
+            collisions as f64 / wall_s,
+            bed.spheres.wall_collisions,
+            bed.spheres.builds,
+        );
+    } else {
+        println!("particles            {particles}");
+        println!("sim_s                {sim_s}");
+        println!("wall_s               {wall_s:.3}   (set-up {setup_s:.3} s)");
+        println!("particle_steps_per_s {:.4e}", particle_steps / wall_s);
+        println!("collisions_per_s     {:.4e}   ({collisions} pair, {} wall collisions; {} list builds)", collisions as f64 / wall_s, bed.spheres.wall_collisions, bed.spheres.builds);
+        println!("threads              {threads}");
+        println!("pressure drop        {dp:.1} Pa over the second half, weight/area {weight:.1} Pa");
+    }
+    Ok(())
+}
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get()).min(1)
+}

@@ -1,0 +1,612 @@
+//! Hard spheres in a walled box, moved through one flow step by processing
+//! their collisions in time order [MODEL.md §2.3, §2.3.1, §2.5].
+//!
+//! Each flow step starts with every particle at the step's start time
+//! (velocities already kicked by the step's forces); particles then move on
+//! straight lines, and the binary collisions (pair and wall) inside the
+//! step are taken from a priority queue. Every particle keeps its own time
+//! (lazy motion) and a collision counter that marks stale events. Pairs
+//! come from a Verlet neighbour list (all pairs closer than R_a + R_b +
+//! skin), rebuilt when the particles may have moved half a skin since the
+//! last build; within a step only events before its end are queued, so
+//! most particles queue nothing.
+//!
+//! Aggregation [T6.1]: the caller decides per collision whether it tries to
+//! merge; a merge happens only if the merged sphere (volume V_a + V_b, at
+//! the mass centre) overlaps no other sphere and no wall, else the pair
+//! rebounds and the refusal is reported. The merged particle keeps mass,
+//! volume and momentum; its spin keeps the pair's spin angular momentum
+//! Σ I ω (the orbital part about the mass centre is lost with the
+//! rebound that does not happen). The other particle leaves the box.
+//!
+//! Inelastic collapse: a particle that collides more than a set number of
+//! times within one flow step stops the step with an error that names it;
+//! two remedies can be switched on: `elastic_below_m_s` (restitution 1
+//! below a small normal impact speed) and the TC model of Luding &
+//! McNamara (restitution 1 for a particle that collided less than t_c ago).
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Event {
+    t: f64,
+    i: u32,
+    /// Partner, or `WALL + 2·axis + side` for a wall.
+    j: u32,
+    ci: u32,
+    cj: u32,
+}
+
+const WALL: u32 = u32::MAX - 8;
+
+impl Eq for Event {}
+impl Ord for Event {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .t
+            .total_cmp(&self.t)
+            .then_with(|| other.i.cmp(&self.i))
+            .then_with(|| other.j.cmp(&self.j))
+    }
+}
+impl PartialOrd for Event {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// What became of one particle–particle collision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    Rebound,
+    Merged,
+    /// Drawn to merge, rebounded for lack of room.
+    Refused,
+}
+
+/// One particle–particle collision of a step, by class (before a merge).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CollisionRecord {
+    /// Time within the step, s.
+    pub t_s: f64,
+    pub class_a: u32,
+    pub class_b: u32,
+    pub outcome: Outcome,
+}
+
+/// A step stopped by a pile-up of collisions.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "inelastic collapse: particle {particle} (class {class}, at x = {x:.4} m, y = {y:.4} m, z = {z:.4} m) collided {collisions} times within one flow step (limit `bed.max_collisions_per_particle_step`); switch on `contact.elastic_below_m_s` (e.g. 0.01) or raise the restitution"
+)]
+pub struct Collapse {
+    pub particle: usize,
+    pub class: u32,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub collisions: u32,
+}
+
+/// One sphere to put in the box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    pub x: Vec3,
+    pub v: Vec3,
+    pub radius: f64,
+    pub mass: f64,
+    pub class: u32,
+}
+
+/// The spheres of a bed and their collision machinery.
+pub struct HardSpheres {
+    /// Box size (x width, y depth, z height), m; walls at 0 and at the size.
+    pub size: Vec3,
+    pub contact: Contact,
+    /// Normal impact speed below which collisions are elastic, m/s.
+    pub elastic_below_m_s: f64,
+    /// TC model (Luding & McNamara 1998): a collision of a particle that
+    /// collided less than this long ago is elastic, s (0: off).
+    pub tc_s: f64,
+    last_hit: Vec<f64>,
+    clock: f64,
+    pub max_collisions_per_step: u32,
+    pub x: Vec<Vec3>,
+    pub v: Vec<Vec3>,
+    pub omega: Vec<Vec3>,
+    pub radius: Vec<f64>,
+    pub mass: Vec<f64>,
+    pub class: Vec<u32>,
+    pub alive: Vec<bool>,
+    t_local: Vec<f64>,
+    counter: Vec<u32>,
+    hits: Vec<u32>,
+    touched: Vec<u32>,
+    // Verlet list (CSR, both directions) and the positions it was built at
+    nbr_start: Vec<usize>,
+    nbr: Vec<u32>,
+    x_built: Vec<Vec3>,
+    skin: f64,
+    /// Merged particles since the last build (their lists are incomplete).
+    grown: Vec<u32>,
+    queue: BinaryHeap<Event>,
+    now: f64,
+    /// Totals: particle–particle and wall collisions, events popped, list builds.
+    pub collisions: u64,
+    pub wall_collisions: u64,
+    pub events: u64,
+    pub builds: u64,
+}
+
+impl HardSpheres {
+    pub fn new(
+        size: Vec3,
+        contact: Contact,
+        elastic_below_m_s: f64,
+        max_collisions_per_step: u32,
+        bodies: &[Body],
+    ) -> Self {
+        let n = bodies.len();
+        let d_min = bodies
+            .iter()
+            .map(|b| 2.0 * b.radius)
+            .fold(f64::INFINITY, f64::min);
+        let mut s = HardSpheres {
+            size,
+            contact,
+            elastic_below_m_s,
+            tc_s: 0.0,
+            last_hit: vec![f64::NEG_INFINITY; n],
+            clock: 0.0,
+            max_collisions_per_step,
+            x: bodies.iter().map(|b| b.x).collect(),
+            v: bodies.iter().map(|b| b.v).collect(),
+            omega: vec![Vec3::zeros(); n],
+            radius: bodies.iter().map(|b| b.radius).collect(),
+            mass: bodies.iter().map(|b| b.mass).collect(),
+            class: bodies.iter().map(|b| b.class).collect(),
+            alive: vec![true; n],
+            t_local: vec![0.0; n],
+            counter: vec![0; n],
+            hits: vec![0; n],
+            touched: Vec::new(),
+            nbr_start: vec![0; n + 1],
+            nbr: Vec::new(),
+            x_built: Vec::new(),
+            skin: 0.2 * d_min,
+            grown: Vec::new(),
+            queue: BinaryHeap::new(),
+            now: 0.0,
+            collisions: 0,
+            wall_collisions: 0,
+            events: 0,
+            builds: 0,
+        };
+        s.build(0.0);
+        s
+    }
+
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    pub fn alive_count(&self) -> usize {
+        self.alive.iter().filter(|&&a| a).count()
+    }
+
+    /// Rebuilds the Verlet list with a skin fit for speeds up to `v_max`
+    /// over a flow step `dt`.
+    fn build(&mut self, v_max_dt: f64) {
+        let n = self.len();
+        let d_min = 2.0 * self
+            .radius
+            .iter()
+            .zip(&self.alive)
+            .filter(|(_, a)| **a)
+            .map(|(r, _)| *r)
+            .fold(f64::INFINITY, f64::min);
+        self.skin = (0.3 * d_min).max(20.0 * v_max_dt).min(d_min);
+        let r_max = self
+            .radius
+            .iter()
+            .zip(&self.alive)
+            .filter(|(_, a)| **a)
+            .map(|(r, _)| *r)
+            .fold(0.0, f64::max);
+        let cell = 2.0 * r_max + self.skin;
+        let dims = [0, 1, 2].map(|a| ((self.size[a] / cell).floor() as usize).max(1));
+        let cell_of = |p: &Vec3| -> [usize; 3] {
+            [0, 1, 2].map(|a| ((p[a] / self.size[a] * dims[a] as f64).floor().max(0.0) as usize).min(dims[a] - 1))
+        };
+        let flat = |c: [usize; 3]| (c[0] * dims[1] + c[1]) * dims[2] + c[2];
+        let ncell = dims[0] * dims[1] * dims[2];
+        let mut start = vec![0usize; ncell + 1];
+        let cells: Vec<usize> = (0..n)
+            .map(|i| if self.alive[i] { flat(cell_of(&self.x[i])) } else { usize::MAX })
+            .collect();
+        for &c in &cells {
+            if c != usize::MAX {
+                start[c + 1] += 1;
+            }
+        }
+        for c in 0..ncell {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0u32; start[ncell]];
+        for (i, &c) in cells.iter().enumerate() {
+            if c != usize::MAX {
+                order[fill[c]] = i as u32;
+                fill[c] += 1;
+            }
+        }
+        self.nbr.clear();
+        self.nbr_start[0] = 0;
+        for i in 0..n {
+            if self.alive[i] {
+                let c = cell_of(&self.x[i]);
+                for da in -1isize..=1 {
+                    for db in -1isize..=1 {
+                        for dc in -1isize..=1 {
+                            let q = [c[0] as isize + da, c[1] as isize + db, c[2] as isize + dc];
+                            if (0..3).any(|a| q[a] < 0 || q[a] >= dims[a] as isize) {
+                                continue;
+                            }
+                            let f = flat([q[0] as usize, q[1] as usize, q[2] as usize]);
+                            for &j in &order[start[f]..start[f + 1]] {
+                                let j = j as usize;
+                                if j == i {
+                                    continue;
+                                }
+                                let reach = self.radius[i] + self.radius[j] + self.skin;
+                                if (self.x[i] - self.x[j]).norm_squared() < reach * reach {
+                                    self.nbr.push(j as u32);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            self.nbr_start[i + 1] = self.nbr.len();
+        }
+        self.x_built = self.x.clone();
+        self.grown.clear();
+        self.builds += 1;
+    }
+
+    /// Does the list still cover every pair that can meet within `dt`?
+    fn list_is_valid(&self, dt: f64) -> (bool, f64) {
+        let mut worst: f64 = 0.0;
+        let mut v_max: f64 = 0.0;
+        for i in 0..self.len() {
+            if self.alive[i] {
+                let vi = self.v[i].norm();
+                v_max = v_max.max(vi);
+                worst = worst.max((self.x[i] - self.x_built[i]).norm() + 2.0 * vi * dt);
+            }
+        }
+        (2.0 * worst < self.skin, v_max)
+    }
+
+    fn position(&self, i: usize, t: f64) -> Vec3 {
+        self.x[i] + self.v[i] * (t - self.t_local[i])
+    }
+
+    fn advance(&mut self, i: usize, t: f64) {
+        self.x[i] = self.position(i, t);
+        self.t_local[i] = t;
+    }
+
+    /// The time (from `now`) at which i and j touch, if they approach.
+    fn pair_time(&self, i: usize, j: usize, now: f64) -> Option<f64> {
+        let dx = self.position(i, now) - self.position(j, now);
+        let dv = self.v[i] - self.v[j];
+        let b = dx.dot(&dv);
+        if b >= 0.0 {
+            return None;
+        }
+        let vv = dv.norm_squared();
+        let sigma = self.radius[i] + self.radius[j];
+        let c = dx.norm_squared() - sigma * sigma;
+        let disc = b * b - vv * c;
+        if disc < 0.0 {
+            return None;
+        }
+        // the smaller root; clamped at 0 for pairs already touching
+        let tau = if c <= 0.0 { 0.0 } else { c / (-b + disc.sqrt()) };
+        Some(tau)
+    }
+
+    fn wall_time(&self, i: usize, now: f64) -> Option<(f64, u32)> {
+        let p = self.position(i, now);
+        let r = self.radius[i];
+        let mut best: Option<(f64, u32)> = None;
+        for a in 0..3 {
+            let u = self.v[i][a];
+            let (tau, side) = if u < 0.0 {
+                (((r - p[a]) / u).max(0.0), 0)
+            } else if u > 0.0 {
+                (((self.size[a] - r - p[a]) / u).max(0.0), 1)
+            } else {
+                continue;
+            };
+            if best.is_none_or(|b| tau < b.0) {
+                best = Some((tau, WALL + 2 * a as u32 + side));
+            }
+        }
+        best
+    }
+
+    /// Queues i's earliest event before `end` (one event per particle,
+    /// Lubachevsky's scheme): with its listed neighbours and the grown
+    /// particles, or with the walls. A pair event whose partner has changed
+    /// since is found stale when popped and i is predicted again then; the
+    /// partner, having changed, predicted its own events with i.
+    fn predict(&mut self, i: usize, now: f64, end: f64) {
+        let mut best: Option<(f64, u32)> = None;
+        let mut consider = |tau: Option<f64>, j: usize| {
+            if let Some(tau) = tau
+                && now + tau <= end
+                && best.is_none_or(|b| now + tau < b.0)
+            {
+                best = Some((now + tau, j as u32));
+            }
+        };
+        if self.grown.contains(&(i as u32)) {
+            for j in 0..self.len() {
+                if j != i && self.alive[j] {
+                    consider(self.pair_time(i, j, now), j);
+                }
+            }
+        } else {
+            for k in self.nbr_start[i]..self.nbr_start[i + 1] {
+                let j = self.nbr[k] as usize;
+                if self.alive[j] {
+                    consider(self.pair_time(i, j, now), j);
+                }
+            }
+            for &j in &self.grown {
+                let j = j as usize;
+                if j != i && self.alive[j] {
+                    consider(self.pair_time(i, j, now), j);
+                }
+            }
+        }
+        if let Some((tau, wall)) = self.wall_time(i, now)
+            && now + tau <= end
+            && best.is_none_or(|b| now + tau < b.0)
+        {
+            best = Some((now + tau, wall));
+        }
+        if let Some((t, j)) = best {
+            self.queue.push(Event {
+                t,
+                i: i as u32,
+                j,
+                ci: self.counter[i],
+                cj: if j >= WALL { 0 } else { self.counter[j as usize] },
+            });
+        }
+    }
+
+    fn sphere(&self, i: usize) -> Sphere {
+        Sphere {
+            x: self.x[i],
+            v: self.v[i],
+            omega: self.omega[i],
+            mass: self.mass[i],
+            radius: self.radius[i],
+        }
+    }
+
+    fn contact_for(&mut self, normal_speed: f64, now: f64, i: usize, j: Option<usize>) -> Contact {
+        let t = self.clock + now;
+        let recent = t - self.last_hit[i] < self.tc_s
+            || j.is_some_and(|j| t - self.last_hit[j] < self.tc_s);
+        self.last_hit[i] = t;
+        if let Some(j) = j {
+            self.last_hit[j] = t;
+        }
+        if recent || normal_speed.abs() < self.elastic_below_m_s {
+            Contact {
+                restitution: 1.0,
+                ..self.contact
+            }
+        } else {
+            self.contact
+        }
+    }
+
+    /// Would the merged sphere of i and j fit at time `now`?
+    fn room_for(&self, i: usize, j: usize, now: f64, centre: &Vec3, radius: f64) -> bool {
+        if (0..3).any(|a| centre[a] < radius || centre[a] > self.size[a] - radius) {
+            return false;
+        }
+        (0..self.len()).all(|k| {
+            k == i
+                || k == j
+                || !self.alive[k]
+                || (self.position(k, now) - centre).norm() >= radius + self.radius[k]
+        })
+    }
+
+    /// Moves every particle through one flow step of length `dt` (its
+    /// velocity already holds the step's force kick). `try_merge(a, b)` is
+    /// asked for each pair collision; the collisions are appended to `log`.
+    pub fn step(
+        &mut self,
+        dt: f64,
+        mut try_merge: impl FnMut(usize, usize) -> bool,
+        log: &mut Vec<CollisionRecord>,
+    ) -> Result<(), Collapse> {
+        let (valid, v_max) = self.list_is_valid(dt);
+        if !valid {
+            self.build(v_max * dt);
+        }
+        self.queue.clear();
+        self.now = 0.0;
+        for i in 0..self.len() {
+            if self.alive[i] {
+                self.predict(i, 0.0, dt);
+            }
+        }
+        while let Some(e) = self.queue.pop() {
+            self.events += 1;
+            let i = e.i as usize;
+            if e.ci != self.counter[i] || !self.alive[i] {
+                continue;
+            }
+            let now = e.t;
+            if e.j >= WALL {
+                let code = e.j - WALL;
+                let (axis, side) = ((code / 2) as usize, code % 2);
+                let mut n = Vec3::zeros();
+                n[axis] = if side == 0 { 1.0 } else { -1.0 };
+                self.advance(i, now);
+                let mut a = self.sphere(i);
+                let contact = self.contact_for(a.v.dot(&n), now, i, None);
+                collide_wall(&contact, &mut a, &n);
+                (self.v[i], self.omega[i]) = (a.v, a.omega);
+                self.counter[i] = self.counter[i].wrapping_add(1);
+                self.wall_collisions += 1;
+                self.count_hit(i)?;
+                self.predict(i, now, dt);
+                continue;
+            }
+            let j = e.j as usize;
+            if e.cj != self.counter[j] || !self.alive[j] {
+                self.predict(i, now, dt);
+                continue;
+            }
+            self.advance(i, now);
+            self.advance(j, now);
+            let (class_a, class_b) = (self.class[i], self.class[j]);
+            self.collisions += 1;
+            let mut outcome = Outcome::Rebound;
+            if try_merge(i, j) {
+                let m = self.mass[i] + self.mass[j];
+                let centre = (self.x[i] * self.mass[i] + self.x[j] * self.mass[j]) / m;
+                let radius = (self.radius[i].powi(3) + self.radius[j].powi(3)).cbrt();
+                if self.room_for(i, j, now, &centre, radius) {
+                    let spin = self.omega[i] * (0.4 * self.mass[i] * self.radius[i].powi(2))
+                        + self.omega[j] * (0.4 * self.mass[j] * self.radius[j].powi(2));
+                    self.v[i] = (self.v[i] * self.mass[i] + self.v[j] * self.mass[j]) / m;
+                    self.omega[i] = spin / (0.4 * m * radius * radius);
+                    self.x[i] = centre;
+                    self.mass[i] = m;
+                    self.radius[i] = radius;
+                    self.class[i] += self.class[j];
+                    self.alive[j] = false;
+                    self.v[j] = Vec3::zeros();
+                    self.counter[i] = self.counter[i].wrapping_add(1);
+                    self.counter[j] = self.counter[j].wrapping_add(1);
+                    self.grown.push(i as u32);
+                    log.push(CollisionRecord {
+                        t_s: now,
+                        class_a,
+                        class_b,
+                        outcome: Outcome::Merged,
+                    });
+                    self.predict(i, now, dt);
+                    continue;
+                }
+                outcome = Outcome::Refused;
+            }
+            let mut a = self.sphere(i);
+            let mut b = self.sphere(j);
+            let n = (a.x - b.x).normalize();
+            let contact = self.contact_for((a.v - b.v).dot(&n), now, i, Some(j));
+            collide(&contact, &mut a, &mut b);
+            (self.v[i], self.omega[i], self.v[j], self.omega[j]) = (a.v, a.omega, b.v, b.omega);
+            self.counter[i] = self.counter[i].wrapping_add(1);
+            self.counter[j] = self.counter[j].wrapping_add(1);
+            log.push(CollisionRecord {
+                t_s: now,
+                class_a,
+                class_b,
+                outcome,
+            });
+            self.count_hit(i)?;
+            self.count_hit(j)?;
+            self.predict(i, now, dt);
+            self.predict(j, now, dt);
+        }
+        for i in 0..self.len() {
+            if self.alive[i] {
+                self.advance(i, dt);
+            }
+            self.t_local[i] = 0.0;
+        }
+        for &i in &self.touched {
+            self.hits[i as usize] = 0;
+        }
+        self.touched.clear();
+        self.clock += dt;
+        if !self.grown.is_empty() {
+            self.build(v_max * dt);
+        }
+        Ok(())
+    }
+
+    fn count_hit(&mut self, i: usize) -> Result<(), Collapse> {
+        if self.hits[i] == 0 {
+            self.touched.push(i as u32);
+        }
+        self.hits[i] += 1;
+        if self.hits[i] > self.max_collisions_per_step {
+            let p = self.x[i];
+            let collisions = self.hits[i];
+            // leave the box consistent: everyone at the collision time's positions
+            for &k in &self.touched {
+                self.hits[k as usize] = 0;
+            }
+            self.touched.clear();
+            return Err(Collapse {
+                particle: i,
+                class: self.class[i],
+                x: p.x,
+                y: p.y,
+                z: p.z,
+                collisions,
+            });
+        }
+        Ok(())
+    }
+
+    /// The smallest gap between two live spheres or a sphere and a wall
+    /// (negative: overlap), by brute force over all pairs: for tests.
+    pub fn smallest_gap(&self) -> f64 {
+        let mut g = f64::INFINITY;
+        for i in 0..self.len() {
+            if !self.alive[i] {
+                continue;
+            }
+            for a in 0..3 {
+                g = g.min(self.x[i][a] - self.radius[i]);
+                g = g.min(self.size[a] - self.radius[i] - self.x[i][a]);
+            }
+            for j in i + 1..self.len() {
+                if self.alive[j] {
+                    let d = (self.x[i] - self.x[j]).norm();
+                    g = g.min(d - self.radius[i] - self.radius[j]);
+                }
+            }
+        }
+        g
+    }
+
+    /// Total linear momentum of the live spheres.
+    pub fn momentum(&self) -> Vec3 {
+        (0..self.len())
+            .filter(|&i| self.alive[i])
+            .map(|i| self.v[i] * self.mass[i])
+            .sum()
+    }
+}
