@@ -68,6 +68,7 @@ pub struct BedParams {
     pub initial_counts: Vec<u64>,
     pub contact: Contact,
     pub elastic_below_m_s: f64,
+    pub tc_s: f64,
     pub max_collisions_per_particle_step: u32,
     pub success_probability: f64,
     pub fill_height_m: f64,
@@ -109,6 +110,7 @@ impl BedParams {
                 tangential_restitution: c.tangential_restitution,
             },
             elastic_below_m_s: c.elastic_below_m_s,
+            tc_s: c.tc_s,
             max_collisions_per_particle_step: b.max_collisions_per_particle_step.ceil() as u32,
             success_probability: b.aggregation_probability,
             fill_height_m: b.fill_height(solids),
@@ -162,13 +164,14 @@ impl Bed {
                 class: classes[i],
             })
             .collect();
-        let spheres = HardSpheres::new(
+        let mut spheres = HardSpheres::new(
             params.size,
             params.contact,
             params.elastic_below_m_s,
             params.max_collisions_per_particle_step,
             &bodies,
         );
+        spheres.tc_s = params.tc_s;
         let grid = GasGrid {
             nx: params.cells.0,
             nz: params.cells.1,

@@ -80,7 +80,7 @@ pub struct CollisionRecord {
 /// A step stopped by a pile-up of collisions.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "inelastic collapse: particle {particle} (class {class}, at x = {x:.4} m, y = {y:.4} m, z = {z:.4} m) collided {collisions} times within one flow step (limit `bed.max_collisions_per_particle_step`); switch on `contact.elastic_below_m_s` (e.g. 0.01) or raise the restitution"
+    "inelastic collapse: particle {particle} (class {class}, at x = {x:.4} m, y = {y:.4} m, z = {z:.4} m) collided {collisions} times within one flow step (limit `bed.max_collisions_per_particle_step`); switch on the TC model `contact.tc_s` (e.g. 1e-5) or `contact.elastic_below_m_s` (e.g. 0.01)"
 )]
 pub struct Collapse {
     pub particle: usize,

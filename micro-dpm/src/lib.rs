@@ -21,10 +21,12 @@ pub mod kinetic_theory;
 pub mod placement;
 pub mod pressure_solve;
 pub mod shear_box;
+pub mod study_scenes;
 pub mod well_mixed;
 
+use schemas::messages::{BedGeometry, ClassCount, StatsWindow};
 use schemas::scene::{MicroModel, Scene};
-use well_mixed::WellMixedParams;
+use well_mixed::{WellMixed, WellMixedParams};
 
 /// The micro model of a scene, ready to run.
 pub fn well_mixed_params(scene: &Scene) -> Option<WellMixedParams> {
@@ -41,5 +43,77 @@ pub fn well_mixed_params(scene: &Scene) -> Option<WellMixedParams> {
             })
         }
         MicroModel::Pseudo3dBed => None,
+    }
+}
+
+/// Either micro model, behind the one interface the bus loop needs.
+pub enum Micro {
+    WellMixed(WellMixed),
+    Bed(Box<bed::Bed>),
+}
+
+impl Micro {
+    /// Sets up the scene's micro model (placing a bed's particles).
+    pub fn from_scene(scene: &Scene) -> Result<Self, bed::BedError> {
+        if let Some(p) = well_mixed_params(scene) {
+            return Ok(Micro::WellMixed(WellMixed::new(p)));
+        }
+        let p = bed::BedParams::from_scene(scene).ok_or(bed::BedError::NotABed)?;
+        Ok(Micro::Bed(Box::new(bed::Bed::new(p)?)))
+    }
+
+    pub fn time_s(&self) -> f64 {
+        match self {
+            Micro::WellMixed(m) => m.time_s(),
+            Micro::Bed(b) => b.time_s(),
+        }
+    }
+
+    pub fn class_counts(&self) -> Vec<ClassCount> {
+        match self {
+            Micro::WellMixed(m) => m.class_counts(),
+            Micro::Bed(b) => b.class_counts(),
+        }
+    }
+
+    pub fn geometry(&self) -> BedGeometry {
+        match self {
+            Micro::WellMixed(m) => {
+                let side = m.volume_m3().cbrt();
+                BedGeometry {
+                    width_m: side,
+                    depth_m: side,
+                    height_m: side,
+                }
+            }
+            Micro::Bed(b) => BedGeometry {
+                width_m: b.params.size.x,
+                depth_m: b.params.size.y,
+                height_m: b.params.size.z,
+            },
+        }
+    }
+
+    /// Simulates up to `t_s` without statistics (no aggregation).
+    pub fn warm_up(&mut self, t_s: f64) -> Result<(), bed::BedError> {
+        match self {
+            Micro::WellMixed(m) => {
+                m.run_window(u32::MAX, t_s, false);
+                Ok(())
+            }
+            Micro::Bed(b) => b.advance_to(t_s, false),
+        }
+    }
+
+    pub fn run_window(
+        &mut self,
+        window: u32,
+        t1_s: f64,
+        aggregate: bool,
+    ) -> Result<StatsWindow, bed::BedError> {
+        match self {
+            Micro::WellMixed(m) => Ok(m.run_window(window, t1_s, aggregate)),
+            Micro::Bed(b) => b.run_window(window, t1_s, aggregate),
+        }
     }
 }

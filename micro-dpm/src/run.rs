@@ -9,11 +9,12 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use schemas::bus::Bus;
 use schemas::lifecycle::LifecyclePublisher;
-use schemas::messages::{BedGeometry, LifecycleEvent, RunDescription, TopicCount};
+use schemas::messages::{LifecycleEvent, RunDescription, TopicCount};
 use schemas::scene::SceneSource;
 use schemas::topics::{COUPLER_LIFECYCLE, Process, RUN, STATS};
 
-use micro_dpm::well_mixed::WellMixed;
+use micro_dpm::Micro;
+use micro_dpm::bed::BedError;
 
 #[derive(Parser)]
 #[command(
@@ -36,6 +37,11 @@ enum Command {
         #[arg(long)]
         run_id: String,
     },
+    /// Write the study's pseudo-3D scene files into DIR.
+    Scenes {
+        #[arg(long, default_value = "scenes")]
+        out: PathBuf,
+    },
     /// Simulate a bed scene without the bus and print speed figures.
     Bench {
         scene: PathBuf,
@@ -56,6 +62,18 @@ pub fn main() -> Result<ExitCode> {
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
             schemas::signals::unless_interrupted(run(&scene, &run_id, stop.clone()), &stop)
         }
+        Command::Scenes { out } => {
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("creating {}", out.display()))?;
+            let files = micro_dpm::study_scenes::scene_files();
+            for (name, text) in &files {
+                let path = out.join(name);
+                std::fs::write(&path, text)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            println!("wrote {} scene files to {}", files.len(), out.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             scene,
             sim_time,
@@ -66,7 +84,8 @@ pub fn main() -> Result<ExitCode> {
 
 fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let scene = &source.scene;
-    let params = micro_dpm::well_mixed_params(scene).context("the scene has no micro model")?;
+    let mut sim = Micro::from_scene(scene)
+        .with_context(|| format!("setting up {}", source.display_name()))?;
     let bus = Bus::new(Process::Micro, run_id, stop.clone())?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
     let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
@@ -81,29 +100,19 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     }
     life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
 
-    let side = params.volume_m3.cbrt();
     let description = RunDescription {
         run_id: run_id.to_owned(),
         scene_name: scene.scene.name.clone(),
         model: scene.scene.model.name().to_owned(),
         seed: scene.scene.seed,
-        v0_m3: params.v0_m3,
-        bed: BedGeometry {
-            width_m: side,
-            depth_m: side,
-            height_m: side,
-        },
-        initial: Vec::new(),
+        v0_m3: scene.v0_m3(),
+        bed: sim.geometry(),
+        initial: sim.class_counts(),
         statistics_from_s: scene.time.statistics_from_s,
         aggregation_from_s: scene.time.aggregation_from_s,
         end_s: scene.time.end_s,
         window_s: scene.time.window_s,
         windows: scene.windows(),
-    };
-    let mut sim = WellMixed::new(params);
-    let description = RunDescription {
-        initial: sim.class_counts(),
-        ..description
     };
     run_pub.send(0, &description)?;
 
@@ -121,8 +130,10 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     };
 
     // warm-up before the statistics start: simulate, publish nothing
-    if scene.time.statistics_from_s > 0.0 {
-        sim.run_window(u32::MAX, scene.time.statistics_from_s, false);
+    if scene.time.statistics_from_s > 0.0
+        && let Err(e) = sim.warm_up(scene.time.statistics_from_s)
+    {
+        return fail(&mut life, &coupler_life, sim.time_s(), e, counts(&run_pub, &stats_pub));
     }
     let mut last_check = std::time::Instant::now();
     for k in 0..scene.windows() {
@@ -166,7 +177,12 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         let t0 = scene.window_start_s(k);
         let t1 = scene.window_start_s(k + 1);
         let aggregate = t0 >= scene.time.aggregation_from_s;
-        let window = sim.run_window(k, t1, aggregate);
+        let window = match sim.run_window(k, t1, aggregate) {
+            Ok(w) => w,
+            Err(e) => {
+                return fail(&mut life, &coupler_life, sim.time_s(), e, counts(&run_pub, &stats_pub));
+            }
+        };
         stats_pub.send(schemas::sim_time_ns(t1), &window)?;
     }
     let last = life.send(
@@ -177,4 +193,20 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     )?;
     schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
     Ok(ExitCode::SUCCESS)
+}
+
+/// The micro model failed (a numerical fault): say so on the lifecycle
+/// channel, wait for the coupler's acknowledgement, exit non-zero.
+fn fail(
+    life: &mut LifecyclePublisher,
+    coupler_life: &schemas::bus::Subscriber<schemas::messages::Lifecycle>,
+    t_s: f64,
+    e: BedError,
+    counts: Vec<TopicCount>,
+) -> Result<ExitCode> {
+    let why = format!("the micro model stopped at t = {t_s:.4} s: {e}");
+    if let Ok(last) = life.send(LifecycleEvent::Failed, t_s, &why, counts) {
+        schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
+    }
+    Err(anyhow::Error::new(e).context(format!("the micro model stopped at t = {t_s:.4} s")))
 }

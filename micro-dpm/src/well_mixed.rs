@@ -106,6 +106,11 @@ impl WellMixed {
             .collect()
     }
 
+    /// Volume of the well-mixed box, m³.
+    pub fn volume_m3(&self) -> f64 {
+        self.params.volume_m3
+    }
+
     pub fn particles(&self) -> u64 {
         self.particles
     }

@@ -71,7 +71,7 @@ fn gravity() -> f64 {
     9.81
 }
 fn collapse() -> f64 {
-    50.0
+    1000.0
 }
 
 /// The hard-sphere three-parameter collision model [MODEL.md §2.3].
@@ -88,6 +88,11 @@ pub struct ContactSpec {
     /// remedy for inelastic collapse; m/s (0: off).
     #[serde(default)]
     pub elastic_below_m_s: f64,
+    /// TC model (Luding & McNamara): a collision of a particle that
+    /// collided less than this long ago is elastic, the other remedy for
+    /// inelastic collapse; s (0: off).
+    #[serde(default)]
+    pub tc_s: f64,
 }
 
 impl BedSpec {
@@ -165,6 +170,7 @@ impl ContactSpec {
         friction: 0.3,
         tangential_restitution: 0.1,
         elastic_below_m_s: 0.0,
+        tc_s: 0.0,
     };
 
     pub fn validate(&self) -> Result<(), String> {
@@ -190,6 +196,12 @@ impl ContactSpec {
             return Err(format!(
                 "`contact.elastic_below_m_s` = {}: must be a finite number ≥ 0",
                 self.elastic_below_m_s
+            ));
+        }
+        if !(self.tc_s.is_finite() && self.tc_s >= 0.0) {
+            return Err(format!(
+                "`contact.tc_s` = {}: must be a finite number ≥ 0",
+                self.tc_s
             ));
         }
         Ok(())
