@@ -49,7 +49,9 @@ pub enum BedError {
         travel: f64,
         limit: f64,
     },
-    #[error("flow step {step}: the velocity of particle {particle} is not finite (the coupling blew up; lower `bed.flow_step_s`)")]
+    #[error(
+        "flow step {step}: the velocity of particle {particle} is not finite (the coupling blew up; lower `bed.flow_step_s`)"
+    )]
     NonFinite { step: u64, particle: usize },
 }
 
@@ -148,9 +150,16 @@ impl Bed {
         for (k, &n) in params.initial_counts.iter().enumerate() {
             classes.extend(std::iter::repeat_n(k as u32 + 1, n as usize));
         }
-        let radius_of = |class: u32| (3.0 * class as f64 * params.v0_m3 / (4.0 * std::f64::consts::PI)).cbrt();
+        let radius_of =
+            |class: u32| (3.0 * class as f64 * params.v0_m3 / (4.0 * std::f64::consts::PI)).cbrt();
         let radii: Vec<f64> = classes.iter().map(|&c| radius_of(c)).collect();
-        let centres = place(&radii, params.size, params.fill_height_m, 1e-3 * radii[0], &mut rng)?;
+        let centres = place(
+            &radii,
+            params.size,
+            params.fill_height_m,
+            1e-3 * radii[0],
+            &mut rng,
+        )?;
         let bodies: Vec<Body> = (0..classes.len())
             .map(|i| Body {
                 x: centres[i],
@@ -248,7 +257,12 @@ impl Bed {
         let dt = self.params.dt_s;
         let g = self.gas.grid;
         let (gx, gz) = coupling::pressure_gradients(&g, &self.gas.p);
-        for a in [&mut self.gas.bu, &mut self.gas.cu, &mut self.gas.bw, &mut self.gas.cw] {
+        for a in [
+            &mut self.gas.bu,
+            &mut self.gas.cu,
+            &mut self.gas.bw,
+            &mut self.gas.cw,
+        ] {
             a.iter_mut().for_each(|x| *x = 0.0);
         }
         // Beetstra's local mixture diameter ⟨d⟩ = Σm / Σ(m/d) per cell
@@ -325,6 +339,16 @@ impl Bed {
             sw.deposit(&mut self.gas.bw, kappa / vc);
             sw.deposit(&mut self.gas.cw, kappa * v_new.z / vc);
         }
+        // the inflow face's w is imposed: the drag reaction spread onto it,
+        // known there, is added explicitly to the face above, so the gas
+        // pays for all of it
+        for i in 0..g.nx {
+            let (f0, f1) = (g.w_face(i, 0), g.w_face(i, 1));
+            let reaction = self.gas.cw[f0] - self.gas.bw[f0] * self.gas.w[f0];
+            self.gas.cw[f1] += reaction;
+            self.gas.bw[f0] = 0.0;
+            self.gas.cw[f0] = 0.0;
+        }
         Ok(())
     }
 
@@ -386,14 +410,23 @@ impl Bed {
                     self.counts.resize(a + b + 1, 0);
                 }
                 self.counts[a + b] += 1;
-                merges.push((t0 + r.t_s, r.class_a.min(r.class_b), r.class_a.max(r.class_b)));
+                merges.push((
+                    t0 + r.t_s,
+                    r.class_a.min(r.class_b),
+                    r.class_a.max(r.class_b),
+                ));
             }
         }
         merges
     }
 
     /// Runs the window [now, t1) and returns its statistics.
-    pub fn run_window(&mut self, window: u32, t1_s: f64, aggregate: bool) -> Result<StatsWindow, BedError> {
+    pub fn run_window(
+        &mut self,
+        window: u32,
+        t1_s: f64,
+        aggregate: bool,
+    ) -> Result<StatsWindow, BedError> {
         let started = Instant::now();
         let t0_s = self.time_s();
         let counts_t0 = self.class_counts();
@@ -448,7 +481,10 @@ impl Bed {
     /// what the pressure drop of a fluidized bed must equal.
     pub fn weight_per_area_pa(&self) -> f64 {
         let s = &self.spheres;
-        let solids_mass: f64 = (0..s.len()).filter(|&i| s.alive[i]).map(|i| s.mass[i]).sum();
+        let solids_mass: f64 = (0..s.len())
+            .filter(|&i| s.alive[i])
+            .map(|i| s.mass[i])
+            .sum();
         let solids_volume = solids_mass / self.params.density_kg_m3;
         let size = self.params.size;
         let gas_mass = self.params.gas.density_kg_m3 * (size.x * size.y * size.z - solids_volume);

@@ -23,7 +23,11 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let t0 = Instant::now();
     let (mut dp_sum, mut dp_n) = (0.0, 0u64);
     let steps = (sim_s / bed.params.dt_s).round() as u64;
+    let mut wall0 = 0.0;
     for k in 0..steps {
+        if k == steps / 2 {
+            wall0 = bed.spheres.wall_impulse.iter().map(|j| j.z).sum::<f64>();
+        }
         bed.flow_step(false)
             .with_context(|| format!("at t = {:.4} s", bed.time_s()))?;
         if k >= steps / 2 {
@@ -37,9 +41,12 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let particle_steps = particles as f64 * steps as f64;
     let dp = dp_sum / dp_n.max(1) as f64;
     let weight = bed.weight_per_area_pa();
+    let area = bed.params.size.x * bed.params.size.y;
+    let wall_support = (bed.spheres.wall_impulse.iter().map(|j| j.z).sum::<f64>() - wall0)
+        / (dp_n.max(1) as f64 * bed.params.dt_s * area);
     if json {
         println!(
-            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"pressure_drop_pa\": {dp:.2}, \"weight_pa\": {weight:.2}}}",
+            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"pressure_drop_pa\": {dp:.2}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}}}",
             particle_steps / wall_s,
             collisions as f64 / wall_s,
             bed.spheres.wall_collisions,
@@ -50,13 +57,22 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         println!("sim_s                {sim_s}");
         println!("wall_s               {wall_s:.3}   (set-up {setup_s:.3} s)");
         println!("particle_steps_per_s {:.4e}", particle_steps / wall_s);
-        println!("collisions_per_s     {:.4e}   ({collisions} pair, {} wall collisions; {} list builds)", collisions as f64 / wall_s, bed.spheres.wall_collisions, bed.spheres.builds);
+        println!(
+            "collisions_per_s     {:.4e}   ({collisions} pair, {} wall collisions; {} list builds)",
+            collisions as f64 / wall_s,
+            bed.spheres.wall_collisions,
+            bed.spheres.builds
+        );
         println!("threads              {threads}");
-        println!("pressure drop        {dp:.1} Pa over the second half, weight/area {weight:.1} Pa");
+        println!(
+            "pressure drop        {dp:.1} Pa over the second half, wall support {wall_support:.1} Pa, weight/area {weight:.1} Pa"
+        );
     }
     Ok(())
 }
 
 fn rayon_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get()).min(1)
+    std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(1)
 }

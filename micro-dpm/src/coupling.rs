@@ -130,7 +130,11 @@ pub fn pressure_gradients(grid: &GasGrid, p: &[f64]) -> (Vec<f64>, Vec<f64>) {
             gx[grid.u_face(i, k)] = (p[grid.cell(i, k)] - p[grid.cell(i - 1, k)]) / grid.dx;
         }
         gx[grid.u_face(0, k)] = if nx > 1 { gx[grid.u_face(1, k)] } else { 0.0 };
-        gx[grid.u_face(nx, k)] = if nx > 1 { gx[grid.u_face(nx - 1, k)] } else { 0.0 };
+        gx[grid.u_face(nx, k)] = if nx > 1 {
+            gx[grid.u_face(nx - 1, k)]
+        } else {
+            0.0
+        };
     }
     for i in 0..nx {
         for k in 1..nz {
@@ -159,7 +163,11 @@ mod tests {
     #[test]
     fn porosity_keeps_the_particle_volume_even_next_to_a_wall() {
         let g = grid();
-        let pts = [(0.0005, 0.0005, 1e-8), (0.0213, 0.0377, 2e-8), (0.0399, 0.0599, 3e-8)];
+        let pts = [
+            (0.0005, 0.0005, 1e-8),
+            (0.0213, 0.0377, 2e-8),
+            (0.0399, 0.0599, 3e-8),
+        ];
         let eps = porosity(&g, pts.iter().copied());
         let solid: f64 = eps.iter().map(|e| (1.0 - e) * g.cell_volume()).sum();
         assert!((solid - 6e-8).abs() < 1e-20, "{solid}");

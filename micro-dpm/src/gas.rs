@@ -209,7 +209,7 @@ impl Gas {
                 let u = 0.5 * (self.u[g.u_face(i, k)] + self.u[g.u_face(i + 1, k)]);
                 let w = 0.5 * (self.w[g.w_face(i, k)] + self.w[g.w_face(i, k + 1)]);
                 let c = u.abs() * dt / g.dx + w.abs() * dt / g.dz;
-                if !(c <= worst.0) {
+                if c > worst.0 || c.is_nan() {
                     worst = (c, i, k, u, w);
                 }
             }
@@ -236,7 +236,7 @@ impl Gas {
     /// Advances the gas by `dt`; `step` names the step in errors.
     pub fn step(&mut self, dt: f64, step: u64) -> Result<(), GasError> {
         let (courant, i, k, u, w) = self.courant(dt);
-        if !(courant <= 1.0) {
+        if courant > 1.0 || courant.is_nan() {
             return Err(GasError::Courant {
                 step,
                 i,

@@ -134,6 +134,8 @@ pub struct HardSpheres {
     grown: Vec<u32>,
     queue: BinaryHeap<Event>,
     now: f64,
+    /// Impulse the walls gave the spheres, per wall (x−, x+, y−, y+, z−, z+), N s.
+    pub wall_impulse: [Vec3; 6],
     /// Totals: particle–particle and wall collisions, events popped, list builds.
     pub collisions: u64,
     pub wall_collisions: u64,
@@ -180,6 +182,7 @@ impl HardSpheres {
             grown: Vec::new(),
             queue: BinaryHeap::new(),
             now: 0.0,
+            wall_impulse: [Vec3::zeros(); 6],
             collisions: 0,
             wall_collisions: 0,
             events: 0,
@@ -205,13 +208,14 @@ impl HardSpheres {
     /// over a flow step `dt`.
     fn build(&mut self, v_max_dt: f64) {
         let n = self.len();
-        let d_min = 2.0 * self
-            .radius
-            .iter()
-            .zip(&self.alive)
-            .filter(|(_, a)| **a)
-            .map(|(r, _)| *r)
-            .fold(f64::INFINITY, f64::min);
+        let d_min = 2.0
+            * self
+                .radius
+                .iter()
+                .zip(&self.alive)
+                .filter(|(_, a)| **a)
+                .map(|(r, _)| *r)
+                .fold(f64::INFINITY, f64::min);
         self.skin = (0.3 * d_min).max(20.0 * v_max_dt).min(d_min);
         let r_max = self
             .radius
@@ -223,13 +227,21 @@ impl HardSpheres {
         let cell = 2.0 * r_max + self.skin;
         let dims = [0, 1, 2].map(|a| ((self.size[a] / cell).floor() as usize).max(1));
         let cell_of = |p: &Vec3| -> [usize; 3] {
-            [0, 1, 2].map(|a| ((p[a] / self.size[a] * dims[a] as f64).floor().max(0.0) as usize).min(dims[a] - 1))
+            [0, 1, 2].map(|a| {
+                ((p[a] / self.size[a] * dims[a] as f64).floor().max(0.0) as usize).min(dims[a] - 1)
+            })
         };
         let flat = |c: [usize; 3]| (c[0] * dims[1] + c[1]) * dims[2] + c[2];
         let ncell = dims[0] * dims[1] * dims[2];
         let mut start = vec![0usize; ncell + 1];
         let cells: Vec<usize> = (0..n)
-            .map(|i| if self.alive[i] { flat(cell_of(&self.x[i])) } else { usize::MAX })
+            .map(|i| {
+                if self.alive[i] {
+                    flat(cell_of(&self.x[i]))
+                } else {
+                    usize::MAX
+                }
+            })
             .collect();
         for &c in &cells {
             if c != usize::MAX {
@@ -320,7 +332,11 @@ impl HardSpheres {
             return None;
         }
         // the smaller root; clamped at 0 for pairs already touching
-        let tau = if c <= 0.0 { 0.0 } else { c / (-b + disc.sqrt()) };
+        let tau = if c <= 0.0 {
+            0.0
+        } else {
+            c / (-b + disc.sqrt())
+        };
         Some(tau)
     }
 
@@ -391,7 +407,11 @@ impl HardSpheres {
                 i: i as u32,
                 j,
                 ci: self.counter[i],
-                cj: if j >= WALL { 0 } else { self.counter[j as usize] },
+                cj: if j >= WALL {
+                    0
+                } else {
+                    self.counter[j as usize]
+                },
             });
         }
     }
@@ -408,8 +428,8 @@ impl HardSpheres {
 
     fn contact_for(&mut self, normal_speed: f64, now: f64, i: usize, j: Option<usize>) -> Contact {
         let t = self.clock + now;
-        let recent = t - self.last_hit[i] < self.tc_s
-            || j.is_some_and(|j| t - self.last_hit[j] < self.tc_s);
+        let recent =
+            t - self.last_hit[i] < self.tc_s || j.is_some_and(|j| t - self.last_hit[j] < self.tc_s);
         self.last_hit[i] = t;
         if let Some(j) = j {
             self.last_hit[j] = t;
@@ -472,7 +492,8 @@ impl HardSpheres {
                 self.advance(i, now);
                 let mut a = self.sphere(i);
                 let contact = self.contact_for(a.v.dot(&n), now, i, None);
-                collide_wall(&contact, &mut a, &n);
+                let impulse = collide_wall(&contact, &mut a, &n);
+                self.wall_impulse[code as usize] += impulse;
                 (self.v[i], self.omega[i]) = (a.v, a.omega);
                 self.counter[i] = self.counter[i].wrapping_add(1);
                 self.wall_collisions += 1;

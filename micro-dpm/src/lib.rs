@@ -15,8 +15,8 @@ pub mod coupling;
 pub mod drag;
 pub mod event_driven;
 pub mod fenwick;
-pub mod hard_sphere_step;
 pub mod gas;
+pub mod hard_sphere_step;
 pub mod kinetic_theory;
 pub mod placement;
 pub mod pressure_solve;
@@ -48,7 +48,7 @@ pub fn well_mixed_params(scene: &Scene) -> Option<WellMixedParams> {
 
 /// Either micro model, behind the one interface the bus loop needs.
 pub enum Micro {
-    WellMixed(WellMixed),
+    WellMixed(Box<WellMixed>),
     Bed(Box<bed::Bed>),
 }
 
@@ -56,7 +56,7 @@ impl Micro {
     /// Sets up the scene's micro model (placing a bed's particles).
     pub fn from_scene(scene: &Scene) -> Result<Self, bed::BedError> {
         if let Some(p) = well_mixed_params(scene) {
-            return Ok(Micro::WellMixed(WellMixed::new(p)));
+            return Ok(Micro::WellMixed(Box::new(WellMixed::new(p))));
         }
         let p = bed::BedParams::from_scene(scene).ok_or(bed::BedError::NotABed)?;
         Ok(Micro::Bed(Box::new(bed::Bed::new(p)?)))

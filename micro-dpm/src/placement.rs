@@ -109,13 +109,14 @@ mod tests {
     #[test]
     fn placed_spheres_do_not_overlap_and_stay_inside() {
         let mut rng = Pcg64::seed_from_u64(1);
-        let radii: Vec<f64> = (0..600).map(|k| 0.5e-3 * (1.0 + (k % 5) as f64).cbrt()).collect();
+        let radii: Vec<f64> = (0..600)
+            .map(|k| 0.5e-3 * (1.0 + (k % 5) as f64).cbrt())
+            .collect();
         let size = Vec3::new(0.03, 0.01, 0.1);
         let c = place(&radii, size, 0.05, 1e-6, &mut rng).unwrap();
         for i in 0..c.len() {
-            for a in 0..3 {
-                assert!(c[i][a] >= radii[i]);
-            }
+            assert!(c[i].iter().all(|&x| x >= radii[i]));
+            assert!(c[i].x <= size.x - radii[i] && c[i].y <= size.y - radii[i]);
             assert!(c[i].z <= 0.05 - radii[i] + 1e-12);
             for j in i + 1..c.len() {
                 assert!((c[i] - c[j]).norm() >= radii[i] + radii[j], "{i} {j}");

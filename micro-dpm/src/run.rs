@@ -63,8 +63,7 @@ pub fn main() -> Result<ExitCode> {
             schemas::signals::unless_interrupted(run(&scene, &run_id, stop.clone()), &stop)
         }
         Command::Scenes { out } => {
-            std::fs::create_dir_all(&out)
-                .with_context(|| format!("creating {}", out.display()))?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let files = micro_dpm::study_scenes::scene_files();
             for (name, text) in &files {
                 let path = out.join(name);
@@ -133,7 +132,13 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     if scene.time.statistics_from_s > 0.0
         && let Err(e) = sim.warm_up(scene.time.statistics_from_s)
     {
-        return fail(&mut life, &coupler_life, sim.time_s(), e, counts(&run_pub, &stats_pub));
+        return fail(
+            &mut life,
+            &coupler_life,
+            sim.time_s(),
+            e,
+            counts(&run_pub, &stats_pub),
+        );
     }
     let mut last_check = std::time::Instant::now();
     for k in 0..scene.windows() {
@@ -180,7 +185,13 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         let window = match sim.run_window(k, t1, aggregate) {
             Ok(w) => w,
             Err(e) => {
-                return fail(&mut life, &coupler_life, sim.time_s(), e, counts(&run_pub, &stats_pub));
+                return fail(
+                    &mut life,
+                    &coupler_life,
+                    sim.time_s(),
+                    e,
+                    counts(&run_pub, &stats_pub),
+                );
             }
         };
         stats_pub.send(schemas::sim_time_ns(t1), &window)?;

@@ -9,7 +9,12 @@
 pub const INITIAL_PSD_CSV: &str = include_str!("../../scenes/data/initial_psd.csv");
 
 /// The four criteria: N_i ∝ i^(−k/3), k = 0..3 [MODEL.md §4].
-pub const CRITERIA: [&str; 4] = ["equal-number", "equal-length", "equal-surface", "equal-volume"];
+pub const CRITERIA: [&str; 4] = [
+    "equal-number",
+    "equal-length",
+    "equal-surface",
+    "equal-volume",
+];
 
 /// N_i ∝ i^(−k/3) over `classes` classes, rounded by largest remainder so
 /// that Σ N_i = n0 (ties go to the smaller class).

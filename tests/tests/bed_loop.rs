@@ -1,0 +1,93 @@
+//! End to end with the fluidized-bed DPM: `coupler live` runs a bed scene
+//! exactly as the well-mixed one (same channels, same recording), the
+//! windows carry the bed's collision counts, bed volume and pressure drop,
+//! and the PBE replays bit for bit.
+
+use std::process::Command;
+
+mod common;
+use common::{bin, live, repo, run_ok as run, scratch};
+
+use schemas::messages::{RunDescription, StatsWindow};
+use schemas::reader::Recording;
+use schemas::scene::Scene;
+use schemas::topics::{KERNEL, RUN, STATS};
+
+#[test]
+fn a_bed_scene_runs_through_the_coupled_loop() {
+    let dir = scratch("bed");
+    let scene_path = repo().join("scenes/pseudo3d-mini.toml");
+    let scene = Scene::from_file(&scene_path).unwrap();
+    live(
+        &scene_path,
+        &dir,
+        &format!("e2e-bed-{}", std::process::id()),
+    );
+    let mcap = dir.join("run.mcap");
+
+    let py = run(Command::new("python3")
+        .arg(repo().join("tests/py/check_mcap.py"))
+        .arg(&mcap));
+    let summary: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let windows = scene.windows() as u64;
+    for ch in [
+        "/micro/stats",
+        "/coupler/kernel",
+        "/macro/psd",
+        "/foxglove/collisions",
+    ] {
+        assert_eq!(summary["channels"][ch], windows, "{ch}");
+    }
+    assert_eq!(
+        summary["finished"],
+        serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])
+    );
+
+    let rec = Recording::open(&mcap).unwrap();
+    common::assert_gapless(&rec, "bed run");
+    let run_desc: RunDescription = rec.messages(RUN).unwrap().pop().unwrap().1;
+    assert_eq!(run_desc.model, "pseudo3d-bed");
+    assert_eq!(run_desc.bed.width_m, 0.03);
+    let stats: Vec<StatsWindow> = rec
+        .messages(STATS)
+        .unwrap()
+        .into_iter()
+        .map(|(_, m)| m)
+        .collect();
+    let b = scene.bed.as_ref().unwrap();
+    let volume_units = |c: &[schemas::messages::ClassCount]| -> u64 {
+        c.iter().map(|c| c.class as u64 * c.count).sum()
+    };
+    let v_initial = volume_units(&run_desc.initial);
+    for w in &stats {
+        let collisions: u64 = w.pairs.iter().map(|p| p.collisions).sum();
+        assert!(
+            collisions > 1000,
+            "window {}: {collisions} collisions",
+            w.window
+        );
+        // the bed volume is width × depth × the mean particle height [T4]
+        assert!(w.mean_bed_height_m > 0.0 && w.mean_bed_height_m < b.height_m);
+        let v = b.width_m * b.depth_m * w.mean_bed_height_m;
+        assert!((w.bed_volume_m3 - v).abs() < 1e-12 * v);
+        assert!(w.pressure_drop_pa > 20.0, "{}", w.pressure_drop_pa);
+        // aggregation keeps the particle volume exactly
+        assert_eq!(volume_units(&w.counts_t1), v_initial);
+        let merged: u64 = w.pairs.iter().map(|p| p.aggregations).sum();
+        assert_eq!(merged as usize, w.merges.len());
+    }
+    assert!(
+        stats.iter().map(|w| w.merges.len()).sum::<usize>() > 0,
+        "p = 0.01 from 0.3 s must merge something"
+    );
+    let last = rec.messages(KERNEL).unwrap().pop().unwrap().1;
+    assert!(last.eta_ci95.lo > 0.0 && last.eta_ci95.hi > last.eta_ci95.lo);
+
+    let out = run(Command::new(bin("macro-pbe"))
+        .arg("replay")
+        .arg(&mcap)
+        .arg("--expect-identical"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
