@@ -39,7 +39,7 @@ pub enum BedError {
     #[error("flow step {step}: {collapse}")]
     Collapse { step: u64, collapse: Collapse },
     #[error(
-        "flow step {step}: particle {particle} (class {class}) moves {travel:.3e} m in one step at {speed:.3} m/s, more than half the smallest radius ({limit:.3e} m): the time step is too large for the particles; lower `bed.flow_step_s`"
+        "flow step {step}: particle {particle} (class {class}) moves {travel:.3e} m in one step at {speed:.3} m/s, more than the smallest diameter ({limit:.3e} m): the time step is too large for the particles; lower `bed.flow_step_s`"
     )]
     ParticleCourant {
         step: u64,
@@ -141,6 +141,11 @@ pub struct Bed {
     /// Class numbers now (index = class).
     counts: Vec<u64>,
     sums: WindowSums,
+    /// Running sums over all steps of the particles' vertical drag, −V ∂p/∂z
+    /// and gravity forces times δt, N s: the particle momentum budget.
+    pub impulse_drag_z: f64,
+    pub impulse_pressure_z: f64,
+    pub impulse_gravity_z: f64,
 }
 
 impl Bed {
@@ -212,6 +217,9 @@ impl Bed {
             kappa: vec![0.0; n],
             counts,
             sums: WindowSums::default(),
+            impulse_drag_z: 0.0,
+            impulse_pressure_z: 0.0,
+            impulse_gravity_z: 0.0,
         })
     }
 
@@ -321,17 +329,20 @@ impl Bed {
                 });
             }
             let travel = v_new.norm() * dt;
-            if travel > 0.5 * r_min {
+            if travel > 2.0 * r_min {
                 return Err(BedError::ParticleCourant {
                     step: self.step,
                     particle: i,
                     class: s.class[i],
                     speed: v_new.norm(),
                     travel,
-                    limit: 0.5 * r_min,
+                    limit: 2.0 * r_min,
                 });
             }
             self.kappa[i] = kappa;
+            self.impulse_drag_z += kappa * slip.z * dt;
+            self.impulse_pressure_z -= grad.z * volume * dt;
+            self.impulse_gravity_z -= self.params.gravity_m_s2 * s.mass[i] * dt;
             self.spheres.v[i] = v_new;
             // the gas feels −κ (u − v): implicit in u, explicit in v
             su.deposit(&mut self.gas.bu, kappa / vc);
@@ -373,6 +384,14 @@ impl Bed {
             .map_err(|collapse| BedError::Collapse { step, collapse })?;
         let eps = Self::porosity_of(&self.gas.grid, &self.spheres, self.params.density_kg_m3);
         self.gas.set_porosity(&eps);
+        let s = &self.spheres;
+        let rho_p = self.params.density_kg_m3;
+        (self.gas.eps_um, self.gas.eps_wm) = coupling::face_porosity(
+            &self.gas.grid,
+            (0..s.len())
+                .filter(|&i| s.alive[i])
+                .map(|i| (s.x[i].x, s.x[i].z, s.mass[i] / rho_p)),
+        );
         self.gas.step(self.params.dt_s, self.step)?;
         self.step += 1;
         // window sums

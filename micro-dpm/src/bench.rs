@@ -21,17 +21,24 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let setup_s = started.elapsed().as_secs_f64();
     let particles = bed.particles();
     let t0 = Instant::now();
-    let (mut dp_sum, mut dp_n) = (0.0, 0u64);
+    let (mut dp_sum, mut dp_n, mut flux_sum) = (0.0, 0u64, 0.0);
     let steps = (sim_s / bed.params.dt_s).round() as u64;
     let mut wall0 = 0.0;
+    let mut budget0 = [0.0; 3];
     for k in 0..steps {
         if k == steps / 2 {
             wall0 = bed.spheres.wall_impulse.iter().map(|j| j.z).sum::<f64>();
+            budget0 = [
+                bed.impulse_drag_z,
+                bed.impulse_pressure_z,
+                bed.impulse_gravity_z,
+            ];
         }
         bed.flow_step(false)
             .with_context(|| format!("at t = {:.4} s", bed.time_s()))?;
         if k >= steps / 2 {
             dp_sum += bed.gas.bottom_pressure();
+            flux_sum += bed.gas.momentum_flux_pa();
             dp_n += 1;
         }
     }
@@ -40,10 +47,17 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let threads = rayon_threads();
     let particle_steps = particles as f64 * steps as f64;
     let dp = dp_sum / dp_n.max(1) as f64;
+    let flux = flux_sum / dp_n.max(1) as f64;
     let weight = bed.weight_per_area_pa();
     let area = bed.params.size.x * bed.params.size.y;
     let wall_support = (bed.spheres.wall_impulse.iter().map(|j| j.z).sum::<f64>() - wall0)
         / (dp_n.max(1) as f64 * bed.params.dt_s * area);
+    let per_pa = |now: f64, then: f64| (now - then) / (dp_n.max(1) as f64 * bed.params.dt_s * area);
+    let budget = [
+        per_pa(bed.impulse_drag_z, budget0[0]),
+        per_pa(bed.impulse_pressure_z, budget0[1]),
+        per_pa(bed.impulse_gravity_z, budget0[2]),
+    ];
     if json {
         println!(
             "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"pressure_drop_pa\": {dp:.2}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}}}",
@@ -65,7 +79,14 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         );
         println!("threads              {threads}");
         println!(
-            "pressure drop        {dp:.1} Pa over the second half, wall support {wall_support:.1} Pa, weight/area {weight:.1} Pa"
+            "particle budget      drag {:.1} + pressure {:.1} + gravity {:.1} + walls {wall_support:.1} = {:.1} Pa (second half)",
+            budget[0],
+            budget[1],
+            budget[2],
+            budget.iter().sum::<f64>() + wall_support
+        );
+        println!(
+            "pressure drop        {dp:.1} Pa over the second half, wall support {wall_support:.1} Pa, gas momentum flux {flux:.1} Pa, weight/area {weight:.1} Pa"
         );
     }
     Ok(())

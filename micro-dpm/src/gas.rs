@@ -117,6 +117,13 @@ pub struct Gas {
     /// Porosity at the cell centres: the current (new) and the previous step's.
     pub eps: Vec<f64>,
     pub eps_old: Vec<f64>,
+    /// Porosity on the u and w faces in the momentum equations (−ε ∇p,
+    /// inertia, weight): by default the mean of the two cells; the
+    /// coupling sets it from the particles with the faces' own weights, so
+    /// that the pressure force the gas feels and the −V ∇p the particles
+    /// feel add up to −∫∇p exactly.
+    pub eps_um: Vec<f64>,
+    pub eps_wm: Vec<f64>,
     /// Pressure at the cell centres relative to the outlet, Pa.
     pub p: Vec<f64>,
     pub u: Vec<f64>,
@@ -155,6 +162,8 @@ impl Gas {
             inflow_m_s,
             eps_old: eps.clone(),
             eps,
+            eps_um: vec![1.0; nu],
+            eps_wm: vec![1.0; nw],
             p: vec![0.0; nc],
             u: vec![0.0; nu],
             w: vec![0.0; nw],
@@ -170,6 +179,7 @@ impl Gas {
             last_iterations: 0,
             max_iterations: 2000,
         };
+        g.average_face_porosity();
         // plug flow ε w = U_in everywhere, hydrostatic gas pressure
         for k in 0..=grid.nz {
             for i in 0..grid.nx {
@@ -217,18 +227,50 @@ impl Gas {
         worst
     }
 
-    /// Sets the porosity of the next step (from the moved particles).
+    /// Sets the porosity of the next step (from the moved particles); the
+    /// momentum porosity on the faces becomes the mean of the cells.
     pub fn set_porosity(&mut self, eps: &[f64]) {
         std::mem::swap(&mut self.eps_old, &mut self.eps);
         self.eps.copy_from_slice(eps);
+        self.average_face_porosity();
     }
 
-    /// Pressure at the bottom face, extrapolated from the two lowest cell
-    /// rows and averaged over the width, Pa (relative to the outlet).
+    fn average_face_porosity(&mut self) {
+        let g = self.grid;
+        for k in 0..g.nz {
+            for i in 0..=g.nx {
+                self.eps_um[g.u_face(i, k)] = self.eps_u(i, k);
+            }
+        }
+        for k in 0..=g.nz {
+            for i in 0..g.nx {
+                self.eps_wm[g.w_face(i, k)] = self.eps_w(i, k);
+            }
+        }
+    }
+
+    /// The bed's pressure drop: the pressure of the lowest cell row,
+    /// averaged over the width, relative to the outlet, Pa. The gas
+    /// momentum equations start at the faces above that row (the inflow
+    /// face's velocity is imposed), and the coupling hands the support of
+    /// the particles below the row's centre to those faces, so this is the
+    /// pressure that balances the whole bed.
     pub fn bottom_pressure(&self) -> f64 {
         let g = &self.grid;
+        (0..g.nx).map(|i| self.p[g.cell(i, 0)]).sum::<f64>() / g.nx as f64
+    }
+
+    /// Net gas momentum flux out of the column per unit area,
+    /// ρ (ε w² at the outlet − ε w² at the inflow), averaged over the
+    /// width, Pa: the part of the pressure drop that accelerates the gas.
+    pub fn momentum_flux_pa(&self) -> f64 {
+        let g = &self.grid;
+        let rho = self.density_kg_m3;
         (0..g.nx)
-            .map(|i| 1.5 * self.p[g.cell(i, 0)] - 0.5 * self.p[g.cell(i, 1.min(g.nz - 1))])
+            .map(|i| {
+                let (wt, wb) = (self.w[g.w_face(i, g.nz)], self.w[g.w_face(i, 0)]);
+                rho * (self.eps_w(i, g.nz) * wt * wt - self.inflow_m_s * wb)
+            })
             .sum::<f64>()
             / g.nx as f64
     }
@@ -283,7 +325,7 @@ impl Gas {
                         + self.w[g.w_face(i, k + 1)]);
                 let conv = upwind(uc, uw, uc, ue, g.dx) + upwind(wbar, us, uc, un, g.dz);
                 let lap = (ue - 2.0 * uc + uw) * idx2 + (un - 2.0 * uc + us) * idz2;
-                let ef = self.eps_u(i, k);
+                let ef = self.eps_um[f];
                 let dpdx = (self.p[g.cell(i, k)] - self.p[g.cell(i - 1, k)]) / g.dx;
                 let explicit = -rho * ef * conv + mu * ef * lap - ef * dpdx + self.cu[f];
                 let denom = rho * ef + dt * self.bu[f];
@@ -325,7 +367,7 @@ impl Gas {
                         + self.u[g.u_face(i + 1, kk)]);
                 let conv = upwind(ubar, ww, wc, we, g.dx) + upwind(wc, ws, wc, wn, g.dz);
                 let lap = (we - 2.0 * wc + ww) * idx2 + (wn - 2.0 * wc + ws) * idz2;
-                let ef = self.eps_w(i, k);
+                let ef = self.eps_wm[f];
                 let p_below = self.p[g.cell(i, k - 1)];
                 let p_above = if k < nz {
                     self.p[g.cell(i, k)]

@@ -216,7 +216,12 @@ impl HardSpheres {
                 .filter(|(_, a)| **a)
                 .map(|(r, _)| *r)
                 .fold(f64::INFINITY, f64::min);
-        self.skin = (0.3 * d_min).max(20.0 * v_max_dt).min(d_min);
+        // wide enough that a fresh list stays valid for a few steps at the
+        // fastest speed (the validity test needs 4 v dt < skin)
+        self.skin = (20.0 * v_max_dt)
+            .min(d_min)
+            .max(0.3 * d_min)
+            .max(6.0 * v_max_dt);
         let r_max = self
             .radius
             .iter()

@@ -1,0 +1,106 @@
+//! The fluidized bed's gas carries its weight: the time-averaged pressure
+//! drop equals the weight of the particles and the gas over the
+//! cross-section, and the momentum budgets of both phases close.
+//! `cargo test -p micro-dpm --test pressure_drop` selects these.
+
+use micro_dpm::bed::{Bed, BedParams};
+use schemas::scene::Scene;
+
+struct Averages {
+    pressure_drop: f64,
+    weight: f64,
+    wall_support: f64,
+    momentum_flux: f64,
+    drag: f64,
+    pressure_force: f64,
+    gravity: f64,
+}
+
+/// Runs `scene` to its end and averages over [statistics_from_s, end_s].
+fn run(scene: &Scene) -> Averages {
+    let mut bed = Bed::new(BedParams::from_scene(scene).unwrap()).unwrap();
+    bed.advance_to(scene.time.statistics_from_s, false).unwrap();
+    let area = bed.params.size.x * bed.params.size.y;
+    let wall_z = |b: &Bed| b.spheres.wall_impulse.iter().map(|j| j.z).sum::<f64>();
+    let start = (
+        wall_z(&bed),
+        bed.impulse_drag_z,
+        bed.impulse_pressure_z,
+        bed.impulse_gravity_z,
+    );
+    let steps =
+        ((scene.time.end_s - scene.time.statistics_from_s) / bed.params.dt_s).round() as u64;
+    let (mut dp, mut flux) = (0.0, 0.0);
+    for _ in 0..steps {
+        bed.flow_step(false).unwrap();
+        dp += bed.gas.bottom_pressure();
+        flux += bed.gas.momentum_flux_pa();
+    }
+    let per_pa = 1.0 / (steps as f64 * bed.params.dt_s * area);
+    Averages {
+        pressure_drop: dp / steps as f64,
+        weight: bed.weight_per_area_pa(),
+        wall_support: (wall_z(&bed) - start.0) * per_pa,
+        momentum_flux: flux / steps as f64,
+        drag: (bed.impulse_drag_z - start.1) * per_pa,
+        pressure_force: (bed.impulse_pressure_z - start.2) * per_pa,
+        gravity: (bed.impulse_gravity_z - start.3) * per_pa,
+    }
+}
+
+fn scene(path: &str) -> Scene {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
+    Scene::from_file(&p).unwrap()
+}
+
+/// 4500 spheres fluidized at 2.4 m/s with frictionless contacts, averaged
+/// over 1 s after 1 s of start-up: ΔP = weight/area within 3 %. What is
+/// left is carried by the walls (bottom-wall collisions) and spent
+/// accelerating the gas out of the bed, ~1 % each (measured: 382.1 Pa
+/// against 386.8 Pa; see the budget test below).
+#[test]
+fn the_time_averaged_pressure_drop_equals_the_weight() {
+    let a = run(&scene("tests/data/pressure-drop.toml"));
+    let off = (a.pressure_drop - a.weight) / a.weight;
+    assert!(
+        off.abs() < 0.03,
+        "ΔP = {:.1} Pa, weight/area = {:.1} Pa ({:+.1} %); walls {:.1} Pa, gas momentum flux {:.1} Pa",
+        a.pressure_drop,
+        a.weight,
+        100.0 * off,
+        a.wall_support,
+        a.momentum_flux
+    );
+}
+
+/// The mini bed (friction 0.3, so the walls carry ~5 % of the weight):
+/// the particles' drag, pressure force, gravity and wall impulses add to
+/// their momentum change (≈ 0 over 0.5 s) within 2 % of the weight, and
+/// the gas's pressure drop equals the drag and pressure force it exerts
+/// plus its own weight and momentum flux within 2 %.
+#[test]
+fn the_momentum_budgets_of_both_phases_close() {
+    let mut s = scene("../scenes/pseudo3d-mini.toml");
+    s.time.statistics_from_s = 0.5;
+    s.time.end_s = 1.0;
+    s.bed.as_mut().unwrap().aggregation_probability = 0.0;
+    let a = run(&s);
+    let particles = a.drag + a.pressure_force + a.gravity + a.wall_support;
+    assert!(
+        particles.abs() < 0.02 * a.weight,
+        "particle budget {particles:.2} Pa of {:.1}",
+        a.weight
+    );
+    let gas_weight = a.weight + a.gravity; // weight/area includes the gas
+    let gas = a.drag + a.pressure_force + gas_weight + a.momentum_flux;
+    assert!(
+        (a.pressure_drop - gas).abs() < 0.02 * a.weight,
+        "ΔP {:.1} Pa vs drag {:.1} + pressure {:.1} + gas weight {:.2} + flux {:.1} = {gas:.1} Pa",
+        a.pressure_drop,
+        a.drag,
+        a.pressure_force,
+        gas_weight,
+        a.momentum_flux
+    );
+    assert!(a.wall_support > 0.0, "{}", a.wall_support);
+}
