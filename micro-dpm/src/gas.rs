@@ -551,7 +551,8 @@ mod tests {
             // no slip at the side walls bends the profile a little over 20 ms
             assert!((w - 1.0).abs() < 0.05, "w = {w}");
         }
-        let expected = 1.21 * 9.81 * g.height();
+        // the lowest cell centre is dz/2 above the bottom
+        let expected = 1.21 * 9.81 * (g.height() - 0.5 * g.dz);
         let dp = gas.bottom_pressure();
         assert!(
             (dp - expected).abs() < 1e-3 * expected,
@@ -561,8 +562,7 @@ mod tests {
 
     /// A fixed uniform porous column with a uniform drag B (particles at
     /// rest): in steady state −ε dp/dz = B w with ε w = U, so the pressure
-    /// drop is B U H/ε², linear in height (the extrapolation to the bottom
-    /// face is exact).
+    /// drop up to the lowest cell centre is B U (H − dz/2)/ε².
     #[test]
     fn a_fixed_porous_column_gives_its_darcy_pressure_drop() {
         let g = grid();
@@ -574,7 +574,7 @@ mod tests {
         for s in 0..3000 {
             gas.step(1e-4, s).unwrap();
         }
-        let expected = b * 0.5 * g.height() / (eps_bed * eps_bed);
+        let expected = b * 0.5 * (g.height() - 0.5 * g.dz) / (eps_bed * eps_bed);
         let dp = gas.bottom_pressure();
         assert!(
             (dp - expected).abs() < 0.01 * expected,
@@ -582,6 +582,49 @@ mod tests {
         );
         // the ICCG stops at 1e-7 of the inflow rate per cell volume
         assert!(gas.continuity_residual(1e-4) < 1e-6 / g.dz);
+    }
+
+    /// A pressure solve that does not converge (here: allowed 2 ICCG
+    /// iterations for a column with a dense layer) stops the step with the
+    /// step, the worst cell and its porosity.
+    #[test]
+    fn a_pressure_solve_that_does_not_converge_names_the_cell() {
+        let g = grid();
+        let mut eps = vec![1.0; g.cells()];
+        for c in 0..3 * g.nx {
+            eps[c] = 0.4;
+        }
+        let mut gas = Gas::new(g, 1.21, 1.82e-5, 9.81, 2.4, eps.clone());
+        eps[g.cell(2, 1)] = 0.55; // a porosity change the solve must absorb
+        gas.set_porosity(&eps);
+        gas.max_iterations = 2;
+        let e = gas.step(1e-4, 41).unwrap_err();
+        let msg = e.to_string();
+        assert!(matches!(e, GasError::PressureDiverged { step: 41, .. }), "{msg}");
+        assert!(msg.contains("worst cell i = ") && msg.contains("porosity"), "{msg}");
+    }
+
+    /// The gas is modelled at constant density. The ideal-gas density over
+    /// a bed with a 1.5 kPa pressure drop is 1.5 % higher at the bottom; the
+    /// drag changes by less than that (ρ enters only through Re).
+    #[test]
+    fn the_ideal_gas_density_change_over_a_bed_moves_the_drag_below_one_and_a_half_percent() {
+        use crate::drag::{GasProps, drag_per_slip};
+        use schemas::scene::DragChoice;
+        let p_atm = 101_325.0;
+        let rho_top = p_atm * 28.8e-3 / (8.314 * 298.0);
+        let rho_bottom = rho_top * (1.0 + 1500.0 / p_atm);
+        for (eps, slip, d) in [(0.42, 3.0, 1e-3), (0.6, 2.0, 2.5e-3), (0.9, 6.0, 1e-3)] {
+            for choice in [DragChoice::ErgunWenYu, DragChoice::Beetstra] {
+                let f = |rho: f64| {
+                    let g = GasProps { viscosity_pa_s: 1.82e-5, density_kg_m3: rho };
+                    drag_per_slip(choice, &g, eps, slip, d, d)
+                };
+                let change = f(rho_bottom) / f(rho_top) - 1.0;
+                assert!(change.abs() < 0.015, "{choice:?} ε = {eps}: {change:e}");
+            }
+        }
+        assert!((rho_top - 1.18).abs() < 0.01, "{rho_top}");
     }
 
     #[test]

@@ -28,6 +28,8 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use rayon::prelude::*;
+
 use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -371,6 +373,14 @@ impl HardSpheres {
     /// since is found stale when popped and i is predicted again then; the
     /// partner, having changed, predicted its own events with i.
     fn predict(&mut self, i: usize, now: f64, end: f64) {
+        if let Some(e) = self.next_event(i, now, end) {
+            self.queue.push(e);
+        }
+    }
+
+    /// i's earliest event before `end`, if any (pure: the step's first pass
+    /// runs it for all particles in parallel).
+    fn next_event(&self, i: usize, now: f64, end: f64) -> Option<Event> {
         let mut best: Option<(f64, u32)> = None;
         let mut consider = |tau: Option<f64>, j: usize| {
             if let Some(tau) = tau
@@ -406,19 +416,13 @@ impl HardSpheres {
         {
             best = Some((now + tau, wall));
         }
-        if let Some((t, j)) = best {
-            self.queue.push(Event {
-                t,
-                i: i as u32,
-                j,
-                ci: self.counter[i],
-                cj: if j >= WALL {
-                    0
-                } else {
-                    self.counter[j as usize]
-                },
-            });
-        }
+        best.map(|(t, j)| Event {
+            t,
+            i: i as u32,
+            j,
+            ci: self.counter[i],
+            cj: if j >= WALL { 0 } else { self.counter[j as usize] },
+        })
     }
 
     fn sphere(&self, i: usize) -> Sphere {
@@ -475,13 +479,13 @@ impl HardSpheres {
         if !valid {
             self.build(v_max * dt);
         }
-        self.queue.clear();
         self.now = 0.0;
-        for i in 0..self.len() {
-            if self.alive[i] {
-                self.predict(i, 0.0, dt);
-            }
-        }
+        let first: Vec<Event> = (0..self.len())
+            .into_par_iter()
+            .filter(|&i| self.alive[i])
+            .filter_map(|i| self.next_event(i, 0.0, dt))
+            .collect();
+        self.queue = BinaryHeap::from(first);
         while let Some(e) = self.queue.pop() {
             self.events += 1;
             let i = e.i as usize;
