@@ -65,6 +65,7 @@ fn spawn(process: Process, scene: &SceneSource, run_id: &str, scene_path: &Path)
         .arg(scene_path)
         .arg("--run-id")
         .arg(run_id)
+        .env("FBAGG_CHILD", "1")
         .stdin(Stdio::null())
         .spawn()
         .with_context(|| {

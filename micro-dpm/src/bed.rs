@@ -129,8 +129,25 @@ struct WindowSums {
     pressure_drop: f64,
 }
 
+/// Where a run is, for progress bars.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub t_s: f64,
+    pub steps: u64,
+    pub particles: usize,
+    pub collisions: u64,
+}
+
+/// Called every [`PROGRESS_EVERY`] flow steps.
+pub type ProgressHook = Box<dyn FnMut(&Progress)>;
+
+pub const PROGRESS_EVERY: u64 = 50;
+
 /// The bed and its gas.
 pub struct Bed {
+    /// Told where the run is every [`PROGRESS_EVERY`] steps (the library
+    /// draws nothing itself).
+    pub on_progress: Option<ProgressHook>,
     pub params: BedParams,
     pub spheres: HardSpheres,
     pub gas: Gas,
@@ -208,6 +225,7 @@ impl Bed {
         }
         let n = classes.len();
         Ok(Bed {
+            on_progress: None,
             params,
             spheres,
             gas,
@@ -404,6 +422,16 @@ impl Bed {
         self.sums.steps += 1;
         self.sums.mean_height += zsum / n.max(1) as f64;
         self.sums.pressure_drop += self.gas.bottom_pressure();
+        if self.step % PROGRESS_EVERY == 0
+            && let Some(hook) = self.on_progress.as_mut()
+        {
+            hook(&Progress {
+                t_s: self.step as f64 * self.params.dt_s,
+                steps: self.step,
+                particles: n,
+                collisions: self.spheres.collisions,
+            });
+        }
         Ok(())
     }
 

@@ -18,6 +18,8 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let sim_s = sim_time_s.unwrap_or(source.scene.time.end_s);
     let started = Instant::now();
     let mut bed = Bed::new(params).context("setting up the bed")?;
+    let (bar, hook) = micro_dpm::progress::bar(sim_s, json);
+    bed.on_progress = Some(hook);
     let setup_s = started.elapsed().as_secs_f64();
     let particles = bed.particles();
     let t0 = Instant::now();
@@ -43,6 +45,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
+    bar.finish_and_clear();
     let collisions = bed.spheres.collisions;
     let threads = rayon_threads();
     let particle_steps = particles as f64 * steps as f64;

@@ -19,6 +19,7 @@ pub mod gas;
 pub mod hard_sphere_step;
 pub mod kinetic_theory;
 pub mod placement;
+pub mod progress;
 pub mod pressure_solve;
 pub mod shear_box;
 pub mod study_scenes;
@@ -95,6 +96,14 @@ impl Micro {
     }
 
     /// Simulates up to `t_s` without statistics (no aggregation).
+    /// The bed, if this is one.
+    pub fn bed_mut(&mut self) -> Option<&mut bed::Bed> {
+        match self {
+            Micro::Bed(b) => Some(b),
+            Micro::WellMixed(_) => None,
+        }
+    }
+
     pub fn warm_up(&mut self, t_s: f64) -> Result<(), bed::BedError> {
         match self {
             Micro::WellMixed(m) => {

@@ -85,6 +85,15 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     let scene = &source.scene;
     let mut sim = Micro::from_scene(scene)
         .with_context(|| format!("setting up {}", source.display_name()))?;
+    // a bar of its own when started by hand on a terminal (`coupler live`
+    // shows one for the whole run and sets FBAGG_CHILD)
+    use std::io::IsTerminal;
+    let by_hand = std::env::var_os("FBAGG_CHILD").is_none() && std::io::stderr().is_terminal();
+    let bar = sim.bed_mut().map(|bed| {
+        let (bar, hook) = micro_dpm::progress::bar(scene.time.end_s, !by_hand);
+        bed.on_progress = Some(hook);
+        bar
+    });
     let bus = Bus::new(Process::Micro, run_id, stop.clone())?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
     let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
@@ -195,6 +204,9 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
             }
         };
         stats_pub.send(schemas::sim_time_ns(t1), &window)?;
+    }
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
     }
     let last = life.send(
         LifecycleEvent::Finished,
