@@ -17,6 +17,7 @@ use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
+use schemas::foxglove::ParticlePoint;
 use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
 use schemas::scene::{DragChoice, MicroModel, Scene};
 
@@ -74,6 +75,8 @@ pub struct BedParams {
     pub max_collisions_per_particle_step: u32,
     pub success_probability: f64,
     pub fill_height_m: f64,
+    /// Interval of the particle snapshots, s (0: none).
+    pub snapshot_every_s: f64,
     pub seed: u64,
 }
 
@@ -116,6 +119,7 @@ impl BedParams {
             max_collisions_per_particle_step: b.max_collisions_per_particle_step.ceil() as u32,
             success_probability: b.aggregation_probability,
             fill_height_m: b.fill_height(solids),
+            snapshot_every_s: b.snapshot_every_s,
             seed: scene.scene.seed,
         })
     }
@@ -163,6 +167,10 @@ pub struct Bed {
     pub impulse_drag_z: f64,
     pub impulse_pressure_z: f64,
     pub impulse_gravity_z: f64,
+    /// Particle snapshots taken since the caller last drained them:
+    /// (sim time in ns, particles).
+    pub snapshots: Vec<(u64, Vec<ParticlePoint>)>,
+    snapshot_every_steps: u64,
 }
 
 impl Bed {
@@ -238,7 +246,10 @@ impl Bed {
             impulse_drag_z: 0.0,
             impulse_pressure_z: 0.0,
             impulse_gravity_z: 0.0,
-        })
+            snapshots: Vec::new(),
+            snapshot_every_steps: 0,
+        }
+        .with_snapshots())
     }
 
     fn porosity_of(grid: &GasGrid, s: &HardSpheres, rho_p: f64) -> Vec<f64> {
@@ -251,6 +262,30 @@ impl Bed {
         .into_iter()
         .map(|e| e.max(EPS_FLOOR))
         .collect()
+    }
+
+    fn with_snapshots(mut self) -> Self {
+        let every = self.params.snapshot_every_s;
+        if every > 0.0 {
+            self.snapshot_every_steps = ((every / self.params.dt_s).round() as u64).max(1);
+            self.snapshots.push((0, self.points()));
+        }
+        self
+    }
+
+    /// The live particles now: position, class, diameter.
+    pub fn points(&self) -> Vec<ParticlePoint> {
+        let s = &self.spheres;
+        (0..s.len())
+            .filter(|&i| s.alive[i])
+            .map(|i| ParticlePoint {
+                x: s.x[i].x as f32,
+                y: s.x[i].y as f32,
+                z: s.x[i].z as f32,
+                class: s.class[i] as f32,
+                diameter: (2.0 * s.radius[i]) as f32,
+            })
+            .collect()
     }
 
     pub fn time_s(&self) -> f64 {
@@ -422,6 +457,11 @@ impl Bed {
         self.sums.steps += 1;
         self.sums.mean_height += zsum / n.max(1) as f64;
         self.sums.pressure_drop += self.gas.bottom_pressure();
+        if self.snapshot_every_steps > 0 && self.step % self.snapshot_every_steps == 0 {
+            let t_ns = schemas::sim_time_ns(self.time_s());
+            let points = self.points();
+            self.snapshots.push((t_ns, points));
+        }
         if self.step % PROGRESS_EVERY == 0
             && let Some(hook) = self.on_progress.as_mut()
         {

@@ -38,6 +38,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         }
         bed.flow_step(false)
             .with_context(|| format!("at t = {:.4} s", bed.time_s()))?;
+        bed.snapshots.clear();
         if k >= steps / 2 {
             dp_sum += bed.gas.bottom_pressure();
             flux_sum += bed.gas.momentum_flux_pa();

@@ -11,7 +11,7 @@ use schemas::bus::Bus;
 use schemas::lifecycle::LifecyclePublisher;
 use schemas::messages::{LifecycleEvent, RunDescription, TopicCount};
 use schemas::scene::SceneSource;
-use schemas::topics::{COUPLER_LIFECYCLE, Process, RUN, STATS};
+use schemas::topics::{COUPLER_LIFECYCLE, PARTICLES, Process, RUN, STATS};
 
 use micro_dpm::Micro;
 use micro_dpm::bed::BedError;
@@ -99,6 +99,12 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
     let mut run_pub = bus.publisher(RUN)?;
     let mut stats_pub = bus.publisher(STATS)?;
+    let snapshots = scene.bed.as_ref().is_some_and(|b| b.snapshot_every_s > 0.0);
+    let mut particles_pub = if snapshots {
+        Some(bus.publisher(PARTICLES)?)
+    } else {
+        None
+    };
     for wait in [
         life.publisher().wait_for_subscribers(&stop),
         run_pub.wait_for_subscribers(&stop),
@@ -124,8 +130,10 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     };
     run_pub.send(0, &description)?;
 
-    let counts = |run_pub: &schemas::bus::Publisher<_>, stats_pub: &schemas::bus::Publisher<_>| {
-        vec![
+    let counts = |run_pub: &schemas::bus::Publisher<_>,
+                  stats_pub: &schemas::bus::Publisher<_>,
+                  particles_pub: &Option<schemas::bus::Publisher<_>>| {
+        let mut c = vec![
             TopicCount {
                 topic: run_pub.topic().into(),
                 count: run_pub.published(),
@@ -134,7 +142,14 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
                 topic: stats_pub.topic().into(),
                 count: stats_pub.published(),
             },
-        ]
+        ];
+        if let Some(p) = particles_pub {
+            c.push(TopicCount {
+                topic: p.topic().into(),
+                count: p.published(),
+            });
+        }
+        c
     };
 
     // warm-up before the statistics start: simulate, publish nothing
@@ -146,9 +161,10 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
             &coupler_life,
             sim.time_s(),
             e,
-            counts(&run_pub, &stats_pub),
+            counts(&run_pub, &stats_pub, &particles_pub),
         );
     }
+    publish_snapshots(&mut sim, &mut particles_pub)?;
     let mut last_check = std::time::Instant::now();
     for k in 0..scene.windows() {
         if let Some(dead) = bus.lost_peer_every(&[Process::Coupler], &mut last_check) {
@@ -161,7 +177,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
                 LifecycleEvent::PeerLost,
                 sim.time_s(),
                 &why,
-                counts(&run_pub, &stats_pub),
+                counts(&run_pub, &stats_pub, &particles_pub),
             );
             anyhow::bail!("{why}; stopping at t = {} s", sim.time_s());
         }
@@ -170,7 +186,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
                 LifecycleEvent::Failed,
                 sim.time_s(),
                 "interrupted (Ctrl-C)",
-                counts(&run_pub, &stats_pub),
+                counts(&run_pub, &stats_pub, &particles_pub),
             )?;
             schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
             return Ok(ExitCode::from(130));
@@ -182,7 +198,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
                     LifecycleEvent::Failed,
                     sim.time_s(),
                     &why,
-                    counts(&run_pub, &stats_pub),
+                    counts(&run_pub, &stats_pub, &particles_pub),
                 )?;
                 schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
                 anyhow::bail!(why);
@@ -199,10 +215,11 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
                     &coupler_life,
                     sim.time_s(),
                     e,
-                    counts(&run_pub, &stats_pub),
+                    counts(&run_pub, &stats_pub, &particles_pub),
                 );
             }
         };
+        publish_snapshots(&mut sim, &mut particles_pub)?;
         stats_pub.send(schemas::sim_time_ns(t1), &window)?;
     }
     if let Some(bar) = bar {
@@ -212,7 +229,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         LifecycleEvent::Finished,
         sim.time_s(),
         "",
-        counts(&run_pub, &stats_pub),
+        counts(&run_pub, &stats_pub, &particles_pub),
     )?;
     schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
     Ok(ExitCode::SUCCESS)
@@ -232,4 +249,17 @@ fn fail(
         schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
     }
     Err(anyhow::Error::new(e).context(format!("the micro model stopped at t = {t_s:.4} s")))
+}
+
+/// Sends the bed's particle snapshots taken since the last call.
+fn publish_snapshots(
+    sim: &mut Micro,
+    publisher: &mut Option<schemas::bus::Publisher<schemas::foxglove::PointCloud>>,
+) -> Result<()> {
+    if let (Some(bed), Some(p)) = (sim.bed_mut(), publisher.as_mut()) {
+        for (t_ns, points) in bed.snapshots.drain(..) {
+            p.send(t_ns, &schemas::foxglove::particle_cloud(&points, t_ns))?;
+        }
+    }
+    Ok(())
 }

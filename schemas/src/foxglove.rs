@@ -157,3 +157,55 @@ pub fn collision_grid(w: &crate::messages::StatsWindow, timestamp_ns: u64) -> Gr
         data: cells.iter().flat_map(|c| c.to_le_bytes()).collect(),
     }
 }
+
+/// foxglove.PointCloud.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PointCloud {
+    pub timestamp: Time,
+    pub frame_id: String,
+    pub pose: Pose,
+    pub point_stride: u32,
+    pub fields: Vec<PackedElementField>,
+    #[serde(with = "base64_bytes")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
+    pub data: Vec<u8>,
+}
+
+/// One particle of a snapshot: position (m), class, diameter (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParticlePoint {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    pub class: f32,
+    pub diameter: f32,
+}
+
+/// The bed's particles as a point cloud in frame `bed` (x width, y depth,
+/// z up, metres), with float32 fields x, y, z, class and diameter, so
+/// that Foxglove's 3D panel can colour them by class.
+pub fn particle_cloud(points: &[ParticlePoint], timestamp_ns: u64) -> PointCloud {
+    let names = ["x", "y", "z", "class", "diameter"];
+    let mut data = Vec::with_capacity(points.len() * 20);
+    for p in points {
+        for v in [p.x, p.y, p.z, p.class, p.diameter] {
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    PointCloud {
+        timestamp: Time::from_ns(timestamp_ns),
+        frame_id: "bed".into(),
+        pose: Pose::IDENTITY,
+        point_stride: 20,
+        fields: names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| PackedElementField {
+                name: (*n).into(),
+                offset: 4 * k as u32,
+                numeric_type: FLOAT32,
+            })
+            .collect(),
+        data,
+    }
+}

@@ -56,6 +56,9 @@ message!(
 impl Message for crate::foxglove::Grid {
     const SCHEMA_NAME: &'static str = "foxglove.Grid";
 }
+impl Message for crate::foxglove::PointCloud {
+    const SCHEMA_NAME: &'static str = "foxglove.PointCloud";
+}
 impl Message for crate::foxglove::Log {
     const SCHEMA_NAME: &'static str = "foxglove.Log";
 }
@@ -98,6 +101,8 @@ pub const MACRO_LIFECYCLE: Topic<Lifecycle> = Topic::new("/macro/lifecycle");
 /// Recorded by the coupler only (not on the bus): Foxglove's native types.
 pub const COLLISION_GRID: Topic<crate::foxglove::Grid> = Topic::new("/foxglove/collisions");
 pub const LOG: Topic<crate::foxglove::Log> = Topic::new("/foxglove/log");
+/// The bed's particles at the scene's snapshot rate (bed scenes only).
+pub const PARTICLES: Topic<crate::foxglove::PointCloud> = Topic::new("/micro/particles");
 
 /// The lifecycle topic of a process.
 pub fn lifecycle_topic(process: Process) -> Topic<Lifecycle> {
@@ -144,7 +149,7 @@ const fn info<M: Message>(
 use Process::{Coupler, Macro, Micro};
 
 /// Every channel of a run.
-pub static CHANNELS: [ChannelInfo; 10] = [
+pub static CHANNELS: [ChannelInfo; 11] = [
     info(RUN, Micro, &[Coupler, Macro]),
     info(STATS, Micro, &[Coupler]),
     info(MICRO_LIFECYCLE, Micro, &[Coupler]),
@@ -155,6 +160,7 @@ pub static CHANNELS: [ChannelInfo; 10] = [
     info(MACRO_LIFECYCLE, Macro, &[Coupler]),
     info(COLLISION_GRID, Coupler, &[]),
     info(LOG, Coupler, &[]),
+    info(PARTICLES, Micro, &[Coupler]),
 ];
 
 /// The channel table entry for a topic name.

@@ -11,7 +11,7 @@ use common::{bin, live, repo, run_ok as run, scratch};
 use schemas::messages::{RunDescription, StatsWindow};
 use schemas::reader::Recording;
 use schemas::scene::Scene;
-use schemas::topics::{KERNEL, RUN, STATS};
+use schemas::topics::{KERNEL, PARTICLES, RUN, STATS};
 
 #[test]
 fn a_bed_scene_runs_through_the_coupled_loop() {
@@ -38,6 +38,8 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     ] {
         assert_eq!(summary["channels"][ch], windows, "{ch}");
     }
+    // particle snapshots every 50 ms from t = 0 to the end
+    assert_eq!(summary["channels"]["/micro/particles"], 13);
     assert_eq!(
         summary["finished"],
         serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])
@@ -80,6 +82,12 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         stats.iter().map(|w| w.merges.len()).sum::<usize>() > 0,
         "p = 0.01 from 0.3 s must merge something"
     );
+    let clouds = rec.messages(PARTICLES).unwrap();
+    let (h, cloud) = clouds.last().unwrap();
+    assert_eq!(h.log_time_ns, schemas::sim_time_ns(0.6));
+    assert_eq!(cloud.point_stride, 20);
+    let n_last: u64 = stats.last().unwrap().counts_t1.iter().map(|c| c.count).sum();
+    assert_eq!(cloud.data.len() as u64, 20 * n_last, "one point per live particle");
     let last = rec.messages(KERNEL).unwrap().pop().unwrap().1;
     assert!(last.eta_ci95.lo > 0.0 && last.eta_ci95.hi > last.eta_ci95.lo);
 
