@@ -600,8 +600,14 @@ mod tests {
         gas.max_iterations = 2;
         let e = gas.step(1e-4, 41).unwrap_err();
         let msg = e.to_string();
-        assert!(matches!(e, GasError::PressureDiverged { step: 41, .. }), "{msg}");
-        assert!(msg.contains("worst cell i = ") && msg.contains("porosity"), "{msg}");
+        assert!(
+            matches!(e, GasError::PressureDiverged { step: 41, .. }),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("worst cell i = ") && msg.contains("porosity"),
+            "{msg}"
+        );
     }
 
     /// The gas is modelled at constant density. The ideal-gas density over
@@ -617,7 +623,10 @@ mod tests {
         for (eps, slip, d) in [(0.42, 3.0, 1e-3), (0.6, 2.0, 2.5e-3), (0.9, 6.0, 1e-3)] {
             for choice in [DragChoice::ErgunWenYu, DragChoice::Beetstra] {
                 let f = |rho: f64| {
-                    let g = GasProps { viscosity_pa_s: 1.82e-5, density_kg_m3: rho };
+                    let g = GasProps {
+                        viscosity_pa_s: 1.82e-5,
+                        density_kg_m3: rho,
+                    };
                     drag_per_slip(choice, &g, eps, slip, d, d)
                 };
                 let change = f(rho_bottom) / f(rho_top) - 1.0;

@@ -421,7 +421,11 @@ impl HardSpheres {
             i: i as u32,
             j,
             ci: self.counter[i],
-            cj: if j >= WALL { 0 } else { self.counter[j as usize] },
+            cj: if j >= WALL {
+                0
+            } else {
+                self.counter[j as usize]
+            },
         })
     }
 

@@ -19,9 +19,10 @@ pub mod gas;
 pub mod hard_sphere_step;
 pub mod kinetic_theory;
 pub mod placement;
-pub mod progress;
 pub mod pressure_solve;
+pub mod progress;
 pub mod shear_box;
+pub mod snapshot_image;
 pub mod study_scenes;
 pub mod well_mixed;
 

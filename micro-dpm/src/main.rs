@@ -2,6 +2,7 @@ use std::process::ExitCode;
 
 mod bench;
 mod run;
+mod snapshot;
 
 fn main() -> ExitCode {
     match run::main() {

@@ -37,7 +37,10 @@ pub fn bar(end_s: f64, hidden: bool) -> (ProgressBar, ProgressHook) {
             }
             _ => {
                 let dt = started.elapsed().as_secs_f64().max(1e-9);
-                (p.steps as f64 * p.particles as f64 / dt, p.collisions as f64 / dt)
+                (
+                    p.steps as f64 * p.particles as f64 / dt,
+                    p.collisions as f64 / dt,
+                )
             }
         };
         last = Some((now, *p));

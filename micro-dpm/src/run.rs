@@ -37,6 +37,18 @@ enum Command {
         #[arg(long)]
         run_id: String,
     },
+    /// Run a bed scene and write PNG front views of the bed at the given times.
+    Snapshot {
+        scene: PathBuf,
+        /// Times, s, comma separated (e.g. 0,3,6,9,12,15).
+        #[arg(long, value_delimiter = ',', required = true)]
+        at: Vec<f64>,
+        #[arg(long, default_value = "runs/snapshots")]
+        out: PathBuf,
+        /// Image resolution, pixels per millimetre.
+        #[arg(long, default_value_t = 4.0)]
+        px_per_mm: f64,
+    },
     /// Write the study's pseudo-3D scene files into DIR.
     Scenes {
         #[arg(long, default_value = "scenes")]
@@ -61,6 +73,17 @@ pub fn main() -> Result<ExitCode> {
             let scene = SceneSource::load(scene.as_deref())?;
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
             schemas::signals::unless_interrupted(run(&scene, &run_id, stop.clone()), &stop)
+        }
+        Command::Snapshot {
+            scene,
+            at,
+            out,
+            px_per_mm,
+        } => {
+            for path in crate::snapshot::snapshot(&scene, &at, &out, px_per_mm)? {
+                println!("{}", path.display());
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Scenes { out } => {
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;

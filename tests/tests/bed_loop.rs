@@ -86,8 +86,18 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let (h, cloud) = clouds.last().unwrap();
     assert_eq!(h.log_time_ns, schemas::sim_time_ns(0.6));
     assert_eq!(cloud.point_stride, 20);
-    let n_last: u64 = stats.last().unwrap().counts_t1.iter().map(|c| c.count).sum();
-    assert_eq!(cloud.data.len() as u64, 20 * n_last, "one point per live particle");
+    let n_last: u64 = stats
+        .last()
+        .unwrap()
+        .counts_t1
+        .iter()
+        .map(|c| c.count)
+        .sum();
+    assert_eq!(
+        cloud.data.len() as u64,
+        20 * n_last,
+        "one point per live particle"
+    );
     let last = rec.messages(KERNEL).unwrap().pop().unwrap().1;
     assert!(last.eta_ci95.lo > 0.0 && last.eta_ci95.hi > last.eta_ci95.lo);
 
@@ -97,5 +107,33 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         .arg("--expect-identical"));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `micro-dpm snapshot` writes one PNG front view per requested time, at
+/// the requested resolution, with particles drawn on the background.
+#[test]
+fn snapshot_writes_png_front_views() {
+    let dir = scratch("snapshots");
+    let out = run(Command::new(bin("micro-dpm"))
+        .arg("snapshot")
+        .arg(repo().join("scenes/pseudo3d-mini.toml"))
+        .args(["--at", "0,0.05", "--px-per-mm", "4", "--out"])
+        .arg(&dir));
+    let listed = String::from_utf8_lossy(&out.stdout);
+    let files: Vec<&str> = listed.lines().collect();
+    assert_eq!(files.len(), 2, "{listed}");
+    for f in files {
+        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(f).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        // 3 cm × 9 cm at 4 px/mm
+        assert_eq!((info.width, info.height), (120, 360), "{f}");
+        let lit = buf.chunks(3).filter(|p| p != &[24, 24, 24]).count();
+        let share = lit as f64 / (120.0 * 360.0);
+        // 1500 spheres in the lowest third: a sizeable, not a full, share
+        assert!((0.05..0.6).contains(&share), "{f}: {share}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
