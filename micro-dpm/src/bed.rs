@@ -457,12 +457,12 @@ impl Bed {
         self.sums.steps += 1;
         self.sums.mean_height += zsum / n.max(1) as f64;
         self.sums.pressure_drop += self.gas.bottom_pressure();
-        if self.snapshot_every_steps > 0 && self.step % self.snapshot_every_steps == 0 {
+        if self.snapshot_every_steps > 0 && self.step.is_multiple_of(self.snapshot_every_steps) {
             let t_ns = schemas::sim_time_ns(self.time_s());
             let points = self.points();
             self.snapshots.push((t_ns, points));
         }
-        if self.step % PROGRESS_EVERY == 0
+        if self.step.is_multiple_of(PROGRESS_EVERY)
             && let Some(hook) = self.on_progress.as_mut()
         {
             hook(&Progress {

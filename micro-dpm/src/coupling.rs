@@ -146,6 +146,28 @@ pub fn pressure_gradients(grid: &GasGrid, p: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (gx, gz)
 }
 
+/// Porosity on the u and w faces, from the particles' volumes spread with
+/// the faces' own weights (the part on the imposed inflow face goes to the
+/// face above, as the drag does), floored at [`EPS_FLOOR`].
+pub fn face_porosity<'a>(
+    grid: &GasGrid,
+    particles: impl Iterator<Item = (f64, f64, f64)> + 'a,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut su = vec![0.0; grid.u_faces()];
+    let mut sw = vec![0.0; grid.w_faces()];
+    for (x, z, v) in particles {
+        grid.u_stencil(x, z).deposit(&mut su, v);
+        grid.w_stencil(x, z).deposit(&mut sw, v);
+    }
+    for i in 0..grid.nx {
+        let moved = std::mem::take(&mut sw[grid.w_face(i, 0)]);
+        sw[grid.w_face(i, 1)] += moved;
+    }
+    let vc = grid.cell_volume();
+    let eps = |s: &f64| (1.0 - s / vc).max(EPS_FLOOR);
+    (su.iter().map(eps).collect(), sw.iter().map(eps).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -201,24 +223,3 @@ mod tests {
     }
 }
 
-/// Porosity on the u and w faces, from the particles' volumes spread with
-/// the faces' own weights (the part on the imposed inflow face goes to the
-/// face above, as the drag does), floored at [`EPS_FLOOR`].
-pub fn face_porosity<'a>(
-    grid: &GasGrid,
-    particles: impl Iterator<Item = (f64, f64, f64)> + 'a,
-) -> (Vec<f64>, Vec<f64>) {
-    let mut su = vec![0.0; grid.u_faces()];
-    let mut sw = vec![0.0; grid.w_faces()];
-    for (x, z, v) in particles {
-        grid.u_stencil(x, z).deposit(&mut su, v);
-        grid.w_stencil(x, z).deposit(&mut sw, v);
-    }
-    for i in 0..grid.nx {
-        let moved = std::mem::take(&mut sw[grid.w_face(i, 0)]);
-        sw[grid.w_face(i, 1)] += moved;
-    }
-    let vc = grid.cell_volume();
-    let eps = |s: &f64| (1.0 - s / vc).max(EPS_FLOOR);
-    (su.iter().map(eps).collect(), sw.iter().map(eps).collect())
-}

@@ -591,9 +591,7 @@ mod tests {
     fn a_pressure_solve_that_does_not_converge_names_the_cell() {
         let g = grid();
         let mut eps = vec![1.0; g.cells()];
-        for c in 0..3 * g.nx {
-            eps[c] = 0.4;
-        }
+        eps[..3 * g.nx].fill(0.4);
         let mut gas = Gas::new(g, 1.21, 1.82e-5, 9.81, 2.4, eps.clone());
         eps[g.cell(2, 1)] = 0.55; // a porosity change the solve must absorb
         gas.set_porosity(&eps);
