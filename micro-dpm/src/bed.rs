@@ -72,6 +72,7 @@ pub struct BedParams {
     pub contact: Contact,
     pub elastic_below_m_s: f64,
     pub tc_s: f64,
+    pub freeze_after_collisions: u32,
     pub max_collisions_per_particle_step: u32,
     pub success_probability: f64,
     pub fill_height_m: f64,
@@ -116,6 +117,7 @@ impl BedParams {
             },
             elastic_below_m_s: c.elastic_below_m_s,
             tc_s: c.tc_s,
+            freeze_after_collisions: c.freeze_after_collisions,
             max_collisions_per_particle_step: b.max_collisions_per_particle_step.ceil() as u32,
             success_probability: b.aggregation_probability,
             fill_height_m: b.fill_height(solids),
@@ -211,6 +213,7 @@ impl Bed {
             &bodies,
         );
         spheres.tc_s = params.tc_s;
+        spheres.freeze_after = params.freeze_after_collisions;
         let grid = GasGrid {
             nx: params.cells.0,
             nz: params.cells.1,

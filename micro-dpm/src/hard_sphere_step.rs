@@ -21,7 +21,9 @@
 //!
 //! Inelastic collapse: a particle that collides more than a set number of
 //! times within one flow step stops the step with an error that names it;
-//! two remedies can be switched on: `elastic_below_m_s` (restitution 1
+//! three remedies can be switched on: freezing (a particle past a number
+//! of collisions in one step stops and is a wall to the others until the
+//! step ends: jammed, enduring contacts at rest), `elastic_below_m_s` (restitution 1
 //! below a small normal impact speed) and the TC model of Luding &
 //! McNamara (restitution 1 for a particle that collided less than t_c ago).
 
@@ -115,6 +117,13 @@ pub struct HardSpheres {
     pub tc_s: f64,
     last_hit: Vec<f64>,
     clock: f64,
+    /// Freeze remedy: a particle that collides more than this many times
+    /// within one flow step stops and is immovable (a wall to the others)
+    /// for the rest of the step (0: off).
+    pub freeze_after: u32,
+    frozen: Vec<bool>,
+    /// Particles frozen so far.
+    pub freezes: u64,
     pub max_collisions_per_step: u32,
     pub x: Vec<Vec3>,
     pub v: Vec<Vec3>,
@@ -165,6 +174,9 @@ impl HardSpheres {
             tc_s: 0.0,
             last_hit: vec![f64::NEG_INFINITY; n],
             clock: 0.0,
+            freeze_after: 0,
+            frozen: vec![false; n],
+            freezes: 0,
             max_collisions_per_step,
             x: bodies.iter().map(|b| b.x).collect(),
             v: bodies.iter().map(|b| b.v).collect(),
@@ -538,6 +550,7 @@ impl HardSpheres {
                     self.radius[i] = radius;
                     self.class[i] += self.class[j];
                     self.alive[j] = false;
+                    self.frozen[i] = false;
                     self.v[j] = Vec3::zeros();
                     self.counter[i] = self.counter[i].wrapping_add(1);
                     self.counter[j] = self.counter[j].wrapping_add(1);
@@ -557,7 +570,19 @@ impl HardSpheres {
             let mut b = self.sphere(j);
             let n = (a.x - b.x).normalize();
             let contact = self.contact_for((a.v - b.v).dot(&n), now, i, Some(j));
-            collide(&contact, &mut a, &mut b);
+            match (self.frozen[i], self.frozen[j]) {
+                (false, false) => {
+                    collide(&contact, &mut a, &mut b);
+                }
+                // a frozen sphere is a wall at rest
+                (false, true) => {
+                    collide_wall(&contact, &mut a, &n);
+                }
+                (true, false) => {
+                    collide_wall(&contact, &mut b, &(-n));
+                }
+                (true, true) => {}
+            }
             (self.v[i], self.omega[i], self.v[j], self.omega[j]) = (a.v, a.omega, b.v, b.omega);
             self.counter[i] = self.counter[i].wrapping_add(1);
             self.counter[j] = self.counter[j].wrapping_add(1);
@@ -580,6 +605,7 @@ impl HardSpheres {
         }
         for &i in &self.touched {
             self.hits[i as usize] = 0;
+            self.frozen[i as usize] = false;
         }
         self.touched.clear();
         self.clock += dt;
@@ -594,12 +620,20 @@ impl HardSpheres {
             self.touched.push(i as u32);
         }
         self.hits[i] += 1;
+        if self.freeze_after > 0 && self.hits[i] > self.freeze_after && !self.frozen[i] {
+            self.frozen[i] = true;
+            self.freezes += 1;
+            self.v[i] = Vec3::zeros();
+            self.omega[i] = Vec3::zeros();
+            self.counter[i] = self.counter[i].wrapping_add(1);
+        }
         if self.hits[i] > self.max_collisions_per_step {
             let p = self.x[i];
             let collisions = self.hits[i];
             // leave the box consistent: everyone at the collision time's positions
             for &k in &self.touched {
                 self.hits[k as usize] = 0;
+                self.frozen[k as usize] = false;
             }
             self.touched.clear();
             return Err(Collapse {

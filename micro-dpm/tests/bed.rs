@@ -189,3 +189,27 @@ fn a_time_step_too_large_is_refused() {
         "{msg}"
     );
 }
+
+/// A packed bed of 3 mm spheres three diameters deep (tests/data/jam.toml)
+/// jams: with TC alone some sphere collides more than 1000 times within a
+/// flow step and the run stops saying so; the freeze remedy (a sphere past
+/// 20 collisions in a step rests for the rest of it) lets the same bed run
+/// on without overlaps.
+#[test]
+fn a_jam_is_reported_and_the_freeze_remedy_lets_the_bed_run() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/jam.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bed = |text: &str| {
+        let scene = Scene::from_toml("jam", text).unwrap();
+        Bed::new(BedParams::from_scene(&scene).unwrap()).unwrap()
+    };
+    let mut jammed = bed(&text.replace("freeze_after_collisions = 20", "freeze_after_collisions = 0"));
+    let err = (0..3000).find_map(|_| jammed.flow_step(false).err()).expect("a jam");
+    assert!(matches!(err, BedError::Collapse { .. }), "{err}");
+    let mut frozen = bed(&text);
+    for _ in 0..3000 {
+        frozen.flow_step(false).unwrap();
+    }
+    assert!(frozen.spheres.freezes > 0);
+    assert!(frozen.spheres.smallest_gap() > -1e-12);
+}

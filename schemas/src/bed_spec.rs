@@ -93,6 +93,12 @@ pub struct ContactSpec {
     /// inelastic collapse; s (0: off).
     #[serde(default)]
     pub tc_s: f64,
+    /// Freeze remedy: a particle that collides more than this many times
+    /// in one flow step stops and is immovable for the rest of the step
+    /// (jammed, enduring contacts); 0: off. Must be below
+    /// `bed.max_collisions_per_particle_step` to act.
+    #[serde(default)]
+    pub freeze_after_collisions: u32,
 }
 
 impl BedSpec {
@@ -171,6 +177,7 @@ impl ContactSpec {
         tangential_restitution: 0.1,
         elastic_below_m_s: 0.0,
         tc_s: 0.0,
+        freeze_after_collisions: 0,
     };
 
     pub fn validate(&self) -> Result<(), String> {
