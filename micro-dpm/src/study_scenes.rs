@@ -136,8 +136,10 @@ aggregation_probability = {p:?}
 restitution = {e:?}
 friction = {mu:?}
 tangential_restitution = {b0:?}
-# the TC model keeps dense, dissipative regions from an inelastic collapse
+# the TC model keeps dense, dissipative regions from an inelastic collapse;
+# freezing keeps a jammed packing from colliding without end in one step
 tc_s = 1.0e-5
+freeze_after_collisions = 50
 
 [macro]
 method = \"exact-discrete\"
