@@ -303,10 +303,22 @@ fn run_loop(
         );
     }
     let mut acks = Acks::default();
+    // a peer that exits before subscribing (bad scene, no room for its
+    // particles) ends the wait at once
+    let scene_name = args.scene.display_name();
+    let mut exited = || {
+        peers.iter_mut().find_map(|p| match p.child.try_wait() {
+            Ok(Some(status)) => Some(format!(
+                "{} exited ({status}) before the run began with scene {scene_name}; its message is above",
+                p.process.name()
+            )),
+            _ => None,
+        })
+    };
     let connect = life
         .publisher()
-        .wait_for_subscribers(stop)
-        .and_then(|()| kernel_pub.wait_for_subscribers(stop));
+        .wait_for_subscribers_unless(stop, &mut exited)
+        .and_then(|()| kernel_pub.wait_for_subscribers_unless(stop, &mut exited));
     if let Err(e) = connect {
         // stopped (or a peer missing) before the run began: whatever the
         // peers already published still goes into the recording

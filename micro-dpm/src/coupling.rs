@@ -222,4 +222,3 @@ mod tests {
         assert!(gz.iter().all(|v| (v + 5.0).abs() < 1e-9), "{gz:?}");
     }
 }
-

@@ -203,8 +203,13 @@ fn a_jam_is_reported_and_the_freeze_remedy_lets_the_bed_run() {
         let scene = Scene::from_toml("jam", text).unwrap();
         Bed::new(BedParams::from_scene(&scene).unwrap()).unwrap()
     };
-    let mut jammed = bed(&text.replace("freeze_after_collisions = 20", "freeze_after_collisions = 0"));
-    let err = (0..3000).find_map(|_| jammed.flow_step(false).err()).expect("a jam");
+    let mut jammed = bed(&text.replace(
+        "freeze_after_collisions = 20",
+        "freeze_after_collisions = 0",
+    ));
+    let err = (0..3000)
+        .find_map(|_| jammed.flow_step(false).err())
+        .expect("a jam");
     assert!(matches!(err, BedError::Collapse { .. }), "{err}");
     let mut frozen = bed(&text);
     for _ in 0..3000 {

@@ -72,6 +72,8 @@ pub enum BusError {
     Undelivered { topic: String, timeout_s: u64 },
     #[error("stopped while waiting on {topic}")]
     Stopped { topic: String },
+    #[error("{topic}: gave up waiting for subscribers: {why}")]
+    Abandoned { topic: String, why: String },
 }
 
 fn ice(what: impl Into<String>, e: impl std::fmt::Debug) -> BusError {
@@ -348,6 +350,16 @@ impl<M: Message> Publisher<M> {
     /// Waits until every process listed as a subscriber of this channel has
     /// connected, so the first message cannot be missed.
     pub fn wait_for_subscribers(&self, stop: &AtomicBool) -> Result<(), BusError> {
+        self.wait_for_subscribers_unless(stop, &mut || None)
+    }
+
+    /// As [`Publisher::wait_for_subscribers`], giving up early when
+    /// `give_up` says why (e.g. a peer that was to subscribe has exited).
+    pub fn wait_for_subscribers_unless(
+        &self,
+        stop: &AtomicBool,
+        give_up: &mut dyn FnMut() -> Option<String>,
+    ) -> Result<(), BusError> {
         let want = self.channel.subscribers.len();
         let start = Instant::now();
         loop {
@@ -358,6 +370,12 @@ impl<M: Message> Publisher<M> {
             if stop.load(Ordering::Relaxed) {
                 return Err(BusError::Stopped {
                     topic: self.channel.topic.into(),
+                });
+            }
+            if let Some(why) = give_up() {
+                return Err(BusError::Abandoned {
+                    topic: self.channel.topic.into(),
+                    why,
                 });
             }
             if start.elapsed() > CONNECT_TIMEOUT {

@@ -20,6 +20,12 @@ struct Table {
 #[derive(Deserialize)]
 struct SceneCase {
     name: String,
+    /// The scene file the edits apply to (scenes/quickstart.toml when absent).
+    #[serde(default)]
+    base: Option<String>,
+    /// The programs that must refuse it (all three when absent).
+    #[serde(default)]
+    programs: Option<Vec<String>>,
     edit: Vec<[String; 2]>,
     expect: Vec<String>,
 }
@@ -91,11 +97,14 @@ fn every_bad_input_gets_a_clear_message_and_exit_2() {
     let mut failures = Vec::new();
 
     for (k, case) in table.scene.iter().enumerate() {
-        let mut text = quickstart.clone();
+        let mut text = match &case.base {
+            Some(b) => std::fs::read_to_string(repo().join(b)).unwrap(),
+            None => quickstart.clone(),
+        };
         for [old, new] in &case.edit {
             assert!(
                 text.contains(old.as_str()),
-                "{}: {old:?} is not in the quickstart scene",
+                "{}: {old:?} is not in the base scene",
                 case.name
             );
             text = text.replacen(old.as_str(), new, 1);
@@ -104,7 +113,11 @@ fn every_bad_input_gets_a_clear_message_and_exit_2() {
         std::fs::write(&path, text).unwrap();
         let name = path.display().to_string();
         // the same scene through each program that reads scenes
-        for program in ["coupler", "micro-dpm", "macro-pbe"] {
+        let all = ["coupler", "micro-dpm", "macro-pbe"]
+            .map(String::from)
+            .to_vec();
+        for program in case.programs.as_ref().unwrap_or(&all) {
+            let program = program.as_str();
             let mut cmd = Command::new(bin(program));
             if program == "coupler" {
                 cmd.arg("live")
