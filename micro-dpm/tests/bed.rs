@@ -218,3 +218,21 @@ fn a_jam_is_reported_and_the_freeze_remedy_lets_the_bed_run() {
     assert!(frozen.spheres.freezes > 0);
     assert!(frozen.spheres.smallest_gap() > -1e-12);
 }
+
+/// A run is a pure function of its scene and seed: two beds from the same
+/// scene end in the same state bit for bit (the parallel first pass keeps
+/// the event order), another seed does not.
+#[test]
+fn a_bed_run_is_a_pure_function_of_its_seed() {
+    let run = |seed: &str| {
+        let mut bed = mini(|t| t.replace("seed = 20261212", seed));
+        let w = bed.run_window(0, 0.03, true).unwrap();
+        (bed.spheres.x.clone(), w.pairs)
+    };
+    let (xa, pa) = run("seed = 20261212");
+    let (xb, pb) = run("seed = 20261212");
+    let (xc, _) = run("seed = 5");
+    assert_eq!(xa, xb);
+    assert_eq!(pa, pb);
+    assert_ne!(xa, xc);
+}
