@@ -141,9 +141,10 @@ impl Recorder {
             .message(RecordedMessage::from_sent(channel, sent)?)?;
         *self.counts.entry(channel.topic).or_default() += 1;
         self.t_ns = self.t_ns.max(sent.header.log_time_ns);
-        // every lifecycle event is a log line too
+        // every lifecycle event but a heartbeat is a log line too
         if channel.topic.ends_with("/lifecycle")
             && let Ok(l) = decode::<Lifecycle>(channel.topic, &sent.postcard)
+            && l.event != LifecycleEvent::Heartbeat
         {
             let level = match l.event {
                 LifecycleEvent::Failed | LifecycleEvent::PeerLost => schemas::foxglove::ERROR,
@@ -735,6 +736,10 @@ fn handle(
             LifecycleEvent::Finished => state.macro_finished = Some(l),
             LifecycleEvent::Failed if state.failure.is_none() => {
                 state.failure = Some(format!("{} failed: {}", l.process, l.reason));
+            }
+            // the micro side's sim time within a long window, for the bar
+            LifecycleEvent::Heartbeat if topic == MICRO_LIFECYCLE.name => {
+                state.sim_time_s = state.sim_time_s.max(l.sim_time_s);
             }
             _ => {}
         }

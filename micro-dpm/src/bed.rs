@@ -300,15 +300,7 @@ impl Bed {
     }
 
     pub fn class_counts(&self) -> Vec<ClassCount> {
-        self.counts
-            .iter()
-            .enumerate()
-            .filter(|&(_, &n)| n > 0)
-            .map(|(k, &n)| ClassCount {
-                class: k as u32,
-                count: n,
-            })
-            .collect()
+        crate::class_counts(&self.counts)
     }
 
     pub fn particles(&self) -> usize {

@@ -48,6 +48,20 @@ pub fn well_mixed_params(scene: &Scene) -> Option<WellMixedParams> {
     }
 }
 
+/// Class numbers from a table indexed by class (index 0 unused), classes
+/// with count > 0 ascending: what windows carry.
+pub fn class_counts(counts: &[u64]) -> Vec<ClassCount> {
+    counts
+        .iter()
+        .enumerate()
+        .filter(|&(_, &n)| n > 0)
+        .map(|(k, &n)| ClassCount {
+            class: k as u32,
+            count: n,
+        })
+        .collect()
+}
+
 /// Either micro model, behind the one interface the bus loop needs.
 pub enum Micro {
     WellMixed(Box<WellMixed>),

@@ -1,7 +1,9 @@
 //! `micro-dpm run`: simulate the scene and publish its windows on the bus.
 
+use std::cell::RefCell;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -108,18 +110,12 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     let scene = &source.scene;
     let mut sim = Micro::from_scene(scene)
         .with_context(|| format!("setting up {}", source.display_name()))?;
-    // a bar of its own when started by hand on a terminal (`coupler live`
-    // shows one for the whole run and sets FBAGG_CHILD)
-    use std::io::IsTerminal;
-    let by_hand = std::env::var_os("FBAGG_CHILD").is_none() && std::io::stderr().is_terminal();
-    let bar = sim.bed_mut().map(|bed| {
-        let (bar, hook) = micro_dpm::progress::bar(scene.time.end_s, !by_hand);
-        bed.on_progress = Some(hook);
-        bar
-    });
     let bus = Bus::new(Process::Micro, run_id, stop.clone())?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
-    let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
+    let life = Rc::new(RefCell::new(LifecyclePublisher::new(
+        &bus,
+        env!("CARGO_PKG_VERSION"),
+    )?));
     let mut run_pub = bus.publisher(RUN)?;
     let mut stats_pub = bus.publisher(STATS)?;
     let snapshots = scene.bed.as_ref().is_some_and(|b| b.snapshot_every_s > 0.0);
@@ -129,13 +125,35 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         None
     };
     for wait in [
-        life.publisher().wait_for_subscribers(&stop),
+        life.borrow().publisher().wait_for_subscribers(&stop),
         run_pub.wait_for_subscribers(&stop),
         stats_pub.wait_for_subscribers(&stop),
     ] {
         wait?;
     }
-    life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
+    life.borrow_mut()
+        .send(LifecycleEvent::Started, 0.0, "", vec![])?;
+    // a bed shows a bar of its own when started by hand on a terminal
+    // (`coupler live` shows one for the whole run and sets FBAGG_CHILD),
+    // and tells the coupler its sim time once a second (Heartbeat) so that
+    // the coupler's bar moves within long windows
+    use std::io::IsTerminal;
+    let by_hand = std::env::var_os("FBAGG_CHILD").is_none() && std::io::stderr().is_terminal();
+    let bar = sim.bed_mut().map(|bed| {
+        let (bar, mut draw) = micro_dpm::progress::bar(scene.time.end_s, !by_hand);
+        let life = life.clone();
+        let mut last = std::time::Instant::now();
+        bed.on_progress = Some(Box::new(move |p| {
+            draw(p);
+            if last.elapsed() >= std::time::Duration::from_secs(1) {
+                last = std::time::Instant::now();
+                let _ = life
+                    .borrow_mut()
+                    .send(LifecycleEvent::Heartbeat, p.t_s, "", vec![]);
+            }
+        }));
+        bar
+    });
 
     let description = RunDescription {
         run_id: run_id.to_owned(),
@@ -180,7 +198,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         && let Err(e) = sim.warm_up(scene.time.statistics_from_s)
     {
         return fail(
-            &mut life,
+            &mut life.borrow_mut(),
             &coupler_life,
             sim.time_s(),
             e,
@@ -196,7 +214,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
                 dead.0.name(),
                 dead.1
             );
-            let _ = life.send(
+            let _ = life.borrow_mut().send(
                 LifecycleEvent::PeerLost,
                 sim.time_s(),
                 &why,
@@ -205,7 +223,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
             anyhow::bail!("{why}; stopping at t = {} s", sim.time_s());
         }
         if stop.load(Ordering::Relaxed) {
-            let last = life.send(
+            let last = life.borrow_mut().send(
                 LifecycleEvent::Failed,
                 sim.time_s(),
                 "interrupted (Ctrl-C)",
@@ -217,7 +235,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         while let Some(m) = coupler_life.try_recv()? {
             if matches!(m.message.event, LifecycleEvent::Failed) {
                 let why = format!("the coupler failed: {}", m.message.reason);
-                let last = life.send(
+                let last = life.borrow_mut().send(
                     LifecycleEvent::Failed,
                     sim.time_s(),
                     &why,
@@ -234,7 +252,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
             Ok(w) => w,
             Err(e) => {
                 return fail(
-                    &mut life,
+                    &mut life.borrow_mut(),
                     &coupler_life,
                     sim.time_s(),
                     e,
@@ -248,7 +266,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
-    let last = life.send(
+    let last = life.borrow_mut().send(
         LifecycleEvent::Finished,
         sim.time_s(),
         "",

@@ -95,15 +95,7 @@ impl WellMixed {
 
     /// Class numbers now, classes with count > 0.
     pub fn class_counts(&self) -> Vec<ClassCount> {
-        self.counts
-            .iter()
-            .enumerate()
-            .filter(|&(_, &n)| n > 0)
-            .map(|(k, &n)| ClassCount {
-                class: k as u32,
-                count: n,
-            })
-            .collect()
+        crate::class_counts(&self.counts)
     }
 
     /// Volume of the well-mixed box, m³.

@@ -101,12 +101,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let last = rec.messages(KERNEL).unwrap().pop().unwrap().1;
     assert!(last.eta_ci95.lo > 0.0 && last.eta_ci95.hi > last.eta_ci95.lo);
 
-    let out = run(Command::new(bin("macro-pbe"))
-        .arg("replay")
-        .arg(&mcap)
-        .arg("--expect-identical"));
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+    common::assert_replays_bit_for_bit(&mcap);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -97,12 +97,7 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
     );
 
     // replay: the PBE alone reproduces the live snapshots bit for bit
-    let out = run(Command::new(bin("macro-pbe"))
-        .arg("replay")
-        .arg(&mcap)
-        .arg("--expect-identical"));
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+    common::assert_replays_bit_for_bit(&mcap);
 
     // the report renders: a page and six figures with real content
     let report = dir.join("report");

@@ -81,3 +81,16 @@ pub fn assert_gapless(rec: &schemas::reader::Recording, context: &str) {
         );
     }
 }
+
+/// `macro-pbe replay MCAP --expect-identical` reproduces the live PSD
+/// snapshots bit for bit.
+pub fn assert_replays_bit_for_bit(mcap: &Path) {
+    let out = run_ok(
+        Command::new(bin("macro-pbe"))
+            .arg("replay")
+            .arg(mcap)
+            .arg("--expect-identical"),
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+}
