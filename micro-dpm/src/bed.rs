@@ -22,7 +22,9 @@ use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
 use schemas::scene::{DragChoice, MicroModel, Scene};
 
 use crate::collision::{Contact, Vec3};
-use crate::coupling::{self, EPS_FLOOR};
+use rayon::prelude::*;
+
+use crate::coupling::{self, EPS_FLOOR, Stencil};
 use crate::drag::{GasProps, drag_per_slip};
 use crate::gas::{Gas, GasError, GasGrid};
 use crate::hard_sphere_step::{Body, Collapse, CollisionRecord, HardSpheres, Outcome};
@@ -221,8 +223,8 @@ impl Bed {
             dz: params.size.z / params.cells.1 as f64,
             depth: params.size.y,
         };
-        let eps = Self::porosity_of(&grid, &spheres, params.density_kg_m3);
-        let gas = Gas::new(
+        let [eps, eps_u, eps_w] = Self::porosities(&grid, &spheres, params.density_kg_m3);
+        let mut gas = Gas::new(
             grid,
             params.gas.density_kg_m3,
             params.gas.viscosity_pa_s,
@@ -230,6 +232,7 @@ impl Bed {
             params.inflow_m_s,
             eps,
         );
+        (gas.eps_um, gas.eps_wm) = (eps_u, eps_w);
         let mut counts = vec![0u64; params.initial_counts.len() + 1];
         for &c in &classes {
             counts[c as usize] += 1;
@@ -255,16 +258,13 @@ impl Bed {
         .with_snapshots())
     }
 
-    fn porosity_of(grid: &GasGrid, s: &HardSpheres, rho_p: f64) -> Vec<f64> {
-        coupling::porosity(
-            grid,
-            (0..s.len())
-                .filter(|&i| s.alive[i])
-                .map(|i| (s.x[i].x, s.x[i].z, s.mass[i] / rho_p)),
-        )
-        .into_iter()
-        .map(|e| e.max(EPS_FLOOR))
-        .collect()
+    /// Porosities (cell centres, u faces, w faces) of the live spheres.
+    fn porosities(grid: &GasGrid, s: &HardSpheres, rho_p: f64) -> [Vec<f64>; 3] {
+        let particles: Vec<(f64, f64, f64)> = (0..s.len())
+            .filter(|&i| s.alive[i])
+            .map(|i| (s.x[i].x, s.x[i].z, s.mass[i] / rho_p))
+            .collect();
+        coupling::porosities(grid, &particles)
     }
 
     fn with_snapshots(mut self) -> Self {
@@ -347,29 +347,62 @@ impl Bed {
             .map(|(r, _)| *r)
             .fold(f64::INFINITY, f64::min);
         let rho_p = self.params.density_kg_m3;
-        for i in 0..s.len() {
-            if !self.spheres.alive[i] {
+        // per particle, in parallel: the gas at the particle and its kick
+        struct Kick {
+            su: Stencil,
+            sw: Stencil,
+            kappa: f64,
+            slip: Vec3,
+            grad_z: f64,
+            v_new: Vec3,
+        }
+        let (gas, params) = (&self.gas, &self.params);
+        let kicks: Vec<Option<Kick>> = (0..s.len())
+            .into_par_iter()
+            .map(|i| {
+                if !s.alive[i] {
+                    return None;
+                }
+                let (x, z) = (s.x[i].x, s.x[i].z);
+                let (su, sw, sc) = (g.u_stencil(x, z), g.w_stencil(x, z), g.centre_stencil(x, z));
+                let ug = Vec3::new(su.sample(&gas.u), 0.0, sw.sample(&gas.w));
+                let eps = sc.sample(&gas.eps).clamp(EPS_FLOOR, 1.0);
+                let d = 2.0 * s.radius[i];
+                let md = if mean_d.is_empty() {
+                    d
+                } else {
+                    let v = sc.sample(&mean_d);
+                    if v > 0.0 { v } else { d }
+                };
+                let slip = ug - s.v[i];
+                let kappa = drag_per_slip(params.drag, &params.gas, eps, slip.norm(), d, md);
+                let volume = s.mass[i] / rho_p;
+                let grad = Vec3::new(su.sample(&gx), 0.0, sw.sample(&gz));
+                let force = slip * kappa - grad * volume
+                    + Vec3::new(0.0, 0.0, -params.gravity_m_s2 * s.mass[i]);
+                Some(Kick {
+                    su,
+                    sw,
+                    kappa,
+                    slip,
+                    grad_z: grad.z,
+                    v_new: s.v[i] + force * (dt / s.mass[i]),
+                })
+            })
+            .collect();
+        for (i, k) in kicks.into_iter().enumerate() {
+            let Some(Kick {
+                su,
+                sw,
+                kappa,
+                slip,
+                grad_z,
+                v_new,
+            }) = k
+            else {
                 continue;
-            }
-            let s = &self.spheres;
-            let (x, z) = (s.x[i].x, s.x[i].z);
-            let (su, sw, sc) = (g.u_stencil(x, z), g.w_stencil(x, z), g.centre_stencil(x, z));
-            let ug = Vec3::new(su.sample(&self.gas.u), 0.0, sw.sample(&self.gas.w));
-            let eps = sc.sample(&self.gas.eps).clamp(EPS_FLOOR, 1.0);
-            let d = 2.0 * s.radius[i];
-            let md = if mean_d.is_empty() {
-                d
-            } else {
-                let v = sc.sample(&mean_d);
-                if v > 0.0 { v } else { d }
             };
-            let slip = ug - s.v[i];
-            let kappa = drag_per_slip(self.params.drag, &self.params.gas, eps, slip.norm(), d, md);
-            let volume = s.mass[i] / rho_p;
-            let grad = Vec3::new(su.sample(&gx), 0.0, sw.sample(&gz));
-            let force = slip * kappa - grad * volume
-                + Vec3::new(0.0, 0.0, -self.params.gravity_m_s2 * s.mass[i]);
-            let v_new = s.v[i] + force * (dt / s.mass[i]);
+            let s = &self.spheres;
             if !v_new.iter().all(|c| c.is_finite()) {
                 return Err(BedError::NonFinite {
                     step: self.step,
@@ -387,9 +420,10 @@ impl Bed {
                     limit: 2.0 * r_min,
                 });
             }
+            let volume = s.mass[i] / rho_p;
             self.kappa[i] = kappa;
             self.impulse_drag_z += kappa * slip.z * dt;
-            self.impulse_pressure_z -= grad.z * volume * dt;
+            self.impulse_pressure_z -= grad_z * volume * dt;
             self.impulse_gravity_z -= self.params.gravity_m_s2 * s.mass[i] * dt;
             self.spheres.v[i] = v_new;
             // the gas feels −κ (u − v): implicit in u, explicit in v
@@ -430,16 +464,10 @@ impl Bed {
                 &mut self.log,
             )
             .map_err(|collapse| BedError::Collapse { step, collapse })?;
-        let eps = Self::porosity_of(&self.gas.grid, &self.spheres, self.params.density_kg_m3);
+        let [eps, eps_u, eps_w] =
+            Self::porosities(&self.gas.grid, &self.spheres, self.params.density_kg_m3);
         self.gas.set_porosity(&eps);
-        let s = &self.spheres;
-        let rho_p = self.params.density_kg_m3;
-        (self.gas.eps_um, self.gas.eps_wm) = coupling::face_porosity(
-            &self.gas.grid,
-            (0..s.len())
-                .filter(|&i| s.alive[i])
-                .map(|i| (s.x[i].x, s.x[i].z, s.mass[i] / rho_p)),
-        );
+        (self.gas.eps_um, self.gas.eps_wm) = (eps_u, eps_w);
         self.gas.step(self.params.dt_s, self.step)?;
         self.step += 1;
         // window sums

@@ -105,19 +105,6 @@ impl Stencil {
     }
 }
 
-/// Porosity per cell of particles at `(x, z)` with volumes `volume`.
-pub fn porosity<'a>(
-    grid: &GasGrid,
-    particles: impl Iterator<Item = (f64, f64, f64)> + 'a,
-) -> Vec<f64> {
-    let mut solid = vec![0.0; grid.cells()];
-    for (x, z, v) in particles {
-        grid.centre_stencil(x, z).deposit(&mut solid, v);
-    }
-    let vc = grid.cell_volume();
-    solid.iter().map(|s| 1.0 - s / vc).collect()
-}
-
 /// Pressure gradients on the u and w faces, Pa/m: interior faces by the
 /// difference of their cells, wall and inflow faces copied from their
 /// neighbour, the outlet face with p = 0 on it.
@@ -146,26 +133,40 @@ pub fn pressure_gradients(grid: &GasGrid, p: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (gx, gz)
 }
 
-/// Porosity on the u and w faces, from the particles' volumes spread with
-/// the faces' own weights (the part on the imposed inflow face goes to the
-/// face above, as the drag does), floored at [`EPS_FLOOR`].
-pub fn face_porosity<'a>(
-    grid: &GasGrid,
-    particles: impl Iterator<Item = (f64, f64, f64)> + 'a,
-) -> (Vec<f64>, Vec<f64>) {
-    let mut su = vec![0.0; grid.u_faces()];
-    let mut sw = vec![0.0; grid.w_faces()];
-    for (x, z, v) in particles {
-        grid.u_stencil(x, z).deposit(&mut su, v);
-        grid.w_stencil(x, z).deposit(&mut sw, v);
+/// Porosity at the cell centres and on the u and w faces, from the
+/// particles `(x, z, volume)`. Each porosity spreads the particle volumes
+/// with its own grid's weights (the part on the imposed inflow face goes to
+/// the face above, as the drag does); all are floored at [`EPS_FLOOR`].
+/// The weights are computed in parallel and summed in particle order, so
+/// the result does not depend on the number of threads.
+pub fn porosities(grid: &GasGrid, particles: &[(f64, f64, f64)]) -> [Vec<f64>; 3] {
+    use rayon::prelude::*;
+    let stencils: Vec<[Stencil; 3]> = particles
+        .par_iter()
+        .map(|&(x, z, _)| {
+            [
+                grid.centre_stencil(x, z),
+                grid.u_stencil(x, z),
+                grid.w_stencil(x, z),
+            ]
+        })
+        .collect();
+    let mut solid = [
+        vec![0.0; grid.cells()],
+        vec![0.0; grid.u_faces()],
+        vec![0.0; grid.w_faces()],
+    ];
+    for (st, &(_, _, v)) in stencils.iter().zip(particles) {
+        for k in 0..3 {
+            st[k].deposit(&mut solid[k], v);
+        }
     }
     for i in 0..grid.nx {
-        let moved = std::mem::take(&mut sw[grid.w_face(i, 0)]);
-        sw[grid.w_face(i, 1)] += moved;
+        let moved = std::mem::take(&mut solid[2][grid.w_face(i, 0)]);
+        solid[2][grid.w_face(i, 1)] += moved;
     }
     let vc = grid.cell_volume();
-    let eps = |s: &f64| (1.0 - s / vc).max(EPS_FLOOR);
-    (su.iter().map(eps).collect(), sw.iter().map(eps).collect())
+    solid.map(|s| s.iter().map(|s| (1.0 - s / vc).max(EPS_FLOOR)).collect())
 }
 
 #[cfg(test)]
@@ -190,9 +191,10 @@ mod tests {
             (0.0213, 0.0377, 2e-8),
             (0.0399, 0.0599, 3e-8),
         ];
-        let eps = porosity(&g, pts.iter().copied());
-        let solid: f64 = eps.iter().map(|e| (1.0 - e) * g.cell_volume()).sum();
-        assert!((solid - 6e-8).abs() < 1e-20, "{solid}");
+        for eps in porosities(&g, &pts) {
+            let solid: f64 = eps.iter().map(|e| (1.0 - e) * g.cell_volume()).sum();
+            assert!((solid - 6e-8).abs() < 1e-20, "{solid}");
+        }
     }
 
     #[test]

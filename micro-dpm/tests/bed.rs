@@ -221,7 +221,8 @@ fn a_jam_is_reported_and_the_freeze_remedy_lets_the_bed_run() {
 
 /// A run is a pure function of its scene and seed: two beds from the same
 /// scene end in the same state bit for bit (the parallel first pass keeps
-/// the event order), another seed does not.
+/// the event order and the sums' order, whatever the thread count),
+/// another seed does not.
 #[test]
 fn a_bed_run_is_a_pure_function_of_its_seed() {
     let run = |seed: &str| {
@@ -230,7 +231,12 @@ fn a_bed_run_is_a_pure_function_of_its_seed() {
         (bed.spheres.x.clone(), w.pairs)
     };
     let (xa, pa) = run("seed = 20261212");
-    let (xb, pb) = run("seed = 20261212");
+    // and on any number of threads
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let (xb, pb) = one.install(|| run("seed = 20261212"));
     let (xc, _) = run("seed = 5");
     assert_eq!(xa, xb);
     assert_eq!(pa, pb);
