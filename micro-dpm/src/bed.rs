@@ -137,6 +137,19 @@ struct WindowSums {
     pressure_drop: f64,
 }
 
+/// The bed at one instant, for Foxglove: particles and gas fields.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Sim time, ns.
+    pub t_ns: u64,
+    pub particles: Vec<ParticlePoint>,
+    /// Per gas cell (row-major from the bottom row): porosity, gas speed
+    /// at the cell centre (m/s), pressure (Pa).
+    pub porosity: Vec<f32>,
+    pub gas_speed_m_s: Vec<f32>,
+    pub pressure_pa: Vec<f32>,
+}
+
 /// Where a run is, for progress bars.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
@@ -171,9 +184,8 @@ pub struct Bed {
     pub impulse_drag_z: f64,
     pub impulse_pressure_z: f64,
     pub impulse_gravity_z: f64,
-    /// Particle snapshots taken since the caller last drained them:
-    /// (sim time in ns, particles).
-    pub snapshots: Vec<(u64, Vec<ParticlePoint>)>,
+    /// Snapshots taken since the caller last drained them.
+    pub snapshots: Vec<Snapshot>,
     snapshot_every_steps: u64,
 }
 
@@ -271,9 +283,30 @@ impl Bed {
         let every = self.params.snapshot_every_s;
         if every > 0.0 {
             self.snapshot_every_steps = ((every / self.params.dt_s).round() as u64).max(1);
-            self.snapshots.push((0, self.points()));
+            self.snapshots.push(self.snapshot());
         }
         self
+    }
+
+    /// The bed now.
+    pub fn snapshot(&self) -> Snapshot {
+        let g = &self.gas.grid;
+        let gas = &self.gas;
+        let speed = (0..g.cells())
+            .map(|c| {
+                let (i, k) = (c % g.nx, c / g.nx);
+                let u = 0.5 * (gas.u[g.u_face(i, k)] + gas.u[g.u_face(i + 1, k)]);
+                let w = 0.5 * (gas.w[g.w_face(i, k)] + gas.w[g.w_face(i, k + 1)]);
+                u.hypot(w) as f32
+            })
+            .collect();
+        Snapshot {
+            t_ns: schemas::sim_time_ns(self.time_s()),
+            particles: self.points(),
+            porosity: gas.eps.iter().map(|&e| e as f32).collect(),
+            gas_speed_m_s: speed,
+            pressure_pa: gas.p.iter().map(|&p| p as f32).collect(),
+        }
     }
 
     /// The live particles now: position, class, diameter.
@@ -481,9 +514,8 @@ impl Bed {
         self.sums.mean_height += zsum / n.max(1) as f64;
         self.sums.pressure_drop += self.gas.bottom_pressure();
         if self.snapshot_every_steps > 0 && self.step.is_multiple_of(self.snapshot_every_steps) {
-            let t_ns = schemas::sim_time_ns(self.time_s());
-            let points = self.points();
-            self.snapshots.push((t_ns, points));
+            let snapshot = self.snapshot();
+            self.snapshots.push(snapshot);
         }
         if self.step.is_multiple_of(PROGRESS_EVERY)
             && let Some(hook) = self.on_progress.as_mut()

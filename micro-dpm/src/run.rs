@@ -13,7 +13,7 @@ use schemas::bus::Bus;
 use schemas::lifecycle::LifecyclePublisher;
 use schemas::messages::{LifecycleEvent, RunDescription, TopicCount};
 use schemas::scene::SceneSource;
-use schemas::topics::{COUPLER_LIFECYCLE, PARTICLES, Process, RUN, STATS};
+use schemas::topics::{COUPLER_LIFECYCLE, GAS, PARTICLES, Process, RUN, STATS};
 
 use micro_dpm::Micro;
 use micro_dpm::bed::BedError;
@@ -120,7 +120,7 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     let mut stats_pub = bus.publisher(STATS)?;
     let snapshots = scene.bed.as_ref().is_some_and(|b| b.snapshot_every_s > 0.0);
     let mut particles_pub = if snapshots {
-        Some(bus.publisher(PARTICLES)?)
+        Some((bus.publisher(PARTICLES)?, bus.publisher(GAS)?))
     } else {
         None
     };
@@ -173,7 +173,10 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
 
     let counts = |run_pub: &schemas::bus::Publisher<_>,
                   stats_pub: &schemas::bus::Publisher<_>,
-                  particles_pub: &Option<schemas::bus::Publisher<_>>| {
+                  particles_pub: &Option<(
+        schemas::bus::Publisher<schemas::foxglove::PointCloud>,
+        schemas::bus::Publisher<schemas::foxglove::Grid>,
+    )>| {
         let mut c = vec![
             TopicCount {
                 topic: run_pub.topic().into(),
@@ -184,10 +187,14 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
                 count: stats_pub.published(),
             },
         ];
-        if let Some(p) = particles_pub {
+        if let Some((p, g)) = particles_pub {
             c.push(TopicCount {
                 topic: p.topic().into(),
                 count: p.published(),
+            });
+            c.push(TopicCount {
+                topic: g.topic().into(),
+                count: g.published(),
             });
         }
         c
@@ -292,14 +299,30 @@ fn fail(
     Err(anyhow::Error::new(e).context(format!("the micro model stopped at t = {t_s:.4} s")))
 }
 
-/// Sends the bed's particle snapshots taken since the last call.
+/// Sends the bed's snapshots taken since the last call: particles and gas.
 fn publish_snapshots(
     sim: &mut Micro,
-    publisher: &mut Option<schemas::bus::Publisher<schemas::foxglove::PointCloud>>,
+    publishers: &mut Option<(
+        schemas::bus::Publisher<schemas::foxglove::PointCloud>,
+        schemas::bus::Publisher<schemas::foxglove::Grid>,
+    )>,
 ) -> Result<()> {
-    if let (Some(bed), Some(p)) = (sim.bed_mut(), publisher.as_mut()) {
-        for (t_ns, points) in bed.snapshots.drain(..) {
-            p.send(t_ns, &schemas::foxglove::particle_cloud(&points, t_ns))?;
+    if let (Some(bed), Some((p, g))) = (sim.bed_mut(), publishers.as_mut()) {
+        let grid = bed.gas.grid;
+        for s in bed.snapshots.drain(..) {
+            p.send(
+                s.t_ns,
+                &schemas::foxglove::particle_cloud(&s.particles, s.t_ns),
+            )?;
+            let fields: [(&str, &[f32]); 3] = [
+                ("porosity", &s.porosity),
+                ("gas_speed_m_s", &s.gas_speed_m_s),
+                ("pressure_pa", &s.pressure_pa),
+            ];
+            g.send(
+                s.t_ns,
+                &schemas::foxglove::gas_grid((grid.nx, grid.dx, grid.dz), &fields, s.t_ns),
+            )?;
         }
     }
     Ok(())

@@ -209,3 +209,55 @@ pub fn particle_cloud(points: &[ParticlePoint], timestamp_ns: u64) -> PointCloud
         data,
     }
 }
+
+/// The gas of a pseudo-3D bed as a float32 grid in frame `bed`: columns
+/// along x, rows up the height (the grid plane turned into x–z by a
+/// quarter turn about x), one cell per gas cell, fields `porosity`,
+/// `gas_speed_m_s` and `pressure_pa`.
+pub fn gas_grid(
+    (nx, dx, dz): (usize, f64, f64),
+    fields: &[(&str, &[f32])],
+    timestamp_ns: u64,
+) -> Grid {
+    let cells = fields.first().map_or(0, |f| f.1.len());
+    let stride = 4 * fields.len() as u32;
+    let mut data = Vec::with_capacity(cells * stride as usize);
+    for c in 0..cells {
+        for (_, v) in fields {
+            data.extend_from_slice(&v[c].to_le_bytes());
+        }
+    }
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    Grid {
+        timestamp: Time::from_ns(timestamp_ns),
+        frame_id: "bed".into(),
+        pose: Pose {
+            position: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            },
+            // +90° about x: the grid's y (rows) points up the bed
+            orientation: Quaternion {
+                x: h,
+                y: 0.0,
+                z: 0.0,
+                w: h,
+            },
+        },
+        column_count: nx as u32,
+        cell_size: Vector2 { x: dx, y: dz },
+        row_stride: stride * nx as u32,
+        cell_stride: stride,
+        fields: fields
+            .iter()
+            .enumerate()
+            .map(|(k, (name, _))| PackedElementField {
+                name: (*name).into(),
+                offset: 4 * k as u32,
+                numeric_type: FLOAT32,
+            })
+            .collect(),
+        data,
+    }
+}

@@ -103,6 +103,8 @@ pub const COLLISION_GRID: Topic<crate::foxglove::Grid> = Topic::new("/foxglove/c
 pub const LOG: Topic<crate::foxglove::Log> = Topic::new("/foxglove/log");
 /// The bed's particles at the scene's snapshot rate (bed scenes only).
 pub const PARTICLES: Topic<crate::foxglove::PointCloud> = Topic::new("/micro/particles");
+/// The bed's gas (porosity, speed, pressure) with each particle snapshot.
+pub const GAS: Topic<crate::foxglove::Grid> = Topic::new("/micro/gas");
 
 /// The lifecycle topic of a process.
 pub fn lifecycle_topic(process: Process) -> Topic<Lifecycle> {
@@ -149,7 +151,7 @@ const fn info<M: Message>(
 use Process::{Coupler, Macro, Micro};
 
 /// Every channel of a run.
-pub static CHANNELS: [ChannelInfo; 11] = [
+pub static CHANNELS: [ChannelInfo; 12] = [
     info(RUN, Micro, &[Coupler, Macro]),
     info(STATS, Micro, &[Coupler]),
     info(MICRO_LIFECYCLE, Micro, &[Coupler]),
@@ -161,6 +163,7 @@ pub static CHANNELS: [ChannelInfo; 11] = [
     info(COLLISION_GRID, Coupler, &[]),
     info(LOG, Coupler, &[]),
     info(PARTICLES, Micro, &[Coupler]),
+    info(GAS, Micro, &[Coupler]),
 ];
 
 /// The channel table entry for a topic name.

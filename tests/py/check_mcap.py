@@ -54,6 +54,9 @@ FOXGLOVE_FIELDS = {
     "foxglove.Log": {
         "timestamp": dict, "level": int, "message": str, "name": str, "file": str, "line": int,
     },
+    "foxglove.PointCloud": {
+        "timestamp": dict, "frame_id": str, "pose": dict, "point_stride": int, "fields": list, "data": str,
+    },
 }
 
 
@@ -72,6 +75,16 @@ def check_foxglove(schema_name, schema, data, where):
         out.append(f"{where}: timestamp {ts} is not {{sec, nsec}}")
     if schema_name == "foxglove.Log" and not 0 <= data["level"] <= 5:
         out.append(f"{where}: level {data['level']} not a foxglove.LogLevel")
+    if schema_name == "foxglove.PointCloud":
+        if schema["properties"]["data"].get("contentEncoding") != "base64":
+            out.append(f"{where}: data is not marked contentEncoding base64")
+        raw = base64.b64decode(data["data"], validate=True)
+        stride = data["point_stride"]
+        if stride <= 0 or len(raw) % stride:
+            out.append(f"{where}: {len(raw)} data bytes are not whole points of {stride}")
+        for f in data["fields"]:
+            if set(f) != {"name", "offset", "type"} or not 1 <= f["type"] <= 8 or f["offset"] + 4 > stride:
+                out.append(f"{where}: field {f} is not a foxglove.PackedElementField inside the point")
     if schema_name == "foxglove.Grid":
         if schema["properties"]["data"].get("contentEncoding") != "base64":
             out.append(f"{where}: data is not marked contentEncoding base64")

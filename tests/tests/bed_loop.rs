@@ -11,7 +11,7 @@ use common::{bin, live, repo, run_ok as run, scratch};
 use schemas::messages::{RunDescription, StatsWindow};
 use schemas::reader::Recording;
 use schemas::scene::Scene;
-use schemas::topics::{KERNEL, PARTICLES, RUN, STATS};
+use schemas::topics::{GAS, KERNEL, PARTICLES, RUN, STATS};
 
 #[test]
 fn a_bed_scene_runs_through_the_coupled_loop() {
@@ -40,6 +40,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     }
     // particle snapshots every 50 ms from t = 0 to the end
     assert_eq!(summary["channels"]["/micro/particles"], 13);
+    assert_eq!(summary["channels"]["/micro/gas"], 13);
     assert_eq!(
         summary["finished"],
         serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])
@@ -97,6 +98,25 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         cloud.data.len() as u64,
         20 * n_last,
         "one point per live particle"
+    );
+    // the gas grid: 6 × 18 cells of porosity, speed and pressure; the
+    // bed's porosity lies in (0, 1], the freeboard's is 1
+    let (_, gas) = rec.messages(GAS).unwrap().pop().unwrap();
+    assert_eq!((gas.column_count, gas.cell_stride), (6, 12));
+    assert_eq!(gas.data.len(), 6 * 18 * 12);
+    let porosity: Vec<f32> = gas
+        .data
+        .chunks(12)
+        .map(|c| f32::from_le_bytes(c[0..4].try_into().unwrap()))
+        .collect();
+    assert!(
+        porosity.iter().all(|&e| e > 0.2 && e <= 1.0),
+        "{porosity:?}"
+    );
+    let bottom_row = porosity[..6].iter().sum::<f32>() / 6.0;
+    assert!(
+        bottom_row < 0.8 && *porosity.last().unwrap() == 1.0,
+        "{porosity:?}"
     );
     let last = rec.messages(KERNEL).unwrap().pop().unwrap().1;
     assert!(last.eta_ci95.lo > 0.0 && last.eta_ci95.hi > last.eta_ci95.lo);
