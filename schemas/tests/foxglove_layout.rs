@@ -1,0 +1,130 @@
+//! docs/foxglove/layout.json is consistent with what a recording holds:
+//! every panel in the layout tree is configured (and every configured one
+//! placed), every topic it names is a channel, every plotted message path
+//! exists in its channel's JSON schema, and every field the 3D panels
+//! colour by is a field of the messages on that topic.
+
+use schemas::foxglove::{ParticlePoint, collision_grid, gas_grid, particle_cloud};
+use schemas::messages::{ClassCount, PairCount, StatsWindow};
+use schemas::topics::{CHANNELS, COLLISION_GRID, GAS, PARTICLES};
+use serde_json::Value;
+
+fn layout() -> Value {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/foxglove/layout.json");
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+fn placed(node: &Value, out: &mut Vec<String>) {
+    match node {
+        Value::String(id) => out.push(id.clone()),
+        Value::Object(m) => {
+            placed(&m["first"], out);
+            placed(&m["second"], out);
+        }
+        other => panic!("not a layout node: {other}"),
+    }
+}
+
+/// Does `path` (fields separated by '.', `[k]`/`[:]` indexing arrays)
+/// exist in the JSON schema `schema`?
+fn has_path(schema: &Value, path: &str) -> bool {
+    let mut at = schema;
+    for part in path.split('.') {
+        let (name, indexed) = match part.find('[') {
+            Some(k) => (&part[..k], true),
+            None => (part, false),
+        };
+        let Some(next) = at.get("properties").and_then(|p| p.get(name)) else {
+            return false;
+        };
+        at = next;
+        if indexed {
+            let Some(items) = at.get("items") else {
+                return false;
+            };
+            // fixed-length arrays (tuples) list their items
+            at = if let Some(first) = items.as_array().and_then(|a| a.first()) {
+                first
+            } else {
+                items
+            };
+        }
+    }
+    true
+}
+
+fn field_names(data_fields: &[schemas::foxglove::PackedElementField]) -> Vec<String> {
+    data_fields.iter().map(|f| f.name.clone()).collect()
+}
+
+#[test]
+fn the_foxglove_layout_matches_the_channels() {
+    let l = layout();
+    let config = l["configById"].as_object().unwrap();
+    let mut ids = Vec::new();
+    placed(&l["layout"], &mut ids);
+    let mut configured: Vec<String> = config.keys().cloned().collect();
+    ids.sort();
+    configured.sort();
+    assert_eq!(ids, configured, "placed panels vs configured panels");
+    for kind in ["3D", "Plot", "RawMessages"] {
+        assert!(ids.iter().any(|id| id.starts_with(&format!("{kind}!"))), "no {kind} panel");
+    }
+
+    let schema_of = |topic: &str| {
+        let c = CHANNELS.iter().find(|c| c.topic == topic);
+        (c.map(|c| (c.json_schema)())).unwrap_or_else(|| panic!("{topic} is not a channel"))
+    };
+    // the path check can fail
+    let kernel = schema_of("/coupler/kernel");
+    assert!(has_path(&kernel, "k0.coefficients[0]") && has_path(&kernel, "eta_ci95.lo"));
+    assert!(!has_path(&kernel, "eta_ci95.mid") && !has_path(&kernel, "eta"));
+    // the fields the 3D panels can colour by, from the messages themselves
+    let window = StatsWindow {
+        window: 0,
+        t0_s: 0.0,
+        t1_s: 1.0,
+        counts_t0: vec![ClassCount { class: 1, count: 2 }],
+        merges: vec![],
+        pairs: vec![PairCount { i: 1, j: 1, collisions: 3, aggregations: 0, refusals: 0 }],
+        counts_t1: vec![ClassCount { class: 1, count: 2 }],
+        bed_volume_m3: 1.0,
+        mean_bed_height_m: 1.0,
+        pressure_drop_pa: 0.0,
+        events: 0,
+        wall_s: 0.0,
+    };
+    let point = ParticlePoint { x: 0.0, y: 0.0, z: 0.0, class: 1.0, diameter: 1e-3 };
+    let colourable = |topic: &str| -> Vec<String> {
+        if topic == PARTICLES.name {
+            field_names(&particle_cloud(&[point], 0).fields)
+        } else if topic == GAS.name {
+            let f = [0.5f32];
+            field_names(&gas_grid((1, 1.0, 1.0), &[("porosity", &f), ("gas_speed_m_s", &f), ("pressure_pa", &f)], 0).fields)
+        } else if topic == COLLISION_GRID.name {
+            field_names(&collision_grid(&window, 0).fields)
+        } else {
+            panic!("{topic}: not a point cloud or grid channel")
+        }
+    };
+
+    for (id, panel) in config {
+        if id.starts_with("3D!") {
+            for (topic, settings) in panel["topics"].as_object().unwrap() {
+                schema_of(topic);
+                if let Some(f) = settings.get("colorField").and_then(Value::as_str) {
+                    assert!(colourable(topic).iter().any(|n| n == f), "{id}: {topic} has no field {f}");
+                }
+            }
+        } else if id.starts_with("Plot!") {
+            for p in panel["paths"].as_array().unwrap() {
+                let value = p["value"].as_str().unwrap();
+                let dot = value.find('.').unwrap_or_else(|| panic!("{id}: {value} has no field"));
+                let (topic, path) = (&value[..dot], &value[dot + 1..]);
+                assert!(has_path(&schema_of(topic), path), "{id}: {topic} has no {path}");
+            }
+        } else if id.starts_with("RawMessages!") {
+            schema_of(panel["topicPath"].as_str().unwrap());
+        }
+    }
+}
