@@ -8,6 +8,7 @@ use schemas::scene::SceneSource;
 mod bench;
 mod info;
 mod live;
+mod play;
 mod report;
 
 #[derive(Parser)]
@@ -58,6 +59,32 @@ enum Command {
     },
     /// Print the differences of two recordings (say, a live run and its replay).
     Compare { a: PathBuf, b: PathBuf },
+    /// Publish a recording back onto the bus (as its micro side and coupler)
+    /// for an unchanged `macro-pbe run` to consume as if live.
+    Play {
+        recording: PathBuf,
+        /// Run id the macro side is started with.
+        #[arg(long)]
+        run_id: String,
+        /// Playback speed: simulated seconds per wall second.
+        #[arg(long, default_value_t = 1.0)]
+        rate: f64,
+        /// Play only messages at or after this sim time, s.
+        #[arg(long)]
+        start: Option<f64>,
+        /// Play only messages at or before this sim time, s.
+        #[arg(long)]
+        end: Option<f64>,
+        /// Play only the topics matching this regular expression.
+        #[arg(long)]
+        topics: Option<String>,
+        /// Play again from the start until Ctrl-C.
+        #[arg(long = "loop")]
+        looping: bool,
+        /// Fail unless the macro side's snapshots equal the recorded ones bit for bit.
+        #[arg(long)]
+        expect_identical: bool,
+    },
     /// Measure the recorder: messages per second through the MCAP file sink.
     BenchRecorder {
         #[arg(long, default_value_t = 20000)]
@@ -109,6 +136,34 @@ fn run() -> Result<ExitCode> {
                     quiet,
                 },
                 stop,
+            );
+        }
+        Command::Play {
+            recording,
+            run_id,
+            rate,
+            start,
+            end,
+            topics,
+            looping,
+            expect_identical,
+        } => {
+            let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
+            return schemas::signals::unless_interrupted(
+                play::play(
+                    play::PlayArgs {
+                        recording,
+                        run_id,
+                        rate,
+                        start_s: start,
+                        end_s: end,
+                        topics,
+                        looping,
+                        expect_identical,
+                    },
+                    stop.clone(),
+                ),
+                &stop,
             );
         }
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, &out)?,

@@ -68,7 +68,10 @@ fn the_foxglove_layout_matches_the_channels() {
     configured.sort();
     assert_eq!(ids, configured, "placed panels vs configured panels");
     for kind in ["3D", "Plot", "RawMessages"] {
-        assert!(ids.iter().any(|id| id.starts_with(&format!("{kind}!"))), "no {kind} panel");
+        assert!(
+            ids.iter().any(|id| id.starts_with(&format!("{kind}!"))),
+            "no {kind} panel"
+        );
     }
 
     let schema_of = |topic: &str| {
@@ -86,7 +89,13 @@ fn the_foxglove_layout_matches_the_channels() {
         t1_s: 1.0,
         counts_t0: vec![ClassCount { class: 1, count: 2 }],
         merges: vec![],
-        pairs: vec![PairCount { i: 1, j: 1, collisions: 3, aggregations: 0, refusals: 0 }],
+        pairs: vec![PairCount {
+            i: 1,
+            j: 1,
+            collisions: 3,
+            aggregations: 0,
+            refusals: 0,
+        }],
         counts_t1: vec![ClassCount { class: 1, count: 2 }],
         bed_volume_m3: 1.0,
         mean_bed_height_m: 1.0,
@@ -94,13 +103,26 @@ fn the_foxglove_layout_matches_the_channels() {
         events: 0,
         wall_s: 0.0,
     };
-    let point = ParticlePoint { x: 0.0, y: 0.0, z: 0.0, class: 1.0, diameter: 1e-3 };
+    let point = ParticlePoint {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        class: 1.0,
+        diameter: 1e-3,
+    };
     let colourable = |topic: &str| -> Vec<String> {
         if topic == PARTICLES.name {
             field_names(&particle_cloud(&[point], 0).fields)
         } else if topic == GAS.name {
             let f = [0.5f32];
-            field_names(&gas_grid((1, 1.0, 1.0), &[("porosity", &f), ("gas_speed_m_s", &f), ("pressure_pa", &f)], 0).fields)
+            field_names(
+                &gas_grid(
+                    (1, 1.0, 1.0),
+                    &[("porosity", &f), ("gas_speed_m_s", &f), ("pressure_pa", &f)],
+                    0,
+                )
+                .fields,
+            )
         } else if topic == COLLISION_GRID.name {
             field_names(&collision_grid(&window, 0).fields)
         } else {
@@ -113,15 +135,23 @@ fn the_foxglove_layout_matches_the_channels() {
             for (topic, settings) in panel["topics"].as_object().unwrap() {
                 schema_of(topic);
                 if let Some(f) = settings.get("colorField").and_then(Value::as_str) {
-                    assert!(colourable(topic).iter().any(|n| n == f), "{id}: {topic} has no field {f}");
+                    assert!(
+                        colourable(topic).iter().any(|n| n == f),
+                        "{id}: {topic} has no field {f}"
+                    );
                 }
             }
         } else if id.starts_with("Plot!") {
             for p in panel["paths"].as_array().unwrap() {
                 let value = p["value"].as_str().unwrap();
-                let dot = value.find('.').unwrap_or_else(|| panic!("{id}: {value} has no field"));
+                let dot = value
+                    .find('.')
+                    .unwrap_or_else(|| panic!("{id}: {value} has no field"));
                 let (topic, path) = (&value[..dot], &value[dot + 1..]);
-                assert!(has_path(&schema_of(topic), path), "{id}: {topic} has no {path}");
+                assert!(
+                    has_path(&schema_of(topic), path),
+                    "{id}: {topic} has no {path}"
+                );
             }
         } else if id.starts_with("RawMessages!") {
             schema_of(panel["topicPath"].as_str().unwrap());

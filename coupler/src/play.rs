@@ -1,0 +1,324 @@
+//! `coupler play`: publishes a recording back onto the bus, as its micro
+//! side and coupler did live, so that an unchanged `macro-pbe run` consumes
+//! it as if the run were live (rosbag2-style playback).
+//!
+//! The player opens the bus twice, as `micro-dpm` (the run description) and
+//! as `coupler` (the kernel updates and the coupler's lifecycle), so that
+//! the macro side finds the peers it expects. Messages go out at their
+//! recorded simulation times scaled by `--rate`; `--start`/`--end` (sim
+//! seconds) and `--topics` (a regex) select what is played; `--loop` plays
+//! again until Ctrl-C; on a terminal the space key pauses and resumes.
+//! The macro side's PSD snapshots are compared with the recorded ones.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use schemas::bus::Bus;
+use schemas::lifecycle::LifecyclePublisher;
+use schemas::messages::{KernelUpdate, LifecycleEvent, PsdSnapshot, RunDescription, TopicCount};
+use schemas::reader::Recording;
+use schemas::topics::{COUPLER_LIFECYCLE, KERNEL, MACRO_LIFECYCLE, PSD, Process, RUN};
+
+pub struct PlayArgs {
+    pub recording: PathBuf,
+    pub run_id: String,
+    pub rate: f64,
+    pub start_s: Option<f64>,
+    pub end_s: Option<f64>,
+    pub topics: Option<String>,
+    pub looping: bool,
+    pub expect_identical: bool,
+}
+
+enum Item {
+    Run(RunDescription),
+    Kernel(KernelUpdate),
+}
+
+/// What `macro-pbe` needs of a recording, selected and in time order.
+fn playlist(rec: &Recording, args: &PlayArgs) -> Result<Vec<(u64, Item)>> {
+    let pattern = args
+        .topics
+        .as_deref()
+        .map(regex::Regex::new)
+        .transpose()
+        .context("--topics: not a regular expression")?;
+    let wanted = |topic: &str| pattern.as_ref().is_none_or(|p| p.is_match(topic));
+    let in_range = |t_ns: u64| {
+        let t = t_ns as f64 * 1e-9;
+        args.start_s.is_none_or(|s| t >= s - 1e-12) && args.end_s.is_none_or(|e| t <= e + 1e-12)
+    };
+    let mut items = Vec::new();
+    if wanted(RUN.name) {
+        for (h, m) in rec.messages(RUN)? {
+            items.push((h.log_time_ns, Item::Run(m)));
+        }
+    }
+    if wanted(KERNEL.name) {
+        for (h, m) in rec.messages(KERNEL)? {
+            if in_range(h.log_time_ns) {
+                items.push((h.log_time_ns, Item::Kernel(m)));
+            }
+        }
+    }
+    // stable: the run description first at equal times
+    items.sort_by_key(|(t, i)| (*t, matches!(i, Item::Kernel(_))));
+    Ok(items)
+}
+
+/// Raw, non-echoing stdin on a terminal; restores it when dropped.
+struct RawTerminal(Option<libc::termios>);
+
+impl RawTerminal {
+    fn new() -> Self {
+        if !std::io::stdin().is_terminal() {
+            return RawTerminal(None);
+        }
+        // SAFETY: tcgetattr/tcsetattr on fd 0 with a zeroed, then filled, struct
+        unsafe {
+            let mut t: libc::termios = std::mem::zeroed();
+            if libc::tcgetattr(0, &mut t) != 0 {
+                return RawTerminal(None);
+            }
+            let saved = t;
+            t.c_lflag &= !(libc::ICANON | libc::ECHO);
+            t.c_cc[libc::VMIN] = 1;
+            t.c_cc[libc::VTIME] = 0;
+            libc::tcsetattr(0, libc::TCSANOW, &t);
+            RawTerminal(Some(saved))
+        }
+    }
+}
+
+impl Drop for RawTerminal {
+    fn drop(&mut self) {
+        if let Some(saved) = self.0 {
+            // SAFETY: restores the attributes read in `new`
+            unsafe {
+                libc::tcsetattr(0, libc::TCSANOW, &saved);
+            }
+        }
+    }
+}
+
+/// The space key toggles `paused` (a reader thread on a terminal only).
+fn watch_space(paused: Arc<AtomicBool>) -> RawTerminal {
+    let raw = RawTerminal::new();
+    if raw.0.is_some() {
+        std::thread::spawn(move || {
+            use std::io::Read;
+            let mut b = [0u8; 1];
+            while std::io::stdin().read(&mut b).is_ok_and(|n| n == 1) {
+                if b[0] == b' ' {
+                    let was = paused.fetch_xor(true, Ordering::Relaxed);
+                    eprintln!(
+                        "coupler: {}",
+                        if was {
+                            "playing"
+                        } else {
+                            "paused (space resumes)"
+                        }
+                    );
+                }
+            }
+        });
+    }
+    raw
+}
+
+pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+    if !(args.rate.is_finite() && args.rate > 0.0) {
+        bail!("--rate {}: must be a number > 0", args.rate);
+    }
+    let rec = Recording::open(&args.recording)?;
+    let items = playlist(&rec, &args)?;
+    if items.is_empty() {
+        bail!(
+            "{}: nothing to play (no /micro/run or /coupler/kernel message is selected)",
+            args.recording.display()
+        );
+    }
+    let recorded: Vec<PsdSnapshot> = rec.messages(PSD)?.into_iter().map(|(_, m)| m).collect();
+
+    let micro = Bus::new(Process::Micro, &args.run_id, stop.clone())?;
+    let coupler = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
+    let mut run_pub = micro.publisher(RUN)?;
+    let _run_echo = coupler.subscriber(RUN)?; // the coupler's seat on /micro/run
+    let mut kernel_pub = coupler.publisher(KERNEL)?;
+    let mut life = LifecyclePublisher::new(&coupler, env!("CARGO_PKG_VERSION"))?;
+    let _life_echo = micro.subscriber(COUPLER_LIFECYCLE)?; // the micro side's seat
+    let psd_sub = coupler.subscriber(PSD)?;
+    let macro_life = coupler.subscriber(MACRO_LIFECYCLE)?;
+    eprintln!(
+        "coupler: playing {} on run id {} at {}× (start `macro-pbe run <scene> --run-id {}`)",
+        args.recording.display(),
+        args.run_id,
+        args.rate,
+        args.run_id
+    );
+    for wait in [
+        run_pub.wait_for_subscribers(&stop),
+        kernel_pub.wait_for_subscribers(&stop),
+        life.publisher().wait_for_subscribers(&stop),
+    ] {
+        wait?;
+    }
+    life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
+
+    let paused = Arc::new(AtomicBool::new(false));
+    let _terminal = watch_space(paused.clone());
+    let mut received: Vec<PsdSnapshot> = Vec::new();
+    let mut macro_failed: Option<String> = None;
+    let mut macro_done = false;
+    let mut macro_life_seen = 0u64;
+    let drain = |received: &mut Vec<PsdSnapshot>,
+                 failed: &mut Option<String>,
+                 done: &mut bool,
+                 seen: &mut u64|
+     -> Result<()> {
+        while let Some(m) = psd_sub.try_recv()? {
+            received.push(m.message);
+        }
+        while let Some(m) = macro_life.try_recv()? {
+            *seen += 1;
+            match m.message.event {
+                LifecycleEvent::Failed | LifecycleEvent::PeerLost => {
+                    *failed = Some(m.message.reason.clone())
+                }
+                LifecycleEvent::Finished => *done = true,
+                _ => {}
+            }
+        }
+        Ok(())
+    };
+    let started = Instant::now();
+    let t_first = items[0].0;
+    let mut sent = 0u64;
+    'outer: loop {
+        let clock = Instant::now();
+        let mut offset = Duration::ZERO;
+        for (t_ns, item) in &items {
+            let due = Duration::from_secs_f64((t_ns - t_first) as f64 * 1e-9 / args.rate);
+            loop {
+                if stop.load(Ordering::Relaxed) {
+                    break 'outer;
+                }
+                drain(
+                    &mut received,
+                    &mut macro_failed,
+                    &mut macro_done,
+                    &mut macro_life_seen,
+                )?;
+                if let Some(why) = &macro_failed {
+                    bail!("macro-pbe failed while playing: {why}");
+                }
+                if paused.load(Ordering::Relaxed) {
+                    let pause_began = Instant::now();
+                    while paused.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                    offset += pause_began.elapsed();
+                    continue;
+                }
+                let now = clock.elapsed();
+                if now >= due + offset {
+                    break;
+                }
+                std::thread::sleep((due + offset - now).min(Duration::from_millis(5)));
+            }
+            match item {
+                Item::Run(m) => {
+                    run_pub.send(*t_ns, m)?;
+                }
+                Item::Kernel(m) => {
+                    kernel_pub.send(*t_ns, m)?;
+                }
+            }
+            sent += 1;
+        }
+        if !args.looping {
+            break;
+        }
+    }
+    let counts = vec![TopicCount {
+        topic: KERNEL.name.into(),
+        count: kernel_pub.published(),
+    }];
+    let interrupted = stop.load(Ordering::Relaxed);
+    if interrupted {
+        life.send(LifecycleEvent::Failed, 0.0, "interrupted (Ctrl-C)", counts)?;
+    } else {
+        life.send(LifecycleEvent::Finished, 0.0, "", counts)?;
+    }
+    // the macro side answers the last update, then says finished
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !macro_done && macro_failed.is_none() && Instant::now() < deadline {
+        drain(
+            &mut received,
+            &mut macro_failed,
+            &mut macro_done,
+            &mut macro_life_seen,
+        )?;
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    drain(
+        &mut received,
+        &mut macro_failed,
+        &mut macro_done,
+        &mut macro_life_seen,
+    )?;
+    // acknowledge what arrived, so that macro-pbe exits at once
+    let _ = life.send(
+        LifecycleEvent::Ack,
+        0.0,
+        Process::Macro.name(),
+        vec![
+            TopicCount {
+                topic: PSD.name.into(),
+                count: received.len() as u64,
+            },
+            TopicCount {
+                topic: MACRO_LIFECYCLE.name.into(),
+                count: macro_life_seen,
+            },
+        ],
+    );
+    if interrupted {
+        eprintln!("coupler: playback interrupted after {sent} messages");
+        return Ok(ExitCode::from(130));
+    }
+    if let Some(why) = macro_failed {
+        bail!("macro-pbe failed: {why}");
+    }
+
+    let (mut max_abs, mut compared) = (0.0f64, 0usize);
+    for s in &received {
+        if let Some(r) = recorded.iter().find(|r| r.window == s.window) {
+            compared += 1;
+            for (a, b) in r.numbers.iter().zip(&s.numbers) {
+                max_abs = max_abs.max((a - b).abs());
+            }
+            if r.numbers.len() != s.numbers.len() {
+                max_abs = f64::INFINITY;
+            }
+        }
+    }
+    println!(
+        "played {sent} messages of {} in {:.3} s at {}×; macro-pbe answered {} snapshots ({compared} compared with the recording): max_abs_diff = {max_abs:e}",
+        args.recording.display(),
+        started.elapsed().as_secs_f64(),
+        args.rate,
+        received.len(),
+    );
+    if args.expect_identical && (compared == 0 || max_abs != 0.0 || !macro_done) {
+        bail!(
+            "the played run differs from the recording (max_abs_diff = {max_abs:e}, {compared} snapshots compared, macro-pbe finished: {macro_done})"
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

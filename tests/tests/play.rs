@@ -1,0 +1,98 @@
+//! `coupler play`: a recording published back onto the bus drives an
+//! unchanged `macro-pbe run` to the same snapshots as `macro-pbe replay`,
+//! at the requested rate, and time selection works.
+
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+mod common;
+use common::{bin, live, repo, scratch};
+
+fn play_into_macro(
+    mcap: &std::path::Path,
+    scene: &std::path::Path,
+    id: &str,
+    extra: &[&str],
+) -> (std::process::Output, f64) {
+    let mut macro_pbe = Command::new(bin("macro-pbe"))
+        .arg("run")
+        .arg(scene)
+        .args(["--run-id", id])
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let out = Command::new(bin("coupler"))
+        .arg("play")
+        .arg(mcap)
+        .args(["--run-id", id])
+        .args(extra)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    let status = macro_pbe.wait().unwrap();
+    assert!(status.success(), "macro-pbe: {status}");
+    (out, wall)
+}
+
+#[test]
+fn play_drives_a_live_macro_pbe_to_the_recorded_snapshots() {
+    let dir = scratch("play");
+    let pid = std::process::id();
+    live(
+        &repo().join("scenes/quickstart.toml"),
+        &dir,
+        &format!("e2e-rec-{pid}"),
+    );
+    let mcap = dir.join("run.mcap");
+    let scene = dir.join("scene.toml");
+
+    // the quickstart: 6 s of sim time, 12 windows; at 10× ≥ 0.6 s of wall
+    let (out, wall) = play_into_macro(
+        &mcap,
+        &scene,
+        &format!("e2e-play-{pid}"),
+        &["--rate", "10", "--expect-identical"],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("answered 12 snapshots (12 compared") && text.contains("max_abs_diff = 0e0"),
+        "{text}"
+    );
+    assert!(wall >= 0.6, "played 6 s at 10× in {wall} s");
+
+    // the same as the PBE replayed alone
+    common::assert_replays_bit_for_bit(&mcap);
+
+    // only the first 3 s: the macro side stops after the 6 windows played
+    let (out, _) = play_into_macro(
+        &mcap,
+        &scene,
+        &format!("e2e-play3-{pid}"),
+        &["--rate", "100", "--end", "3", "--expect-identical"],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("answered 6 snapshots (6 compared"), "{text}");
+
+    // a rate of 0 is refused with the option named
+    let out = Command::new(bin("coupler"))
+        .arg("play")
+        .arg(&mcap)
+        .args(["--run-id", "never", "--rate", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rate"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
