@@ -71,6 +71,7 @@ impl Pose {
 }
 
 /// foxglove.NumericType values.
+pub const UINT16: u8 = 3;
 pub const FLOAT32: u8 = 7;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -182,32 +183,44 @@ pub struct ParticlePoint {
 }
 
 /// The bed's particles as a point cloud in frame `bed` (x width, y depth,
-/// z up, metres), with float32 fields x, y, z, class and diameter, so
-/// that Foxglove's 3D panel can colour them by class.
+/// z up, metres): float32 x, y, z and the uint16 class (the diameter
+/// follows from it: d = d0 · class^⅓), 14 bytes a point, and Foxglove's 3D
+/// panel colours by class. Positions are rounded to 2⁻¹⁷ m (7.6 µm, under
+/// 1 % of a 1 mm sphere): the rounded float32s end in zero bits, which
+/// the recording's zstd removes, halving the file (the 15000-sphere bed at
+/// 10 snapshots a second fits the 50 MB budget for 30 s).
 pub fn particle_cloud(points: &[ParticlePoint], timestamp_ns: u64) -> PointCloud {
-    let names = ["x", "y", "z", "class", "diameter"];
-    let mut data = Vec::with_capacity(points.len() * 20);
+    const STRIDE: u32 = 14;
+    let mut data = Vec::with_capacity(points.len() * STRIDE as usize);
     for p in points {
-        for v in [p.x, p.y, p.z, p.class, p.diameter] {
-            data.extend_from_slice(&v.to_le_bytes());
+        for v in [p.x, p.y, p.z] {
+            data.extend_from_slice(&quantize(v).to_le_bytes());
         }
+        data.extend_from_slice(&(p.class.round().clamp(0.0, 65535.0) as u16).to_le_bytes());
     }
+    let field = |name: &str, offset: u32, numeric_type: u8| PackedElementField {
+        name: name.into(),
+        offset,
+        numeric_type,
+    };
     PointCloud {
         timestamp: Time::from_ns(timestamp_ns),
         frame_id: "bed".into(),
         pose: Pose::IDENTITY,
-        point_stride: 20,
-        fields: names
-            .iter()
-            .enumerate()
-            .map(|(k, n)| PackedElementField {
-                name: (*n).into(),
-                offset: 4 * k as u32,
-                numeric_type: FLOAT32,
-            })
-            .collect(),
+        point_stride: STRIDE,
+        fields: vec![
+            field("x", 0, FLOAT32),
+            field("y", 4, FLOAT32),
+            field("z", 8, FLOAT32),
+            field("class", 12, UINT16),
+        ],
         data,
     }
+}
+/// A position rounded to a multiple of 2⁻¹⁷ m (exact in float32).
+fn quantize(v: f32) -> f32 {
+    const STEP: f32 = 1.0 / 131_072.0;
+    (v / STEP).round() * STEP
 }
 
 /// The gas of a pseudo-3D bed as a float32 grid in frame `bed`: columns

@@ -82,8 +82,9 @@ def check_foxglove(schema_name, schema, data, where):
         stride = data["point_stride"]
         if stride <= 0 or len(raw) % stride:
             out.append(f"{where}: {len(raw)} data bytes are not whole points of {stride}")
+        size = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 8: 8}
         for f in data["fields"]:
-            if set(f) != {"name", "offset", "type"} or not 1 <= f["type"] <= 8 or f["offset"] + 4 > stride:
+            if set(f) != {"name", "offset", "type"} or f["type"] not in size or f["offset"] + size[f["type"]] > stride:
                 out.append(f"{where}: field {f} is not a foxglove.PackedElementField inside the point")
     if schema_name == "foxglove.Grid":
         if schema["properties"]["data"].get("contentEncoding") != "base64":

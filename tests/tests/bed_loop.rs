@@ -86,7 +86,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let clouds = rec.messages(PARTICLES).unwrap();
     let (h, cloud) = clouds.last().unwrap();
     assert_eq!(h.log_time_ns, schemas::sim_time_ns(0.6));
-    assert_eq!(cloud.point_stride, 20);
+    assert_eq!(cloud.point_stride, 14);
     let n_last: u64 = stats
         .last()
         .unwrap()
@@ -96,7 +96,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         .sum();
     assert_eq!(
         cloud.data.len() as u64,
-        20 * n_last,
+        14 * n_last,
         "one point per live particle"
     );
     // the gas grid: 6 × 18 cells of porosity, speed and pressure; the
