@@ -94,9 +94,23 @@ struct Recorder {
     counts: BTreeMap<&'static str, u64>,
     /// Latest sim time recorded, ns: record-only channels are stamped with it.
     t_ns: u64,
+    /// The sequence number each channel's next message must carry.
+    next_sequence: BTreeMap<&'static str, u64>,
+    /// Sequence gaps seen (messages lost on the way): each a sentence.
+    gaps: Vec<String>,
 }
 
 impl Recorder {
+    fn new(sink: Box<dyn RecordSink>) -> Self {
+        Recorder {
+            sink,
+            counts: BTreeMap::new(),
+            t_ns: 0,
+            next_sequence: BTreeMap::new(),
+            gaps: Vec::new(),
+        }
+    }
+
     /// Records `msg` on a channel that only the recording has (Foxglove's
     /// native types); its sequence numbers count from 0 like any other.
     fn record_local<M: Message>(
@@ -140,6 +154,30 @@ impl Recorder {
         self.sink
             .message(RecordedMessage::from_sent(channel, sent)?)?;
         *self.counts.entry(channel.topic).or_default() += 1;
+        // a message lost on the bus shows as a jump in the sequence: say so
+        // at once, in the recording too, and fail the run at its end
+        let next = self.next_sequence.entry(channel.topic).or_insert(0);
+        let seq = sent.header.sequence;
+        let expected = *next;
+        *next = seq + 1;
+        if seq != expected {
+            let why = if seq > expected {
+                format!(
+                    "{}: {} message(s) lost on the bus before sequence {seq}",
+                    channel.topic,
+                    seq - expected
+                )
+            } else {
+                format!(
+                    "{}: sequence {seq} arrived after {} (repeated or reordered)",
+                    channel.topic,
+                    expected - 1
+                )
+            };
+            eprintln!("coupler: {why}");
+            self.gaps.push(why.clone());
+            self.log("coupler", schemas::foxglove::ERROR, &why)?;
+        }
         self.t_ns = self.t_ns.max(sent.header.log_time_ns);
         // every lifecycle event but a heartbeat is a log line too
         if channel.topic.ends_with("/lifecycle")
@@ -208,11 +246,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     std::fs::write(&scene_path, &args.scene.text)
         .with_context(|| format!("writing {}", scene_path.display()))?;
 
-    let mut rec = Recorder {
-        sink: Box::new(FileSink::create(&mcap_path)?),
-        counts: BTreeMap::new(),
-        t_ns: 0,
-    };
+    let mut rec = Recorder::new(Box::new(FileSink::create(&mcap_path)?));
     let scene = &args.scene.scene;
     let mut run_meta = BTreeMap::new();
     run_meta.insert("run_id".into(), args.run_id.clone());
@@ -521,6 +555,12 @@ fn run_loop(
     if let Some(why) = &state.failure {
         return Err(anyhow!("the run failed: {why}"));
     }
+    if !rec.gaps.is_empty() {
+        return Err(anyhow!(
+            "the recording has gaps (every message is kept, but some never arrived): {}",
+            rec.gaps.join("; ")
+        ));
+    }
     Ok((ExitCode::SUCCESS, state))
 }
 
@@ -745,4 +785,52 @@ fn handle(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use schemas::recording::MemorySink;
+    use schemas::topics::STATS;
+
+    fn sent(sequence: u64) -> Sent {
+        let w = schemas::messages::StatsWindow {
+            window: sequence as u32,
+            t0_s: 0.0,
+            t1_s: 1.0,
+            counts_t0: vec![],
+            merges: vec![],
+            pairs: vec![],
+            counts_t1: vec![],
+            bed_volume_m3: 1.0,
+            mean_bed_height_m: 1.0,
+            pressure_drop_pa: 0.0,
+            events: 0,
+            wall_s: 0.0,
+        };
+        Sent {
+            header: schemas::bus::WireHeader {
+                sequence,
+                log_time_ns: sequence,
+                publish_time_ns: 0,
+            },
+            postcard: schemas::bus::encode(&w).unwrap(),
+        }
+    }
+
+    /// A jump in a channel's sequence numbers is reported (and logged in
+    /// the recording); a gapless channel is not.
+    #[test]
+    fn a_lost_message_is_reported_as_a_gap() {
+        let mut rec = Recorder::new(Box::new(MemorySink::default()));
+        let stats = STATS.channel();
+        for s in [0, 1, 2] {
+            rec.record(stats, &sent(s)).unwrap();
+        }
+        assert!(rec.gaps.is_empty());
+        rec.record(stats, &sent(5)).unwrap();
+        assert_eq!(rec.gaps.len(), 1, "{:?}", rec.gaps);
+        assert!(rec.gaps[0].contains("2 message(s) lost") && rec.gaps[0].contains("/micro/stats"));
+        assert_eq!(rec.counts.get(LOG.name), Some(&1));
+    }
 }
