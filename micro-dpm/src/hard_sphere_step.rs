@@ -335,17 +335,23 @@ impl HardSpheres {
         self.t_local[i] = t;
     }
 
-    /// The time (from `now`) at which i and j touch, if they approach.
-    fn pair_time(&self, i: usize, j: usize, now: f64) -> Option<f64> {
+    /// The time (from `now`) at which i and j touch, if they approach and
+    /// touch within `horizon`.
+    fn pair_time(&self, i: usize, j: usize, now: f64, horizon: f64) -> Option<f64> {
         let dx = self.position(i, now) - self.position(j, now);
         let dv = self.v[i] - self.v[j];
         let b = dx.dot(&dv);
         if b >= 0.0 {
             return None;
         }
-        let vv = dv.norm_squared();
         let sigma = self.radius[i] + self.radius[j];
         let c = dx.norm_squared() - sigma * sigma;
+        // the root is ≥ c / (−2b): most listed pairs are out of reach
+        // within the step, and need no square root
+        if c > -2.0 * b * horizon {
+            return None;
+        }
+        let vv = dv.norm_squared();
         let disc = b * b - vv * c;
         if disc < 0.0 {
             return None;
@@ -405,20 +411,20 @@ impl HardSpheres {
         if self.grown.contains(&(i as u32)) {
             for j in 0..self.len() {
                 if j != i && self.alive[j] {
-                    consider(self.pair_time(i, j, now), j);
+                    consider(self.pair_time(i, j, now, end - now), j);
                 }
             }
         } else {
             for k in self.nbr_start[i]..self.nbr_start[i + 1] {
                 let j = self.nbr[k] as usize;
                 if self.alive[j] {
-                    consider(self.pair_time(i, j, now), j);
+                    consider(self.pair_time(i, j, now, end - now), j);
                 }
             }
             for &j in &self.grown {
                 let j = j as usize;
                 if j != i && self.alive[j] {
-                    consider(self.pair_time(i, j, now), j);
+                    consider(self.pair_time(i, j, now, end - now), j);
                 }
             }
         }
