@@ -113,6 +113,15 @@ impl Feeder {
             tally: this,
         });
         let eta = fit_eta(&self.tally, self.v0_m3);
+        // each window's collisions and expected collisions per unit η
+        let per_window: Vec<(u64, f64)> = self
+            .windows
+            .iter()
+            .map(|wt| {
+                let per_eta = self.predicted_rate(wt, 1.0) * (wt.t1_s - wt.t0_s);
+                (wt.tally.collisions, per_eta)
+            })
+            .collect();
         let mut sliding = Tally::default();
         for wt in self
             .windows
@@ -162,6 +171,7 @@ impl Feeder {
             t1_s: w.t1_s,
             eta_per_s: eta.ml_per_s,
             eta_ci95: eta.ml_ci95,
+            eta_batch_ci95: crate::batch_means::eta_batch_ci95(&per_window).unwrap_or(eta.ml_ci95),
             eta_ls_per_s: eta.ls_per_s,
             eta_ls_rel_err: eta.ls_rel_err,
             collisions: eta.collisions,

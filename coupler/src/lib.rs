@@ -8,10 +8,12 @@
 //! * [`eta_fit`]: the bed parameter η, least squares [T5.6, T5.7] and Poisson ML.
 //! * [`efficiency`]: the aggregation efficiency K0.
 //! * [`intervals`]: exact Poisson and binomial intervals.
+//! * [`batch_means`]: an interval of η from the window-to-window scatter.
 //! * [`rate_fit`]: the study's line, quadratic and exponential fits of the aggregation rate [T6.2].
 //! * [`feed`]: the kernel update for a window.
 //! * [`comparison`]: macro versus micro class numbers.
 
+pub mod batch_means;
 pub mod comparison;
 pub mod efficiency;
 pub mod eta_fit;

@@ -153,6 +153,8 @@ fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
         [
             k.eta_ci95.lo,
             k.eta_ci95.hi,
+            k.eta_batch_ci95.lo,
+            k.eta_batch_ci95.hi,
             k.eta_sliding_ci95.lo,
             k.eta_sliding_ci95.hi,
             k.eta_ls_per_s,
@@ -160,7 +162,10 @@ fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
     });
     let (y0, y1) = range(vals.filter(|v| *v < f64::MAX / 2.0));
     let mut chart = ChartBuilder::on(area)
-        .caption("bed parameter η with its 95 % interval", ("sans-serif", 16))
+        .caption(
+            "bed parameter η with its 95 % intervals (Poisson; batch means, grey)",
+            ("sans-serif", 16),
+        )
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(55)
@@ -176,6 +181,17 @@ fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
         poly
     };
     let k = &d.kernels;
+    // the batch-means interval (window-to-window scatter) under the Poisson one
+    chart
+        .draw_series(std::iter::once(Polygon::new(
+            band(
+                k.iter().map(|k| (k.t1_s, k.eta_batch_ci95.lo)).collect(),
+                k.iter().map(|k| (k.t1_s, k.eta_batch_ci95.hi)).collect(),
+            ),
+            BLACK.mix(0.08).filled(),
+        )))?
+        .label("95 %, batch means")
+        .legend(|(x, y)| Rectangle::new([(x, y - 4), (x + 20, y + 4)], BLACK.mix(0.15).filled()));
     chart.draw_series(std::iter::once(Polygon::new(
         band(
             k.iter().map(|k| (k.t1_s, k.eta_ci95.lo)).collect(),
@@ -512,13 +528,15 @@ pub fn report(recording: &Path, out: &Path) -> Result<()> {
     if let Some(k) = k {
         let _ = write!(
             html,
-            "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}]</td></tr>\
+            "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{:?} {:?}, 95 % [{:.3e}, {:.3e}]</td></tr>\
 <tr><th>collisions, aggregations</th><td>{}, {}</td></tr></table>",
             k.eta_per_s,
             k.eta_ci95.lo,
             k.eta_ci95.hi,
+            k.eta_batch_ci95.lo,
+            k.eta_batch_ci95.hi,
             k.eta_ls_per_s,
             k.eta_ls_rel_err,
             k.k0.kind,

@@ -145,3 +145,39 @@ fn least_squares_and_maximum_likelihood_agree_within_their_errors() {
     let within = rate(&v, |s| (s.ls - s.ml).abs() < 2.0 * combined);
     assert!(within > 0.95, "LS within 2σ of ML in {within}");
 }
+
+/// The batch-means interval of η (from the window-to-window scatter) on
+/// the well-mixed scene, where counts are truly Poisson: over 400 seeds of
+/// 8 windows its 95 % interval covers the true η in 91–99 % of runs
+/// (binomial sd 1.1 %), and it is about as wide as the exact Poisson one.
+#[test]
+fn the_batch_means_interval_covers_eta_on_poisson_counts() {
+    let (mut covered, mut width_ratio) = (0u32, 0.0);
+    let seeds = 400;
+    for seed in 0..seeds {
+        let mut sim = WellMixed::new(WellMixedParams {
+            v0_m3: V0,
+            volume_m3: VOLUME,
+            eta_per_s: ETA,
+            success_probability: 0.0,
+            initial_counts: vec![200, 120, 80],
+            seed: 10_000 + seed,
+        });
+        let mut f = Feeder::new(V0, 10.0);
+        let mut last = None;
+        for k in 0..8u32 {
+            let w = sim.run_window(k, 0.25 * (k + 1) as f64, false);
+            last = Some(f.window(&w).0);
+        }
+        let u = last.unwrap();
+        covered += u32::from(u.eta_batch_ci95.lo <= ETA && ETA <= u.eta_batch_ci95.hi);
+        width_ratio +=
+            (u.eta_batch_ci95.hi - u.eta_batch_ci95.lo) / (u.eta_ci95.hi - u.eta_ci95.lo);
+    }
+    let share = covered as f64 / seeds as f64;
+    let ratio = width_ratio / seeds as f64;
+    eprintln!("well mixed: batch means cover {share}, width / Poisson width {ratio:.3}");
+    assert!((0.91..0.99).contains(&share), "covered in {share}");
+    // t with 7 degrees of freedom and a scatter estimate: a little wider on average
+    assert!((0.9..1.4).contains(&ratio), "width ratio {ratio}");
+}

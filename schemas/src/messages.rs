@@ -174,6 +174,11 @@ pub struct KernelUpdate {
     pub eta_per_s: f64,
     /// 95 % interval of η (exact Poisson bounds).
     pub eta_ci95: Interval,
+    /// 95 % interval of `eta_per_s` from the window-to-window scatter
+    /// (batch means): it holds when collisions are correlated, as in a
+    /// fluidized bed, where the Poisson interval is too narrow. Equal to
+    /// `eta_ci95` until three windows are in.
+    pub eta_batch_ci95: Interval,
     /// The study's least-squares η [T5.6] and its relative error [T5.7].
     pub eta_ls_per_s: f64,
     pub eta_ls_rel_err: f64,

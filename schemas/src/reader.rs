@@ -402,6 +402,10 @@ mod tests {
                 lo: 1.0 / 3.0,
                 hi: 2.0f64.sqrt(),
             },
+            eta_batch_ci95: Interval {
+                lo: 0.1,
+                hi: 3.0f64.sqrt(),
+            },
             eta_ls_per_s: 5e-324,
             eta_ls_rel_err: 0.1,
             collisions: u64::MAX,

@@ -131,9 +131,19 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         .arg("--out")
         .arg(&report));
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
-    for fig in ["collision-surface", "eta", "aggregation-rate", "distributions", "moments", "wall-time"] {
+    for fig in [
+        "collision-surface",
+        "eta",
+        "aggregation-rate",
+        "distributions",
+        "moments",
+        "wall-time",
+    ] {
         let svg = std::fs::read_to_string(report.join(format!("{fig}.svg"))).unwrap();
-        assert!(html.contains(&format!("{fig}.svg")), "{fig} not on the page");
+        assert!(
+            html.contains(&format!("{fig}.svg")),
+            "{fig} not on the page"
+        );
         assert!(
             svg.len() > 5000 && (svg.contains("<polyline") || svg.contains("<rect")),
             "{fig}.svg is empty"
