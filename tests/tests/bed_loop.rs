@@ -124,31 +124,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     common::assert_replays_bit_for_bit(&mcap);
 
     // the report renders for a bed recording: a page and its figures
-    let report = dir.join("report");
-    run(Command::new(bin("coupler"))
-        .arg("report")
-        .arg(&mcap)
-        .arg("--out")
-        .arg(&report));
-    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
-    for fig in [
-        "collision-surface",
-        "eta",
-        "aggregation-rate",
-        "distributions",
-        "moments",
-        "wall-time",
-    ] {
-        let svg = std::fs::read_to_string(report.join(format!("{fig}.svg"))).unwrap();
-        assert!(
-            html.contains(&format!("{fig}.svg")),
-            "{fig} not on the page"
-        );
-        assert!(
-            svg.len() > 5000 && (svg.contains("<polyline") || svg.contains("<rect")),
-            "{fig}.svg is empty"
-        );
-    }
+    common::assert_report_renders(&mcap, &dir.join("report"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -100,31 +100,7 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
     common::assert_replays_bit_for_bit(&mcap);
 
     // the report renders: a page and six figures with real content
-    let report = dir.join("report");
-    run(Command::new(bin("coupler"))
-        .arg("report")
-        .arg(&mcap)
-        .arg("--out")
-        .arg(&report));
-    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
-    for fig in [
-        "collision-surface",
-        "eta",
-        "aggregation-rate",
-        "distributions",
-        "moments",
-        "wall-time",
-    ] {
-        let svg = std::fs::read_to_string(report.join(format!("{fig}.svg"))).unwrap();
-        assert!(
-            html.contains(&format!("{fig}.svg")),
-            "{fig} not on the page"
-        );
-        assert!(
-            svg.len() > 5000 && (svg.contains("<polyline") || svg.contains("<rect")),
-            "{fig}.svg is empty"
-        );
-    }
+    common::assert_report_renders(&mcap, &dir.join("report"));
     // a recording compared with itself differs by nothing
     let out = run(Command::new(bin("coupler"))
         .arg("compare")

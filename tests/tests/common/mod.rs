@@ -94,3 +94,34 @@ pub fn assert_replays_bit_for_bit(mcap: &Path) {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("max_abs_diff = 0e0"), "{text}");
 }
+
+/// `coupler report MCAP --out DIR` writes a page and its six figures, each
+/// with real content (lines or cells), all linked from the page.
+pub fn assert_report_renders(mcap: &Path, report: &Path) {
+    run_ok(
+        Command::new(bin("coupler"))
+            .arg("report")
+            .arg(mcap)
+            .arg("--out")
+            .arg(report),
+    );
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    for fig in [
+        "collision-surface",
+        "eta",
+        "aggregation-rate",
+        "distributions",
+        "moments",
+        "wall-time",
+    ] {
+        let svg = std::fs::read_to_string(report.join(format!("{fig}.svg"))).unwrap();
+        assert!(
+            html.contains(&format!("{fig}.svg")),
+            "{fig} not on the page"
+        );
+        assert!(
+            svg.len() > 5000 && (svg.contains("<polyline") || svg.contains("<rect")),
+            "{fig}.svg is empty"
+        );
+    }
+}
