@@ -16,8 +16,11 @@
 //! η fed to the solver is the cumulative ML estimate.
 
 use schemas::messages::{
-    K0Feed, K0Kind, K0Model, KernelUpdate, RateFitChoice, RateFitRecord, StatsWindow,
+    Interval, K0Feed, K0Kind, K0Model, KernelUpdate, PairRate, RateFitChoice, RateFitRecord,
+    StatsWindow,
 };
+
+use crate::intervals::poisson_mean;
 
 use crate::efficiency::{Efficiency, fit_efficiency};
 use crate::eta_fit::{EtaFit, fit_eta, shear_kernel_m3};
@@ -98,6 +101,30 @@ impl Feeder {
             .map(|(&(i, j), p)| shear_kernel_m3(i, j, self.v0_m3) * p.exposure_per_volume)
             .sum();
         eta * per_eta / (w.t1_s - w.t0_s)
+    }
+
+    /// K'_ij with its exact Poisson interval per pair, and ηK_ij.
+    fn surface(&self, eta: f64) -> Vec<PairRate> {
+        self.tally
+            .pairs
+            .iter()
+            .filter(|(_, p)| p.exposure_per_volume > 0.0)
+            .map(|(&(i, j), p)| {
+                let e = p.exposure_per_volume;
+                let ci = poisson_mean(p.collisions, 0.05);
+                PairRate {
+                    i,
+                    j,
+                    collisions: p.collisions,
+                    measured_m3_per_s: p.collisions as f64 / e,
+                    measured_ci95: Interval {
+                        lo: ci.lo / e,
+                        hi: ci.hi / e,
+                    },
+                    fitted_m3_per_s: eta * shear_kernel_m3(i, j, self.v0_m3),
+                }
+            })
+            .collect()
     }
 
     /// Takes window `w` and returns the kernel update for its interval.
@@ -194,6 +221,7 @@ impl Feeder {
                 })
                 .collect(),
             rate_fit_chosen: chosen_index,
+            surface: self.surface(eta.ml_per_s),
         };
         (
             update,

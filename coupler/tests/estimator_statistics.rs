@@ -29,6 +29,8 @@ fn window(seed: u64) -> StatsWindow {
 }
 
 struct Sample {
+    /// Pairs whose interval covers the true ηK_ij, and pairs.
+    pairs_covered: (u32, u32),
     eta_covered: bool,
     k0_covered: bool,
     naive_covered: bool,
@@ -67,7 +69,15 @@ fn sample(seed: u64) -> Sample {
         lo: ci.lo / naive_expected,
         hi: ci.hi / naive_expected,
     };
+    let truth = |i: u32, j: u32| ETA * shear_kernel_m3(i, j, V0);
+    let pairs_covered = update.surface.iter().fold((0, 0), |(c, n), p| {
+        (
+            c + u32::from(p.measured_ci95.contains(truth(p.i, p.j))),
+            n + 1,
+        )
+    });
     Sample {
+        pairs_covered,
         eta_covered: update.eta_ci95.contains(ETA),
         k0_covered: update.k0_ci95.contains(P),
         naive_covered: naive.contains(ETA),
@@ -102,6 +112,18 @@ fn intervals_cover_the_truth_at_their_level_and_a_biased_estimator_does_not() {
         100.0 * naive
     );
     assert!(mean_m > 30.0, "the scene must aggregate within the window");
+    // the collision surface: each pair's K'_ij interval covers ηK_ij; the
+    // exact (Garwood) intervals are conservative at small counts, as the
+    // pairs of merged classes have, so a little above 95 %
+    let (c, n) = v.iter().fold((0, 0), |a, s| {
+        (a.0 + s.pairs_covered.0, a.1 + s.pairs_covered.1)
+    });
+    let pairs = c as f64 / n as f64;
+    eprintln!(
+        "K'_ij intervals cover ηK_ij in {:.1} % of {n} pair estimates",
+        100.0 * pairs
+    );
+    assert!((0.94..=0.985).contains(&pairs), "pair coverage {pairs}");
     // binomial sampling error of a coverage over 1000 seeds: ±0.7 % (1σ)
     assert!((0.93..=0.97).contains(&eta), "η coverage {eta}");
     assert!((0.93..=0.97).contains(&k0), "K0 coverage {k0}");

@@ -334,6 +334,7 @@ mod tests {
             eta_per_s: 10.0,
             eta_ci95: Ci { lo: 9.0, hi: 11.0 },
             eta_batch_ci95: Ci { lo: 8.0, hi: 12.0 },
+            surface: vec![],
             eta_ls_per_s: 10.0,
             eta_ls_rel_err: 0.0,
             collisions: 0,

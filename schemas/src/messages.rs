@@ -209,6 +209,8 @@ pub struct KernelUpdate {
     /// scene's `coupler.rate_fit_choice`).
     pub rate_fits: Vec<RateFitRecord>,
     pub rate_fit_chosen: u32,
+    /// The measured collision surface per class pair (pairs with exposure).
+    pub surface: Vec<PairRate>,
 }
 
 /// Which efficiency the coupler feeds the macro solver.
@@ -232,6 +234,21 @@ pub enum RateFitChoice {
     Aicc,
     /// The study's rule [T6.2]: the smallest relative error.
     SmallestError,
+}
+
+/// The measured collision frequency of one class pair, cumulative from the
+/// statistics start: K'_ij = N_ij / (∫N_i N_j dt / V) [T4.1–T4.3], with
+/// the exact Poisson 95 % interval of the count, beside the fitted ηK_ij.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PairRate {
+    pub i: u32,
+    pub j: u32,
+    pub collisions: u64,
+    /// K'_ij, m³/s.
+    pub measured_m3_per_s: f64,
+    pub measured_ci95: Interval,
+    /// η K_ij with the fed η, m³/s.
+    pub fitted_m3_per_s: f64,
 }
 
 /// One fit of the aggregation rate (aggregations per second) over time.

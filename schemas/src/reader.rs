@@ -425,6 +425,17 @@ mod tests {
                 rel_err: 0.25,
             }],
             rate_fit_chosen: 0,
+            surface: vec![crate::messages::PairRate {
+                i: 1,
+                j: 7,
+                collisions: 3,
+                measured_m3_per_s: 1e-300,
+                measured_ci95: Interval {
+                    lo: 0.0,
+                    hi: f64::MAX,
+                },
+                fitted_m3_per_s: 2.5e-9,
+            }],
         };
         let sent = Sent {
             header: WireHeader {
