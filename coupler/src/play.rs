@@ -131,6 +131,38 @@ fn watch_space(paused: Arc<AtomicBool>) -> RawTerminal {
     raw
 }
 
+/// What the macro side has said so far.
+#[derive(Default)]
+struct MacroSide {
+    received: Vec<PsdSnapshot>,
+    failed: Option<String>,
+    done: bool,
+    lifecycle_seen: u64,
+}
+
+impl MacroSide {
+    fn drain(
+        &mut self,
+        psd: &schemas::bus::Subscriber<PsdSnapshot>,
+        life: &schemas::bus::Subscriber<schemas::messages::Lifecycle>,
+    ) -> Result<()> {
+        while let Some(m) = psd.try_recv()? {
+            self.received.push(m.message);
+        }
+        while let Some(m) = life.try_recv()? {
+            self.lifecycle_seen += 1;
+            match m.message.event {
+                LifecycleEvent::Failed | LifecycleEvent::PeerLost => {
+                    self.failed = Some(m.message.reason.clone())
+                }
+                LifecycleEvent::Finished => self.done = true,
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}
+
 pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     if !(args.rate.is_finite() && args.rate > 0.0) {
         bail!("--rate {}: must be a number > 0", args.rate);
@@ -172,30 +204,7 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
 
     let paused = Arc::new(AtomicBool::new(false));
     let _terminal = watch_space(paused.clone());
-    let mut received: Vec<PsdSnapshot> = Vec::new();
-    let mut macro_failed: Option<String> = None;
-    let mut macro_done = false;
-    let mut macro_life_seen = 0u64;
-    let drain = |received: &mut Vec<PsdSnapshot>,
-                 failed: &mut Option<String>,
-                 done: &mut bool,
-                 seen: &mut u64|
-     -> Result<()> {
-        while let Some(m) = psd_sub.try_recv()? {
-            received.push(m.message);
-        }
-        while let Some(m) = macro_life.try_recv()? {
-            *seen += 1;
-            match m.message.event {
-                LifecycleEvent::Failed | LifecycleEvent::PeerLost => {
-                    *failed = Some(m.message.reason.clone())
-                }
-                LifecycleEvent::Finished => *done = true,
-                _ => {}
-            }
-        }
-        Ok(())
-    };
+    let mut macro_side = MacroSide::default();
     let started = Instant::now();
     let t_first = items[0].0;
     let mut sent = 0u64;
@@ -208,13 +217,8 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
                 if stop.load(Ordering::Relaxed) {
                     break 'outer;
                 }
-                drain(
-                    &mut received,
-                    &mut macro_failed,
-                    &mut macro_done,
-                    &mut macro_life_seen,
-                )?;
-                if let Some(why) = &macro_failed {
+                macro_side.drain(&psd_sub, &macro_life)?;
+                if let Some(why) = &macro_side.failed {
                     bail!("macro-pbe failed while playing: {why}");
                 }
                 if paused.load(Ordering::Relaxed) {
@@ -257,21 +261,11 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     }
     // the macro side answers the last update, then says finished
     let deadline = Instant::now() + Duration::from_secs(30);
-    while !macro_done && macro_failed.is_none() && Instant::now() < deadline {
-        drain(
-            &mut received,
-            &mut macro_failed,
-            &mut macro_done,
-            &mut macro_life_seen,
-        )?;
+    while !macro_side.done && macro_side.failed.is_none() && Instant::now() < deadline {
+        macro_side.drain(&psd_sub, &macro_life)?;
         std::thread::sleep(Duration::from_micros(500));
     }
-    drain(
-        &mut received,
-        &mut macro_failed,
-        &mut macro_done,
-        &mut macro_life_seen,
-    )?;
+    macro_side.drain(&psd_sub, &macro_life)?;
     // acknowledge what arrived, so that macro-pbe exits at once
     let _ = life.send(
         LifecycleEvent::Ack,
@@ -280,11 +274,11 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         vec![
             TopicCount {
                 topic: PSD.name.into(),
-                count: received.len() as u64,
+                count: macro_side.received.len() as u64,
             },
             TopicCount {
                 topic: MACRO_LIFECYCLE.name.into(),
-                count: macro_life_seen,
+                count: macro_side.lifecycle_seen,
             },
         ],
     );
@@ -292,12 +286,12 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         eprintln!("coupler: playback interrupted after {sent} messages");
         return Ok(ExitCode::from(130));
     }
-    if let Some(why) = macro_failed {
+    if let Some(why) = macro_side.failed {
         bail!("macro-pbe failed: {why}");
     }
 
     let (mut max_abs, mut compared) = (0.0f64, 0usize);
-    for s in &received {
+    for s in &macro_side.received {
         if let Some(r) = recorded.iter().find(|r| r.window == s.window) {
             compared += 1;
             for (a, b) in r.numbers.iter().zip(&s.numbers) {
@@ -313,11 +307,12 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         args.recording.display(),
         started.elapsed().as_secs_f64(),
         args.rate,
-        received.len(),
+        macro_side.received.len(),
     );
-    if args.expect_identical && (compared == 0 || max_abs != 0.0 || !macro_done) {
+    if args.expect_identical && (compared == 0 || max_abs != 0.0 || !macro_side.done) {
         bail!(
-            "the played run differs from the recording (max_abs_diff = {max_abs:e}, {compared} snapshots compared, macro-pbe finished: {macro_done})"
+            "the played run differs from the recording (max_abs_diff = {max_abs:e}, {compared} snapshots compared, macro-pbe finished: {})",
+            macro_side.done
         );
     }
     Ok(ExitCode::SUCCESS)

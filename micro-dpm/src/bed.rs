@@ -175,7 +175,6 @@ pub struct Bed {
     rng: Pcg64,
     step: u64,
     log: Vec<CollisionRecord>,
-    kappa: Vec<f64>,
     /// Class numbers now (index = class).
     counts: Vec<u64>,
     sums: WindowSums,
@@ -249,7 +248,6 @@ impl Bed {
         for &c in &classes {
             counts[c as usize] += 1;
         }
-        let n = classes.len();
         Ok(Bed {
             on_progress: None,
             params,
@@ -258,7 +256,6 @@ impl Bed {
             rng,
             step: 0,
             log: Vec::new(),
-            kappa: vec![0.0; n],
             counts,
             sums: WindowSums::default(),
             impulse_drag_z: 0.0,
@@ -454,7 +451,6 @@ impl Bed {
                 });
             }
             let volume = s.mass[i] / rho_p;
-            self.kappa[i] = kappa;
             self.impulse_drag_z += kappa * slip.z * dt;
             self.impulse_pressure_z -= grad_z * volume * dt;
             self.impulse_gravity_z -= self.params.gravity_m_s2 * s.mass[i] * dt;
@@ -631,10 +627,5 @@ impl Bed {
         let size = self.params.size;
         let gas_mass = self.params.gas.density_kg_m3 * (size.x * size.y * size.z - solids_volume);
         (solids_mass + gas_mass) * self.params.gravity_m_s2 / (size.x * size.y)
-    }
-
-    /// Per-particle drag per unit slip of the last step, kg/s.
-    pub fn drag_coefficients(&self) -> &[f64] {
-        &self.kappa
     }
 }

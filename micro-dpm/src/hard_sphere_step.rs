@@ -144,7 +144,6 @@ pub struct HardSpheres {
     /// Merged particles since the last build (their lists are incomplete).
     grown: Vec<u32>,
     queue: BinaryHeap<Event>,
-    now: f64,
     /// Impulse the walls gave the spheres, per wall (x−, x+, y−, y+, z−, z+), N s.
     pub wall_impulse: [Vec3; 6],
     /// Totals: particle–particle and wall collisions, events popped, list builds.
@@ -195,7 +194,6 @@ impl HardSpheres {
             skin: 0.2 * d_min,
             grown: Vec::new(),
             queue: BinaryHeap::new(),
-            now: 0.0,
             wall_impulse: [Vec3::zeros(); 6],
             collisions: 0,
             wall_collisions: 0,
@@ -501,7 +499,6 @@ impl HardSpheres {
         if !valid {
             self.build(v_max * dt);
         }
-        self.now = 0.0;
         let first: Vec<Event> = (0..self.len())
             .into_par_iter()
             .filter(|&i| self.alive[i])
