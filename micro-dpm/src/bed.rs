@@ -22,12 +22,12 @@ use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
 use schemas::scene::{ContactModel, DragChoice, MicroModel, Scene};
 
 use crate::collision::{Contact, Vec3};
-use rayon::prelude::*;
 
-use crate::coupling::{self, EPS_FLOOR, Stencil};
+use crate::coupling::{self, EPS_FLOOR};
 use crate::drag::{GasProps, drag_per_slip};
 use crate::gas::{Gas, GasError, GasGrid};
 use crate::hard_sphere_step::{Body, Collapse, CollisionRecord, HardSpheres, Outcome};
+use crate::phase_times::PhaseTimes;
 use crate::placement::{PlacementError, place};
 use crate::soft_sphere_step::{SoftBlowUp, SoftContact, SoftSpheres};
 
@@ -212,6 +212,9 @@ pub struct Bed {
     /// Snapshots taken since the caller last drained them.
     pub snapshots: Vec<Snapshot>,
     snapshot_every_steps: u64,
+    /// Wall time of the kick, soft-sphere substeps, porosity and gas
+    /// phases (the hard spheres keep their own in `spheres.times`).
+    times: PhaseTimes,
 }
 
 impl Bed {
@@ -294,6 +297,7 @@ impl Bed {
             impulse_gravity_z: 0.0,
             snapshots: Vec::new(),
             snapshot_every_steps: 0,
+            times: PhaseTimes::default(),
         }
         .with_snapshots())
     }
@@ -374,14 +378,6 @@ impl Bed {
         let dt = self.params.dt_s;
         let g = self.gas.grid;
         let (gx, gz) = coupling::pressure_gradients(&g, &self.gas.p);
-        for a in [
-            &mut self.gas.bu,
-            &mut self.gas.cu,
-            &mut self.gas.bw,
-            &mut self.gas.cw,
-        ] {
-            a.iter_mut().for_each(|x| *x = 0.0);
-        }
         // Beetstra's local mixture diameter ⟨d⟩ = Σm / Σ(m/d) per cell
         let s = &self.spheres;
         let mean_d = if self.params.drag == DragChoice::Beetstra {
@@ -408,21 +404,22 @@ impl Bed {
             .map(|(r, _)| *r)
             .fold(f64::INFINITY, f64::min);
         let rho_p = self.params.density_kg_m3;
-        // per particle, in parallel: the gas at the particle and its kick
-        struct Kick {
-            su: Stencil,
-            sw: Stencil,
-            kappa: f64,
-            slip: Vec3,
-            grad_z: f64,
-            v_new: Vec3,
+        // per chunk of particles, in parallel: the gas at each particle,
+        // its kick, and the drag's reaction spread onto the faces
+        #[derive(Default)]
+        struct Chunk {
+            v_new: Vec<(usize, Vec3)>,
+            impulse: [f64; 3],
+            error: Option<BedError>,
         }
-        let (gas, params) = (&self.gas, &self.params);
-        let kicks: Vec<Option<Kick>> = (0..s.len())
-            .into_par_iter()
-            .map(|i| {
-                if !s.alive[i] {
-                    return None;
+        let (gas, params, step) = (&self.gas, &self.params, self.step);
+        let ([bu, cu, bw, cw], chunks) = coupling::spread_chunked(
+            s.len(),
+            [g.u_faces(), g.u_faces(), g.w_faces(), g.w_faces()],
+            Chunk::default,
+            |i, [bu, cu, bw, cw], chunk: &mut Chunk| {
+                if !s.alive[i] || chunk.error.is_some() {
+                    return;
                 }
                 let (x, z) = (s.x[i].x, s.x[i].z);
                 let (su, sw, sc) = (g.u_stencil(x, z), g.w_stencil(x, z), g.centre_stencil(x, z));
@@ -439,64 +436,53 @@ impl Bed {
                 let kappa = drag_per_slip(params.drag, &params.gas, eps, slip.norm(), d, md);
                 let volume = s.mass[i] / rho_p;
                 let grad = Vec3::new(su.sample(&gx), 0.0, sw.sample(&gz));
-                let force = slip * kappa - grad * volume
-                    + Vec3::new(0.0, 0.0, -params.gravity_m_s2 * s.mass[i]);
-                Some(Kick {
-                    su,
-                    sw,
-                    kappa,
-                    slip,
-                    grad_z: grad.z,
-                    v_new: s.v[i] + force * (dt / s.mass[i]),
-                })
-            })
-            .collect();
-        for (i, k) in kicks.into_iter().enumerate() {
-            let Some(Kick {
-                su,
-                sw,
-                kappa,
-                slip,
-                grad_z,
-                v_new,
-            }) = k
-            else {
-                continue;
-            };
-            let s = &self.spheres;
-            if !v_new.iter().all(|c| c.is_finite()) {
-                return Err(BedError::NonFinite {
-                    step: self.step,
-                    particle: i,
-                });
+                let gravity = -params.gravity_m_s2 * s.mass[i];
+                let force = slip * kappa - grad * volume + Vec3::new(0.0, 0.0, gravity);
+                let v_new = s.v[i] + force * (dt / s.mass[i]);
+                if !v_new.iter().all(|c| c.is_finite()) {
+                    chunk.error = Some(BedError::NonFinite { step, particle: i });
+                    return;
+                }
+                let travel = v_new.norm() * dt;
+                if travel > 2.0 * r_min {
+                    chunk.error = Some(BedError::ParticleCourant {
+                        step,
+                        particle: i,
+                        class: s.class[i],
+                        speed: v_new.norm(),
+                        travel,
+                        limit: 2.0 * r_min,
+                    });
+                    return;
+                }
+                chunk.impulse[0] += kappa * slip.z * dt;
+                chunk.impulse[1] -= grad.z * volume * dt;
+                chunk.impulse[2] += gravity * dt;
+                chunk.v_new.push((i, v_new));
+                // the gas feels −κ (u − v): implicit in u, explicit in v
+                su.deposit(bu, kappa / vc);
+                su.deposit(cu, kappa * v_new.x / vc);
+                sw.deposit(bw, kappa / vc);
+                sw.deposit(cw, kappa * v_new.z / vc);
+            },
+        );
+        for chunk in chunks {
+            if let Some(e) = chunk.error {
+                return Err(e);
             }
-            let travel = v_new.norm() * dt;
-            if travel > 2.0 * r_min {
-                return Err(BedError::ParticleCourant {
-                    step: self.step,
-                    particle: i,
-                    class: s.class[i],
-                    speed: v_new.norm(),
-                    travel,
-                    limit: 2.0 * r_min,
-                });
+            self.impulse_drag_z += chunk.impulse[0];
+            self.impulse_pressure_z += chunk.impulse[1];
+            self.impulse_gravity_z += chunk.impulse[2];
+            for (i, v_new) in chunk.v_new {
+                if self.soft.is_some() {
+                    // soft spheres take the kick spread over the step's substeps
+                    self.kick_dv[i] = v_new - self.spheres.v[i];
+                } else {
+                    self.spheres.v[i] = v_new;
+                }
             }
-            let volume = s.mass[i] / rho_p;
-            self.impulse_drag_z += kappa * slip.z * dt;
-            self.impulse_pressure_z -= grad_z * volume * dt;
-            self.impulse_gravity_z -= self.params.gravity_m_s2 * s.mass[i] * dt;
-            if self.soft.is_some() {
-                // soft spheres take the kick spread over the step's substeps
-                self.kick_dv[i] = v_new - self.spheres.v[i];
-            } else {
-                self.spheres.v[i] = v_new;
-            }
-            // the gas feels −κ (u − v): implicit in u, explicit in v
-            su.deposit(&mut self.gas.bu, kappa / vc);
-            su.deposit(&mut self.gas.cu, kappa * v_new.x / vc);
-            sw.deposit(&mut self.gas.bw, kappa / vc);
-            sw.deposit(&mut self.gas.cw, kappa * v_new.z / vc);
         }
+        (self.gas.bu, self.gas.cu, self.gas.bw, self.gas.cw) = (bu, cu, bw, cw);
         // the inflow face's w is imposed: the drag reaction spread onto it,
         // known there, is added explicitly to the face above, so the gas
         // pays for all of it
@@ -513,7 +499,9 @@ impl Bed {
     /// One flow step; collisions merge (with the scene's probability) only
     /// if `aggregate`. The step's collisions are left in `self.log`.
     pub fn flow_step(&mut self, aggregate: bool) -> Result<(), BedError> {
+        let mut clock = Instant::now();
         self.kick()?;
+        PhaseTimes::lap(&mut self.times.kick_s, &mut clock);
         self.log.clear();
         let p = if aggregate {
             self.params.success_probability
@@ -538,11 +526,18 @@ impl Bed {
                 .step(self.params.dt_s, try_merge, &mut self.log)
                 .map_err(|collapse| BedError::Collapse { step, collapse })?,
         }
+        if self.soft.is_some() {
+            PhaseTimes::lap(&mut self.times.events_s, &mut clock);
+        } else {
+            clock = Instant::now();
+        }
         let [eps, eps_u, eps_w] =
             Self::porosities(&self.gas.grid, &self.spheres, self.params.density_kg_m3);
         self.gas.set_porosity(&eps);
         (self.gas.eps_um, self.gas.eps_wm) = (eps_u, eps_w);
+        PhaseTimes::lap(&mut self.times.porosity_s, &mut clock);
         self.gas.step(self.params.dt_s, self.step)?;
+        PhaseTimes::lap(&mut self.times.gas_s, &mut clock);
         self.step += 1;
         // window sums
         let s = &self.spheres;
@@ -569,6 +564,17 @@ impl Bed {
             });
         }
         Ok(())
+    }
+
+    /// Wall time per phase of the steps so far.
+    pub fn phase_times(&self) -> PhaseTimes {
+        let h = self.spheres.times;
+        PhaseTimes {
+            list_build_s: h.list_build_s,
+            prediction_s: h.prediction_s,
+            events_s: self.times.events_s + h.events_s,
+            ..self.times
+        }
     }
 
     /// Runs up to `t_s` without statistics.

@@ -47,6 +47,8 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     }
     let wall_s = t0.elapsed().as_secs_f64();
     bar.finish_and_clear();
+    let phases = bed.phase_times();
+    let other_s = (wall_s - phases.total_s()).max(0.0);
     let collisions = bed.spheres.collisions;
     let threads = rayon_threads();
     let particle_steps = particles as f64 * steps as f64;
@@ -64,11 +66,17 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     ];
     if json {
         println!(
-            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"pressure_drop_pa\": {dp:.2}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}}}",
+            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"pressure_drop_pa\": {dp:.2}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
             particle_steps / wall_s,
             collisions as f64 / wall_s,
             bed.spheres.wall_collisions,
             bed.spheres.builds,
+            phases
+                .rows()
+                .iter()
+                .map(|(name, t)| format!("\"{name}\": {t:.3}"))
+                .collect::<Vec<_>>()
+                .join(", "),
         );
     } else {
         println!("particles            {particles}");
@@ -82,6 +90,14 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
             bed.spheres.builds
         );
         println!("threads              {threads}");
+        let share = |t: f64| 100.0 * t / wall_s.max(f64::MIN_POSITIVE);
+        let split: Vec<String> = phases
+            .rows()
+            .iter()
+            .chain(&[("other", other_s)])
+            .map(|(name, t)| format!("{name} {t:.2} s ({:.0} %)", share(*t)))
+            .collect();
+        println!("wall time by phase   {}", split.join(", "));
         if let Some(soft) = &bed.soft {
             println!(
                 "soft spheres         {} substeps of {:.3e} s per flow step",

@@ -32,10 +32,19 @@ pub struct Stencil {
 /// `offset·h`; points off the lattice fold onto the end points.
 fn axis(pos: f64, h: f64, offset: f64, n: usize) -> ([usize; 2], [f64; 2]) {
     let s = pos / h - offset;
-    let i0 = s.floor();
+    let i0 = floor(s);
     let f = s - i0;
     let clamp = |k: f64| (k.max(0.0) as usize).min(n - 1);
     ([clamp(i0), clamp(i0 + 1.0)], [1.0 - f, f])
+}
+
+/// `x.floor()` for |x| < 2⁶³, inlined: on the x86-64 baseline (no SSE4.1)
+/// `f64::floor` is a call into libm, and three stencils per particle per
+/// step made it a few percent of a bed's run.
+#[inline]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x { t - 1.0 } else { t }
 }
 
 fn stencil(
@@ -133,34 +142,60 @@ pub fn pressure_gradients(grid: &GasGrid, p: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (gx, gz)
 }
 
+/// Particles per parallel task when spreading onto the grid: a fixed
+/// size, so that the sums (chunk by chunk, then the chunks in order) do not
+/// depend on the number of threads.
+pub const CHUNK: usize = 2048;
+
+/// Sums, per chunk of [`CHUNK`] particles in parallel, what `spread` puts
+/// on fields of the given lengths, then adds the chunks in order. `spread`
+/// may also note what it likes per chunk in a `T` (made by `start`); those
+/// come back in chunk order.
+pub fn spread_chunked<const F: usize, T: Send>(
+    particles: usize,
+    lengths: [usize; F],
+    start: impl Fn() -> T + Sync,
+    spread: impl Fn(usize, &mut [Vec<f64>; F], &mut T) + Sync,
+) -> ([Vec<f64>; F], Vec<T>) {
+    use rayon::prelude::*;
+    let parts: Vec<([Vec<f64>; F], T)> = (0..particles.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let mut fields = lengths.map(|n| vec![0.0; n]);
+            let mut notes = start();
+            for i in c * CHUNK..((c + 1) * CHUNK).min(particles) {
+                spread(i, &mut fields, &mut notes);
+            }
+            (fields, notes)
+        })
+        .collect();
+    let mut total = lengths.map(|n| vec![0.0; n]);
+    let mut notes = Vec::with_capacity(parts.len());
+    for (part, note) in parts {
+        for (t, p) in total.iter_mut().zip(part) {
+            t.iter_mut().zip(p).for_each(|(a, b)| *a += b);
+        }
+        notes.push(note);
+    }
+    (total, notes)
+}
+
 /// Porosity at the cell centres and on the u and w faces, from the
 /// particles `(x, z, volume)`. Each porosity spreads the particle volumes
 /// with its own grid's weights (the part on the imposed inflow face goes to
 /// the face above, as the drag does); all are floored at [`EPS_FLOOR`].
-/// The weights are computed in parallel and summed in particle order, so
-/// the result does not depend on the number of threads.
 pub fn porosities(grid: &GasGrid, particles: &[(f64, f64, f64)]) -> [Vec<f64>; 3] {
-    use rayon::prelude::*;
-    let stencils: Vec<[Stencil; 3]> = particles
-        .par_iter()
-        .map(|&(x, z, _)| {
-            [
-                grid.centre_stencil(x, z),
-                grid.u_stencil(x, z),
-                grid.w_stencil(x, z),
-            ]
-        })
-        .collect();
-    let mut solid = [
-        vec![0.0; grid.cells()],
-        vec![0.0; grid.u_faces()],
-        vec![0.0; grid.w_faces()],
-    ];
-    for (st, &(_, _, v)) in stencils.iter().zip(particles) {
-        for k in 0..3 {
-            st[k].deposit(&mut solid[k], v);
-        }
-    }
+    let (mut solid, _) = spread_chunked(
+        particles.len(),
+        [grid.cells(), grid.u_faces(), grid.w_faces()],
+        || (),
+        |i, [c, u, w], _| {
+            let (x, z, v) = particles[i];
+            grid.centre_stencil(x, z).deposit(c, v);
+            grid.u_stencil(x, z).deposit(u, v);
+            grid.w_stencil(x, z).deposit(w, v);
+        },
+    );
     for i in 0..grid.nx {
         let moved = std::mem::take(&mut solid[2][grid.w_face(i, 0)]);
         solid[2][grid.w_face(i, 1)] += moved;
@@ -180,6 +215,24 @@ mod tests {
             dx: 0.01,
             dz: 0.01,
             depth: 0.01,
+        }
+    }
+
+    #[test]
+    fn the_inlined_floor_is_floor() {
+        for x in [
+            -2.5,
+            -1.0,
+            -0.5,
+            -1e-300,
+            0.0,
+            1e-300,
+            0.5,
+            1.0,
+            2.999_999,
+            1e15 + 0.5,
+        ] {
+            assert_eq!(floor(x), x.floor(), "{x}");
         }
     }
 

@@ -7,9 +7,13 @@
 //! step are taken from a priority queue. Every particle keeps its own time
 //! (lazy motion) and a collision counter that marks stale events. Pairs
 //! come from a Verlet neighbour list (all pairs closer than R_a + R_b +
-//! skin), rebuilt when the particles may have moved half a skin since the
-//! last build; within a step only events before its end are queued, so
-//! most particles queue nothing.
+//! skin, the skin fit to the speed most particles stay below). A particle
+//! that may have moved half a skin since the build has outrun its list: for
+//! the step, its partners come from a cell search instead (a bubbling bed
+//! always has a few fast particles, which would otherwise force a rebuild
+//! every step); the list is rebuilt when more than one particle in
+//! [`OUTRUN_SHARE`] has outrun it. Within a step only events before its
+//! end are queued, so most particles queue nothing.
 //!
 //! Aggregation [T6.1]: the caller decides per collision whether it tries to
 //! merge; a merge happens only if the merged sphere (volume V_a + V_b, at
@@ -29,10 +33,13 @@
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+use std::time::Instant;
 
 use rayon::prelude::*;
 
 use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
+use crate::neighbours::CellGrid;
+use crate::phase_times::PhaseTimes;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Event {
@@ -45,6 +52,10 @@ struct Event {
 }
 
 const WALL: u32 = u32::MAX - 8;
+
+/// The list is rebuilt when more than one live particle in this many has
+/// outrun it.
+const OUTRUN_SHARE: usize = 50;
 
 impl Eq for Event {}
 impl Ord for Event {
@@ -60,6 +71,14 @@ impl PartialOrd for Event {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
+}
+
+/// A sphere whose partners are being looked for: its position at the time
+/// of the search, velocity and radius.
+struct Mover {
+    x: Vec3,
+    v: Vec3,
+    radius: f64,
 }
 
 /// What became of one particle–particle collision.
@@ -143,6 +162,17 @@ pub struct HardSpheres {
     skin: f64,
     /// Merged particles since the last build (their lists are incomplete).
     grown: Vec<u32>,
+    /// Fast particles of this step: moved too far since the build for
+    /// their lists to hold. Their partners come from a cell search each
+    /// step (`extra`, both directions), not from the list.
+    outrun: Vec<bool>,
+    /// Particle-steps that took their partners from the cell search.
+    pub outrun_searches: u64,
+    /// For tests and comparisons: rebuild the list every step with a skin
+    /// that covers the fastest particle, so no cell search is needed.
+    pub always_rebuild: bool,
+    extra_start: Vec<usize>,
+    extra: Vec<u32>,
     queue: BinaryHeap<Event>,
     /// Impulse the walls gave the spheres, per wall (x−, x+, y−, y+, z−, z+), N s.
     pub wall_impulse: [Vec3; 6],
@@ -151,6 +181,8 @@ pub struct HardSpheres {
     pub wall_collisions: u64,
     pub events: u64,
     pub builds: u64,
+    /// Wall time of the list builds, first predictions and events.
+    pub times: PhaseTimes,
 }
 
 impl HardSpheres {
@@ -193,12 +225,18 @@ impl HardSpheres {
             x_built: Vec::new(),
             skin: 0.2 * d_min,
             grown: Vec::new(),
+            outrun: vec![false; n],
+            outrun_searches: 0,
+            always_rebuild: false,
+            extra_start: vec![0; n + 1],
+            extra: Vec::new(),
             queue: BinaryHeap::new(),
             wall_impulse: [Vec3::zeros(); 6],
             collisions: 0,
             wall_collisions: 0,
             events: 0,
             builds: 0,
+            times: PhaseTimes::default(),
         };
         s.build(0.0);
         s
@@ -241,18 +279,109 @@ impl HardSpheres {
         self.builds += 1;
     }
 
-    /// Does the list still cover every pair that can meet within `dt`?
-    fn list_is_valid(&self, dt: f64) -> (bool, f64) {
-        let mut worst: f64 = 0.0;
-        let mut v_max: f64 = 0.0;
-        for i in 0..self.len() {
-            if self.alive[i] {
-                let vi = self.v[i].norm();
-                v_max = v_max.max(vi);
-                worst = worst.max((self.x[i] - self.x_built[i]).norm() + 2.0 * vi * dt);
-            }
+    /// How far each particle may be from where the list was built by the
+    /// end of a step `dt`: its distance from there plus twice its speed
+    /// times `dt` (a collision may speed it up), and the largest speed.
+    fn reach_since_build(&self, dt: f64) -> (Vec<f64>, f64) {
+        let reach: Vec<(f64, f64)> = (0..self.len())
+            .into_par_iter()
+            .map(|i| {
+                if self.alive[i] {
+                    let vi = self.v[i].norm();
+                    ((self.x[i] - self.x_built[i]).norm() + 2.0 * vi * dt, vi)
+                } else {
+                    (0.0, 0.0)
+                }
+            })
+            .collect();
+        let v_max = reach.iter().map(|r| r.1).fold(0.0, f64::max);
+        (reach.into_iter().map(|r| r.0).collect(), v_max)
+    }
+
+    /// Makes the step's pairs complete: a pair of particles that each
+    /// stayed within half a skin of their build positions is in the list;
+    /// for the few that did not (fast particles), the partners they can
+    /// meet within `dt` are found by a cell search into `extra`, both
+    /// directions. The whole list is rebuilt when more than one particle in
+    /// [`OUTRUN_SHARE`] outran it.
+    fn cover_pairs(&mut self, dt: f64) {
+        let (mut reach, mut v_max) = self.reach_since_build(dt);
+        let half = 0.5 * self.skin;
+        let mut outran = reach.iter().filter(|&&r| r >= half).count();
+        if self.always_rebuild {
+            self.build(v_max * dt);
+            (reach, v_max) = self.reach_since_build(dt);
+            outran = reach.iter().filter(|&&r| r >= 0.5 * self.skin).count();
+        } else if outran * OUTRUN_SHARE > self.alive_count() {
+            self.build(self.typical_speed() * dt);
+            (reach, v_max) = self.reach_since_build(dt);
+            outran = reach.iter().filter(|&&r| r >= 0.5 * self.skin).count();
         }
-        (2.0 * worst < self.skin, v_max)
+        let half = 0.5 * self.skin;
+        for (o, r) in self.outrun.iter_mut().zip(&reach) {
+            *o = *r >= half;
+        }
+        self.outrun_searches += outran as u64;
+        self.extra.clear();
+        if outran == 0 {
+            self.extra_start.iter_mut().for_each(|s| *s = 0);
+            return;
+        }
+        let r_max = self
+            .radius
+            .iter()
+            .zip(&self.alive)
+            .filter(|(_, a)| **a)
+            .map(|(r, _)| *r)
+            .fold(0.0, f64::max);
+        let grid = CellGrid::new(
+            &self.x,
+            &self.alive,
+            self.size,
+            2.0 * r_max + 4.0 * v_max * dt,
+        );
+        let mut pairs: Vec<(u32, u32)> = Vec::new();
+        for j in (0..self.len()).filter(|&j| self.outrun[j] && self.alive[j]) {
+            let vj = self.v[j].norm();
+            grid.for_each_near(&self.x[j], |k| {
+                let reach = self.radius[j] + self.radius[k] + 2.0 * (vj + self.v[k].norm()) * dt;
+                if k != j && (self.x[j] - self.x[k]).norm_squared() < reach * reach {
+                    pairs.push((j as u32, k as u32));
+                    if !self.outrun[k] {
+                        pairs.push((k as u32, j as u32));
+                    }
+                }
+            });
+        }
+        let n = self.len();
+        let start = &mut self.extra_start;
+        start.iter_mut().for_each(|s| *s = 0);
+        for &(a, _) in &pairs {
+            start[a as usize + 1] += 1;
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        self.extra = vec![0; pairs.len()];
+        for &(a, b) in &pairs {
+            self.extra[fill[a as usize]] = b;
+            fill[a as usize] += 1;
+        }
+    }
+
+    /// A speed most particles stay below (the 90th percentile), m/s: the
+    /// skin is fit to it, and the faster few are searched for each step.
+    fn typical_speed(&self) -> f64 {
+        let mut speeds: Vec<f64> = (0..self.len())
+            .filter(|&i| self.alive[i])
+            .map(|i| self.v[i].norm())
+            .collect();
+        if speeds.is_empty() {
+            return 0.0;
+        }
+        let k = (speeds.len() * 9 / 10).min(speeds.len() - 1);
+        *speeds.select_nth_unstable_by(k, f64::total_cmp).1
     }
 
     fn position(&self, i: usize, t: f64) -> Vec3 {
@@ -264,16 +393,17 @@ impl HardSpheres {
         self.t_local[i] = t;
     }
 
-    /// The time (from `now`) at which i and j touch, if they approach and
-    /// touch within `horizon`.
-    fn pair_time(&self, i: usize, j: usize, now: f64, horizon: f64) -> Option<f64> {
-        let dx = self.position(i, now) - self.position(j, now);
-        let dv = self.v[i] - self.v[j];
+    /// The time (from `now`) at which `a` (positioned at `now`) and j
+    /// touch, if they approach and touch within `horizon`.
+    #[inline]
+    fn time_to(&self, a: &Mover, j: usize, now: f64, horizon: f64) -> Option<f64> {
+        let dx = a.x - self.position(j, now);
+        let dv = a.v - self.v[j];
         let b = dx.dot(&dv);
         if b >= 0.0 {
             return None;
         }
-        let sigma = self.radius[i] + self.radius[j];
+        let sigma = a.radius + self.radius[j];
         let c = dx.norm_squared() - sigma * sigma;
         // the root is ≥ c / (−2b): most listed pairs are out of reach
         // within the step, and need no square root
@@ -329,8 +459,15 @@ impl HardSpheres {
     /// runs it for all particles in parallel).
     fn next_event(&self, i: usize, now: f64, end: f64) -> Option<Event> {
         let mut best: Option<(f64, u32)> = None;
-        let mut consider = |tau: Option<f64>, j: usize| {
-            if let Some(tau) = tau
+        let mover = Mover {
+            x: self.position(i, now),
+            v: self.v[i],
+            radius: self.radius[i],
+        };
+        // a partner is looked at only as far as the best time so far
+        let mut consider = |j: usize| {
+            let horizon = best.map_or(end, |b| b.0) - now;
+            if let Some(tau) = self.time_to(&mover, j, now, horizon)
                 && now + tau <= end
                 && best.is_none_or(|b| now + tau < b.0)
             {
@@ -340,20 +477,26 @@ impl HardSpheres {
         if self.grown.contains(&(i as u32)) {
             for j in 0..self.len() {
                 if j != i && self.alive[j] {
-                    consider(self.pair_time(i, j, now, end - now), j);
+                    consider(j);
                 }
             }
         } else {
-            for k in self.nbr_start[i]..self.nbr_start[i + 1] {
-                let j = self.nbr[k] as usize;
-                if self.alive[j] {
-                    consider(self.pair_time(i, j, now, end - now), j);
+            if !self.outrun[i] {
+                for &j in &self.nbr[self.nbr_start[i]..self.nbr_start[i + 1]] {
+                    if self.alive[j as usize] {
+                        consider(j as usize);
+                    }
+                }
+            }
+            for &j in &self.extra[self.extra_start[i]..self.extra_start[i + 1]] {
+                if self.alive[j as usize] {
+                    consider(j as usize);
                 }
             }
             for &j in &self.grown {
                 let j = j as usize;
                 if j != i && self.alive[j] {
-                    consider(self.pair_time(i, j, now, end - now), j);
+                    consider(j);
                 }
             }
         }
@@ -453,16 +596,16 @@ impl HardSpheres {
         mut try_merge: impl FnMut(usize, usize) -> bool,
         log: &mut Vec<CollisionRecord>,
     ) -> Result<(), Collapse> {
-        let (valid, v_max) = self.list_is_valid(dt);
-        if !valid {
-            self.build(v_max * dt);
-        }
+        let mut clock = Instant::now();
+        self.cover_pairs(dt);
+        PhaseTimes::lap(&mut self.times.list_build_s, &mut clock);
         let first: Vec<Event> = (0..self.len())
             .into_par_iter()
             .filter(|&i| self.alive[i])
             .filter_map(|i| self.next_event(i, 0.0, dt))
             .collect();
         self.queue = BinaryHeap::from(first);
+        PhaseTimes::lap(&mut self.times.prediction_s, &mut clock);
         while let Some(e) = self.queue.pop() {
             self.events += 1;
             let i = e.i as usize;
@@ -557,8 +700,10 @@ impl HardSpheres {
         }
         self.touched.clear();
         self.clock += dt;
+        PhaseTimes::lap(&mut self.times.events_s, &mut clock);
         if !self.grown.is_empty() {
-            self.build(v_max * dt);
+            self.build(self.typical_speed() * dt);
+            PhaseTimes::lap(&mut self.times.list_build_s, &mut clock);
         }
         Ok(())
     }

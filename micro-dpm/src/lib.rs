@@ -19,6 +19,7 @@ pub mod gas;
 pub mod hard_sphere_step;
 pub mod kinetic_theory;
 pub mod neighbours;
+pub mod phase_times;
 pub mod placement;
 pub mod pressure_solve;
 pub mod progress;

@@ -277,3 +277,69 @@ fn a_soft_sphere_bed_keeps_its_momentum_budget() {
         "overlap beyond 1 % of a diameter"
     );
 }
+
+/// A few fast spheres shot through slow ones outrun the Verlet list and
+/// take their partners from the cell search; the step must then find
+/// exactly the collisions (same pairs, same times, same end state) that a
+/// list rebuilt every step wide enough for the fastest sphere finds.
+#[test]
+fn fast_spheres_that_outrun_the_list_collide_as_with_a_fresh_list() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    let size = Vec3::new(0.05, 0.006, 0.05);
+    let r = 0.5e-3;
+    let mut bodies = Vec::new();
+    // a loose lattice of slow spheres, a few of them fast
+    for ix in 0..20 {
+        for iy in 0..2 {
+            for iz in 0..20 {
+                let k = bodies.len();
+                let speed = if k % 199 == 7 { 2.0 } else { 0.02 };
+                let dir = Vec3::new(
+                    rng.random::<f64>() - 0.5,
+                    rng.random::<f64>() - 0.5,
+                    rng.random::<f64>() - 0.5,
+                )
+                .normalize();
+                bodies.push(Body {
+                    x: Vec3::new(
+                        1.25e-3 + ix as f64 * 2.4e-3,
+                        1.5e-3 + iy as f64 * 3.0e-3,
+                        1.25e-3 + iz as f64 * 2.4e-3,
+                    ),
+                    v: dir * speed,
+                    radius: r,
+                    mass: 1.3e-6,
+                    class: 1,
+                });
+            }
+        }
+    }
+    let run = |always_rebuild: bool| {
+        let mut s = HardSpheres::new(size, Contact::STUDY_TEXT, 0.0, 1000, &bodies);
+        s.always_rebuild = always_rebuild;
+        let mut log = Vec::new();
+        for _ in 0..400 {
+            s.step(1e-4, |_, _| false, &mut log).unwrap();
+        }
+        (s, log)
+    };
+    let (searched, log_searched) = run(false);
+    let (fresh, log_fresh) = run(true);
+    assert!(
+        searched.outrun_searches > 200,
+        "the fast spheres should have outrun the list: {} searches",
+        searched.outrun_searches
+    );
+    assert_eq!(fresh.outrun_searches, 0);
+    assert!(
+        searched.builds * 2 < fresh.builds,
+        "{} vs {} builds",
+        searched.builds,
+        fresh.builds
+    );
+    assert!(log_fresh.len() > 50, "{} collisions", log_fresh.len());
+    assert_eq!(log_searched, log_fresh);
+    assert_eq!(searched.x, fresh.x);
+    assert!(searched.smallest_gap() > -1e-12);
+}
