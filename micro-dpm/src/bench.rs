@@ -98,6 +98,10 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
             .map(|(name, t)| format!("{name} {t:.2} s ({:.0} %)", share(*t)))
             .collect();
         println!("wall time by phase   {}", split.join(", "));
+        println!(
+            "pressure solve       {:.1} iterations per step",
+            bed.gas.total_iterations as f64 / steps.max(1) as f64
+        );
         if let Some(soft) = &bed.soft {
             println!(
                 "soft spheres         {} substeps of {:.3e} s per flow step",

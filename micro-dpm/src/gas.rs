@@ -139,8 +139,9 @@ pub struct Gas {
     dp: Vec<f64>,
     au: Vec<f64>,
     aw: Vec<f64>,
-    /// ICCG iterations of the last step.
+    /// ICCG iterations of the last step, and of all steps.
     pub last_iterations: usize,
+    pub total_iterations: u64,
     pub max_iterations: usize,
 }
 
@@ -177,6 +178,7 @@ impl Gas {
             au: vec![0.0; nu],
             aw: vec![0.0; nw],
             last_iterations: 0,
+            total_iterations: 0,
             max_iterations: 2000,
         };
         g.average_face_porosity();
@@ -432,7 +434,10 @@ impl Gas {
         );
         self.matrix = matrix;
         match solved {
-            Ok(its) => self.last_iterations = its,
+            Ok(its) => {
+                self.last_iterations = its;
+                self.total_iterations += its as u64;
+            }
             Err(f) => {
                 return Err(GasError::PressureDiverged {
                     step,

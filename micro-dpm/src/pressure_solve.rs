@@ -42,24 +42,26 @@ impl FivePoint {
         }
     }
 
-    /// y = A x
+    /// y = A x (row by row: no index arithmetic per cell to find the walls)
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let nx = self.nx;
-        for c in 0..x.len() {
-            let mut v = self.diag[c] * x[c];
-            if c % nx > 0 {
-                v -= self.west[c] * x[c - 1];
+        let (nx, n) = (self.nx, x.len());
+        for row in (0..n).step_by(nx) {
+            for c in row..row + nx {
+                let mut v = self.diag[c] * x[c];
+                if c > row {
+                    v -= self.west[c] * x[c - 1];
+                }
+                if c + 1 < row + nx {
+                    v -= self.west[c + 1] * x[c + 1];
+                }
+                if c >= nx {
+                    v -= self.south[c] * x[c - nx];
+                }
+                if c + nx < n {
+                    v -= self.south[c + nx] * x[c + nx];
+                }
+                y[c] = v;
             }
-            if c % nx + 1 < nx {
-                v -= self.west[c + 1] * x[c + 1];
-            }
-            if c >= nx {
-                v -= self.south[c] * x[c - nx];
-            }
-            if c + nx < x.len() {
-                v -= self.south[c + nx] * x[c + nx];
-            }
-            y[c] = v;
         }
     }
 
@@ -67,45 +69,52 @@ impl FivePoint {
     fn ic0(&self) -> Vec<f64> {
         let nx = self.nx;
         let mut d = vec![0.0; self.diag.len()];
-        for c in 0..d.len() {
-            let mut v = self.diag[c];
-            if c % nx > 0 {
-                v -= self.west[c] * self.west[c] / d[c - 1];
+        for row in (0..d.len()).step_by(nx) {
+            for c in row..row + nx {
+                let mut v = self.diag[c];
+                if c > row {
+                    v -= self.west[c] * self.west[c] / d[c - 1];
+                }
+                if c >= nx {
+                    v -= self.south[c] * self.south[c] / d[c - nx];
+                }
+                // a breakdown (never for an M-matrix) falls back to Jacobi
+                d[c] = if v > 0.0 { v } else { self.diag[c] };
             }
-            if c >= nx {
-                v -= self.south[c] * self.south[c] / d[c - nx];
-            }
-            // a breakdown (never for an M-matrix) falls back to Jacobi
-            d[c] = if v > 0.0 { v } else { self.diag[c] };
         }
         d
     }
 
-    /// z = (L D Lᵀ)⁻¹ r with L = D − lower couplings, scaled.
-    fn precondition(&self, d: &[f64], r: &[f64], z: &mut [f64]) {
+    /// z = (L D Lᵀ)⁻¹ r with L = D − lower couplings, scaled; `inv_d` holds
+    /// the pivots' reciprocals.
+    fn precondition(&self, d: &[f64], inv_d: &[f64], r: &[f64], z: &mut [f64]) {
         let nx = self.nx;
         let n = r.len();
         // forward: (D + L) y = r
-        for c in 0..n {
-            let mut v = r[c];
-            if c % nx > 0 {
-                v += self.west[c] * z[c - 1];
+        for row in (0..n).step_by(nx) {
+            for c in row..row + nx {
+                let mut v = r[c];
+                if c > row {
+                    v += self.west[c] * z[c - 1];
+                }
+                if c >= nx {
+                    v += self.south[c] * z[c - nx];
+                }
+                z[c] = v * inv_d[c];
             }
-            if c >= nx {
-                v += self.south[c] * z[c - nx];
-            }
-            z[c] = v / d[c];
         }
         // backward: (D + Lᵀ) x = D y
-        for c in (0..n).rev() {
-            let mut v = z[c] * d[c];
-            if c % nx + 1 < nx {
-                v += self.west[c + 1] * z[c + 1];
+        for row in (0..n).step_by(nx).rev() {
+            for c in (row..row + nx).rev() {
+                let mut v = z[c] * d[c];
+                if c + 1 < row + nx {
+                    v += self.west[c + 1] * z[c + 1];
+                }
+                if c + nx < n {
+                    v += self.south[c + nx] * z[c + nx];
+                }
+                z[c] = v * inv_d[c];
             }
-            if c + nx < n {
-                v += self.south[c + nx] * z[c + nx];
-            }
-            z[c] = v / d[c];
         }
     }
 
@@ -121,6 +130,7 @@ impl FivePoint {
     ) -> Result<usize, SolveFailure> {
         let n = b.len();
         let d = self.ic0();
+        let inv_d: Vec<f64> = d.iter().map(|d| 1.0 / d).collect();
         let mut r = vec![0.0; n];
         self.apply(x, &mut r);
         for c in 0..n {
@@ -129,7 +139,7 @@ impl FivePoint {
         let bnorm = norm(b).max(f64::MIN_POSITIVE);
         let goal = (rtol * bnorm).max(atol);
         let mut z = vec![0.0; n];
-        self.precondition(&d, &r, &mut z);
+        self.precondition(&d, &inv_d, &r, &mut z);
         let mut p = z.clone();
         let mut rz = dot(&r, &z);
         let mut q = vec![0.0; n];
@@ -150,7 +160,7 @@ impl FivePoint {
                 x[c] += alpha * p[c];
                 r[c] -= alpha * q[c];
             }
-            self.precondition(&d, &r, &mut z);
+            self.precondition(&d, &inv_d, &r, &mut z);
             let rz_new = dot(&r, &z);
             let beta = rz_new / rz;
             rz = rz_new;
