@@ -1,5 +1,6 @@
-//! The pseudo-3D fluidized bed [MODEL.md §2, §4]: spheres in 3D between
-//! front and back walls, gas in 2D, one flow step at a time [T3.30–T3.31]:
+//! The fluidized beds [MODEL.md §2, §4]: spheres in 3D between front and
+//! back walls, gas in 2D (the pseudo-3D bed) or 3D (the 3D bed), one flow
+//! step at a time [T3.30–T3.31]:
 //!
 //! 1. forces from the gas of the step's start: gravity, drag V β/(1−ε)
 //!    (u − v) and −V ∇p [T3.1]; an explicit kick of every velocity;
@@ -19,7 +20,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use schemas::foxglove::ParticlePoint;
 use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
-use schemas::scene::{ContactModel, DragChoice, MicroModel, Scene};
+use schemas::scene::{ContactModel, DragChoice, Scene};
 
 use crate::collision::{Contact, Vec3};
 
@@ -65,7 +66,8 @@ pub enum BedError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct BedParams {
     pub size: Vec3,
-    pub cells: (usize, usize),
+    /// Gas cells (x, y, z); one across the depth for the pseudo-3D bed.
+    pub cells: [usize; 3],
     pub inflow_m_s: f64,
     pub dt_s: f64,
     pub drag: DragChoice,
@@ -91,7 +93,7 @@ pub struct BedParams {
 
 impl BedParams {
     pub fn from_scene(scene: &Scene) -> Option<Self> {
-        if scene.scene.model != MicroModel::Pseudo3dBed {
+        if !scene.scene.model.is_bed() {
             return None;
         }
         let b = scene.bed.as_ref()?;
@@ -106,7 +108,7 @@ impl BedParams {
             .sum();
         Some(BedParams {
             size: Vec3::new(b.width_m, b.depth_m, b.height_m),
-            cells: (b.cells_x as usize, b.cells_z as usize),
+            cells: [b.cells_x, b.cells_y, b.cells_z].map(|n| n as usize),
             inflow_m_s: b.inflow_m_s,
             dt_s: b.flow_step_s,
             drag: b.drag,
@@ -259,14 +261,16 @@ impl Bed {
         let soft = params
             .soft
             .map(|(contact, substep)| SoftSpheres::new(contact, substep, &spheres));
+        let [nx, ny, nz] = params.cells;
         let grid = GasGrid {
-            nx: params.cells.0,
-            nz: params.cells.1,
-            dx: params.size.x / params.cells.0 as f64,
-            dz: params.size.z / params.cells.1 as f64,
-            depth: params.size.y,
+            nx,
+            ny,
+            nz,
+            dx: params.size.x / nx as f64,
+            dy: params.size.y / ny as f64,
+            dz: params.size.z / nz as f64,
         };
-        let [eps, eps_u, eps_w] = Self::porosities(&grid, &spheres, params.density_kg_m3);
+        let [eps, eps_u, eps_v, eps_w] = Self::porosities(&grid, &spheres, params.density_kg_m3);
         let mut gas = Gas::new(
             grid,
             params.gas.density_kg_m3,
@@ -275,7 +279,7 @@ impl Bed {
             params.inflow_m_s,
             eps,
         );
-        (gas.eps_um, gas.eps_wm) = (eps_u, eps_w);
+        (gas.eps_um, gas.eps_vm, gas.eps_wm) = (eps_u, eps_v, eps_w);
         let mut counts = vec![0u64; params.initial_counts.len() + 1];
         for &c in &classes {
             counts[c as usize] += 1;
@@ -302,11 +306,11 @@ impl Bed {
         .with_snapshots())
     }
 
-    /// Porosities (cell centres, u faces, w faces) of the live spheres.
-    fn porosities(grid: &GasGrid, s: &HardSpheres, rho_p: f64) -> [Vec<f64>; 3] {
-        let particles: Vec<(f64, f64, f64)> = (0..s.len())
+    /// Porosities (cell centres, u, v and w faces) of the live spheres.
+    fn porosities(grid: &GasGrid, s: &HardSpheres, rho_p: f64) -> [Vec<f64>; 4] {
+        let particles: Vec<[f64; 4]> = (0..s.len())
             .filter(|&i| s.alive[i])
-            .map(|i| (s.x[i].x, s.x[i].z, s.mass[i] / rho_p))
+            .map(|i| [s.x[i].x, s.x[i].y, s.x[i].z, s.mass[i] / rho_p])
             .collect();
         coupling::porosities(grid, &particles)
     }
@@ -320,24 +324,43 @@ impl Bed {
         self
     }
 
-    /// The bed now.
+    /// The bed now. The gas fields are on the (x, z) cells; a 3D bed's are
+    /// averaged over the depth (the front view of the snapshot images).
     pub fn snapshot(&self) -> Snapshot {
         let g = &self.gas.grid;
         let gas = &self.gas;
-        let speed = (0..g.cells())
-            .map(|c| {
-                let (i, k) = (c % g.nx, c / g.nx);
-                let u = 0.5 * (gas.u[g.u_face(i, k)] + gas.u[g.u_face(i + 1, k)]);
-                let w = 0.5 * (gas.w[g.w_face(i, k)] + gas.w[g.w_face(i, k + 1)]);
-                u.hypot(w) as f32
-            })
-            .collect();
+        let front = g.nx * g.nz;
+        let (mut porosity, mut pressure, mut velocity) =
+            (vec![0.0; front], vec![0.0; front], vec![[0.0; 3]; front]);
+        for c in 0..g.cells() {
+            let (i, j, k) = g.ijk(c);
+            let f = k * g.nx + i;
+            porosity[f] += gas.eps[c];
+            pressure[f] += gas.p[c];
+            let vel = gas.centre_velocity(i, j, k);
+            for a in 0..3 {
+                velocity[f][a] += vel[a];
+            }
+        }
+        let per = 1.0 / g.ny as f64;
+        let average = |sum: f64| if g.ny == 1 { sum } else { sum * per };
         Snapshot {
             t_ns: schemas::sim_time_ns(self.time_s()),
             particles: self.points(),
-            porosity: gas.eps.iter().map(|&e| e as f32).collect(),
-            gas_speed_m_s: speed,
-            pressure_pa: gas.p.iter().map(|&p| p as f32).collect(),
+            porosity: porosity.iter().map(|&e| average(e) as f32).collect(),
+            gas_speed_m_s: velocity
+                .iter()
+                .map(|v| {
+                    let [u, y, w] = v.map(average);
+                    let speed = if g.ny == 1 {
+                        u.hypot(w)
+                    } else {
+                        (u * u + y * y + w * w).sqrt()
+                    };
+                    speed as f32
+                })
+                .collect(),
+            pressure_pa: pressure.iter().map(|&p| average(p) as f32).collect(),
         }
     }
 
@@ -377,14 +400,15 @@ impl Bed {
     pub fn kick(&mut self) -> Result<(), BedError> {
         let dt = self.params.dt_s;
         let g = self.gas.grid;
-        let (gx, gz) = coupling::pressure_gradients(&g, &self.gas.p);
+        let [gx, gy, gz] = coupling::pressure_gradients(&g, &self.gas.p);
+        let three_d = g.is_3d();
         // Beetstra's local mixture diameter ⟨d⟩ = Σm / Σ(m/d) per cell
         let s = &self.spheres;
         let mean_d = if self.params.drag == DragChoice::Beetstra {
             let mut m = vec![0.0; g.cells()];
             let mut md = vec![0.0; g.cells()];
             for i in (0..s.len()).filter(|&i| s.alive[i]) {
-                let st = g.centre_stencil(s.x[i].x, s.x[i].z);
+                let st = g.centre_stencil(s.x[i].x, s.x[i].y, s.x[i].z);
                 st.deposit(&mut m, s.mass[i]);
                 st.deposit(&mut md, s.mass[i] / (2.0 * s.radius[i]));
             }
@@ -413,17 +437,24 @@ impl Bed {
             error: Option<BedError>,
         }
         let (gas, params, step) = (&self.gas, &self.params, self.step);
-        let ([bu, cu, bw, cw], chunks) = coupling::spread_chunked(
+        let (nu, nv, nw) = (g.u_faces(), g.v_faces(), g.w_faces());
+        let ([bu, cu, bv, cv, bw, cw], chunks) = coupling::spread_chunked(
             s.len(),
-            [g.u_faces(), g.u_faces(), g.w_faces(), g.w_faces()],
+            [nu, nu, nv, nv, nw, nw],
             Chunk::default,
-            |i, [bu, cu, bw, cw], chunk: &mut Chunk| {
+            |i, [bu, cu, bv, cv, bw, cw], chunk: &mut Chunk| {
                 if !s.alive[i] || chunk.error.is_some() {
                     return;
                 }
-                let (x, z) = (s.x[i].x, s.x[i].z);
-                let (su, sw, sc) = (g.u_stencil(x, z), g.w_stencil(x, z), g.centre_stencil(x, z));
-                let ug = Vec3::new(su.sample(&gas.u), 0.0, sw.sample(&gas.w));
+                let [x, y, z] = [s.x[i].x, s.x[i].y, s.x[i].z];
+                let (su, sw) = (g.u_stencil(x, y, z), g.w_stencil(x, y, z));
+                let sc = g.centre_stencil(x, y, z);
+                let sv = three_d.then(|| g.v_stencil(x, y, z));
+                let ug = Vec3::new(
+                    su.sample(&gas.u),
+                    sv.map_or(0.0, |sv| sv.sample(&gas.v)),
+                    sw.sample(&gas.w),
+                );
                 let eps = sc.sample(&gas.eps).clamp(EPS_FLOOR, 1.0);
                 let d = 2.0 * s.radius[i];
                 let md = if mean_d.is_empty() {
@@ -435,7 +466,11 @@ impl Bed {
                 let slip = ug - s.v[i];
                 let kappa = drag_per_slip(params.drag, &params.gas, eps, slip.norm(), d, md);
                 let volume = s.mass[i] / rho_p;
-                let grad = Vec3::new(su.sample(&gx), 0.0, sw.sample(&gz));
+                let grad = Vec3::new(
+                    su.sample(&gx),
+                    sv.map_or(0.0, |sv| sv.sample(&gy)),
+                    sw.sample(&gz),
+                );
                 let gravity = -params.gravity_m_s2 * s.mass[i];
                 let force = slip * kappa - grad * volume + Vec3::new(0.0, 0.0, gravity);
                 let v_new = s.v[i] + force * (dt / s.mass[i]);
@@ -462,6 +497,10 @@ impl Bed {
                 // the gas feels −κ (u − v): implicit in u, explicit in v
                 su.deposit(bu, kappa / vc);
                 su.deposit(cu, kappa * v_new.x / vc);
+                if let Some(sv) = sv {
+                    sv.deposit(bv, kappa / vc);
+                    sv.deposit(cv, kappa * v_new.y / vc);
+                }
                 sw.deposit(bw, kappa / vc);
                 sw.deposit(cw, kappa * v_new.z / vc);
             },
@@ -482,16 +521,19 @@ impl Bed {
                 }
             }
         }
-        (self.gas.bu, self.gas.cu, self.gas.bw, self.gas.cw) = (bu, cu, bw, cw);
+        (self.gas.bu, self.gas.cu, self.gas.bv, self.gas.cv) = (bu, cu, bv, cv);
+        (self.gas.bw, self.gas.cw) = (bw, cw);
         // the inflow face's w is imposed: the drag reaction spread onto it,
         // known there, is added explicitly to the face above, so the gas
         // pays for all of it
-        for i in 0..g.nx {
-            let (f0, f1) = (g.w_face(i, 0), g.w_face(i, 1));
-            let reaction = self.gas.cw[f0] - self.gas.bw[f0] * self.gas.w[f0];
-            self.gas.cw[f1] += reaction;
-            self.gas.bw[f0] = 0.0;
-            self.gas.cw[f0] = 0.0;
+        for j in 0..g.ny {
+            for i in 0..g.nx {
+                let (f0, f1) = (g.w_face(i, j, 0), g.w_face(i, j, 1));
+                let reaction = self.gas.cw[f0] - self.gas.bw[f0] * self.gas.w[f0];
+                self.gas.cw[f1] += reaction;
+                self.gas.bw[f0] = 0.0;
+                self.gas.cw[f0] = 0.0;
+            }
         }
         Ok(())
     }
@@ -531,10 +573,10 @@ impl Bed {
         } else {
             clock = Instant::now();
         }
-        let [eps, eps_u, eps_w] =
+        let [eps, eps_u, eps_v, eps_w] =
             Self::porosities(&self.gas.grid, &self.spheres, self.params.density_kg_m3);
         self.gas.set_porosity(&eps);
-        (self.gas.eps_um, self.gas.eps_wm) = (eps_u, eps_w);
+        (self.gas.eps_um, self.gas.eps_vm, self.gas.eps_wm) = (eps_u, eps_v, eps_w);
         PhaseTimes::lap(&mut self.times.porosity_s, &mut clock);
         self.gas.step(self.params.dt_s, self.step)?;
         PhaseTimes::lap(&mut self.times.gas_s, &mut clock);

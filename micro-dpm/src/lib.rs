@@ -48,7 +48,7 @@ pub fn well_mixed_params(scene: &Scene) -> Option<WellMixedParams> {
                 seed: scene.scene.seed,
             })
         }
-        MicroModel::Pseudo3dBed => None,
+        MicroModel::Pseudo3dBed | MicroModel::Bed3d => None,
     }
 }
 

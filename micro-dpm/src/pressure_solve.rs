@@ -1,24 +1,30 @@
 //! The pressure-correction linear system: a symmetric positive definite
-//! five-point matrix on the nx × nz cell grid, solved by conjugate
+//! matrix on the nx × ny × nz cell grid, five-point when ny = 1 (the
+//! pseudo-3D bed's 2D gas) and seven-point in 3D, solved by conjugate
 //! gradients with an incomplete-Cholesky IC(0) preconditioner (ICCG, the
 //! study's solver [MODEL.md §2.2]).
 //!
 //! Why a hand-written ICCG and not a library: the matrix changes every flow
 //! step (porosity and drag enter its coefficients), so a direct sparse
-//! Cholesky (nalgebra-sparse) would refactor each step at O(n·nx²), while
-//! the correction is small and a warm-started ICCG needs a few iterations
-//! of O(n). IC(0) of a five-point matrix is a diagonal recurrence of a few
-//! lines; the tests check it against a dense Cholesky solve.
+//! Cholesky (nalgebra-sparse) would refactor each step at O(n·nx²) in 2D
+//! and O(n·(nx ny)²) in 3D, while the correction is small and ICCG needs a
+//! few tens of iterations of O(n). IC(0) of a five- or seven-point matrix
+//! is a diagonal recurrence of a few lines; the tests check it against a
+//! dense Cholesky solve.
 
-/// A · p = b with A = diag − west/east/south/north couplings; `w[c]` is the
-/// coupling of cell c with its west neighbour (0 on the west wall), `s[c]`
-/// with its south neighbour. East/north are the transposes.
+/// A · p = b with A = diag − the couplings with the neighbour cells; cells
+/// are numbered c = (k ny + j) nx + i. `west[c]` is the coupling of cell c
+/// with its x− neighbour (0 on the wall), `back[c]` with its y− neighbour
+/// and `south[c]` with its z− neighbour; the x+, y+, z+ couplings are
+/// their transposes.
 #[derive(Debug, Clone)]
-pub struct FivePoint {
+pub struct PressureMatrix {
     pub nx: usize,
+    pub ny: usize,
     pub nz: usize,
     pub diag: Vec<f64>,
     pub west: Vec<f64>,
+    pub back: Vec<f64>,
     pub south: Vec<f64>,
 }
 
@@ -31,21 +37,32 @@ pub struct SolveFailure {
     pub worst_cell: usize,
 }
 
-impl FivePoint {
-    pub fn new(nx: usize, nz: usize) -> Self {
-        FivePoint {
+impl PressureMatrix {
+    pub fn new(nx: usize, ny: usize, nz: usize) -> Self {
+        let n = nx * ny * nz;
+        PressureMatrix {
             nx,
+            ny,
             nz,
-            diag: vec![0.0; nx * nz],
-            west: vec![0.0; nx * nz],
-            south: vec![0.0; nx * nz],
+            diag: vec![0.0; n],
+            west: vec![0.0; n],
+            back: vec![0.0; n],
+            south: vec![0.0; n],
         }
     }
 
-    /// y = A x (row by row: no index arithmetic per cell to find the walls)
+    /// The rows of cells along x: (first cell, has a y− neighbour, has a
+    /// y+ neighbour), so that no loop needs index arithmetic per cell.
+    fn rows(&self) -> impl DoubleEndedIterator<Item = (usize, bool, bool)> + use<> {
+        let (nx, ny) = (self.nx, self.ny);
+        (0..ny * self.nz).map(move |r| (r * nx, r % ny > 0, r % ny + 1 < ny))
+    }
+
+    /// y = A x
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         let (nx, n) = (self.nx, x.len());
-        for row in (0..n).step_by(nx) {
+        let plane = nx * self.ny;
+        for (row, has_back, has_front) in self.rows() {
             for c in row..row + nx {
                 let mut v = self.diag[c] * x[c];
                 if c > row {
@@ -54,11 +71,17 @@ impl FivePoint {
                 if c + 1 < row + nx {
                     v -= self.west[c + 1] * x[c + 1];
                 }
-                if c >= nx {
-                    v -= self.south[c] * x[c - nx];
+                if c >= plane {
+                    v -= self.south[c] * x[c - plane];
                 }
-                if c + nx < n {
-                    v -= self.south[c + nx] * x[c + nx];
+                if c + plane < n {
+                    v -= self.south[c + plane] * x[c + plane];
+                }
+                if has_back {
+                    v -= self.back[c] * x[c - nx];
+                }
+                if has_front {
+                    v -= self.back[c + nx] * x[c + nx];
                 }
                 y[c] = v;
             }
@@ -68,15 +91,19 @@ impl FivePoint {
     /// IC(0): the pivots d of L D Lᵀ with L's off-diagonals those of A.
     fn ic0(&self) -> Vec<f64> {
         let nx = self.nx;
+        let plane = nx * self.ny;
         let mut d = vec![0.0; self.diag.len()];
-        for row in (0..d.len()).step_by(nx) {
+        for (row, has_back, _) in self.rows() {
             for c in row..row + nx {
                 let mut v = self.diag[c];
                 if c > row {
                     v -= self.west[c] * self.west[c] / d[c - 1];
                 }
-                if c >= nx {
-                    v -= self.south[c] * self.south[c] / d[c - nx];
+                if c >= plane {
+                    v -= self.south[c] * self.south[c] / d[c - plane];
+                }
+                if has_back {
+                    v -= self.back[c] * self.back[c] / d[c - nx];
                 }
                 // a breakdown (never for an M-matrix) falls back to Jacobi
                 d[c] = if v > 0.0 { v } else { self.diag[c] };
@@ -90,28 +117,35 @@ impl FivePoint {
     fn precondition(&self, d: &[f64], inv_d: &[f64], r: &[f64], z: &mut [f64]) {
         let nx = self.nx;
         let n = r.len();
+        let plane = nx * self.ny;
         // forward: (D + L) y = r
-        for row in (0..n).step_by(nx) {
+        for (row, has_back, _) in self.rows() {
             for c in row..row + nx {
                 let mut v = r[c];
                 if c > row {
                     v += self.west[c] * z[c - 1];
                 }
-                if c >= nx {
-                    v += self.south[c] * z[c - nx];
+                if c >= plane {
+                    v += self.south[c] * z[c - plane];
+                }
+                if has_back {
+                    v += self.back[c] * z[c - nx];
                 }
                 z[c] = v * inv_d[c];
             }
         }
         // backward: (D + Lᵀ) x = D y
-        for row in (0..n).step_by(nx).rev() {
+        for (row, _, has_front) in self.rows().rev() {
             for c in (row..row + nx).rev() {
                 let mut v = z[c] * d[c];
                 if c + 1 < row + nx {
                     v += self.west[c + 1] * z[c + 1];
                 }
-                if c + nx < n {
-                    v += self.south[c + nx] * z[c + nx];
+                if c + plane < n {
+                    v += self.south[c + plane] * z[c + plane];
+                }
+                if has_front {
+                    v += self.back[c + nx] * z[c + nx];
                 }
                 z[c] = v * inv_d[c];
             }
@@ -193,24 +227,32 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_pcg::Pcg64;
 
-    fn random_system(nx: usize, nz: usize, seed: u64) -> FivePoint {
+    fn random_system(nx: usize, ny: usize, nz: usize, seed: u64) -> PressureMatrix {
         let mut rng = Pcg64::seed_from_u64(seed);
-        let mut a = FivePoint::new(nx, nz);
-        for c in 0..nx * nz {
-            if c % nx > 0 {
+        let mut a = PressureMatrix::new(nx, ny, nz);
+        let (n, plane) = (nx * ny * nz, nx * ny);
+        let (i_of, j_of) = (|c: usize| c % nx, |c: usize| (c / nx) % ny);
+        for c in 0..n {
+            if i_of(c) > 0 {
                 a.west[c] = rng.random_range(0.1..10.0);
             }
-            if c >= nx {
+            if j_of(c) > 0 {
+                a.back[c] = rng.random_range(0.1..10.0);
+            }
+            if c >= plane {
                 a.south[c] = rng.random_range(0.1..10.0);
             }
         }
-        for c in 0..nx * nz {
-            let mut s = a.west[c] + a.south[c];
-            if c % nx + 1 < nx {
+        for c in 0..n {
+            let mut s = a.west[c] + a.back[c] + a.south[c];
+            if i_of(c) + 1 < nx {
                 s += a.west[c + 1];
             }
-            if c + nx < nx * nz {
-                s += a.south[c + nx];
+            if j_of(c) + 1 < ny {
+                s += a.back[c + nx];
+            }
+            if c + plane < n {
+                s += a.south[c + plane];
             } else {
                 s += 2.0 * rng.random_range(0.1..10.0); // Dirichlet on top
             }
@@ -219,38 +261,45 @@ mod tests {
         a
     }
 
+    /// Five-point (ny = 1) and seven-point systems against nalgebra's
+    /// dense Cholesky.
     #[test]
     fn iccg_matches_a_dense_cholesky_solve() {
-        let (nx, nz) = (7, 11);
-        let a = random_system(nx, nz, 3);
-        let n = nx * nz;
-        let mut dense = nalgebra::DMatrix::<f64>::zeros(n, n);
-        for c in 0..n {
-            let mut e = vec![0.0; n];
-            e[c] = 1.0;
-            let mut col = vec![0.0; n];
-            a.apply(&e, &mut col);
-            for r in 0..n {
-                dense[(r, c)] = col[r];
+        for (nx, ny, nz) in [(7, 1, 11), (5, 4, 6)] {
+            let a = random_system(nx, ny, nz, 3);
+            let n = nx * ny * nz;
+            let mut dense = nalgebra::DMatrix::<f64>::zeros(n, n);
+            for c in 0..n {
+                let mut e = vec![0.0; n];
+                e[c] = 1.0;
+                let mut col = vec![0.0; n];
+                a.apply(&e, &mut col);
+                for r in 0..n {
+                    dense[(r, c)] = col[r];
+                }
             }
-        }
-        let b: Vec<f64> = (0..n).map(|c| (c as f64 * 0.37).sin()).collect();
-        let exact = dense
-            .clone()
-            .cholesky()
-            .expect("SPD")
-            .solve(&nalgebra::DVector::from_vec(b.clone()));
-        let mut x = vec![0.0; n];
-        let its = a.solve(&b, &mut x, 1e-12, 0.0, 500).unwrap();
-        assert!(its < n, "{its}");
-        for c in 0..n {
-            assert!((x[c] - exact[c]).abs() < 1e-9 * exact.amax(), "cell {c}");
+            assert!((&dense - dense.transpose()).amax() == 0.0, "A is symmetric");
+            let b: Vec<f64> = (0..n).map(|c| (c as f64 * 0.37).sin()).collect();
+            let exact = dense
+                .clone()
+                .cholesky()
+                .expect("SPD")
+                .solve(&nalgebra::DVector::from_vec(b.clone()));
+            let mut x = vec![0.0; n];
+            let its = a.solve(&b, &mut x, 1e-12, 0.0, 500).unwrap();
+            assert!(its < n, "{its}");
+            for c in 0..n {
+                assert!(
+                    (x[c] - exact[c]).abs() < 1e-9 * exact.amax(),
+                    "{nx}×{ny}×{nz}: cell {c}"
+                );
+            }
         }
     }
 
     #[test]
     fn a_singular_system_is_reported_with_its_worst_cell() {
-        let mut a = random_system(4, 4, 1);
+        let mut a = random_system(4, 1, 4, 1);
         a.diag[5] = f64::NAN;
         let b = vec![1.0; 16];
         let mut x = vec![0.0; 16];

@@ -116,3 +116,53 @@ fn the_momentum_budgets_of_both_phases_close() {
     );
     assert!(a.wall_support > 0.0, "{}", a.wall_support);
 }
+
+/// The 3D bed (gas in 3D, 1500 spheres of the 3D bed's 1.8 mm class
+/// diameter, frictionless so the walls carry little), averaged over 2 s
+/// after 0.5 s of start-up. Here the jet entering the dense bottom layer
+/// decelerates: the gas's momentum flux takes −1.4 % off the pressure
+/// drop at the lowest cell centre and the bottom wall carries 2 % (measured:
+/// ΔP 242.5 Pa, flux −3.4 Pa, walls 5.1 Pa, weight/area 250.6 Pa). So the
+/// pressure drop the particles cause, ΔP less that flux, equals the weight
+/// within 3 %, and ΔP itself within 5 %; the particles' budget closes to
+/// round-off and the gas's within 2 % of the weight, as in the pseudo-3D
+/// bed.
+#[test]
+fn the_3d_bed_carries_its_weight_and_its_budgets_close() {
+    let mut s = scene("../scenes/bed3d-mini.toml");
+    s.time.statistics_from_s = 0.5;
+    s.time.end_s = 2.5;
+    s.bed.as_mut().unwrap().aggregation_probability = 0.0;
+    s.contact.as_mut().unwrap().friction = 0.0;
+    let a = run(&s);
+    let report = format!(
+        "ΔP = {:.1} Pa, weight/area = {:.1} Pa; walls {:.1} Pa, gas momentum flux {:.1} Pa, particle momentum change {:.1} Pa",
+        a.pressure_drop, a.weight, a.wall_support, a.momentum_flux, a.particle_momentum_change
+    );
+    let by_particles = a.pressure_drop - a.momentum_flux;
+    assert!(
+        (by_particles - a.weight).abs() < 0.03 * a.weight,
+        "{report}"
+    );
+    assert!(
+        (a.pressure_drop - a.weight).abs() < 0.05 * a.weight,
+        "{report}"
+    );
+    let particles = a.drag + a.pressure_force + a.gravity + a.wall_support;
+    assert!(
+        (particles - a.particle_momentum_change).abs() < 1e-9 * a.weight,
+        "particle budget {particles:.6} Pa against a momentum change of {:.6} Pa",
+        a.particle_momentum_change
+    );
+    let gas_weight = a.weight + a.gravity;
+    let gas = a.drag + a.pressure_force + gas_weight + a.momentum_flux;
+    assert!(
+        (a.pressure_drop - gas).abs() < 0.02 * a.weight,
+        "ΔP {:.1} Pa vs drag {:.1} + pressure {:.1} + gas weight {:.2} + flux {:.1} = {gas:.1} Pa",
+        a.pressure_drop,
+        a.drag,
+        a.pressure_force,
+        gas_weight,
+        a.momentum_flux
+    );
+}

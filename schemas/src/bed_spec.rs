@@ -1,5 +1,5 @@
 //! The `[bed]` and `[contact]` tables of a fluidized-bed scene
-//! (`scene.model = "pseudo3d-bed"`) [MODEL.md §2, §4].
+//! (`scene.model = "pseudo3d-bed"` or `"bed3d"`) [MODEL.md §2, §4].
 
 use serde::Deserialize;
 
@@ -13,8 +13,9 @@ pub enum DragChoice {
     Beetstra,
 }
 
-/// A rectangular bed: gas resolved in 2D (x width, z height), particles in
-/// 3D between front and back walls `depth_m` apart.
+/// A rectangular bed, particles in 3D between front and back walls
+/// `depth_m` apart; the gas resolved in 2D (x width, z height: the
+/// pseudo-3D bed) or in 3D (`cells_y` across the depth: the 3D bed).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BedSpec {
@@ -23,6 +24,10 @@ pub struct BedSpec {
     pub depth_m: f64,
     /// Gas cells across the width.
     pub cells_x: u32,
+    /// Gas cells across the depth: 1 for the pseudo-3D bed (the default),
+    /// 2 or more for the 3D bed.
+    #[serde(default = "one")]
+    pub cells_y: u32,
     /// Gas cells up the height.
     pub cells_z: u32,
     /// Superficial gas velocity fed uniformly at the bottom, m/s.
@@ -55,6 +60,9 @@ pub struct BedSpec {
     pub max_collisions_per_particle_step: f64,
 }
 
+fn one() -> u32 {
+    1
+}
 fn flow_step() -> f64 {
     1.0e-4
 }
@@ -147,7 +155,13 @@ pub fn contact_time_s(spring_n_per_m: f64, reduced_mass_kg: f64) -> f64 {
 
 impl BedSpec {
     /// Checks the table; the message names the key.
-    pub fn validate(&self, smallest_diameter_m: f64, largest_class: usize) -> Result<(), String> {
+    /// Checks the table; `gas_3d` says whether the scene is the 3D bed.
+    pub fn validate(
+        &self,
+        smallest_diameter_m: f64,
+        largest_class: usize,
+        gas_3d: bool,
+    ) -> Result<(), String> {
         let positive = |key: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -185,6 +199,18 @@ impl BedSpec {
             if !(2..=4096).contains(&n) {
                 return Err(format!("`bed.{key}` = {n}: must be in 2..=4096"));
             }
+        }
+        if gas_3d && !(2..=4096).contains(&self.cells_y) {
+            return Err(format!(
+                "`bed.cells_y` = {}: the 3D bed (`scene.model = \"bed3d\"`) resolves the gas across the depth; must be in 2..=4096",
+                self.cells_y
+            ));
+        }
+        if !gas_3d && self.cells_y != 1 {
+            return Err(format!(
+                "`bed.cells_y` = {}: the pseudo-3D bed has one gas cell across the depth; remove the key, or set `scene.model = \"bed3d\"` for gas in 3D",
+                self.cells_y
+            ));
         }
         let largest_d = smallest_diameter_m * (largest_class.max(1) as f64).cbrt();
         if self.depth_m < largest_d * 1.01 {

@@ -28,7 +28,7 @@ pub struct Scene {
     pub particles: Particles,
     /// Present when `scene.model = "well-mixed"`.
     pub well_mixed: Option<WellMixed>,
-    /// Present when `scene.model = "pseudo3d-bed"`.
+    /// Present when `scene.model = "pseudo3d-bed"` or `"bed3d"`.
     pub bed: Option<BedSpec>,
     /// Collision parameters of a bed scene (the study's text when absent).
     pub contact: Option<ContactSpec>,
@@ -91,6 +91,9 @@ pub enum MicroModel {
     /// The pseudo-3D fluidized bed: hard spheres in 3D, gas in 2D [MODEL.md §2].
     #[serde(rename = "pseudo3d-bed")]
     Pseudo3dBed,
+    /// The 3D fluidized bed: the same spheres, gas in 3D [MODEL.md §4].
+    #[serde(rename = "bed3d")]
+    Bed3d,
 }
 
 impl MicroModel {
@@ -98,7 +101,13 @@ impl MicroModel {
         match self {
             MicroModel::WellMixed => "well-mixed",
             MicroModel::Pseudo3dBed => "pseudo3d-bed",
+            MicroModel::Bed3d => "bed3d",
         }
+    }
+
+    /// A fluidized bed (gas in 2D or 3D), read from `[bed]` and `[contact]`.
+    pub fn is_bed(self) -> bool {
+        matches!(self, MicroModel::Pseudo3dBed | MicroModel::Bed3d)
     }
 }
 
@@ -456,11 +465,18 @@ impl Scene {
                     ));
                 }
             }
-            MicroModel::Pseudo3dBed => {
-                let b = self.bed.as_ref().ok_or(
-                    "`scene.model` = \"pseudo3d-bed\" needs a [bed] table (width_m, height_m, depth_m, cells_x, cells_z, inflow_m_s, ...); see scenes/pseudo3d-*.toml",
+            MicroModel::Pseudo3dBed | MicroModel::Bed3d => {
+                let b = self.bed.as_ref().ok_or_else(|| {
+                    format!(
+                        "`scene.model` = \"{}\" needs a [bed] table (width_m, height_m, depth_m, cells_x, cells_z, inflow_m_s, ...); see scenes/pseudo3d-*.toml and scenes/bed3d-*.toml",
+                        self.scene.model.name()
+                    )
+                })?;
+                b.validate(
+                    p.smallest_diameter_m,
+                    p.initial_counts.len(),
+                    self.scene.model == MicroModel::Bed3d,
                 )?;
-                b.validate(p.smallest_diameter_m, p.initial_counts.len())?;
                 let smallest_class = p.initial_counts.iter().position(|&n| n > 0).unwrap_or(0) + 1;
                 self.contact_spec()
                     .validate(p.density_kg_m3 * self.v0_m3() * smallest_class as f64)?;
@@ -472,11 +488,9 @@ impl Scene {
                 self.scene.model.name()
             ));
         }
-        if self.scene.model != MicroModel::Pseudo3dBed
-            && (self.bed.is_some() || self.contact.is_some())
-        {
+        if !self.scene.model.is_bed() && (self.bed.is_some() || self.contact.is_some()) {
             return Err(format!(
-                "[bed] and [contact] are only read when `scene.model` = \"pseudo3d-bed\" (here \"{}\"); remove them",
+                "[bed] and [contact] are only read when `scene.model` = \"pseudo3d-bed\" or \"bed3d\" (here \"{}\"); remove them",
                 self.scene.model.name()
             ));
         }

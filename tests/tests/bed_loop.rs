@@ -128,6 +128,53 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The 3D bed (gas in 3D) runs through the same loop: the run says
+/// `bed3d`, the windows carry its collisions and pressure drop, the gas
+/// grid on the bus is the depth-averaged front view (5 × 15 cells), and the
+/// PBE replays bit for bit.
+#[test]
+fn a_3d_bed_scene_runs_through_the_coupled_loop() {
+    let dir = scratch("bed3d");
+    let scene_path = repo().join("scenes/bed3d-mini.toml");
+    let scene = Scene::from_file(&scene_path).unwrap();
+    live(
+        &scene_path,
+        &dir,
+        &format!("e2e-bed3d-{}", std::process::id()),
+    );
+    let mcap = dir.join("run.mcap");
+    let rec = Recording::open(&mcap).unwrap();
+    common::assert_gapless(&rec, "3D bed run");
+    let run_desc: RunDescription = rec.messages(RUN).unwrap().pop().unwrap().1;
+    assert_eq!(run_desc.model, "bed3d");
+    assert_eq!(run_desc.bed.depth_m, 0.03);
+    let stats: Vec<StatsWindow> = rec
+        .messages(STATS)
+        .unwrap()
+        .into_iter()
+        .map(|(_, m)| m)
+        .collect();
+    assert_eq!(stats.len(), scene.windows() as usize);
+    for w in &stats {
+        let collisions: u64 = w.pairs.iter().map(|p| p.collisions).sum();
+        assert!(
+            collisions > 1000,
+            "window {}: {collisions} collisions",
+            w.window
+        );
+        assert!(w.pressure_drop_pa > 50.0, "{}", w.pressure_drop_pa);
+    }
+    let (_, gas) = rec.messages(GAS).unwrap().pop().unwrap();
+    assert_eq!((gas.column_count, gas.cell_stride), (5, 12));
+    assert_eq!(gas.data.len(), 5 * 15 * 12);
+    assert_eq!(
+        rec.messages(KERNEL).unwrap().len(),
+        scene.windows() as usize
+    );
+    common::assert_replays_bit_for_bit(&mcap);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `micro-dpm snapshot` writes one PNG front view per requested time, at
 /// the requested resolution, with particles drawn on the background.
 #[test]
