@@ -383,24 +383,37 @@ fn eta_range(rows: &[&Row]) -> (f64, f64) {
     ((lo - pad).max(0.0), hi + pad)
 }
 
-/// η (ML, batch-means bars) against the number of classes: a panel per N0,
-/// a line per criterion [the study's figure].
+/// The bed a study scene runs in, from its name: the 3D bed's scenes are
+/// `bed3d-…`, the others pseudo-3D.
+pub fn bed_of(scene: &str) -> &'static str {
+    if scene.starts_with("bed3d") {
+        "3D bed"
+    } else {
+        "pseudo-3D"
+    }
+}
+
+/// η (ML, batch-means bars) against the number of classes: a panel per bed
+/// and N0, a line per criterion [the study's figure].
 fn plot_vs_classes(rows: &[Row], path: &Path) -> Result<()> {
     crate::report::font()?;
-    let n0s: BTreeSet<u64> = rows.iter().map(|r| r.n0).collect();
+    let n0s: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(&r.scene), r.n0)).collect();
     let panels = n0s.len().max(1);
     let root = SVGBackend::new(path, (420 * panels as u32, 400)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((1, panels));
     let crits = criteria(rows);
-    for (area, n0) in areas.iter().zip(&n0s) {
-        let mine: Vec<&Row> = rows.iter().filter(|r| r.n0 == *n0).collect();
+    for (area, (bed, n0)) in areas.iter().zip(&n0s) {
+        let mine: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.n0 == *n0 && bed_of(&r.scene) == *bed)
+            .collect();
         let (lo, hi) = eta_range(&mine);
         let (cmin, cmax) = mine.iter().fold((usize::MAX, 0), |a, r| {
             (a.0.min(r.classes), a.1.max(r.classes))
         });
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("N0 = {n0}"), ("sans-serif", 18))
+            .caption(format!("{bed}, N0 = {n0}"), ("sans-serif", 18))
             .margin(10)
             .x_label_area_size(35)
             .y_label_area_size(55)
@@ -507,6 +520,9 @@ mod tests {
         );
         assert_eq!(criterion_of("pseudo3d-n5000-i14-lognormal"), "lognormal");
         assert_eq!(criterion_of("pseudo3d-mini"), "pseudo3d-mini");
+        assert_eq!(criterion_of("bed3d-n15000-i5-equal-volume"), "equal-volume");
+        assert_eq!(bed_of("bed3d-n15000-i5-equal-volume"), "3D bed");
+        assert_eq!(bed_of("pseudo3d-n15000-i5-equal-volume"), "pseudo-3D");
     }
 
     #[test]

@@ -339,6 +339,7 @@ impl HardSpheres {
             &self.alive,
             self.size,
             2.0 * r_max + 4.0 * v_max * dt,
+            1,
         );
         let mut pairs: Vec<(u32, u32)> = Vec::new();
         for j in (0..self.len()).filter(|&j| self.outrun[j] && self.alive[j]) {

@@ -8,28 +8,31 @@
 use crate::collision::Vec3;
 
 /// A neighbour list in CSR form, both directions: the neighbours of i are
-/// `nbr[start[i]..start[i + 1]]`, ascending in index within a cell.
+/// `nbr[start[i]..start[i + 1]]`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct NeighbourList {
     pub start: Vec<usize>,
     pub nbr: Vec<u32>,
 }
 
-/// Live spheres sorted into cells at least `width` wide: the 27 cells
-/// around a point hold every sphere whose centre is within `width` of it.
+/// Live spheres sorted into cells at least `width` wide: the (2 span + 1)³
+/// cells around a point hold every sphere whose centre is within
+/// `span · width` of it.
 pub struct CellGrid {
     size: Vec3,
     dims: [usize; 3],
+    span: usize,
     cell_start: Vec<usize>,
     order: Vec<u32>,
 }
 
 impl CellGrid {
-    pub fn new(x: &[Vec3], alive: &[bool], size: Vec3, width: f64) -> Self {
+    pub fn new(x: &[Vec3], alive: &[bool], size: Vec3, width: f64, span: usize) -> Self {
         let dims = [0, 1, 2].map(|a| ((size[a] / width).floor() as usize).max(1));
         let mut grid = CellGrid {
             size,
             dims,
+            span,
             cell_start: vec![0; dims[0] * dims[1] * dims[2] + 1],
             order: Vec::new(),
         };
@@ -73,11 +76,12 @@ impl CellGrid {
         (c[0] * self.dims[1] + c[1]) * self.dims[2] + c[2]
     }
 
-    /// Calls `f` with every sphere in the 27 cells around `p`, cell by cell
+    /// Calls `f` with every sphere in the cells around `p`, cell by cell
     /// in a fixed order.
     pub fn for_each_near(&self, p: &Vec3, mut f: impl FnMut(usize)) {
         let c = self.cell_of(p);
-        let span = |a: usize| c[a].saturating_sub(1)..=(c[a] + 1).min(self.dims[a] - 1);
+        let s = self.span;
+        let span = |a: usize| c[a].saturating_sub(s)..=(c[a] + s).min(self.dims[a] - 1);
         for qa in span(0) {
             for qb in span(1) {
                 for qc in span(2) {
@@ -91,12 +95,16 @@ impl CellGrid {
     }
 }
 
-/// Particles per parallel task of a build (a fixed size, so that the list
+/// Cells per parallel task of a build (a fixed number, so that the list
 /// does not depend on the number of threads).
-const CHUNK: usize = 1024;
+const CELLS_PER_TASK: usize = 64;
 
 /// The pairs of live spheres (`alive`) in the box `size` whose gap is
-/// below `skin`; the particles' lists are found in parallel.
+/// below `skin`. Each pair is found once, by the half-shell method: the
+/// spheres are copied in cell order, and each cell is paired with itself
+/// and the 13 neighbour cells ahead of it, so every candidate is read once
+/// and from memory in cell order; in parallel over fixed blocks of cells.
+/// The lists are then filled in both directions, in pair order.
 pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) -> NeighbourList {
     use rayon::prelude::*;
     let n = x.len();
@@ -106,38 +114,88 @@ pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) 
         .filter(|(_, a)| **a)
         .map(|(r, _)| *r)
         .fold(0.0, f64::max);
-    let grid = CellGrid::new(x, alive, size, 2.0 * r_max + skin);
-    let parts: Vec<(Vec<u32>, Vec<usize>)> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|chunk| {
-            let range = chunk * CHUNK..((chunk + 1) * CHUNK).min(n);
-            let mut nbr = Vec::with_capacity(range.len() * 16);
-            let mut ends = Vec::with_capacity(range.len());
-            for i in range {
-                if alive[i] {
-                    grid.for_each_near(&x[i], |j| {
-                        let reach = radius[i] + radius[j] + skin;
-                        if j != i && (x[i] - x[j]).norm_squared() < reach * reach {
-                            nbr.push(j as u32);
-                        }
-                    });
-                }
-                ends.push(nbr.len());
-            }
-            (nbr, ends)
+    let grid = CellGrid::new(x, alive, size, 2.0 * r_max + skin, 1);
+    // position and radius in cell order
+    let sorted: Vec<[f64; 4]> = grid
+        .order
+        .iter()
+        .map(|&i| {
+            let (p, r) = (x[i as usize], radius[i as usize]);
+            [p.x, p.y, p.z, r + 0.5 * skin]
         })
         .collect();
-    let mut list = NeighbourList {
-        start: Vec::with_capacity(n + 1),
-        nbr: Vec::with_capacity(parts.iter().map(|p| p.0.len()).sum()),
-    };
-    list.start.push(0);
-    for (nbr, ends) in parts {
-        let base = list.nbr.len();
-        list.start.extend(ends.iter().map(|e| base + e));
-        list.nbr.extend(nbr);
+    let [nx, ny, nz] = grid.dims;
+    let ncell = nx * ny * nz;
+    // the 13 offsets ahead of a cell, lexicographically
+    let mut ahead = Vec::with_capacity(13);
+    for da in -1i64..=1 {
+        for db in -1i64..=1 {
+            for dc in -1i64..=1 {
+                if (da, db, dc) > (0, 0, 0) {
+                    ahead.push([da, db, dc]);
+                }
+            }
+        }
     }
-    list
+    let close = |a: &[f64; 4], b: &[f64; 4]| {
+        let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+        let reach = a[3] + b[3];
+        dx * dx + dy * dy + dz * dz < reach * reach
+    };
+    let parts: Vec<Vec<(u32, u32)>> = (0..ncell.div_ceil(CELLS_PER_TASK))
+        .into_par_iter()
+        .map(|task| {
+            let mut pairs = Vec::new();
+            for c in task * CELLS_PER_TASK..((task + 1) * CELLS_PER_TASK).min(ncell) {
+                let (ca, cb, cc) = (c / (ny * nz), (c / nz) % ny, c % nz);
+                let own = grid.cell_start[c]..grid.cell_start[c + 1];
+                for sa in own.clone() {
+                    let a = &sorted[sa];
+                    for sb in sa + 1..own.end {
+                        if close(a, &sorted[sb]) {
+                            pairs.push((grid.order[sa], grid.order[sb]));
+                        }
+                    }
+                    for d in &ahead {
+                        let q = [ca as i64 + d[0], cb as i64 + d[1], cc as i64 + d[2]];
+                        if q[0] < 0
+                            || q[1] < 0
+                            || q[2] < 0
+                            || q[0] >= nx as i64
+                            || q[1] >= ny as i64
+                            || q[2] >= nz as i64
+                        {
+                            continue;
+                        }
+                        let f = grid.flat([q[0] as usize, q[1] as usize, q[2] as usize]);
+                        for sb in grid.cell_start[f]..grid.cell_start[f + 1] {
+                            if close(a, &sorted[sb]) {
+                                pairs.push((grid.order[sa], grid.order[sb]));
+                            }
+                        }
+                    }
+                }
+            }
+            pairs
+        })
+        .collect();
+    let mut start = vec![0usize; n + 1];
+    for &(i, j) in parts.iter().flatten() {
+        start[i as usize + 1] += 1;
+        start[j as usize + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut nbr = vec![0u32; start[n]];
+    for &(i, j) in parts.iter().flatten() {
+        nbr[fill[i as usize]] = j;
+        fill[i as usize] += 1;
+        nbr[fill[j as usize]] = i;
+        fill[j as usize] += 1;
+    }
+    NeighbourList { start, nbr }
 }
 
 #[cfg(test)]

@@ -257,21 +257,7 @@ pub fn scene_files() -> Vec<(String, String)> {
     });
     // aggregation runs: from 3 s to 30 s, p = 0.001
     for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
-        runs.push(Run {
-            name: format!("pseudo3d-aggregation-n15000-i10-{criterion}"),
-            comment: format!(
-                "Aggregation run: N0 = 15000, 10 classes, {}; random coalescence with p = 0.001 from 3 s to 30 s [MODEL.md §2.5].",
-                criterion.replace('-', " ")
-            ),
-            counts: criterion_counts(15000, 10, k),
-            criterion: Some(criterion),
-            statistics_from_s: 3.0,
-            aggregation_from_s: 3.0,
-            end_s: 30.0,
-            aggregation_probability: 0.001,
-            contact: TEXT_CONTACT,
-            bed: Geometry::Pseudo3d,
-        });
+        runs.push(aggregation_run(Geometry::Pseudo3d, criterion, k));
     }
     // the 3D bed: N0 = 15000, equal number and equal volume, the three
     // class counts, and the two aggregation runs
@@ -294,25 +280,39 @@ pub fn scene_files() -> Vec<(String, String)> {
                 bed: Geometry::Bed3d,
             });
         }
-        runs.push(Run {
-            name: format!("bed3d-aggregation-n15000-i10-{criterion}"),
-            comment: format!(
-                "Aggregation run, 3D bed (gas in 3D): N0 = 15000, 10 classes, {}; random coalescence with p = 0.001 from 3 s to 30 s (the study ends one 3D run at 22 s) [MODEL.md §2.5].",
-                criterion.replace('-', " ")
-            ),
-            counts: criterion_counts(15000, 10, k),
-            criterion: Some(criterion),
-            statistics_from_s: 3.0,
-            aggregation_from_s: 3.0,
-            end_s: 30.0,
-            aggregation_probability: 0.001,
-            contact: TEXT_CONTACT,
-            bed: Geometry::Bed3d,
-        });
+        runs.push(aggregation_run(Geometry::Bed3d, criterion, k));
     }
     runs.iter()
         .map(|r| (format!("{}.toml", r.name), render(r)))
         .collect()
+}
+
+/// An aggregation run of N0 = 15000 in 10 classes: random coalescence with
+/// p = 0.001 from 3 s to 30 s [MODEL.md §2.5].
+fn aggregation_run(bed: Geometry, criterion: &'static str, k: u32) -> Run<'static> {
+    let (prefix, label, note) = match bed {
+        Geometry::Pseudo3d => ("pseudo3d", "", ""),
+        Geometry::Bed3d => (
+            "bed3d",
+            ", 3D bed (gas in 3D)",
+            " (the study ends one 3D run at 22 s)",
+        ),
+    };
+    Run {
+        name: format!("{prefix}-aggregation-n15000-i10-{criterion}"),
+        comment: format!(
+            "Aggregation run{label}: N0 = 15000, 10 classes, {}; random coalescence with p = 0.001 from 3 s to 30 s{note} [MODEL.md §2.5].",
+            criterion.replace('-', " ")
+        ),
+        counts: criterion_counts(15000, 10, k),
+        criterion: Some(criterion),
+        statistics_from_s: 3.0,
+        aggregation_from_s: 3.0,
+        end_s: 30.0,
+        aggregation_probability: 0.001,
+        contact: TEXT_CONTACT,
+        bed,
+    }
 }
 
 /// A discretised log-normal number distribution over classes 1..=classes.

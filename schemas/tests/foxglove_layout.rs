@@ -67,10 +67,29 @@ fn the_foxglove_layout_matches_the_channels() {
     ids.sort();
     configured.sort();
     assert_eq!(ids, configured, "placed panels vs configured panels");
-    for kind in ["3D", "Plot", "RawMessages"] {
+    for kind in ["3D", "Plot", "RawMessages", "RosOut"] {
         assert!(
             ids.iter().any(|id| id.starts_with(&format!("{kind}!"))),
             "no {kind} panel"
+        );
+    }
+    // a panel id is `<type>!<name>`, the type one of the app's built-in
+    // panels (Foxglove's and Lichtblick's panel catalogue,
+    // packages/suite-base/src/panels/index.ts); the Log panel's type is
+    // `RosOut`, and an unknown type opens as an empty placeholder
+    const PANEL_TYPES: [&str; 6] = [
+        "3D",
+        "Plot",
+        "RawMessages",
+        "RosOut",
+        "Table",
+        "StateTransitions",
+    ];
+    for id in &ids {
+        let kind = id.split('!').next().unwrap();
+        assert!(
+            PANEL_TYPES.contains(&kind),
+            "{id}: `{kind}` is not a built-in panel type"
         );
     }
 
@@ -155,6 +174,16 @@ fn the_foxglove_layout_matches_the_channels() {
             }
         } else if id.starts_with("RawMessages!") {
             schema_of(panel["topicPath"].as_str().unwrap());
+        } else if id.starts_with("RosOut!") {
+            // the Log panel's config: search terms, level, its topic
+            assert!(panel["searchTerms"].is_array() && panel["minLogLevel"].is_u64());
+            let topic = panel["topicToRender"].as_str().unwrap();
+            let channel = CHANNELS.iter().find(|c| c.topic == topic);
+            assert_eq!(
+                channel.map(|c| c.schema_name),
+                Some("foxglove.Log"),
+                "{id}: {topic}"
+            );
         }
     }
 }
