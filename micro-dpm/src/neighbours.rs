@@ -151,9 +151,12 @@ pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) 
                 let own = grid.cell_start[c]..grid.cell_start[c + 1];
                 for sa in own.clone() {
                     let a = &sorted[sa];
-                    for sb in sa + 1..own.end {
-                        if close(a, &sorted[sb]) {
-                            pairs.push((grid.order[sa], grid.order[sb]));
+                    for (b, &j) in sorted[sa + 1..own.end]
+                        .iter()
+                        .zip(&grid.order[sa + 1..own.end])
+                    {
+                        if close(a, b) {
+                            pairs.push((grid.order[sa], j));
                         }
                     }
                     for d in &ahead {
@@ -168,9 +171,10 @@ pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) 
                             continue;
                         }
                         let f = grid.flat([q[0] as usize, q[1] as usize, q[2] as usize]);
-                        for sb in grid.cell_start[f]..grid.cell_start[f + 1] {
-                            if close(a, &sorted[sb]) {
-                                pairs.push((grid.order[sa], grid.order[sb]));
+                        let cell = grid.cell_start[f]..grid.cell_start[f + 1];
+                        for (b, &j) in sorted[cell.clone()].iter().zip(&grid.order[cell]) {
+                            if close(a, b) {
+                                pairs.push((grid.order[sa], j));
                             }
                         }
                     }
