@@ -520,6 +520,96 @@ impl HardSpheres {
         })
     }
 
+    /// Every particle's earliest event in a step of length `dt` that starts
+    /// now (all particles at their step-start positions): what
+    /// [`Self::next_event`] gives each one, but with each listed pair's
+    /// contact time computed once, for both partners, in parallel over
+    /// fixed chunks of particles; equal times go to the lower partner index.
+    fn first_events(&self, dt: f64) -> Vec<Event> {
+        const CHUNK: usize = 1024;
+        let n = self.len();
+        if !self.grown.is_empty() {
+            return (0..n)
+                .into_par_iter()
+                .filter(|&i| self.alive[i])
+                .filter_map(|i| self.next_event(i, 0.0, dt))
+                .collect();
+        }
+        let mover = |i: usize| Mover {
+            x: self.x[i],
+            v: self.v[i],
+            radius: self.radius[i],
+        };
+        let meets: Vec<Vec<(f64, u32, u32)>> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let mut out = Vec::new();
+                for i in (c * CHUNK..((c + 1) * CHUNK).min(n)).filter(|&i| self.alive[i]) {
+                    let a = mover(i);
+                    for &j in &self.nbr[self.nbr_start[i]..self.nbr_start[i + 1]] {
+                        let j = j as usize;
+                        if j > i
+                            && self.alive[j]
+                            && let Some(tau) = self.time_to(&a, j, 0.0, dt)
+                            && tau <= dt
+                        {
+                            out.push((tau, i as u32, j as u32));
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        let offer = |best: &mut Option<(f64, u32)>, t: f64, partner: u32| {
+            if best.is_none_or(|b| t < b.0 || (t == b.0 && partner < b.1)) {
+                *best = Some((t, partner));
+            }
+        };
+        // a particle that outran the list takes its partners from `extra`
+        let mut best: Vec<Option<(f64, u32)>> = vec![None; n];
+        for &(t, i, j) in meets.iter().flatten() {
+            if !self.outrun[i as usize] {
+                offer(&mut best[i as usize], t, j);
+            }
+            if !self.outrun[j as usize] {
+                offer(&mut best[j as usize], t, i);
+            }
+        }
+        (0..n)
+            .into_par_iter()
+            .filter(|&i| self.alive[i])
+            .filter_map(|i| {
+                let mut b = best[i];
+                let a = mover(i);
+                for &j in &self.extra[self.extra_start[i]..self.extra_start[i + 1]] {
+                    if self.alive[j as usize]
+                        && let Some(tau) = self.time_to(&a, j as usize, 0.0, dt)
+                        && tau <= dt
+                    {
+                        offer(&mut b, tau, j);
+                    }
+                }
+                if let Some((tau, wall)) = self.wall_time(i, 0.0)
+                    && tau <= dt
+                    && b.is_none_or(|b| tau < b.0)
+                {
+                    b = Some((tau, wall));
+                }
+                b.map(|(t, j)| Event {
+                    t,
+                    i: i as u32,
+                    j,
+                    ci: self.counter[i],
+                    cj: if j >= WALL {
+                        0
+                    } else {
+                        self.counter[j as usize]
+                    },
+                })
+            })
+            .collect()
+    }
+
     fn sphere(&self, i: usize) -> Sphere {
         Sphere {
             x: self.x[i],
@@ -600,11 +690,7 @@ impl HardSpheres {
         let mut clock = Instant::now();
         self.cover_pairs(dt);
         PhaseTimes::lap(&mut self.times.list_build_s, &mut clock);
-        let first: Vec<Event> = (0..self.len())
-            .into_par_iter()
-            .filter(|&i| self.alive[i])
-            .filter_map(|i| self.next_event(i, 0.0, dt))
-            .collect();
+        let first = self.first_events(dt);
         self.queue = BinaryHeap::from(first);
         PhaseTimes::lap(&mut self.times.prediction_s, &mut clock);
         while let Some(e) = self.queue.pop() {
@@ -770,5 +856,69 @@ impl HardSpheres {
             .filter(|&i| self.alive[i])
             .map(|i| self.v[i] * self.mass[i])
             .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The step's first prediction, pair by pair, gives every particle the
+    /// same earliest event time as predicting each particle on its own,
+    /// including the fast ones that take their partners from the search.
+    #[test]
+    fn the_first_prediction_pair_by_pair_equals_the_per_particle_one() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let size = Vec3::new(0.02, 0.006, 0.02);
+        let mut bodies = Vec::new();
+        for ix in 0..9 {
+            for iy in 0..2 {
+                for iz in 0..9 {
+                    let k = bodies.len();
+                    let speed = if k % 37 == 3 { 1.5 } else { 0.3 };
+                    let mut v = Vec3::new(rng.random(), rng.random(), rng.random());
+                    v = (v - Vec3::new(0.5, 0.5, 0.5)).normalize() * speed;
+                    bodies.push(Body {
+                        x: Vec3::new(
+                            1.1e-3 + ix as f64 * 2.1e-3,
+                            1.5e-3 + iy as f64 * 3.0e-3,
+                            1.1e-3 + iz as f64 * 2.1e-3,
+                        ),
+                        v,
+                        radius: 0.5e-3 * (1.0 + (k % 3) as f64).cbrt() * 0.95,
+                        mass: 1e-6,
+                        class: 1,
+                    });
+                }
+            }
+        }
+        let mut s = HardSpheres::new(size, Contact::STUDY_TEXT, 0.0, 1000, &bodies);
+        let mut log = Vec::new();
+        let mut compared = 0;
+        for _ in 0..40 {
+            let dt = 4e-4;
+            s.cover_pairs(dt);
+            let mut pairwise: Vec<(u32, f64)> =
+                s.first_events(dt).iter().map(|e| (e.i, e.t)).collect();
+            let mut single: Vec<(u32, f64)> = (0..s.len())
+                .filter_map(|i| s.next_event(i, 0.0, dt))
+                .map(|e| (e.i, e.t))
+                .collect();
+            pairwise.sort_by(|a, b| a.0.cmp(&b.0));
+            single.sort_by(|a, b| a.0.cmp(&b.0));
+            assert_eq!(pairwise, single);
+            compared += single.len();
+            s.step(dt, |_, _| false, &mut log).unwrap();
+        }
+        assert!(
+            s.outrun_searches > 0,
+            "the fast ones should outrun the list"
+        );
+        assert!(
+            compared > 500 && log.len() > 100,
+            "{compared} events, {} collisions",
+            log.len()
+        );
     }
 }
