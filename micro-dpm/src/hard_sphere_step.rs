@@ -905,8 +905,8 @@ mod tests {
                 .filter_map(|i| s.next_event(i, 0.0, dt))
                 .map(|e| (e.i, e.t))
                 .collect();
-            pairwise.sort_by(|a, b| a.0.cmp(&b.0));
-            single.sort_by(|a, b| a.0.cmp(&b.0));
+            pairwise.sort_by_key(|a| a.0);
+            single.sort_by_key(|a| a.0);
             assert_eq!(pairwise, single);
             compared += single.len();
             s.step(dt, |_, _| false, &mut log).unwrap();
