@@ -58,12 +58,12 @@ fn scene(path: &str) -> Scene {
     Scene::from_file(&p).unwrap()
 }
 
-/// The bed carries its weight: over the average, the pressure drop less
-/// the gas's momentum flux, corrected for the particles' momentum change
-/// over the window (a window of a bubbling bed is not quite steady), is
-/// the weight over the cross-section within 3 % (what is left is carried
-/// by the walls); the raw pressure drop is within 5 %.
-fn assert_carries_weight(a: &Averages) {
+/// The bed carries its weight: the time-averaged pressure drop is the
+/// weight over the cross-section within `raw_tolerance`, and the pressure
+/// drop less the gas's momentum flux, corrected for the particles'
+/// momentum change over the window (a window of a bubbling bed is not
+/// quite steady), within 3 % (what is left is carried by the walls).
+fn assert_carries_weight(a: &Averages, raw_tolerance: f64) {
     let report = format!(
         "ΔP = {:.1} Pa, weight/area = {:.1} Pa ({:+.1} %); walls {:.1} Pa, gas momentum flux {:.1} Pa, particle momentum change {:.1} Pa",
         a.pressure_drop,
@@ -79,7 +79,7 @@ fn assert_carries_weight(a: &Averages) {
         "{report}"
     );
     assert!(
-        (a.pressure_drop - a.weight).abs() < 0.05 * a.weight,
+        (a.pressure_drop - a.weight).abs() < raw_tolerance * a.weight,
         "{report}"
     );
 }
@@ -111,14 +111,15 @@ fn assert_budgets_close(a: &Averages) -> f64 {
 }
 
 /// 4500 spheres fluidized at 2.4 m/s with frictionless contacts, averaged
-/// over 1 s after 1 s of start-up (measured: ΔP 374.6 Pa against 386.8 Pa,
-/// walls 5.0 Pa, gas momentum flux −2.0 Pa, the rest the bed's momentum
-/// change; an earlier build's trajectory gave 382.1 Pa: 1 s of a bubbling
-/// bed averages its fluctuations to ~2 %).
+/// over 2 s after 1 s of start-up: ΔP = weight/area within 3 % (measured:
+/// 380.6 Pa against 386.8 Pa, −1.6 %; walls 4.3 Pa, gas momentum flux
+/// −1.9 Pa, the bed's momentum change −3.0 Pa). Averaged over 1 s the
+/// same bed gave −1.2 % with one build's trajectory and −3.1 % with
+/// another's: a bubbling bed needs the longer average.
 #[test]
 fn the_time_averaged_pressure_drop_equals_the_weight() {
     let a = run(&scene("tests/data/pressure-drop.toml"));
-    assert_carries_weight(&a);
+    assert_carries_weight(&a, 0.03);
 }
 
 /// The mini bed (friction 0.3, so the walls carry ~5 % of the weight):
@@ -149,9 +150,10 @@ fn the_momentum_budgets_of_both_phases_close() {
 /// after 0.5 s of start-up. Here the jet entering the dense bottom layer
 /// decelerates: the gas's momentum flux takes −1.4 % off the pressure
 /// drop at the lowest cell centre and the bottom wall carries 2 % (measured:
-/// ΔP 242.5 Pa, flux −3.4 Pa, walls 5.1 Pa, weight/area 250.6 Pa). The bed
-/// carries its weight as the pseudo-3D one does, and the particles'
-/// budget closes to round-off and the gas's within 2 % of the weight.
+/// ΔP 242.5 Pa, flux −3.4 Pa, walls 5.1 Pa, weight/area 250.6 Pa, −3.2 %).
+/// So ΔP is the weight within 5 %, and corrected as in the pseudo-3D bed
+/// within 3 %; the particles' budget closes to round-off and the gas's
+/// within 2 % of the weight.
 #[test]
 fn the_3d_bed_carries_its_weight_and_its_budgets_close() {
     let mut s = scene("../scenes/bed3d-mini.toml");
@@ -160,6 +162,6 @@ fn the_3d_bed_carries_its_weight_and_its_budgets_close() {
     s.bed.as_mut().unwrap().aggregation_probability = 0.0;
     s.contact.as_mut().unwrap().friction = 0.0;
     let a = run(&s);
-    assert_carries_weight(&a);
+    assert_carries_weight(&a, 0.05);
     assert_budgets_close(&a);
 }
