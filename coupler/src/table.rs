@@ -56,9 +56,20 @@ pub struct Row {
     pub wall_s: f64,
 }
 
+/// Collisions per particle per flow step above which a bed's contacts are
+/// enduring, not binary: a fluidized bed counts ~0.1 (800 per particle per
+/// second at δt = 1e-4 s), a packed one tens of times more.
+pub const ENDURING_CONTACTS: f64 = 1.0;
+
 const HEADER: &str = "scene,n0,classes,criterion,solids_volume_m3,statistics_from_s,end_s,windows,collisions,eta_ml_per_s,eta_ml_lo,eta_ml_hi,eta_batch_lo,eta_batch_hi,eta_ls_per_s,eta_ls_rel_err,mean_bed_height_m,wall_s";
 
 impl Row {
+    /// Collisions per particle per flow step `dt_s` over the statistics.
+    pub fn collisions_per_particle_step(&self, dt_s: f64) -> f64 {
+        let steps = (self.end_s - self.statistics_from_s) / dt_s;
+        self.collisions as f64 / (self.n0 as f64 * steps.max(1.0))
+    }
+
     fn csv(&self) -> String {
         format!(
             "{},{},{},{},{:e},{},{},{},{},{},{},{},{},{},{},{},{},{:.1}",
@@ -346,10 +357,26 @@ pub fn table(args: TableArgs) -> Result<()> {
     std::fs::write(&tmp, text)
         .and_then(|()| std::fs::rename(&tmp, &csv))
         .with_context(|| format!("writing {}", csv.display()))?;
+    // rows of packed beds: counted, but not a shear collision rate
+    let mut plotted = Vec::new();
+    for r in &rows {
+        let dt = sources
+            .iter()
+            .find(|s| s.scene.scene.name == r.scene)
+            .and_then(|s| s.scene.bed.as_ref())
+            .map(|b| b.flow_step_s);
+        match dt.map(|dt| r.collisions_per_particle_step(dt)) {
+            Some(rate) if rate > ENDURING_CONTACTS => eprintln!(
+                "coupler table: warning: {}: {rate:.2} collisions per particle per flow step, the mark of enduring contacts (a packed, defluidized region) rather than binary collisions; its η counts that chatter, not a shear collision rate, and is left out of the figures. Hard spheres fail there: run it with soft spheres (`contact.model = \"soft-sphere\"`).",
+                r.scene
+            ),
+            _ => plotted.push(r.clone()),
+        }
+    }
     let svg = args.out.join("eta-vs-classes.svg");
-    plot_vs_classes(&rows, &svg)?;
+    plot_vs_classes(&plotted, &svg)?;
     let svg2 = args.out.join("eta-vs-volume.svg");
-    plot_vs_volume(&rows, &svg2)?;
+    plot_vs_volume(&plotted, &svg2)?;
     println!("{}", csv.display());
     println!("{}", svg.display());
     println!("{}", svg2.display());
@@ -549,5 +576,15 @@ mod tests {
         };
         let back = Row::parse(&r.csv(), Path::new("t.csv"), 2).unwrap();
         assert_eq!(back, r);
+        // 123456 collisions of 5000 particles over 1e4 steps: fluidized
+        assert!((r.collisions_per_particle_step(1e-4) - 2.46912e-3).abs() < 1e-12);
+        // the N0 = 15000, I = 15 equal-number bed of the 1-2 s table:
+        // 857,824,823 collisions, packed
+        let packed = Row {
+            n0: 15000,
+            collisions: 857_824_823,
+            ..r
+        };
+        assert!(packed.collisions_per_particle_step(1e-4) > 5.0 * ENDURING_CONTACTS);
     }
 }
