@@ -507,7 +507,13 @@ impl HardSpheres {
         {
             best = Some((now + tau, wall));
         }
-        best.map(|(t, j)| Event {
+        best.map(|(t, j)| self.event(i, t, j))
+    }
+
+    /// i's event at time `t` with partner (or wall code) `j`, stamped with
+    /// the collision counters it is valid for.
+    fn event(&self, i: usize, t: f64, j: u32) -> Event {
+        Event {
             t,
             i: i as u32,
             j,
@@ -517,7 +523,7 @@ impl HardSpheres {
             } else {
                 self.counter[j as usize]
             },
-        })
+        }
     }
 
     /// Every particle's earliest event in a step of length `dt` that starts
@@ -595,17 +601,7 @@ impl HardSpheres {
                 {
                     b = Some((tau, wall));
                 }
-                b.map(|(t, j)| Event {
-                    t,
-                    i: i as u32,
-                    j,
-                    ci: self.counter[i],
-                    cj: if j >= WALL {
-                        0
-                    } else {
-                        self.counter[j as usize]
-                    },
-                })
+                b.map(|(t, j)| self.event(i, t, j))
             })
             .collect()
     }
