@@ -9,7 +9,7 @@
 //! over 5–15 s); the intervals say what a shorter run costs. Aggregation
 //! is off: this measures the collision kernel.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -19,7 +19,7 @@ use anyhow::{Context, Result, bail};
 use coupler::feed::Feeder;
 use micro_dpm::Micro;
 use plotters::prelude::*;
-use schemas::scene::SceneSource;
+use schemas::scene::{MicroModel, SceneSource};
 
 /// What the command was asked.
 pub struct TableArgs {
@@ -357,13 +357,21 @@ pub fn table(args: TableArgs) -> Result<()> {
     std::fs::write(&tmp, text)
         .and_then(|()| std::fs::rename(&tmp, &csv))
         .with_context(|| format!("writing {}", csv.display()))?;
-    // rows of packed beds: counted, but not a shear collision rate
+    // each row's bed (for the figures' panels) and flow step; rows of
+    // packed beds are counted, but not a shear collision rate
+    let scenes: BTreeMap<&str, &schemas::scene::Scene> = sources
+        .iter()
+        .map(|s| (s.scene.scene.name.as_str(), &s.scene))
+        .collect();
+    let beds: BTreeMap<String, &'static str> = scenes
+        .iter()
+        .map(|(name, scene)| (name.to_string(), bed_label(scene.scene.model)))
+        .collect();
     let mut plotted = Vec::new();
     for r in &rows {
-        let dt = sources
-            .iter()
-            .find(|s| s.scene.scene.name == r.scene)
-            .and_then(|s| s.scene.bed.as_ref())
+        let dt = scenes
+            .get(r.scene.as_str())
+            .and_then(|s| s.bed.as_ref())
             .map(|b| b.flow_step_s);
         match dt.map(|dt| r.collisions_per_particle_step(dt)) {
             Some(rate) if rate > ENDURING_CONTACTS => eprintln!(
@@ -374,7 +382,7 @@ pub fn table(args: TableArgs) -> Result<()> {
         }
     }
     let svg = args.out.join("eta-vs-classes.svg");
-    plot_vs_classes(&plotted, &svg)?;
+    plot_vs_classes(&plotted, &beds, &svg)?;
     let svg2 = args.out.join("eta-vs-volume.svg");
     plot_vs_volume(&plotted, &svg2)?;
     println!("{}", csv.display());
@@ -410,21 +418,22 @@ fn eta_range(rows: &[&Row]) -> (f64, f64) {
     ((lo - pad).max(0.0), hi + pad)
 }
 
-/// The bed a study scene runs in, from its name: the 3D bed's scenes are
-/// `bed3d-…`, the others pseudo-3D.
-pub fn bed_of(scene: &str) -> &'static str {
-    if scene.starts_with("bed3d") {
-        "3D bed"
-    } else {
-        "pseudo-3D"
+/// The bed a scene's model runs, as the figures' panels name it.
+pub fn bed_label(model: MicroModel) -> &'static str {
+    match model {
+        MicroModel::Bed3d => "3D bed",
+        MicroModel::Pseudo3dBed => "pseudo-3D",
+        MicroModel::WellMixed => "well-mixed",
     }
 }
 
 /// η (ML, batch-means bars) against the number of classes: a panel per bed
-/// and N0, a line per criterion [the study's figure].
-fn plot_vs_classes(rows: &[Row], path: &Path) -> Result<()> {
+/// (`beds`: scene name → bed) and N0, a line per criterion [the study's
+/// figure].
+fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &Path) -> Result<()> {
     crate::report::font()?;
-    let n0s: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(&r.scene), r.n0)).collect();
+    let bed_of = |r: &Row| beds.get(&r.scene).copied().unwrap_or("");
+    let n0s: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(r), r.n0)).collect();
     let panels = n0s.len().max(1);
     let root = SVGBackend::new(path, (420 * panels as u32, 400)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -433,7 +442,7 @@ fn plot_vs_classes(rows: &[Row], path: &Path) -> Result<()> {
     for (area, (bed, n0)) in areas.iter().zip(&n0s) {
         let mine: Vec<&Row> = rows
             .iter()
-            .filter(|r| r.n0 == *n0 && bed_of(&r.scene) == *bed)
+            .filter(|r| r.n0 == *n0 && bed_of(r) == *bed)
             .collect();
         let (lo, hi) = eta_range(&mine);
         let (cmin, cmax) = mine.iter().fold((usize::MAX, 0), |a, r| {
@@ -548,8 +557,8 @@ mod tests {
         assert_eq!(criterion_of("pseudo3d-n5000-i14-lognormal"), "lognormal");
         assert_eq!(criterion_of("pseudo3d-mini"), "pseudo3d-mini");
         assert_eq!(criterion_of("bed3d-n15000-i5-equal-volume"), "equal-volume");
-        assert_eq!(bed_of("bed3d-n15000-i5-equal-volume"), "3D bed");
-        assert_eq!(bed_of("pseudo3d-n15000-i5-equal-volume"), "pseudo-3D");
+        assert_eq!(bed_label(MicroModel::Bed3d), "3D bed");
+        assert_eq!(bed_label(MicroModel::Pseudo3dBed), "pseudo-3D");
     }
 
     #[test]

@@ -342,25 +342,20 @@ impl Bed {
                 velocity[f][a] += vel[a];
             }
         }
+        // (one cell deep, the average is the cell: × 1.0 and hypot(·, 0) are exact)
         let per = 1.0 / g.ny as f64;
-        let average = |sum: f64| if g.ny == 1 { sum } else { sum * per };
         Snapshot {
             t_ns: schemas::sim_time_ns(self.time_s()),
             particles: self.points(),
-            porosity: porosity.iter().map(|&e| average(e) as f32).collect(),
+            porosity: porosity.iter().map(|&e| (e * per) as f32).collect(),
             gas_speed_m_s: velocity
                 .iter()
                 .map(|v| {
-                    let [u, y, w] = v.map(average);
-                    let speed = if g.ny == 1 {
-                        u.hypot(w)
-                    } else {
-                        (u * u + y * y + w * w).sqrt()
-                    };
-                    speed as f32
+                    let [u, y, w] = v.map(|c| c * per);
+                    u.hypot(w).hypot(y) as f32
                 })
                 .collect(),
-            pressure_pa: pressure.iter().map(|&p| average(p) as f32).collect(),
+            pressure_pa: pressure.iter().map(|&p| (p * per) as f32).collect(),
         }
     }
 

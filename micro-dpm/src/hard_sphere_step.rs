@@ -38,7 +38,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
-use crate::neighbours::CellGrid;
+use crate::neighbours::{CellGrid, NeighbourList, largest_live_radius};
 use crate::phase_times::PhaseTimes;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -171,8 +171,7 @@ pub struct HardSpheres {
     /// For tests and comparisons: rebuild the list every step with a skin
     /// that covers the fastest particle, so no cell search is needed.
     pub always_rebuild: bool,
-    extra_start: Vec<usize>,
-    extra: Vec<u32>,
+    extra: NeighbourList,
     queue: BinaryHeap<Event>,
     /// Impulse the walls gave the spheres, per wall (x−, x+, y−, y+, z−, z+), N s.
     pub wall_impulse: [Vec3; 6],
@@ -228,8 +227,7 @@ impl HardSpheres {
             outrun: vec![false; n],
             outrun_searches: 0,
             always_rebuild: false,
-            extra_start: vec![0; n + 1],
-            extra: Vec::new(),
+            extra: NeighbourList::from_entries(n, std::iter::empty()),
             queue: BinaryHeap::new(),
             wall_impulse: [Vec3::zeros(); 6],
             collisions: 0,
@@ -306,69 +304,49 @@ impl HardSpheres {
     /// [`OUTRUN_SHARE`] outran it.
     fn cover_pairs(&mut self, dt: f64) {
         let (mut reach, mut v_max) = self.reach_since_build(dt);
-        let half = 0.5 * self.skin;
-        let mut outran = reach.iter().filter(|&&r| r >= half).count();
-        if self.always_rebuild {
-            self.build(v_max * dt);
+        let outran = |reach: &[f64], skin: f64| reach.iter().filter(|&&r| r >= 0.5 * skin).count();
+        let rebuild_for = if self.always_rebuild {
+            Some(v_max)
+        } else if outran(&reach, self.skin) * OUTRUN_SHARE > self.alive_count() {
+            Some(self.typical_speed())
+        } else {
+            None
+        };
+        if let Some(speed) = rebuild_for {
+            self.build(speed * dt);
             (reach, v_max) = self.reach_since_build(dt);
-            outran = reach.iter().filter(|&&r| r >= 0.5 * self.skin).count();
-        } else if outran * OUTRUN_SHARE > self.alive_count() {
-            self.build(self.typical_speed() * dt);
-            (reach, v_max) = self.reach_since_build(dt);
-            outran = reach.iter().filter(|&&r| r >= 0.5 * self.skin).count();
         }
         let half = 0.5 * self.skin;
         for (o, r) in self.outrun.iter_mut().zip(&reach) {
             *o = *r >= half;
         }
+        let outran = outran(&reach, self.skin);
         self.outrun_searches += outran as u64;
-        self.extra.clear();
         if outran == 0 {
-            self.extra_start.iter_mut().for_each(|s| *s = 0);
+            self.extra = NeighbourList::from_entries(self.len(), std::iter::empty());
             return;
         }
-        let r_max = self
-            .radius
-            .iter()
-            .zip(&self.alive)
-            .filter(|(_, a)| **a)
-            .map(|(r, _)| *r)
-            .fold(0.0, f64::max);
+        let r_max = largest_live_radius(&self.radius, &self.alive);
         let grid = CellGrid::new(
             &self.x,
             &self.alive,
             self.size,
             2.0 * r_max + 4.0 * v_max * dt,
-            1,
         );
-        let mut pairs: Vec<(u32, u32)> = Vec::new();
+        let mut pairs: Vec<(usize, u32)> = Vec::new();
         for j in (0..self.len()).filter(|&j| self.outrun[j] && self.alive[j]) {
             let vj = self.v[j].norm();
             grid.for_each_near(&self.x[j], |k| {
                 let reach = self.radius[j] + self.radius[k] + 2.0 * (vj + self.v[k].norm()) * dt;
                 if k != j && (self.x[j] - self.x[k]).norm_squared() < reach * reach {
-                    pairs.push((j as u32, k as u32));
+                    pairs.push((j, k as u32));
                     if !self.outrun[k] {
-                        pairs.push((k as u32, j as u32));
+                        pairs.push((k, j as u32));
                     }
                 }
             });
         }
-        let n = self.len();
-        let start = &mut self.extra_start;
-        start.iter_mut().for_each(|s| *s = 0);
-        for &(a, _) in &pairs {
-            start[a as usize + 1] += 1;
-        }
-        for i in 0..n {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        self.extra = vec![0; pairs.len()];
-        for &(a, b) in &pairs {
-            self.extra[fill[a as usize]] = b;
-            fill[a as usize] += 1;
-        }
+        self.extra = NeighbourList::from_entries(self.len(), pairs.into_iter());
     }
 
     /// A speed most particles stay below (the 90th percentile), m/s: the
@@ -489,7 +467,7 @@ impl HardSpheres {
                     }
                 }
             }
-            for &j in &self.extra[self.extra_start[i]..self.extra_start[i + 1]] {
+            for &j in &self.extra.nbr[self.extra.start[i]..self.extra.start[i + 1]] {
                 if self.alive[j as usize] {
                     consider(j as usize);
                 }
@@ -587,7 +565,7 @@ impl HardSpheres {
             .filter_map(|i| {
                 let mut b = best[i];
                 let a = mover(i);
-                for &j in &self.extra[self.extra_start[i]..self.extra_start[i + 1]] {
+                for &j in &self.extra.nbr[self.extra.start[i]..self.extra.start[i + 1]] {
                     if self.alive[j as usize]
                         && let Some(tau) = self.time_to(&a, j as usize, 0.0, dt)
                         && tau <= dt

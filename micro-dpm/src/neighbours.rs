@@ -15,53 +15,70 @@ pub struct NeighbourList {
     pub nbr: Vec<u32>,
 }
 
-/// Live spheres sorted into cells at least `width` wide: the (2 span + 1)³
-/// cells around a point hold every sphere whose centre is within
-/// `span · width` of it.
+impl NeighbourList {
+    /// The list of `n` particles holding `entries` (particle, neighbour),
+    /// each particle's neighbours in the order they come.
+    pub fn from_entries(n: usize, entries: impl Iterator<Item = (usize, u32)> + Clone) -> Self {
+        let (start, nbr) = bucket(n, entries);
+        NeighbourList { start, nbr }
+    }
+}
+
+/// A counting sort: the values of `entries` (bin, value) grouped by bin
+/// in CSR form (`start` of length bins + 1), in the order they come.
+fn bucket(
+    bins: usize,
+    entries: impl Iterator<Item = (usize, u32)> + Clone,
+) -> (Vec<usize>, Vec<u32>) {
+    let mut start = vec![0usize; bins + 1];
+    for (b, _) in entries.clone() {
+        start[b + 1] += 1;
+    }
+    for b in 0..bins {
+        start[b + 1] += start[b];
+    }
+    let mut fill = start.clone();
+    let mut values = vec![0u32; start[bins]];
+    for (b, v) in entries {
+        values[fill[b]] = v;
+        fill[b] += 1;
+    }
+    (start, values)
+}
+
+/// The largest radius of the live spheres, m (0 if none).
+pub fn largest_live_radius(radius: &[f64], alive: &[bool]) -> f64 {
+    radius
+        .iter()
+        .zip(alive)
+        .filter(|(_, a)| **a)
+        .map(|(r, _)| *r)
+        .fold(0.0, f64::max)
+}
+
+/// Live spheres sorted into cells at least `width` wide: the 27 cells
+/// around a point hold every sphere whose centre is within `width` of it.
 pub struct CellGrid {
     size: Vec3,
     dims: [usize; 3],
-    span: usize,
     cell_start: Vec<usize>,
     order: Vec<u32>,
 }
 
 impl CellGrid {
-    pub fn new(x: &[Vec3], alive: &[bool], size: Vec3, width: f64, span: usize) -> Self {
+    pub fn new(x: &[Vec3], alive: &[bool], size: Vec3, width: f64) -> Self {
         let dims = [0, 1, 2].map(|a| ((size[a] / width).floor() as usize).max(1));
         let mut grid = CellGrid {
             size,
             dims,
-            span,
-            cell_start: vec![0; dims[0] * dims[1] * dims[2] + 1],
+            cell_start: Vec::new(),
             order: Vec::new(),
         };
-        let ncell = grid.cell_start.len() - 1;
-        let cells: Vec<usize> = (0..x.len())
-            .map(|i| {
-                if alive[i] {
-                    grid.flat(grid.cell_of(&x[i]))
-                } else {
-                    usize::MAX
-                }
-            })
+        let cells: Vec<(usize, u32)> = (0..x.len())
+            .filter(|&i| alive[i])
+            .map(|i| (grid.flat(grid.cell_of(&x[i])), i as u32))
             .collect();
-        for &c in &cells {
-            if c != usize::MAX {
-                grid.cell_start[c + 1] += 1;
-            }
-        }
-        for c in 0..ncell {
-            grid.cell_start[c + 1] += grid.cell_start[c];
-        }
-        let mut fill = grid.cell_start.clone();
-        grid.order = vec![0u32; grid.cell_start[ncell]];
-        for (i, &c) in cells.iter().enumerate() {
-            if c != usize::MAX {
-                grid.order[fill[c]] = i as u32;
-                fill[c] += 1;
-            }
-        }
+        (grid.cell_start, grid.order) = bucket(dims[0] * dims[1] * dims[2], cells.into_iter());
         grid
     }
 
@@ -80,8 +97,7 @@ impl CellGrid {
     /// in a fixed order.
     pub fn for_each_near(&self, p: &Vec3, mut f: impl FnMut(usize)) {
         let c = self.cell_of(p);
-        let s = self.span;
-        let span = |a: usize| c[a].saturating_sub(s)..=(c[a] + s).min(self.dims[a] - 1);
+        let span = |a: usize| c[a].saturating_sub(1)..=(c[a] + 1).min(self.dims[a] - 1);
         for qa in span(0) {
             for qb in span(1) {
                 for qc in span(2) {
@@ -107,14 +123,8 @@ const CELLS_PER_TASK: usize = 64;
 /// The lists are then filled in both directions, in pair order.
 pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) -> NeighbourList {
     use rayon::prelude::*;
-    let n = x.len();
-    let r_max = radius
-        .iter()
-        .zip(alive)
-        .filter(|(_, a)| **a)
-        .map(|(r, _)| *r)
-        .fold(0.0, f64::max);
-    let grid = CellGrid::new(x, alive, size, 2.0 * r_max + skin, 1);
+    let r_max = largest_live_radius(radius, alive);
+    let grid = CellGrid::new(x, alive, size, 2.0 * r_max + skin);
     // position and radius in cell order
     let sorted: Vec<[f64; 4]> = grid
         .order
@@ -183,23 +193,11 @@ pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) 
             pairs
         })
         .collect();
-    let mut start = vec![0usize; n + 1];
-    for &(i, j) in parts.iter().flatten() {
-        start[i as usize + 1] += 1;
-        start[j as usize + 1] += 1;
-    }
-    for i in 0..n {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut nbr = vec![0u32; start[n]];
-    for &(i, j) in parts.iter().flatten() {
-        nbr[fill[i as usize]] = j;
-        fill[i as usize] += 1;
-        nbr[fill[j as usize]] = i;
-        fill[j as usize] += 1;
-    }
-    NeighbourList { start, nbr }
+    let both = parts
+        .iter()
+        .flatten()
+        .flat_map(|&(i, j)| [(i as usize, j), (j as usize, i)]);
+    NeighbourList::from_entries(x.len(), both)
 }
 
 #[cfg(test)]
