@@ -393,17 +393,25 @@ impl Bed {
     /// Forces of the step's start and the velocity kick; fills the gas's
     /// implicit drag coefficients.
     pub fn kick(&mut self) -> Result<(), BedError> {
+        if self.gas.grid.is_3d() {
+            self.kick_n::<8>()
+        } else {
+            self.kick_n::<4>()
+        }
+    }
+
+    /// [`Self::kick`] with the grid's stencil size `N`.
+    fn kick_n<const N: usize>(&mut self) -> Result<(), BedError> {
         let dt = self.params.dt_s;
         let g = self.gas.grid;
         let [gx, gy, gz] = coupling::pressure_gradients(&g, &self.gas.p);
-        let three_d = g.is_3d();
         // Beetstra's local mixture diameter ⟨d⟩ = Σm / Σ(m/d) per cell
         let s = &self.spheres;
         let mean_d = if self.params.drag == DragChoice::Beetstra {
             let mut m = vec![0.0; g.cells()];
             let mut md = vec![0.0; g.cells()];
             for i in (0..s.len()).filter(|&i| s.alive[i]) {
-                let st = g.centre_stencil(s.x[i].x, s.x[i].y, s.x[i].z);
+                let st = g.centre_stencil::<N>(s.x[i].x, s.x[i].y, s.x[i].z);
                 st.deposit(&mut m, s.mass[i]);
                 st.deposit(&mut md, s.mass[i] / (2.0 * s.radius[i]));
             }
@@ -442,9 +450,12 @@ impl Bed {
                     return;
                 }
                 let [x, y, z] = [s.x[i].x, s.x[i].y, s.x[i].z];
-                let (su, sw) = (g.u_stencil(x, y, z), g.w_stencil(x, y, z));
-                let sc = g.centre_stencil(x, y, z);
-                let sv = three_d.then(|| g.v_stencil(x, y, z));
+                let coupling::Stencils {
+                    centre: sc,
+                    u: su,
+                    v: sv,
+                    w: sw,
+                } = g.stencils::<N>(x, y, z);
                 let ug = Vec3::new(
                     su.sample(&gas.u),
                     sv.map_or(0.0, |sv| sv.sample(&gas.v)),

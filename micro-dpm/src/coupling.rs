@@ -22,19 +22,32 @@ use crate::gas::GasGrid;
 /// Lowest porosity the drag closures are evaluated at.
 pub const EPS_FLOOR: f64 = 0.25;
 
-/// Four grid points (eight in 3D) and their weights; the first `len` are
-/// used.
+/// The grid points and weights of one lattice: `N` = 4 on a grid one cell
+/// deep (bilinear in x and z), 8 on a 3D grid (trilinear).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stencil {
-    pub index: [usize; 8],
-    pub weight: [f64; 8],
-    pub len: usize,
+pub struct Stencil<const N: usize> {
+    pub index: [usize; N],
+    pub weight: [f64; N],
 }
+
+/// A particle's weights on every lattice of the grid: cell centres, u, v
+/// (3D grids only) and w faces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stencils<const N: usize> {
+    pub centre: Stencil<N>,
+    pub u: Stencil<N>,
+    pub v: Option<Stencil<N>>,
+    pub w: Stencil<N>,
+}
+
+/// The two lattice points either side of a position along one axis and
+/// their weights.
+type Axis = ([usize; 2], [f64; 2]);
 
 /// Bilinear weights on a lattice of `n` points spaced `h` with the first at
 /// `offset·h`; points off the lattice fold onto the end points.
 #[inline]
-fn axis(pos: f64, h: f64, offset: f64, n: usize) -> ([usize; 2], [f64; 2]) {
+fn axis(pos: f64, h: f64, offset: f64, n: usize) -> Axis {
     let s = pos / h - offset;
     let i0 = floor(s);
     let f = s - i0;
@@ -51,56 +64,26 @@ fn floor(x: f64) -> f64 {
     if t > x { t - 1.0 } else { t }
 }
 
-/// A lattice along one axis: spacing, offset of the first point (in
-/// spacings) and number of points.
-type Lattice = (f64, f64, usize);
-
-/// The weights at (x, y, z) on a lattice of points numbered
-/// (k · ny + j) · row + i; `y` is `None` on a grid one point deep.
-#[inline]
-fn stencil(
-    x: f64,
-    y: Option<(f64, Lattice)>,
-    z: f64,
-    lx: Lattice,
-    lz: Lattice,
-    row: usize,
-) -> Stencil {
-    let (ix, wx) = axis(x, lx.0, lx.1, lx.2);
-    let (iz, wz) = axis(z, lz.0, lz.1, lz.2);
+/// The weights on a lattice of points numbered (k · deep + j) · row + i,
+/// from its axes; `y` is unused when `N` = 4 (one point deep).
+#[inline(always)]
+fn combine<const N: usize>(x: &Axis, y: &Axis, z: &Axis, row: usize, deep: usize) -> Stencil<N> {
     let mut st = Stencil {
-        index: [0; 8],
-        weight: [0.0; 8],
-        len: 4,
+        index: [0; N],
+        weight: [0.0; N],
     };
-    match y {
-        None => {
-            st.index[..4].copy_from_slice(&[
-                iz[0] * row + ix[0],
-                iz[0] * row + ix[1],
-                iz[1] * row + ix[0],
-                iz[1] * row + ix[1],
-            ]);
-            st.weight[..4].copy_from_slice(&[
-                wx[0] * wz[0],
-                wx[1] * wz[0],
-                wx[0] * wz[1],
-                wx[1] * wz[1],
-            ]);
-        }
-        Some((y, ly)) => {
-            let (iy, wy) = axis(y, ly.0, ly.1, ly.2);
-            let ny = ly.2;
-            st.len = 8;
-            let mut n = 0;
-            for c in 0..2 {
-                for b in 0..2 {
-                    for a in 0..2 {
-                        st.index[n] = (iz[c] * ny + iy[b]) * row + ix[a];
-                        st.weight[n] = wx[a] * wy[b] * wz[c];
-                        n += 1;
-                    }
+    let mut n = 0;
+    for c in 0..2 {
+        for b in 0..N / 4 {
+            for a in 0..2 {
+                if N == 4 {
+                    st.index[n] = z.0[c] * row + x.0[a];
+                    st.weight[n] = x.1[a] * z.1[c];
+                } else {
+                    st.index[n] = (z.0[c] * deep + y.0[b]) * row + x.0[a];
+                    st.weight[n] = x.1[a] * y.1[b] * z.1[c];
                 }
+                n += 1;
             }
         }
     }
@@ -108,68 +91,59 @@ fn stencil(
 }
 
 impl GasGrid {
-    fn y_lattice(&self, y: f64, offset: f64, n: usize) -> Option<(f64, Lattice)> {
-        self.is_3d().then_some((y, (self.dy, offset, n)))
+    /// The stencil size of this grid: 4 one cell deep, 8 in 3D.
+    pub fn stencil_len(&self) -> usize {
+        if self.is_3d() { 8 } else { 4 }
     }
 
-    /// Weights on the cell centres.
-    pub fn centre_stencil(&self, x: f64, y: f64, z: f64) -> Stencil {
-        stencil(
-            x,
-            self.y_lattice(y, 0.5, self.ny),
-            z,
-            (self.dx, 0.5, self.nx),
-            (self.dz, 0.5, self.nz),
-            self.nx,
-        )
+    fn centre_axes(&self, x: f64, y: f64, z: f64) -> [Axis; 3] {
+        let ay = if self.is_3d() {
+            axis(y, self.dy, 0.5, self.ny)
+        } else {
+            ([0, 0], [1.0, 0.0])
+        };
+        [axis(x, self.dx, 0.5, self.nx), ay, axis(z, self.dz, 0.5, self.nz)]
     }
 
-    /// Weights on the u faces (x = i dx, y = (j + ½) dy, z = (k + ½) dz).
-    pub fn u_stencil(&self, x: f64, y: f64, z: f64) -> Stencil {
-        stencil(
-            x,
-            self.y_lattice(y, 0.5, self.ny),
-            z,
-            (self.dx, 0.0, self.nx + 1),
-            (self.dz, 0.5, self.nz),
-            self.nx + 1,
-        )
+    /// Weights on the cell centres; `N` must be [`Self::stencil_len`].
+    #[inline]
+    pub fn centre_stencil<const N: usize>(&self, x: f64, y: f64, z: f64) -> Stencil<N> {
+        debug_assert_eq!(N, self.stencil_len());
+        let [ax, ay, az] = self.centre_axes(x, y, z);
+        combine(&ax, &ay, &az, self.nx, self.ny)
     }
 
-    /// Weights on the v faces (y = j dy; 3D grids only).
-    pub fn v_stencil(&self, x: f64, y: f64, z: f64) -> Stencil {
-        stencil(
-            x,
-            Some((y, (self.dy, 0.0, self.ny + 1))),
-            z,
-            (self.dx, 0.5, self.nx),
-            (self.dz, 0.5, self.nz),
-            self.nx,
-        )
-    }
-
-    /// Weights on the w faces (z = k dz).
-    pub fn w_stencil(&self, x: f64, y: f64, z: f64) -> Stencil {
-        stencil(
-            x,
-            self.y_lattice(y, 0.5, self.ny),
-            z,
-            (self.dx, 0.5, self.nx),
-            (self.dz, 0.0, self.nz + 1),
-            self.nx,
-        )
+    /// Weights at (x, y, z) on every lattice, the axes they share computed
+    /// once: cell centres; u faces (x = i dx); v faces (y = j dy, 3D only);
+    /// w faces (z = k dz). `N` must be [`Self::stencil_len`].
+    #[inline]
+    pub fn stencils<const N: usize>(&self, x: f64, y: f64, z: f64) -> Stencils<N> {
+        debug_assert_eq!(N, self.stencil_len());
+        let [ax, ay, az] = self.centre_axes(x, y, z);
+        let ux = axis(x, self.dx, 0.0, self.nx + 1);
+        let wz = axis(z, self.dz, 0.0, self.nz + 1);
+        let (nx, ny) = (self.nx, self.ny);
+        Stencils {
+            centre: combine(&ax, &ay, &az, nx, ny),
+            u: combine(&ux, &ay, &az, nx + 1, ny),
+            v: (N == 8).then(|| {
+                let vy = axis(y, self.dy, 0.0, ny + 1);
+                combine(&ax, &vy, &az, nx, ny + 1)
+            }),
+            w: combine(&ax, &ay, &wz, nx, ny),
+        }
     }
 }
 
-impl Stencil {
+impl<const N: usize> Stencil<N> {
+    #[inline]
     pub fn sample(&self, field: &[f64]) -> f64 {
-        (0..self.len)
-            .map(|k| self.weight[k] * field[self.index[k]])
-            .sum()
+        (0..N).map(|k| self.weight[k] * field[self.index[k]]).sum()
     }
 
+    #[inline]
     pub fn deposit(&self, field: &mut [f64], value: f64) {
-        for k in 0..self.len {
+        for k in 0..N {
             field[self.index[k]] += self.weight[k] * value;
         }
     }
@@ -267,19 +241,27 @@ pub fn spread_chunked<const F: usize, T: Send>(
 /// face goes to the face above, as the drag does); all are floored at
 /// [`EPS_FLOOR`]. The v faces are empty on a pseudo-3D grid.
 pub fn porosities(grid: &GasGrid, particles: &[[f64; 4]]) -> [Vec<f64>; 4] {
-    let three_d = grid.is_3d();
+    if grid.is_3d() {
+        porosities_n::<8>(grid, particles)
+    } else {
+        porosities_n::<4>(grid, particles)
+    }
+}
+
+fn porosities_n<const N: usize>(grid: &GasGrid, particles: &[[f64; 4]]) -> [Vec<f64>; 4] {
     let (mut solid, _) = spread_chunked(
         particles.len(),
         [grid.cells(), grid.u_faces(), grid.v_faces(), grid.w_faces()],
         || (),
         |i, [c, u, v, w], _| {
             let [x, y, z, vol] = particles[i];
-            grid.centre_stencil(x, y, z).deposit(c, vol);
-            grid.u_stencil(x, y, z).deposit(u, vol);
-            if three_d {
-                grid.v_stencil(x, y, z).deposit(v, vol);
+            let st = grid.stencils::<N>(x, y, z);
+            st.centre.deposit(c, vol);
+            st.u.deposit(u, vol);
+            if let Some(sv) = st.v {
+                sv.deposit(v, vol);
             }
-            grid.w_stencil(x, y, z).deposit(w, vol);
+            st.w.deposit(w, vol);
         },
     );
     for j in 0..grid.ny {
@@ -354,32 +336,38 @@ mod tests {
     /// grid, on every staggered lattice, and sum to one.
     #[test]
     fn sampling_a_linear_field_is_exact_inside() {
+        linear_fields_are_exact::<4>(grid());
+        linear_fields_are_exact::<8>(grid_3d());
+    }
+
+    fn linear_fields_are_exact<const N: usize>(g: GasGrid) {
         let linear = |x: f64, y: f64, z: f64| 2.0 * x - 1.5 * y + 3.0 * z;
         let (x, y, z) = (0.0237, 0.0143, 0.0311);
-        for g in [grid(), grid_3d()] {
-            // the points of each lattice: (first x, first y, first z) in
-            // spacings, and the points per row and per column
-            let mut lattices = vec![
-                (g.centre_stencil(x, y, z), (0.5, 0.5, 0.5), g.nx, g.ny),
-                (g.u_stencil(x, y, z), (0.0, 0.5, 0.5), g.nx + 1, g.ny),
-                (g.w_stencil(x, y, z), (0.5, 0.5, 0.0), g.nx, g.ny),
-            ];
-            if g.is_3d() {
-                lattices.push((g.v_stencil(x, y, z), (0.5, 0.0, 0.5), g.nx, g.ny + 1));
-            }
-            for (st, (ox, oy, oz), row, deep) in lattices {
-                let field: Vec<f64> = (0..row * deep * (g.nz + 1))
-                    .map(|f| {
-                        let (i, j, k) = (f % row, (f / row) % deep, f / (row * deep));
-                        // a pseudo-3D grid has one point across the depth
-                        let py = if g.is_3d() { (j as f64 + oy) * g.dy } else { y };
-                        linear((i as f64 + ox) * g.dx, py, (k as f64 + oz) * g.dz)
-                    })
-                    .collect();
-                assert!((st.sample(&field) - linear(x, y, z)).abs() < 1e-12);
-                let w: f64 = st.weight[..st.len].iter().sum();
-                assert!((w - 1.0).abs() < 1e-15);
-            }
+        let st = g.stencils::<N>(x, y, z);
+        assert_eq!(g.centre_stencil::<N>(x, y, z), st.centre);
+        assert_eq!(st.v.is_some(), g.is_3d());
+        // the points of each lattice: (first x, first y, first z) in
+        // spacings, and the points per row and per column
+        let mut lattices = vec![
+            (st.centre, (0.5, 0.5, 0.5), g.nx, g.ny),
+            (st.u, (0.0, 0.5, 0.5), g.nx + 1, g.ny),
+            (st.w, (0.5, 0.5, 0.0), g.nx, g.ny),
+        ];
+        if let Some(sv) = st.v {
+            lattices.push((sv, (0.5, 0.0, 0.5), g.nx, g.ny + 1));
+        }
+        for (st, (ox, oy, oz), row, deep) in lattices {
+            let field: Vec<f64> = (0..row * deep * (g.nz + 1))
+                .map(|f| {
+                    let (i, j, k) = (f % row, (f / row) % deep, f / (row * deep));
+                    // a pseudo-3D grid has one point across the depth
+                    let py = if g.is_3d() { (j as f64 + oy) * g.dy } else { y };
+                    linear((i as f64 + ox) * g.dx, py, (k as f64 + oz) * g.dz)
+                })
+                .collect();
+            assert!((st.sample(&field) - linear(x, y, z)).abs() < 1e-12);
+            let w: f64 = st.weight.iter().sum();
+            assert!((w - 1.0).abs() < 1e-15);
         }
     }
 
