@@ -403,19 +403,27 @@ impl HardSpheres {
         Some(tau)
     }
 
-    fn wall_time(&self, i: usize, now: f64) -> Option<(f64, u32)> {
+    /// i's earliest wall contact from `now`, if it may come within
+    /// `horizon`: walls clearly farther than the particle travels in
+    /// `horizon` are skipped without a division (the callers compare the
+    /// times exactly).
+    fn wall_time(&self, i: usize, now: f64, horizon: f64) -> Option<(f64, u32)> {
         let p = self.position(i, now);
         let r = self.radius[i];
         let mut best: Option<(f64, u32)> = None;
         for a in 0..3 {
             let u = self.v[i][a];
-            let (tau, side) = if u < 0.0 {
-                (((r - p[a]) / u).max(0.0), 0)
+            let (gap, side) = if u < 0.0 {
+                (p[a] - r, 0)
             } else if u > 0.0 {
-                (((self.size[a] - r - p[a]) / u).max(0.0), 1)
+                (self.size[a] - r - p[a], 1)
             } else {
                 continue;
             };
+            if gap > u.abs() * horizon * (1.0 + 1e-9) {
+                continue;
+            }
+            let tau = (gap / u.abs()).max(0.0);
             if best.is_none_or(|b| tau < b.0) {
                 best = Some((tau, WALL + 2 * a as u32 + side));
             }
@@ -479,7 +487,7 @@ impl HardSpheres {
                 }
             }
         }
-        if let Some((tau, wall)) = self.wall_time(i, now)
+        if let Some((tau, wall)) = self.wall_time(i, now, best.map_or(end, |b| b.0) - now)
             && now + tau <= end
             && best.is_none_or(|b| now + tau < b.0)
         {
@@ -573,7 +581,7 @@ impl HardSpheres {
                         offer(&mut b, tau, j);
                     }
                 }
-                if let Some((tau, wall)) = self.wall_time(i, 0.0)
+                if let Some((tau, wall)) = self.wall_time(i, 0.0, b.map_or(dt, |b| b.0))
                     && tau <= dt
                     && b.is_none_or(|b| tau < b.0)
                 {
