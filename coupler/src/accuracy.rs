@@ -120,6 +120,7 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
     );
     let reference =
         measure(&base, &times(Some(args.reference_end_s))).context("the reference run")?;
+    let reference_row = reference.clone();
     let eta_ref = reference.eta_ml_per_s;
     let point = |label: String, row: Row, reference: bool| Point {
         difference: row.eta_ml_per_s / eta_ref - 1.0,
@@ -140,9 +141,16 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
     let mut failed = Vec::new();
     for (label, source, end) in runs {
         eprintln!("coupler accuracy: {label} ...");
+        // a base that ends where the reference does is the reference run
+        // (a run is a pure function of its scene): not run twice
+        let same_as_reference = label == "base" && end == Some(args.reference_end_s);
         // a variant that breaks (an inelastic collapse, a step too long)
         // is a result: it is reported and the others run
-        let row = match measure(&source, &times(end)) {
+        let row = match if same_as_reference {
+            Ok(reference_row.clone())
+        } else {
+            measure(&source, &times(end))
+        } {
             Ok(row) => row,
             Err(e) => {
                 eprintln!("    failed: {e:#}");

@@ -68,3 +68,29 @@ fn speed_against_accuracy_runs_variants_and_reports_failures() {
     let svg = std::fs::read_to_string(dir.join("accuracy.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.contains("bed.flow_step_s=5e-5"));
 }
+
+/// A base that ends where the reference ends is the reference run, not a
+/// second run of it: the same row, to the wall time.
+#[test]
+fn a_base_ending_with_the_reference_is_not_run_twice() {
+    let dir = scratch("accuracy-same-end");
+    run(Command::new(bin("coupler"))
+        .arg("accuracy")
+        .arg(repo().join("scenes/pseudo3d-mini.toml"))
+        .args(["--reference-end", "0.2", "--end", "0.2"])
+        .args(["--statistics-from", "0.1", "--window", "0.025"])
+        .args(["--variant", "scene.seed=7", "--out"])
+        .arg(&dir));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("accuracy.json")).unwrap()).unwrap();
+    let rows = json.as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    let (reference, base, seed) = (&rows[0], &rows[1], &rows[2]);
+    assert_eq!(base["label"], "base");
+    for key in ["wall_s", "collisions", "eta_per_s", "end_s"] {
+        assert_eq!(base[key], reference[key], "{key}");
+    }
+    // another seed is another run: other collisions, its own wall time
+    assert_ne!(seed["collisions"], reference["collisions"]);
+    assert_ne!(seed["wall_s"], reference["wall_s"]);
+}
