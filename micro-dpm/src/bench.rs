@@ -64,9 +64,17 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         per_pa(bed.impulse_pressure_z, budget0[1]),
         per_pa(bed.impulse_gravity_z, budget0[2]),
     ];
+    // hard spheres: the events are processed one at a time, so their time
+    // per simulated second is a floor no number of threads goes below
+    let all_collisions = collisions + bed.spheres.wall_collisions;
+    let events_us_per_collision = if bed.soft.is_none() && all_collisions > 0 {
+        1e6 * phases.events_s / all_collisions as f64
+    } else {
+        0.0
+    };
     if json {
         println!(
-            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"pressure_drop_pa\": {dp:.2}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
+            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
             particle_steps / wall_s,
             collisions as f64 / wall_s,
             bed.spheres.wall_collisions,
@@ -98,6 +106,12 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
             .map(|(name, t)| format!("{name} {t:.2} s ({:.0} %)", share(*t)))
             .collect();
         println!("wall time by phase   {}", split.join(", "));
+        if events_us_per_collision > 0.0 {
+            println!(
+                "serial floor         events {events_us_per_collision:.2} µs per collision, one at a time: {:.1} s of wall per simulated s at any thread count",
+                phases.events_s / sim_s
+            );
+        }
         println!(
             "pressure solve       {:.1} iterations per step",
             bed.gas.total_iterations as f64 / steps.max(1) as f64

@@ -102,7 +102,11 @@ impl GasGrid {
         } else {
             ([0, 0], [1.0, 0.0])
         };
-        [axis(x, self.dx, 0.5, self.nx), ay, axis(z, self.dz, 0.5, self.nz)]
+        [
+            axis(x, self.dx, 0.5, self.nx),
+            ay,
+            axis(z, self.dz, 0.5, self.nz),
+        ]
     }
 
     /// Weights on the cell centres; `N` must be [`Self::stencil_len`].
