@@ -32,8 +32,9 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
     assert_eq!(num(&one, "sim_s"), 0.05);
     let wall = num(&one, "wall_s");
     // 500 flow steps of 1e-4 s; rates are printed to 5 significant digits
+    // and the wall time to the ms
     let steps = 0.05 / 1e-4;
-    let close = |rate: f64, count: f64| ((rate * wall) / count - 1.0).abs() < 2e-3;
+    let close = |rate: f64, count: f64| ((rate * wall) / count - 1.0).abs() < 1e-4 + 6e-4 / wall;
     assert!(
         close(num(&one, "particle_steps_per_s"), 1500.0 * steps),
         "{one}"
