@@ -120,7 +120,6 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
     );
     let reference =
         measure(&base, &times(Some(args.reference_end_s))).context("the reference run")?;
-    let reference_row = reference.clone();
     let eta_ref = reference.eta_ml_per_s;
     let point = |label: String, row: Row, reference: bool| Point {
         difference: row.eta_ml_per_s / eta_ref - 1.0,
@@ -146,11 +145,12 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
         let same_as_reference = label == "base" && end == Some(args.reference_end_s);
         // a variant that breaks (an inelastic collapse, a step too long)
         // is a result: it is reported and the others run
-        let row = match if same_as_reference {
-            Ok(reference_row.clone())
+        let measured = if same_as_reference {
+            Ok(points[0].row.clone())
         } else {
             measure(&source, &times(end))
-        } {
+        };
+        let row = match measured {
             Ok(row) => row,
             Err(e) => {
                 eprintln!("    failed: {e:#}");

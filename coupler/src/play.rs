@@ -175,7 +175,7 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             args.recording.display()
         );
     }
-    let recorded: Vec<PsdSnapshot> = rec.messages(PSD)?.into_iter().map(|(_, m)| m).collect();
+    let recorded: Vec<PsdSnapshot> = rec.payloads(PSD)?;
 
     let micro = Bus::new(Process::Micro, &args.run_id, stop.clone())?;
     let coupler = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;

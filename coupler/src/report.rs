@@ -25,10 +25,6 @@ struct Data {
     at: Vec<f64>,
 }
 
-fn strip<M>(v: Vec<(schemas::bus::WireHeader, M)>) -> Vec<M> {
-    v.into_iter().map(|(_, m)| m).collect()
-}
-
 fn load(path: &Path) -> Result<Data> {
     let rec = Recording::open(path)?;
     let run = rec
@@ -39,9 +35,9 @@ fn load(path: &Path) -> Result<Data> {
         .1;
     Ok(Data {
         run,
-        stats: strip(rec.messages(STATS)?),
-        kernels: strip(rec.messages(KERNEL)?),
-        psd: strip(rec.messages(PSD)?),
+        stats: rec.payloads(STATS)?,
+        kernels: rec.payloads(KERNEL)?,
+        psd: rec.payloads(PSD)?,
         summary: rec.metadata.get("summary").cloned().unwrap_or_default(),
         at: Vec::new(),
     })

@@ -398,7 +398,7 @@ impl Gas {
                 vel * (plus - centre) / h
             }
         };
-        // a neighbour across the front or back wall (3D): no slip
+        // a neighbour across a no-slip wall: the mirror value, so the wall sees 0
         let across = |inside: Option<f64>, centre: f64| inside.unwrap_or(-centre);
 
         // predictor: u faces (interior), into `ustar`
@@ -409,11 +409,7 @@ impl Gas {
                     let f = g.u_face(i, j, k);
                     let uc = self.u[f];
                     let (ue, uw) = (self.u[g.u_face(i + 1, j, k)], self.u[g.u_face(i - 1, j, k)]);
-                    let us = if k > 0 {
-                        self.u[g.u_face(i, j, k - 1)]
-                    } else {
-                        -uc
-                    };
+                    let us = across((k > 0).then(|| self.u[g.u_face(i, j, k - 1)]), uc);
                     let un = if k + 1 < nz {
                         self.u[g.u_face(i, j, k + 1)]
                     } else {
@@ -503,16 +499,8 @@ impl Gas {
                 for i in 0..nx {
                     let f = g.w_face(i, j, k);
                     let wc = self.w[f];
-                    let we = if i + 1 < nx {
-                        self.w[g.w_face(i + 1, j, k)]
-                    } else {
-                        -wc
-                    };
-                    let ww = if i > 0 {
-                        self.w[g.w_face(i - 1, j, k)]
-                    } else {
-                        -wc
-                    };
+                    let we = across((i + 1 < nx).then(|| self.w[g.w_face(i + 1, j, k)]), wc);
+                    let ww = across((i > 0).then(|| self.w[g.w_face(i - 1, j, k)]), wc);
                     let ws = self.w[g.w_face(i, j, k - 1)];
                     let wn = if k < nz {
                         self.w[g.w_face(i, j, k + 1)]

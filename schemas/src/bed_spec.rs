@@ -154,8 +154,8 @@ pub fn contact_time_s(spring_n_per_m: f64, reduced_mass_kg: f64) -> f64 {
 }
 
 impl BedSpec {
-    /// Checks the table; the message names the key.
-    /// Checks the table; `gas_3d` says whether the scene is the 3D bed.
+    /// Checks the table; the message names the key. `gas_3d` says whether
+    /// the scene is the 3D bed.
     pub fn validate(
         &self,
         smallest_diameter_m: f64,

@@ -145,6 +145,11 @@ impl Recording {
             })
             .collect()
     }
+
+    /// The messages of `topic` without their headers, in recorded order.
+    pub fn payloads<M: Message>(&self, topic: Topic<M>) -> Result<Vec<M>, ReadError> {
+        Ok(self.messages(topic)?.into_iter().map(|(_, m)| m).collect())
+    }
 }
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";

@@ -51,12 +51,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let run_desc: RunDescription = rec.messages(RUN).unwrap().pop().unwrap().1;
     assert_eq!(run_desc.model, "pseudo3d-bed");
     assert_eq!(run_desc.bed.width_m, 0.03);
-    let stats: Vec<StatsWindow> = rec
-        .messages(STATS)
-        .unwrap()
-        .into_iter()
-        .map(|(_, m)| m)
-        .collect();
+    let stats: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
     let b = scene.bed.as_ref().unwrap();
     let volume_units = |c: &[schemas::messages::ClassCount]| -> u64 {
         c.iter().map(|c| c.class as u64 * c.count).sum()
@@ -148,12 +143,7 @@ fn a_3d_bed_scene_runs_through_the_coupled_loop() {
     let run_desc: RunDescription = rec.messages(RUN).unwrap().pop().unwrap().1;
     assert_eq!(run_desc.model, "bed3d");
     assert_eq!(run_desc.bed.depth_m, 0.03);
-    let stats: Vec<StatsWindow> = rec
-        .messages(STATS)
-        .unwrap()
-        .into_iter()
-        .map(|(_, m)| m)
-        .collect();
+    let stats: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
     assert_eq!(stats.len(), scene.windows() as usize);
     for w in &stats {
         let collisions: u64 = w.pairs.iter().map(|p| p.collisions).sum();

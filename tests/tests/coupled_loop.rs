@@ -43,12 +43,7 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
     // the Rust reader: every channel gapless, every message typed
     let rec = Recording::open(&mcap).unwrap();
     common::assert_gapless(&rec, "live run");
-    let stats: Vec<StatsWindow> = rec
-        .messages(STATS)
-        .unwrap()
-        .into_iter()
-        .map(|(_, m)| m)
-        .collect();
+    let stats: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
     assert_eq!(rec.messages(RUN).unwrap().len(), 1);
     // log_time is simulation time: each window's message at its t1
     for (h, w) in rec.messages(STATS).unwrap() {

@@ -82,12 +82,7 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
             .unwrap_or_else(|e| panic!("rep {rep} ({delay:?}): {e}"));
         common::assert_gapless(&rec, &format!("rep {rep}"));
         for topic in [MICRO_LIFECYCLE, MACRO_LIFECYCLE] {
-            let lives: Vec<Lifecycle> = rec
-                .messages(topic)
-                .unwrap()
-                .into_iter()
-                .map(|(_, m)| m)
-                .collect();
+            let lives: Vec<Lifecycle> = rec.payloads(topic).unwrap();
             if let Some(last) = lives.last().filter(|l| !l.published.is_empty()) {
                 for p in &last.published {
                     let recorded = rec.entries.iter().filter(|e| e.topic == p.topic).count() as u64;

@@ -132,12 +132,7 @@ fn a_killed_peer_is_noticed_named_and_recorded() {
                 "the coupler did not name {victim}:\n{err}"
             );
             let rec = Recording::open(&mcap).unwrap();
-            let lives: Vec<Lifecycle> = rec
-                .messages(COUPLER_LIFECYCLE)
-                .unwrap()
-                .into_iter()
-                .map(|(_, m)| m)
-                .collect();
+            let lives: Vec<Lifecycle> = rec.payloads(COUPLER_LIFECYCLE).unwrap();
             let lost = lives
                 .iter()
                 .find(|l| l.event == LifecycleEvent::PeerLost)
