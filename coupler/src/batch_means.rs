@@ -16,7 +16,6 @@
 //! well-mixed scene both agree. The interval is η̂ ± t_{0.975, n−1} √var.
 
 use schemas::messages::Interval;
-use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// Windows needed before the scatter says anything.
 pub const MIN_WINDOWS: usize = 3;
@@ -39,9 +38,7 @@ pub fn eta_batch_ci95(windows: &[(u64, f64)]) -> Option<Interval> {
         * w.iter()
             .map(|(c, e)| (e / se).powi(2) * (c / e - eta).powi(2))
             .sum::<f64>();
-    let t = StudentsT::new(0.0, 1.0, n as f64 - 1.0)
-        .ok()?
-        .inverse_cdf(0.975);
+    let t = crate::intervals::student_t_two_sided(n as f64 - 1.0, 0.05);
     let half = t * var.sqrt();
     Some(Interval {
         lo: (eta - half).max(0.0),

@@ -79,3 +79,55 @@ pub fn bench_recorder(messages: u32, path: &Path) -> Result<()> {
 fn postcard_bytes(w: &StatsWindow) -> Vec<u8> {
     schemas::bus::encode(w).expect("a window encodes")
 }
+
+/// `coupler bench-estimators`: wall time of one window through the online
+/// estimators (tally, exposures, η, K0 and their intervals, the rate fits,
+/// the collision surface) at the study's scale and beyond. Each row feeds
+/// nine windows of its scale, then times the tenth (median of `repeats`).
+pub fn bench_estimators(repeats: u32, json: bool) -> Result<()> {
+    use coupler::feed::Feeder;
+    use coupler::synthetic::{Scale, window};
+    let v0_m3 = 1.0e-9;
+    let volume_m3 = 1.0e-3;
+    let mut rows = Vec::new();
+    for &classes in &[14u32, 44, 140] {
+        for &collisions in &[10_000_000u64, 100_000_000, 1_000_000_000] {
+            for &aggregations in &[0u64, 10_000, 1_000_000] {
+                let scale = Scale { classes, collisions, aggregations };
+                let windows: Vec<StatsWindow> =
+                    (0..10).map(|k| window(k, scale, v0_m3, volume_m3)).collect();
+                let mut times = Vec::new();
+                for _ in 0..repeats.max(1) {
+                    let mut feeder = Feeder::new(v0_m3, 0.0);
+                    for w in &windows[..9] {
+                        feeder.window(w);
+                    }
+                    let t = Instant::now();
+                    let (update, _) = feeder.window(&windows[9]);
+                    times.push(t.elapsed().as_secs_f64());
+                    std::hint::black_box(update);
+                }
+                times.sort_by(f64::total_cmp);
+                let ms = 1e3 * times[times.len() / 2];
+                let pairs = classes * (classes + 1) / 2;
+                rows.push((pairs, collisions, aggregations, ms));
+            }
+        }
+    }
+    if json {
+        let v: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|&(p, c, a, ms)| {
+                serde_json::json!({"pairs": p, "collisions_per_window": c, "aggregations_per_window": a, "ms_per_window": ms})
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("one window through the estimators (median of {repeats}, after 9 windows of the same scale)");
+        println!("{:>7} {:>14} {:>14} {:>12}", "pairs", "collisions", "aggregations", "ms/window");
+        for (p, c, a, ms) in rows {
+            println!("{p:>7} {c:>14.0e} {a:>14.0e} {ms:>12.3}");
+        }
+    }
+    Ok(())
+}

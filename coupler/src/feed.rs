@@ -45,6 +45,8 @@ struct WindowTally {
     t1_s: f64,
     active: bool,
     tally: Tally,
+    /// Σ_ij K_ij E_ij / V: the window's expected collisions per unit η (s).
+    per_eta_s: f64,
 }
 
 /// The estimates after a window.
@@ -94,13 +96,7 @@ impl Feeder {
 
     /// Collisions per second the kernel `eta` predicts over a window's tally.
     fn predicted_rate(&self, w: &WindowTally, eta: f64) -> f64 {
-        let per_eta: f64 = w
-            .tally
-            .pairs
-            .iter()
-            .map(|(&(i, j), p)| shear_kernel_m3(i, j, self.v0_m3) * p.exposure_per_volume)
-            .sum();
-        eta * per_eta / (w.t1_s - w.t0_s)
+        eta * w.per_eta_s / (w.t1_s - w.t0_s)
     }
 
     /// K'_ij with its exact Poisson interval per pair, and ηK_ij.
@@ -133,21 +129,24 @@ impl Feeder {
         let mut this = Tally::default();
         this.add(w, on);
         self.tally.merge(&this);
+        let per_eta_s = this
+            .pairs
+            .iter()
+            .map(|(&(i, j), p)| shear_kernel_m3(i, j, self.v0_m3) * p.exposure_per_volume)
+            .sum();
         self.windows.push(WindowTally {
             t0_s: w.t0_s,
             t1_s: w.t1_s,
             active: on,
             tally: this,
+            per_eta_s,
         });
         let eta = fit_eta(&self.tally, self.v0_m3);
         // each window's collisions and expected collisions per unit η
         let per_window: Vec<(u64, f64)> = self
             .windows
             .iter()
-            .map(|wt| {
-                let per_eta = self.predicted_rate(wt, 1.0) * (wt.t1_s - wt.t0_s);
-                (wt.tally.collisions, per_eta)
-            })
+            .map(|wt| (wt.tally.collisions, wt.per_eta_s))
             .collect();
         let mut sliding = Tally::default();
         for wt in self

@@ -1,39 +1,50 @@
-//! Exact confidence intervals for counts.
-
-use statrs::distribution::{Beta, ChiSquared, ContinuousCDF};
+//! Exact confidence intervals for counts, in bounded time at any count
+//! (the incomplete gamma and beta functions are in [`crate::incomplete`]).
 
 use schemas::messages::Interval;
 
+use crate::incomplete::{Tail, beta_quantile, binomial_quantile, gamma_quantile};
+
 /// Exact (Garwood) interval for the mean of a Poisson count `n` at
-/// confidence 1 − alpha: [χ²(α/2; 2n)/2, χ²(1 − α/2; 2n + 2)/2].
+/// confidence 1 − alpha: [χ²(α/2; 2n)/2, χ²(1 − α/2; 2n + 2)/2], i.e. the
+/// λ with P(n, λ) = α/2 and Q(n + 1, λ) = α/2.
 pub fn poisson_mean(n: u64, alpha: f64) -> Interval {
     let lo = if n == 0 {
         0.0
     } else {
-        ChiSquared::new(2.0 * n as f64).map_or(0.0, |d| d.inverse_cdf(alpha / 2.0) / 2.0)
+        gamma_quantile(n as f64, alpha / 2.0, Tail::Lower)
     };
-    let hi = ChiSquared::new(2.0 * n as f64 + 2.0)
-        .map_or(f64::INFINITY, |d| d.inverse_cdf(1.0 - alpha / 2.0) / 2.0);
+    let hi = gamma_quantile(n as f64 + 1.0, alpha / 2.0, Tail::Upper);
     Interval { lo, hi }
 }
 
-/// Clopper–Pearson interval for a binomial proportion, `k` successes of `n`.
+/// Clopper–Pearson interval for a binomial proportion, `k` successes of
+/// `n`: the p with P(X ≥ k) = α/2 and P(X ≤ k) = α/2, X ~ Binomial(n, p).
 pub fn binomial_proportion(k: u64, n: u64, alpha: f64) -> Interval {
     if n == 0 {
         return Interval { lo: 0.0, hi: 1.0 };
     }
-    let (k, n) = (k as f64, n as f64);
-    let lo = if k == 0.0 {
+    let k = k.min(n);
+    let (kf, nf) = (k as f64, n as f64);
+    let lo = if k == 0 {
         0.0
     } else {
-        Beta::new(k, n - k + 1.0).map_or(0.0, |d| d.inverse_cdf(alpha / 2.0))
+        binomial_quantile(kf, nf, alpha / 2.0, Tail::Lower).0
     };
     let hi = if k == n {
         1.0
     } else {
-        Beta::new(k + 1.0, n - k).map_or(1.0, |d| d.inverse_cdf(1.0 - alpha / 2.0))
+        // P(X ≤ k) = P(X < k + 1)
+        binomial_quantile(kf + 1.0, nf, alpha / 2.0, Tail::Upper).0
     };
     Interval { lo, hi }
+}
+
+/// The two-sided Student t quantile t(1 − α/2; ν): P(|T| > t) = α is
+/// I_x(ν/2, ½) = α at x = ν/(ν + t²).
+pub fn student_t_two_sided(nu: f64, alpha: f64) -> f64 {
+    let (x, y) = beta_quantile(0.5 * nu, 0.5, alpha, Tail::Lower);
+    (nu * y / x).sqrt()
 }
 
 #[cfg(test)]

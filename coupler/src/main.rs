@@ -146,6 +146,17 @@ enum Command {
         #[arg(long = "variant")]
         variants: Vec<String>,
     },
+    /// Measure the online estimators: wall time of one window at the
+    /// study's scale and beyond (1e7–1e9 collisions, 1e2–1e4 class pairs,
+    /// 0–1e6 aggregations per window).
+    BenchEstimators {
+        /// Repeats per row (the median is printed).
+        #[arg(long, default_value_t = 5)]
+        repeats: u32,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Measure the recorder: messages per second through the MCAP file sink.
     BenchRecorder {
         #[arg(long, default_value_t = 20000)]
@@ -265,6 +276,7 @@ fn run() -> Result<ExitCode> {
             variants,
         })?,
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, &out)?,
+        Command::BenchEstimators { repeats, json } => bench::bench_estimators(repeats, json)?,
         Command::Report { recording, out, at } => {
             report::report(&recording, &out, &at)?;
             eprintln!(

@@ -22,13 +22,15 @@ fn tri(max: usize, i: usize, j: usize) -> usize {
     i * max - i * (i + 1) / 2 + j
 }
 
-fn pairs_of(ni: f64, nj: f64, same: bool) -> f64 {
-    if same { ni * (ni - 1.0) / 2.0 } else { ni * nj }
-}
-
 impl Exposures {
     /// Reconstructs the exposures of `w` from `counts_t0` and `merges`.
-    /// Cost: O(C) per merge plus O(C²) once, C the largest class seen.
+    ///
+    /// Each class c keeps its own row: while N_c is constant,
+    /// ∫ N_c N_b dt = N_c ΔS_b with S_b = ∫ N_b dt, so when N_c changes its
+    /// row takes N_c (S_b(now) − S_b(then)) for every b at once. A merge
+    /// changes three classes: cost O(C) per merge in contiguous rows (they
+    /// vectorise), plus O(C²) once, C the largest class seen. The diagonal
+    /// is ∫ N_c (N_c − 1)/2 dt = (∫ N_c² dt − S_c)/2.
     pub fn from_window(w: &StatsWindow) -> Self {
         let mut max = w
             .counts_t0
@@ -39,34 +41,55 @@ impl Exposures {
         for m in &w.merges {
             max = max.max((m.i + m.j) as usize);
         }
-        let mut n = vec![0.0f64; max + 1];
+        // class c is index c − 1
+        let mut n = vec![0.0f64; max];
         for c in &w.counts_t0 {
-            n[c.class as usize] = c.count as f64;
+            n[c.class as usize - 1] = c.count as f64;
         }
-        let size = max * (max + 1) / 2;
-        let mut e = vec![0.0; size];
-        let mut last = vec![w.t0_s; size];
-        let flush_class = |n: &[f64], e: &mut [f64], last: &mut [f64], c: usize, t: f64| {
-            for b in 1..=max {
-                let (i, j) = if c <= b { (c, b) } else { (b, c) };
-                let k = tri(max, i, j);
-                e[k] += pairs_of(n[i], n[j], i == j) * (t - last[k]);
-                last[k] = t;
+        // S_b at its class's last change, and the time of that change
+        let mut s_last = vec![0.0f64; max];
+        let mut t_last = vec![w.t0_s; max];
+        // row c: ∫ N_c N_b dt so far, and S_b when N_c last changed
+        let mut rows = vec![0.0f64; max * max];
+        let mut seen = vec![0.0f64; max * max];
+        let mut s_now = vec![0.0f64; max];
+        let fill_s = |s_now: &mut [f64], n: &[f64], s_last: &[f64], t_last: &[f64], t: f64| {
+            for b in 0..s_now.len() {
+                s_now[b] = s_last[b] + n[b] * (t - t_last[b]);
+            }
+        };
+        let flush = |rows: &mut [f64], seen: &mut [f64], s_now: &[f64], c: usize, nc: f64| {
+            let row = &mut rows[c * max..(c + 1) * max];
+            let then = &mut seen[c * max..(c + 1) * max];
+            for b in 0..max {
+                row[b] += nc * (s_now[b] - then[b]);
+                then[b] = s_now[b];
             }
         };
         for m in &w.merges {
-            let (i, j, k) = (m.i as usize, m.j as usize, (m.i + m.j) as usize);
+            let (i, j, k) = (m.i as usize - 1, m.j as usize - 1, (m.i + m.j) as usize - 1);
+            fill_s(&mut s_now, &n, &s_last, &t_last, m.t_s);
             for c in [i, j, k] {
-                flush_class(&n, &mut e, &mut last, c, m.t_s);
+                flush(&mut rows, &mut seen, &s_now, c, n[c]);
+            }
+            for c in [i, j, k] {
+                s_last[c] = s_now[c];
+                t_last[c] = m.t_s;
             }
             n[i] -= 1.0;
             n[j] -= 1.0;
             n[k] += 1.0;
         }
+        fill_s(&mut s_now, &n, &s_last, &t_last, w.t1_s);
+        for c in 0..max {
+            flush(&mut rows, &mut seen, &s_now, c, n[c]);
+        }
+        let size = max * (max + 1) / 2;
+        let mut e = vec![0.0; size];
         for i in 1..=max {
             for j in i..=max {
-                let k = tri(max, i, j);
-                e[k] += pairs_of(n[i], n[j], i == j) * (w.t1_s - last[k]);
+                let v = rows[(i - 1) * max + (j - 1)];
+                e[tri(max, i, j)] = if i == j { 0.5 * (v - s_now[i - 1]) } else { v };
             }
         }
         Exposures { max_class: max, e }
@@ -145,5 +168,71 @@ mod tests {
         assert_eq!(x.get(1, 1), 3.0 * 0.5 + 0.0 * 1.5);
         assert_eq!(x.get(1, 2), 0.0 * 0.5 + 1.0 * 1.5);
         assert_eq!(x.get(2, 2), 0.0);
+    }
+
+    /// Against the definition: every pair summed over every interval
+    /// between merges, on 2000 merges over 12 classes.
+    #[test]
+    fn rows_equal_the_interval_by_interval_sum() {
+        let mut state = 12345u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let counts: Vec<(u32, u64)> = (1..=6).map(|c| (c, 3000 / c as u64)).collect();
+        let mut n = vec![0.0f64; 13];
+        for &(c, k) in &counts {
+            n[c as usize] = k as f64;
+        }
+        let mut merges = Vec::new();
+        let mut t = 1.0;
+        while merges.len() < 2000 {
+            let (i, j) = (1 + next() % 6, 1 + next() % 6);
+            let (i, j) = (i.min(j) as usize, i.max(j) as usize);
+            if n[i] < 2.0 || n[j] < 1.0 {
+                continue;
+            }
+            t += 0.9e-3 * (next() % 1000) as f64 / 1000.0;
+            merges.push((t, i as u32, j as u32));
+            n[i] -= 1.0;
+            n[j] -= 1.0;
+            n[i + j] += 1.0;
+        }
+        let w = window(&counts, &merges);
+        let x = Exposures::from_window(&w);
+        // brute force
+        let mut n = vec![0.0f64; 13];
+        for &(c, k) in &counts {
+            n[c as usize] = k as f64;
+        }
+        let mut e = vec![vec![0.0f64; 13]; 13];
+        let mut last = w.t0_s;
+        let mut add = |n: &[f64], dt: f64, e: &mut Vec<Vec<f64>>| {
+            for i in 1..13 {
+                for j in i..13 {
+                    e[i][j] += if i == j { n[i] * (n[i] - 1.0) / 2.0 } else { n[i] * n[j] } * dt;
+                }
+            }
+        };
+        for &(t, i, j) in &merges {
+            add(&n, t - last, &mut e);
+            last = t;
+            n[i as usize] -= 1.0;
+            n[j as usize] -= 1.0;
+            n[(i + j) as usize] += 1.0;
+        }
+        add(&n, w.t1_s - last, &mut e);
+        for i in 1..13u32 {
+            for j in i..13u32 {
+                let want = e[i as usize][j as usize];
+                let got = x.get(i, j);
+                assert!(
+                    (got - want).abs() <= 1e-11 * want.max(1.0),
+                    "({i}, {j}): {got} against {want}"
+                );
+            }
+        }
     }
 }
