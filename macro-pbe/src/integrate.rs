@@ -189,6 +189,26 @@ fn run(
     })
 }
 
+static INTERRUPT: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+    std::sync::OnceLock::new();
+
+/// Makes every integration in this process stop at its next step once
+/// `flag` is set (the process's Ctrl-C flag), so that a long solve is
+/// interrupted within one step, not at its end. Set once; later calls are
+/// ignored.
+pub fn interrupt_on(flag: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    let _ = INTERRUPT.set(flag);
+}
+
+/// The message of an integration stopped by [`interrupt_on`]'s flag.
+pub const INTERRUPTED: &str = "interrupted (Ctrl-C)";
+
+fn interrupted() -> bool {
+    INTERRUPT
+        .get()
+        .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
+}
+
 fn run_to<'a, Eqn, S>(s: &mut S, t1: f64, max_steps: usize) -> Result<(), (String, bool)>
 where
     Eqn: diffsol::OdeEquations<T = f64> + 'a,
@@ -196,6 +216,9 @@ where
 {
     s.set_stop_time(t1).map_err(|e| (e.to_string(), false))?;
     loop {
+        if interrupted() {
+            return Err((format!("{INTERRUPTED} at t = {}", s.state().t), false));
+        }
         match s.step() {
             Ok(OdeSolverStopReason::TstopReached) => return Ok(()),
             Ok(_) => {}

@@ -172,6 +172,8 @@ fn solver_for(spec: &MacroSpec, run: &RunDescription) -> Result<PbeSolver> {
 }
 
 fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+    // a long solve stops at its next step on Ctrl-C
+    macro_pbe::integrate::interrupt_on(stop.clone());
     let bus = Bus::new(Process::Macro, run_id, stop.clone())?;
     let run_sub = bus.subscriber(RUN)?;
     let kernel_sub = bus.subscriber(KERNEL)?;
@@ -195,7 +197,7 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     let mut coupler_done: Option<u64> = None;
     let mut updates = 0u64;
     let mut last_check = std::time::Instant::now();
-    loop {
+    'run: loop {
         if let Some(dead) = bus.lost_peer_every(&[Process::Coupler], &mut last_check) {
             let t = solver.as_ref().map_or(0.0, |s| s.time_s());
             let why = format!(
@@ -245,6 +247,8 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
             while let Some(u) = kernel_sub.try_recv()? {
                 let snap = match s.advance(&u.message) {
                     Ok(snap) => snap,
+                    // a solve cut short by Ctrl-C: said as an interruption above
+                    Err(_) if stop.load(Ordering::Relaxed) => continue 'run,
                     Err(e) => {
                         let last = life.send(
                             LifecycleEvent::Failed,

@@ -60,6 +60,19 @@ pub enum BedError {
         "flow step {step}: the velocity of particle {particle} is not finite (the coupling blew up; lower `bed.flow_step_s`)"
     )]
     NonFinite { step: u64, particle: usize },
+    /// The caller's check asked the run to stop (Ctrl-C, a peer lost).
+    #[error("stopped at t = {t_s} s: {reason}")]
+    Stopped { t_s: f64, reason: String },
+}
+
+/// Asked between steps whether to stop (with the reason), given the sim
+/// time: how a caller interrupts a long window. It should be cheap, or
+/// throttle itself.
+pub type StopCheck<'a> = &'a mut dyn FnMut(f64) -> Option<String>;
+
+/// A check that never stops.
+pub fn never(_: f64) -> Option<String> {
+    None
 }
 
 /// Parameters of a bed, from a scene.
@@ -627,12 +640,31 @@ impl Bed {
 
     /// Runs up to `t_s` without statistics.
     pub fn advance_to(&mut self, t_s: f64, aggregate: bool) -> Result<(), BedError> {
+        self.advance_to_checked(t_s, aggregate, &mut never)
+    }
+
+    /// [`Bed::advance_to`], asking `check` after every flow step.
+    pub fn advance_to_checked(
+        &mut self,
+        t_s: f64,
+        aggregate: bool,
+        check: StopCheck,
+    ) -> Result<(), BedError> {
         let end = (t_s / self.params.dt_s).round() as u64;
         while self.step < end {
             self.flow_step(aggregate)?;
             self.apply_merges();
+            self.ask(check)?;
         }
         Ok(())
+    }
+
+    fn ask(&self, check: StopCheck) -> Result<(), BedError> {
+        let t_s = self.time_s();
+        match check(t_s) {
+            Some(reason) => Err(BedError::Stopped { t_s, reason }),
+            None => Ok(()),
+        }
     }
 
     fn apply_merges(&mut self) -> Vec<(f64, u32, u32)> {
@@ -664,6 +696,18 @@ impl Bed {
         t1_s: f64,
         aggregate: bool,
     ) -> Result<StatsWindow, BedError> {
+        self.run_window_checked(window, t1_s, aggregate, &mut never)
+    }
+
+    /// [`Bed::run_window`], asking `check` after every flow step; a stop
+    /// loses the window's statistics so far.
+    pub fn run_window_checked(
+        &mut self,
+        window: u32,
+        t1_s: f64,
+        aggregate: bool,
+        check: StopCheck,
+    ) -> Result<StatsWindow, BedError> {
         let started = Instant::now();
         let t0_s = self.time_s();
         let counts_t0 = self.class_counts();
@@ -693,6 +737,7 @@ impl Bed {
             for (t_s, i, j) in self.apply_merges() {
                 merges.push(Merge { t_s, i, j });
             }
+            self.ask(check)?;
         }
         let mut pairs: Vec<PairCount> = pairs.into_values().collect();
         pairs.sort_by_key(|p| (p.i, p.j));

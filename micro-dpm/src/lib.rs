@@ -124,12 +124,18 @@ impl Micro {
     }
 
     pub fn warm_up(&mut self, t_s: f64) -> Result<(), bed::BedError> {
+        self.warm_up_checked(t_s, &mut bed::never)
+    }
+
+    /// [`Micro::warm_up`], asking `check` as the run goes (a stop is
+    /// [`bed::BedError::Stopped`]).
+    pub fn warm_up_checked(&mut self, t_s: f64, check: bed::StopCheck) -> Result<(), bed::BedError> {
         match self {
-            Micro::WellMixed(m) => {
-                m.run_window(u32::MAX, t_s, false);
-                Ok(())
-            }
-            Micro::Bed(b) => b.advance_to(t_s, false),
+            Micro::WellMixed(m) => m
+                .run_window_checked(u32::MAX, t_s, false, check)
+                .map(|_| ())
+                .map_err(|(t_s, reason)| bed::BedError::Stopped { t_s, reason }),
+            Micro::Bed(b) => b.advance_to_checked(t_s, false, check),
         }
     }
 
@@ -139,9 +145,22 @@ impl Micro {
         t1_s: f64,
         aggregate: bool,
     ) -> Result<StatsWindow, bed::BedError> {
+        self.run_window_checked(window, t1_s, aggregate, &mut bed::never)
+    }
+
+    /// [`Micro::run_window`], asking `check` as the window goes.
+    pub fn run_window_checked(
+        &mut self,
+        window: u32,
+        t1_s: f64,
+        aggregate: bool,
+        check: bed::StopCheck,
+    ) -> Result<StatsWindow, bed::BedError> {
         match self {
-            Micro::WellMixed(m) => Ok(m.run_window(window, t1_s, aggregate)),
-            Micro::Bed(b) => b.run_window(window, t1_s, aggregate),
+            Micro::WellMixed(m) => m
+                .run_window_checked(window, t1_s, aggregate, check)
+                .map_err(|(t_s, reason)| bed::BedError::Stopped { t_s, reason }),
+            Micro::Bed(b) => b.run_window_checked(window, t1_s, aggregate, check),
         }
     }
 }

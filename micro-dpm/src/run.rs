@@ -212,75 +212,77 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         c
     };
 
-    // warm-up before the statistics start: simulate, publish nothing
-    if scene.time.statistics_from_s > 0.0
-        && let Err(e) = sim.warm_up(scene.time.statistics_from_s)
-    {
-        return fail(
-            &mut life.borrow_mut(),
-            &coupler_life,
-            sim.time_s(),
-            e,
-            counts(&run_pub, &stats_pub, &particles_pub),
-        );
-    }
-    publish_snapshots(&mut sim, &mut particles_pub)?;
+    // What stops the run, asked between windows and after every flow step
+    // (every CHECK_EVERY events of the well-mixed sampler) inside them:
+    // Ctrl-C at once, the coupler's death or failure within PEER_CHECK.
+    let halt: RefCell<Option<Halt>> = RefCell::new(None);
     let mut last_check = std::time::Instant::now();
-    for k in 0..scene.windows() {
-        if let Some(dead) = bus.lost_peer_every(&[Process::Coupler], &mut last_check) {
-            let why = format!(
-                "{} died (its iceoryx2 node is {}: killed?)",
-                dead.0.name(),
-                dead.1
-            );
-            let _ = life.borrow_mut().send(
-                LifecycleEvent::PeerLost,
-                sim.time_s(),
-                &why,
-                counts(&run_pub, &stats_pub, &particles_pub),
-            );
-            anyhow::bail!("{why}; stopping at t = {} s", sim.time_s());
+    let mut check = |_t_s: f64| -> Option<String> {
+        let h = halt_now(&bus, &coupler_life, &stop, &mut last_check)?;
+        let why = h.reason();
+        *halt.borrow_mut() = Some(h);
+        Some(why)
+    };
+    // warm-up before the statistics start: simulate, publish nothing
+    let mut result = Ok(());
+    if scene.time.statistics_from_s > 0.0 {
+        result = sim.warm_up_checked(scene.time.statistics_from_s, &mut check);
+    }
+    if result.is_ok() {
+        publish_snapshots(&mut sim, &mut particles_pub)?;
+    }
+    let mut k = 0;
+    while result.is_ok() && k < scene.windows() {
+        if let Some(why) = check(sim.time_s()) {
+            result = Err(micro_dpm::bed::BedError::Stopped {
+                t_s: sim.time_s(),
+                reason: why,
+            });
+            break;
         }
-        if stop.load(Ordering::Relaxed) {
-            let last = life.borrow_mut().send(
-                LifecycleEvent::Failed,
-                sim.time_s(),
-                "interrupted (Ctrl-C)",
-                counts(&run_pub, &stats_pub, &particles_pub),
-            )?;
-            schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
-            return Ok(ExitCode::from(130));
+        let t1 = scene.window_start_s(k + 1);
+        let aggregate = scene.window_start_s(k) >= scene.time.aggregation_from_s;
+        match sim.run_window_checked(k, t1, aggregate, &mut check) {
+            Ok(window) => {
+                publish_snapshots(&mut sim, &mut particles_pub)?;
+                stats_pub.send(schemas::sim_time_ns(t1), &window)?;
+            }
+            Err(e) => result = Err(e),
         }
-        while let Some(m) = coupler_life.try_recv()? {
-            if matches!(m.message.event, LifecycleEvent::Failed) {
-                let why = format!("the coupler failed: {}", m.message.reason);
+        k += 1;
+    }
+    if let Err(e) = result {
+        let counts = counts(&run_pub, &stats_pub, &particles_pub);
+        let t_s = match &e {
+            micro_dpm::bed::BedError::Stopped { t_s, .. } => *t_s,
+            _ => sim.time_s(),
+        };
+        return match halt.take() {
+            Some(Halt::Interrupted) => {
                 let last = life.borrow_mut().send(
                     LifecycleEvent::Failed,
-                    sim.time_s(),
-                    &why,
-                    counts(&run_pub, &stats_pub, &particles_pub),
+                    t_s,
+                    "interrupted (Ctrl-C)",
+                    counts,
                 )?;
                 schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
-                anyhow::bail!(why);
+                Ok(ExitCode::from(130))
             }
-        }
-        let t0 = scene.window_start_s(k);
-        let t1 = scene.window_start_s(k + 1);
-        let aggregate = t0 >= scene.time.aggregation_from_s;
-        let window = match sim.run_window(k, t1, aggregate) {
-            Ok(w) => w,
-            Err(e) => {
-                return fail(
-                    &mut life.borrow_mut(),
-                    &coupler_life,
-                    sim.time_s(),
-                    e,
-                    counts(&run_pub, &stats_pub, &particles_pub),
-                );
+            Some(Halt::PeerLost(why)) => {
+                let _ = life
+                    .borrow_mut()
+                    .send(LifecycleEvent::PeerLost, t_s, &why, counts);
+                anyhow::bail!("{why}; stopping at t = {t_s} s")
             }
+            Some(Halt::CouplerFailed(why)) => {
+                let last = life
+                    .borrow_mut()
+                    .send(LifecycleEvent::Failed, t_s, &why, counts)?;
+                schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
+                anyhow::bail!(why)
+            }
+            None => fail(&mut life.borrow_mut(), &coupler_life, t_s, e, counts),
         };
-        publish_snapshots(&mut sim, &mut particles_pub)?;
-        stats_pub.send(schemas::sim_time_ns(t1), &window)?;
     }
     if let Some(bar) = bar {
         bar.finish_and_clear();
@@ -338,4 +340,52 @@ fn publish_snapshots(
         }
     }
     Ok(())
+}
+
+/// Why a run stops before its end, other than a fault of its own.
+enum Halt {
+    Interrupted,
+    PeerLost(String),
+    CouplerFailed(String),
+}
+
+impl Halt {
+    fn reason(&self) -> String {
+        match self {
+            Halt::Interrupted => "interrupted (Ctrl-C)".into(),
+            Halt::PeerLost(why) | Halt::CouplerFailed(why) => why.clone(),
+        }
+    }
+}
+
+/// Ctrl-C (a flag: every call), the coupler's node gone (at most every
+/// [`schemas::bus::PEER_CHECK`]) or its `failed` message.
+fn halt_now(
+    bus: &Bus,
+    coupler_life: &schemas::bus::Subscriber<schemas::messages::Lifecycle>,
+    stop: &AtomicBool,
+    last_check: &mut std::time::Instant,
+) -> Option<Halt> {
+    if stop.load(Ordering::Relaxed) {
+        return Some(Halt::Interrupted);
+    }
+    if last_check.elapsed() < schemas::bus::PEER_CHECK {
+        return None;
+    }
+    if let Some(dead) = bus.lost_peer_every(&[Process::Coupler], last_check) {
+        return Some(Halt::PeerLost(format!(
+            "{} died (its iceoryx2 node is {}: killed?)",
+            dead.0.name(),
+            dead.1
+        )));
+    }
+    while let Ok(Some(m)) = coupler_life.try_recv() {
+        if matches!(m.message.event, LifecycleEvent::Failed) {
+            return Some(Halt::CouplerFailed(format!(
+                "the coupler failed: {}",
+                m.message.reason
+            )));
+        }
+    }
+    None
 }

@@ -25,6 +25,9 @@ use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
 
 use crate::fenwick::Fenwick;
 
+/// Events between two asks of a run's stop check (~1 ms of sampling).
+pub const CHECK_EVERY: u64 = 1 << 14;
+
 /// Parameters of a well-mixed run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WellMixedParams {
@@ -135,6 +138,22 @@ impl WellMixed {
     /// Runs the process over [t0, t1) (t0 must be the current time) and
     /// returns the window's statistics. Collisions merge only if `aggregate`.
     pub fn run_window(&mut self, window: u32, t1_s: f64, aggregate: bool) -> StatsWindow {
+        match self.run_window_checked(window, t1_s, aggregate, &mut |_| None) {
+            Ok(w) => w,
+            Err((_, never)) => unreachable!("{never}"),
+        }
+    }
+
+    /// [`WellMixed::run_window`], asking `check` every [`CHECK_EVERY`]
+    /// events; a stop returns (the sim time, the reason) and loses the
+    /// window's statistics so far.
+    pub fn run_window_checked(
+        &mut self,
+        window: u32,
+        t1_s: f64,
+        aggregate: bool,
+        check: &mut dyn FnMut(f64) -> Option<String>,
+    ) -> Result<StatsWindow, (f64, String)> {
         let started = Instant::now();
         let t0_s = self.t_s;
         let counts_t0 = self.class_counts();
@@ -144,6 +163,11 @@ impl WellMixed {
         while self.next_event_s < t1_s {
             let t = self.next_event_s;
             events += 1;
+            if events % CHECK_EVERY == 0
+                && let Some(reason) = check(t)
+            {
+                return Err((t, reason));
+            }
             let a = self
                 .by_volume
                 .find(self.rng.random_range(0..self.volume_units));
@@ -186,7 +210,7 @@ impl WellMixed {
         let mut pairs: Vec<PairCount> = pairs.into_values().collect();
         pairs.sort_by_key(|p| (p.i, p.j));
         let side = self.params.volume_m3.cbrt();
-        StatsWindow {
+        Ok(StatsWindow {
             window,
             t0_s,
             t1_s,
@@ -199,7 +223,7 @@ impl WellMixed {
             pressure_drop_pa: 0.0,
             events,
             wall_s: started.elapsed().as_secs_f64(),
-        }
+        })
     }
 }
 
