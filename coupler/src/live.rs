@@ -29,7 +29,10 @@ const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 
 pub struct LiveArgs {
     pub scene: SceneSource,
-    pub out_dir: PathBuf,
+    /// `--out`; `None`: a fresh folder under `runs/`, linked as `runs/latest`.
+    pub out_dir: Option<PathBuf>,
+    /// Replace an existing `run.mcap` in `out_dir`.
+    pub force: bool,
     pub run_id: String,
     pub attach: bool,
     pub quiet: bool,
@@ -224,6 +227,46 @@ struct RunState {
     sim_time_s: f64,
     /// One-way bus latency of each statistics window (publish → receive), ns.
     stats_latency_ns: Vec<u64>,
+    /// Kernel updates made but not yet sent (flow control, see
+    /// [`KERNEL_IN_FLIGHT`]), with their log times.
+    pending_kernel: std::collections::VecDeque<(u64, schemas::messages::KernelUpdate)>,
+    kernel_sent: u32,
+}
+
+/// Kernel updates sent ahead of the PSD snapshots that answer them. The
+/// coupler sends an update only while fewer than this are unanswered, so
+/// that macro-pbe's kernel buffer and the coupler's PSD buffer (each
+/// [`schemas::bus::SUBSCRIBER_BUFFER`]) never fill: a full one would block
+/// the coupler's send while macro-pbe blocks on its PSD send, a deadlock
+/// that a fast micro side with more than 256 windows used to reach.
+const KERNEL_IN_FLIGHT: u32 = (schemas::bus::SUBSCRIBER_BUFFER / 2) as u32;
+
+/// Sends the pending kernel updates that flow control allows.
+fn send_kernel_updates(
+    state: &mut RunState,
+    kernel_pub: &mut Publisher<schemas::messages::KernelUpdate>,
+    rec: &mut Recorder,
+) -> Result<bool> {
+    let mut sent = false;
+    while state.kernel_sent < state.psd_seen + KERNEL_IN_FLIGHT
+        && let Some((log_time_ns, update)) = state.pending_kernel.pop_front()
+    {
+        rec.publish(kernel_pub, log_time_ns, &update)?;
+        state.kernel_sent += 1;
+        sent = true;
+    }
+    Ok(sent)
+}
+
+/// User plus system CPU time of this process or of its reaped children, s.
+fn cpu_s(who: libc::c_int) -> f64 {
+    // SAFETY: getrusage(2) fills the struct it is given; all-zero is a valid rusage.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(who, &mut u) } != 0 {
+        return f64::NAN;
+    }
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
 }
 
 /// The p-th percentile (0..=100) of `v`, nearest rank.
@@ -238,11 +281,17 @@ fn percentile(v: &mut [u64], p: f64) -> u64 {
 
 pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let wall = Instant::now();
-    std::fs::create_dir_all(&args.out_dir)
-        .with_context(|| format!("creating the output directory {}", args.out_dir.display()))?;
-    let mcap_path = args.out_dir.join("run.mcap");
+    // the run id first (a second run with it fails here), then the folder:
+    // nothing is written before both are known good
+    let bus = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
+    let out = crate::out_dir::OutDir::prepare(
+        args.out_dir.as_deref(),
+        args.force,
+        &args.scene.scene.scene.name,
+    )?;
+    let mcap_path = out.path.join("run.mcap");
     // the children read the same scene text, so write it where they can
-    let scene_path = args.out_dir.join("scene.toml");
+    let scene_path = out.path.join("scene.toml");
     std::fs::write(&scene_path, &args.scene.text)
         .with_context(|| format!("writing {}", scene_path.display()))?;
 
@@ -262,7 +311,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         args.scene.text.clone().into_bytes(),
     )?;
 
-    let result = run_loop(&args, &scene_path, &mut rec, &stop);
+    let result = run_loop(&args, &bus, &scene_path, &mut rec, &stop);
 
     let (code, state) = match result {
         Ok((code, state)) => (Ok(code), Some(state)),
@@ -290,6 +339,9 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             "stats_latency_p99_us".into(),
             format!("{:.1}", p99 as f64 / 1e3),
         );
+        let (own_cpu, children_cpu) = (cpu_s(libc::RUSAGE_SELF), cpu_s(libc::RUSAGE_CHILDREN));
+        summary.insert("coupler_cpu_s".into(), format!("{own_cpu:.3}"));
+        summary.insert("children_cpu_s".into(), format!("{children_cpu:.3}"));
         if !args.quiet {
             eprintln!(
                 "coupler: {} windows to t = {} s in {:.3} s wall; statistics-window latency p50 {:.1} µs, p99 {:.1} µs",
@@ -298,6 +350,9 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
                 wall.elapsed().as_secs_f64(),
                 p50 as f64 / 1e3,
                 p99 as f64 / 1e3
+            );
+            eprintln!(
+                "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
             );
         }
     }
@@ -311,12 +366,12 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
 
 fn run_loop(
     args: &LiveArgs,
+    bus: &Bus,
     scene_path: &Path,
     rec: &mut Recorder,
     stop: &Arc<AtomicBool>,
 ) -> Result<(ExitCode, RunState)> {
     let scene = &args.scene.scene;
-    let bus = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
     let subs: Vec<RawSubscriber> = CHANNELS
         .iter()
         .filter(|c| c.publisher != Process::Coupler)
@@ -426,6 +481,9 @@ fn run_loop(
                     feeding,
                 )?;
             }
+        }
+        if interrupted_at.is_none() && failed_at.is_none() {
+            worked |= send_kernel_updates(&mut state, &mut kernel_pub, rec)?;
         }
         acks.attach(&subs, &mut life, rec)?;
         acks.send(&mut life, rec)?;
@@ -805,7 +863,8 @@ fn handle(
         )?;
         let (update, _) = feeder.window(&w);
         if feeding {
-            rec.publish(kernel_pub, sent.header.log_time_ns, &update)?;
+            state.pending_kernel.push_back((sent.header.log_time_ns, update));
+            send_kernel_updates(state, kernel_pub, rec)?;
         }
         state
             .micro_counts_by_window

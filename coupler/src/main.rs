@@ -9,6 +9,7 @@ mod accuracy;
 mod bench;
 mod info;
 mod live;
+mod out_dir;
 mod play;
 mod report;
 mod table;
@@ -30,9 +31,13 @@ enum Command {
     Live {
         /// Scene file (TOML); the embedded quickstart when omitted.
         scene: Option<PathBuf>,
-        /// Output directory.
-        #[arg(long, default_value = "runs/latest")]
-        out: PathBuf,
+        /// Output folder [default: a fresh runs/<scene>-<UTC time>, linked as runs/latest].
+        /// An existing DIR/run.mcap is refused unless --force.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an existing DIR/run.mcap (never one that a running run is writing).
+        #[arg(long)]
+        force: bool,
         /// Run id (service-name prefix); a fresh one when omitted.
         #[arg(long)]
         run_id: Option<String>,
@@ -185,6 +190,7 @@ fn run() -> Result<ExitCode> {
         Command::Live {
             scene,
             out,
+            force,
             run_id,
             attach,
             quiet,
@@ -206,6 +212,7 @@ fn run() -> Result<ExitCode> {
                 live::LiveArgs {
                     scene,
                     out_dir: out,
+                    force,
                     run_id,
                     attach,
                     quiet,

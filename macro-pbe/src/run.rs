@@ -180,8 +180,11 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
     let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
     let mut psd_pub = bus.publisher(PSD)?;
-    life.publisher().wait_for_subscribers(&stop)?;
-    psd_pub.wait_for_subscribers(&stop)?;
+    // one deadline for both waits
+    let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
+    life.publisher()
+        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
+    psd_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
     let counts = |p: &schemas::bus::Publisher<_>| {
         vec![TopicCount {

@@ -134,13 +134,13 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
     } else {
         None
     };
-    for wait in [
-        life.borrow().publisher().wait_for_subscribers(&stop),
-        run_pub.wait_for_subscribers(&stop),
-        stats_pub.wait_for_subscribers(&stop),
-    ] {
-        wait?;
-    }
+    // one deadline for the three waits (they were 30 s each, one after another)
+    let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
+    life.borrow()
+        .publisher()
+        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
+    run_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
+    stats_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     life.borrow_mut()
         .send(LifecycleEvent::Started, 0.0, "", vec![])?;
     // nothing else until the coupler's subscribers are connected

@@ -75,6 +75,70 @@ pub enum BusError {
     Stopped { topic: String },
     #[error("{topic}: gave up waiting for subscribers: {why}")]
     Abandoned { topic: String, why: String },
+    #[error(
+        "--run-id {0:?}: a run id is 1-64 characters of [A-Za-z0-9_-], starting with a letter or digit"
+    )]
+    BadRunId(String),
+    #[error(
+        "run id {run_id} is in use: a {process} of that run is running (pid {pid}); choose another --run-id"
+    )]
+    RunIdInUse {
+        run_id: String,
+        process: String,
+        pid: String,
+    },
+    #[error("claiming run id {run_id}: {path}: {source}")]
+    Claim {
+        run_id: String,
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+/// A process's hold on its run id: an exclusive `flock` on
+/// `$TMPDIR/fbagg-runs/<run id>.<process>.lock` for as long as it lives, so
+/// that a second process of the same name and run id fails at once
+/// instead of talking to the first one's peers. The lock goes with the
+/// process, however it ends.
+#[derive(Debug)]
+pub struct RunClaim {
+    _file: std::fs::File,
+}
+
+/// Claims `run_id` for `process` (see [`RunClaim`]).
+pub fn claim_run_id(process: Process, run_id: &str) -> Result<RunClaim, BusError> {
+    use std::io::{Read, Seek, Write};
+    use std::os::unix::io::AsRawFd;
+    validate_run_id(run_id)?;
+    let dir = std::env::temp_dir().join("fbagg-runs");
+    let path = dir.join(format!("{run_id}.{}.lock", process.name()));
+    let claim_err = |source| BusError::Claim {
+        run_id: run_id.to_owned(),
+        path: path.display().to_string(),
+        source,
+    };
+    std::fs::create_dir_all(&dir).map_err(claim_err)?;
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(claim_err)?;
+    // SAFETY: flock(2) on a descriptor this function owns.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let mut pid = String::new();
+        let _ = file.read_to_string(&mut pid);
+        return Err(BusError::RunIdInUse {
+            run_id: run_id.to_owned(),
+            process: process.name().to_owned(),
+            pid: pid.trim().to_owned(),
+        });
+    }
+    file.set_len(0).map_err(claim_err)?;
+    file.rewind().map_err(claim_err)?;
+    write!(file, "{}", std::process::id()).map_err(claim_err)?;
+    Ok(RunClaim { _file: file })
 }
 
 fn ice(what: impl Into<String>, e: impl std::fmt::Debug) -> BusError {
@@ -86,6 +150,7 @@ fn ice(what: impl Into<String>, e: impl std::fmt::Debug) -> BusError {
 
 /// One process's connection to the bus of one run.
 pub struct Bus {
+    _claim: RunClaim,
     node: Node<Ipc>,
     run_id: String,
     process: Process,
@@ -101,7 +166,7 @@ impl Bus {
     /// Joins the bus of `run_id` as `process`. `stop` is the process's Ctrl-C
     /// flag: waits on the bus give up when it is set.
     pub fn new(process: Process, run_id: &str, stop: Arc<AtomicBool>) -> Result<Self, BusError> {
-        validate_run_id(run_id)?;
+        let claim = claim_run_id(process, run_id)?;
         // iceoryx2 warns that it runs on its default config; keep its log for errors
         set_log_level_from_env_or(LogLevel::Error);
         let name = format!("{}-{}", process.name(), run_id);
@@ -112,6 +177,7 @@ impl Bus {
             .create::<Ipc>()
             .map_err(|e| ice("node creation", e))?;
         Ok(Bus {
+            _claim: claim,
             node,
             run_id: run_id.to_owned(),
             process,
@@ -308,18 +374,17 @@ pub fn run_services(run_id: &str) -> Vec<String> {
 
 /// Run ids become part of service and node names: keep them plain.
 pub fn validate_run_id(run_id: &str) -> Result<(), BusError> {
+    // a leading '-' would be read as a flag by the children's parsers
     let ok = !run_id.is_empty()
         && run_id.len() <= 64
+        && run_id.starts_with(|c: char| c.is_ascii_alphanumeric())
         && run_id
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
     if ok {
         Ok(())
     } else {
-        Err(BusError::Iceoryx {
-            what: "run id".into(),
-            detail: format!("{run_id:?} must be 1-64 characters of [A-Za-z0-9_-]"),
-        })
+        Err(BusError::BadRunId(run_id.to_owned()))
     }
 }
 
@@ -361,8 +426,20 @@ impl<M: Message> Publisher<M> {
         stop: &AtomicBool,
         give_up: &mut dyn FnMut() -> Option<String>,
     ) -> Result<(), BusError> {
+        self.wait_for_subscribers_by(stop, Instant::now() + CONNECT_TIMEOUT, give_up)
+    }
+
+    /// As [`Publisher::wait_for_subscribers_unless`], with a deadline that
+    /// several waits in a row can share (the error then states the time
+    /// really waited).
+    pub fn wait_for_subscribers_by(
+        &self,
+        stop: &AtomicBool,
+        deadline: Instant,
+        give_up: &mut dyn FnMut() -> Option<String>,
+    ) -> Result<(), BusError> {
         let want = self.channel.subscribers.len();
-        let start = Instant::now();
+        let waited_from = deadline.checked_sub(CONNECT_TIMEOUT).unwrap_or_else(Instant::now);
         loop {
             let have = self.service.dynamic_config().number_of_subscribers();
             if have >= want {
@@ -379,12 +456,12 @@ impl<M: Message> Publisher<M> {
                     why,
                 });
             }
-            if start.elapsed() > CONNECT_TIMEOUT {
+            if Instant::now() > deadline {
                 let names: Vec<_> = self.channel.subscribers.iter().map(|p| p.name()).collect();
                 return Err(BusError::NoSubscriber {
                     topic: self.channel.topic.into(),
                     missing: format!("{} of {}", want - have, names.join(", ")),
-                    timeout_s: CONNECT_TIMEOUT.as_secs(),
+                    timeout_s: waited_from.elapsed().as_secs(),
                 });
             }
             std::thread::sleep(Duration::from_millis(2));

@@ -93,14 +93,16 @@ pub fn await_attached(
     }
 }
 
-/// How long a stopping peer waits for the coupler's acknowledgement.
-pub const ACK_TIMEOUT: Duration = Duration::from_secs(1);
+/// How long a stopping peer waits for the coupler's acknowledgement (the
+/// coupler answers within milliseconds; this is room for a loaded machine).
+pub const ACK_TIMEOUT: Duration = Duration::from_secs(3);
 
 /// After a process's last lifecycle message (`last`, as sent): waits until
 /// the coupler acknowledges having recorded every message the process
 /// published, so that exiting cannot lose any (a publisher's samples go with
 /// it if the subscriber never mapped its memory). Returns whether the
-/// acknowledgement came before [`ACK_TIMEOUT`].
+/// acknowledgement came before [`ACK_TIMEOUT`]; when it did not, says so
+/// on stderr.
 pub fn await_ack(coupler_life: &Subscriber<Lifecycle>, process: Process, last: &Sent) -> bool {
     let Ok(mine) = postcard::from_bytes::<Lifecycle>(&last.postcard) else {
         return false;
@@ -133,5 +135,11 @@ pub fn await_ack(coupler_life: &Subscriber<Lifecycle>, process: Process, last: &
         }
         std::thread::sleep(Duration::from_micros(200));
     }
+    // said here, once for every caller: the exit that follows may lose data
+    eprintln!(
+        "{}: the coupler did not acknowledge this process's last messages within {} s (stopped, frozen or gone?): the recording may lack them",
+        process.name(),
+        ACK_TIMEOUT.as_secs()
+    );
     false
 }

@@ -49,7 +49,7 @@ pub struct Recording {
 
 impl Recording {
     pub fn open(path: &Path) -> Result<Self, ReadError> {
-        let bytes = std::fs::read(path).map_err(|e| ReadError::Io {
+        let bytes = crate::read_input_file(path).map_err(|e| ReadError::Io {
             path: path.to_owned(),
             detail: e.to_string(),
         })?;
@@ -236,7 +236,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         path: p.to_owned(),
         detail: e.to_string(),
     };
-    let bytes = std::fs::read(input).map_err(|e| io(input, &e))?;
+    let bytes = crate::read_input_file(input).map_err(|e| io(input, &e))?;
     let format = |e: &dyn std::fmt::Display| ReadError::Format {
         path: input.to_owned(),
         detail: e.to_string(),

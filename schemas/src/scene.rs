@@ -383,10 +383,7 @@ impl MacroSpec {
 impl Scene {
     /// Reads and checks a scene file.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
-            file: path.display().to_string(),
-            message: format!("cannot read the scene file: {e}"),
-        })?;
+        let text = read_scene_text(path)?;
         Self::from_toml(&path.display().to_string(), &text)
     }
 
@@ -534,14 +531,22 @@ pub struct SceneSource {
     pub scene: Scene,
 }
 
+/// A scene file's text: a regular file of UTF-8.
+fn read_scene_text(path: &Path) -> Result<String, SceneError> {
+    let err = |message: String| SceneError {
+        file: path.display().to_string(),
+        message,
+    };
+    let bytes = crate::read_input_file(path)
+        .map_err(|e| err(format!("cannot read the scene file: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| err(format!("the scene file is not UTF-8 text: {e}")))
+}
+
 impl SceneSource {
     pub fn load(path: Option<&Path>) -> Result<Self, SceneError> {
         match path {
             Some(p) => {
-                let text = std::fs::read_to_string(p).map_err(|e| SceneError {
-                    file: p.display().to_string(),
-                    message: format!("cannot read the scene file: {e}"),
-                })?;
+                let text = read_scene_text(p)?;
                 let scene = Scene::from_toml(&p.display().to_string(), &text)?;
                 Ok(SceneSource {
                     path: Some(p.to_owned()),

@@ -147,8 +147,14 @@ fn every_bad_input_gets_a_clear_message_and_exit_2() {
     );
     let good = rec_dir.join("run.mcap");
     for case in &table.command {
+        let fifo = dir.join("fifo.toml");
+        if case.args.iter().any(|a| a == "@FIFO") && !fifo.exists() {
+            make_fifo(&fifo);
+        }
         let mut args = case.args.iter().map(|a| {
-            if a == "@RECORDING" {
+            if a == "@FIFO" {
+                fifo.display().to_string()
+            } else if a == "@RECORDING" {
                 good.display().to_string()
             } else {
                 a.replace("@REPO", &repo().display().to_string())
@@ -180,6 +186,8 @@ fn every_bad_input_gets_a_clear_message_and_exit_2() {
             "foreign" => std::fs::copy(repo().join("scenes/quickstart.toml"), &path)
                 .map(|_| ())
                 .unwrap(),
+            "fifo" => make_fifo(&path),
+            "folder" => std::fs::create_dir_all(&path).unwrap(),
             other => panic!("unknown recording case {other}"),
         }
         let name = path.display().to_string();
@@ -196,4 +204,11 @@ fn every_bad_input_gets_a_clear_message_and_exit_2() {
         failures.len(),
         failures.join("\n")
     );
+}
+
+/// A named FIFO at `path` (no writer ever opens it).
+fn make_fifo(path: &Path) {
+    let c = std::ffi::CString::new(path.as_os_str().as_encoded_bytes()).unwrap();
+    // SAFETY: mkfifo(3) with a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0, "mkfifo {}", path.display());
 }

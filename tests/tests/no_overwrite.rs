@@ -1,0 +1,126 @@
+//! A recording is never destroyed by the next run: bad arguments are found
+//! before the disk is touched, an existing `run.mcap` is refused without
+//! `--force`, a folder another run is writing is refused always, a run id in
+//! use is refused at once, and without `--out` every run gets a fresh folder
+//! with `runs/latest` pointing at the newest.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use schemas::reader::Recording;
+
+mod common;
+use common::{bin, live, live_command, repo, scratch};
+
+fn stderr_of(cmd: &mut Command) -> (Option<i32>, String) {
+    let out = cmd.output().unwrap();
+    (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn an_existing_recording_survives_bad_arguments_and_a_second_run() {
+    let dir = scratch("no-overwrite");
+    let scene = repo().join("scenes/quickstart.toml");
+    let out = dir.join("run");
+    live(&scene, &out, &format!("keep-{}", std::process::id()));
+    let mcap = out.join("run.mcap");
+    let before = std::fs::read(&mcap).unwrap();
+    // a bad run id: refused, the file untouched
+    let (code, err) = stderr_of(live_command(&scene, &out, "bad id").arg("--force"));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--run-id"), "{err}");
+    assert_eq!(std::fs::read(&mcap).unwrap(), before, "a bad run id touched the recording");
+    // a good run into the same folder without --force: refused, untouched
+    let (code, err) = stderr_of(&mut live_command(&scene, &out, &format!("again-{}", std::process::id())));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("never overwritten") && err.contains("--force"), "{err}");
+    assert_eq!(std::fs::read(&mcap).unwrap(), before);
+    // with --force: replaced by a finished recording
+    common::run_ok(live_command(&scene, &out, &format!("force-{}", std::process::id())).arg("--force"));
+    Recording::open(&mcap).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_folder_being_written_and_a_run_id_in_use_are_refused_at_once() {
+    let dir = scratch("busy");
+    // a run long enough to be running while the second one starts
+    let text = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
+    let scene = dir.join("slow.toml");
+    std::fs::write(
+        &scene,
+        text.replace("eta_true_per_s = 400.0", "eta_true_per_s = 1.0e5")
+            .replace("end_s = 6.0", "end_s = 1.5")
+            .replace("success_probability = 0.001", "success_probability = 1e-7"),
+    )
+    .unwrap();
+    let out = dir.join("first");
+    let id = format!("dup-{}", std::process::id());
+    let mut first = live_command(&scene, &out, &id).stderr(Stdio::piped()).spawn().unwrap();
+    while !out.join("run.mcap").exists() {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // the same folder, another run id, even with --force
+    let (code, err) = stderr_of(live_command(&scene, &out, &format!("{id}-b")).arg("--force"));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("being written by another run"), "{err}");
+    // the same run id, another folder
+    let (code, err) = stderr_of(&mut live_command(&scene, &dir.join("second"), &id));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains(&format!("run id {id} is in use")), "{err}");
+    assert!(!dir.join("second").join("run.mcap").exists(), "the refused run wrote a recording");
+    // the first finishes untouched
+    let first = first.wait_with_output().unwrap();
+    assert!(
+        first.status.success(),
+        "first run: {}\n{}",
+        first.status,
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let rec = Recording::open(&out.join("run.mcap")).unwrap();
+    common::assert_gapless(&rec, "first run");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn without_out_every_run_gets_a_fresh_folder_and_latest_follows() {
+    let dir = scratch("fresh");
+    let scene = repo().join("scenes/quickstart.toml");
+    let run = |k: u32| {
+        common::run_ok(
+            Command::new(bin("coupler"))
+                .current_dir(&dir)
+                .arg("live")
+                .arg(&scene)
+                .arg("--run-id")
+                .arg(format!("fresh-{}-{k}", std::process::id()))
+                .arg("--quiet"),
+        )
+    };
+    run(1);
+    run(2);
+    let runs = dir.join("runs");
+    let mut folders: Vec<_> = std::fs::read_dir(&runs)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_type().unwrap().is_dir())
+        .map(|e| e.file_name().into_string().unwrap())
+        .collect();
+    folders.sort();
+    assert_eq!(folders.len(), 2, "{folders:?}");
+    for f in &folders {
+        assert!(f.starts_with("quickstart-"), "{f}");
+        Recording::open(&runs.join(f).join("run.mcap")).unwrap();
+    }
+    let latest = std::fs::read_link(runs.join("latest")).unwrap();
+    let newest = std::fs::read_dir(&runs)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_type().unwrap().is_dir())
+        .max_by_key(|e| e.metadata().unwrap().modified().unwrap())
+        .unwrap()
+        .file_name();
+    assert_eq!(latest.as_os_str(), newest, "latest points at {latest:?}");
+    assert!(runs.join("latest/run.mcap").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
