@@ -45,14 +45,14 @@ pub fn info(path: &Path) -> Result<()> {
             "coupler_version",
         ] {
             if let Some(v) = run.get(key) {
-                println!("{key}: {v}");
+                println!("{key}: {}", printable(v));
             }
         }
     }
     if let Some(summary) = rec.metadata.get("summary") {
         for (k, v) in summary {
             if k.ends_with("_version") || k == "wall_s" || k.starts_with("stats_latency") {
-                println!("{k}: {v}");
+                println!("{}: {}", printable(k), printable(v));
             }
         }
     }
@@ -80,4 +80,12 @@ pub fn recover(input: &Path, output: &Path) -> Result<()> {
         r.lost_bytes
     );
     Ok(())
+}
+
+/// A recorded string for the terminal: control characters (escape
+/// sequences a file could carry) shown escaped, not sent to the terminal.
+fn printable(s: &str) -> String {
+    s.chars()
+        .map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() })
+        .collect()
 }

@@ -231,6 +231,8 @@ struct RunState {
     /// [`KERNEL_IN_FLIGHT`]), with their log times.
     pending_kernel: std::collections::VecDeque<(u64, schemas::messages::KernelUpdate)>,
     kernel_sent: u32,
+    /// Statistics windows recorded but not yet fitted.
+    pending_stats: std::collections::VecDeque<Sent>,
 }
 
 /// Kernel updates sent ahead of the PSD snapshots that answer them. The
@@ -465,6 +467,12 @@ fn run_loop(
                 }
                 rec.record(sub.channel(), &sent)?;
                 acks.note(sub.channel().topic, &sent);
+                if sub.channel().topic == STATS.name {
+                    // fitted below, one per pass: recording and acks never
+                    // wait behind the estimators
+                    state.pending_stats.push_back(sent);
+                    continue;
+                }
                 // once stopping, record but feed no more
                 let feeding = interrupted_at.is_none()
                     && failed_at.is_none()
@@ -481,6 +489,22 @@ fn run_loop(
                     feeding,
                 )?;
             }
+        }
+        if let Some(sent) = state.pending_stats.pop_front() {
+            worked = true;
+            let feeding =
+                interrupted_at.is_none() && failed_at.is_none() && !stop.load(Ordering::Relaxed);
+            handle(
+                STATS.name,
+                &sent,
+                &mut state,
+                &mut feeder,
+                &mut kernel_pub,
+                &mut comparison_pub,
+                rec,
+                scene.v0_m3(),
+                feeding,
+            )?;
         }
         if interrupted_at.is_none() && failed_at.is_none() {
             worked |= send_kernel_updates(&mut state, &mut kernel_pub, rec)?;

@@ -588,7 +588,10 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>{0} — fbagg report</title>\
 <style>body{{font-family:sans-serif;max-width:1050px;margin:2em auto}} td,th{{padding:2px 10px;text-align:left}}</style></head><body>\
 <h1>Run {0}: scene {1} ({2}, seed {3})</h1>",
-        d.run.run_id, d.run.scene_name, d.run.model, d.run.seed
+        html_escape(&d.run.run_id),
+        html_escape(&d.run.scene_name),
+        html_escape(&d.run.model),
+        d.run.seed
     );
     if let Some(k) = k {
         let _ = write!(
@@ -798,4 +801,31 @@ fn compare_eta(da: &Data, db: &Data, area: &Plot) -> Result<()> {
         .legend(|(x, y)| Circle::new((x + 10, y), 3, RED.filled()));
     legend(&mut chart)?;
     Ok(())
+}
+
+/// Text for HTML: a scene name is the user's and may hold markup.
+fn html_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod escape_tests {
+    #[test]
+    fn markup_in_a_name_is_shown_not_run() {
+        assert_eq!(
+            super::html_escape("<script>alert('x&y')</script>"),
+            "&lt;script&gt;alert(&#39;x&amp;y&#39;)&lt;/script&gt;"
+        );
+    }
 }

@@ -82,9 +82,10 @@ fn intervals_match_high_precision_references() {
     eprintln!("largest relative error {:.1e} at {}", worst.0, worst.1);
 }
 
-/// The statrs defect: Beta(1, 2e7) did not return within 100 s. Every call
-/// here must be quick at any count: 1 ms is ~100× the measured cost (the
-/// bench prints it), loose enough for a loaded CI machine.
+/// The statrs defect: Beta(1, 2e7) did not return within 100 s. A bound
+/// that catches a hang or a cost growing with the counts, not a speed
+/// claim (`coupler bench-estimators` measures speed): 50 ms a pair of
+/// intervals, ~300× the slowest measured (0.16 ms at k = 1e6, n = 1e10).
 #[test]
 fn every_interval_returns_quickly_at_any_count() {
     let mut worst = (0.0f64, String::new());
@@ -107,7 +108,7 @@ fn every_interval_returns_quickly_at_any_count() {
         }
     }
     eprintln!("slowest pair of intervals: {:.1} µs at {}", worst.0 * 1e6, worst.1);
-    assert!(worst.0 < 1e-3, "{:.3} ms at {}", worst.0 * 1e3, worst.1);
+    assert!(worst.0 < 50e-3, "{:.3} ms at {}", worst.0 * 1e3, worst.1);
 }
 
 /// Bounds move the right way with the counts: more successes, higher

@@ -153,8 +153,14 @@ impl Recording {
 }
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+const OP_HEADER: u8 = 0x01;
 const OP_FOOTER: u8 = 0x02;
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
 const OP_CHUNK: u8 = 0x06;
+const OP_ATTACHMENT: u8 = 0x09;
+const OP_METADATA: u8 = 0x0C;
+const OP_DATA_END: u8 = 0x0F;
 
 /// Walks the top-level records and checks every length against the file,
 /// and every chunk against its CRC, before the mcap crate trusts them: mcap
@@ -218,6 +224,120 @@ pub fn complete_prefix(bytes: &[u8]) -> Result<usize, String> {
     }
 }
 
+/// Whether `body` is a whole metadata record: a name, then a map whose
+/// byte length fills the record exactly (a strong test for a random spot).
+fn is_metadata(body: &[u8]) -> bool {
+    let u32_at = |i: usize| body.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize);
+    let Some(name) = u32_at(0) else { return false };
+    let Some(map) = 4usize.checked_add(name).and_then(u32_at) else { return false };
+    8usize.checked_add(name).and_then(|n| n.checked_add(map)) == Some(body.len())
+        && std::str::from_utf8(&body[4..4 + name]).is_ok()
+}
+
+/// Whether `body` is a whole attachment record whose CRC holds.
+fn is_attachment(body: &[u8]) -> bool {
+    let u32_at = |i: usize| body.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize);
+    let u64_at = |i: usize| body.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().unwrap()));
+    // log_time, create_time, name, media_type, data (u64 length), crc
+    let Some(name) = u32_at(16) else { return false };
+    let Some(mt_at) = 20usize.checked_add(name) else { return false };
+    let Some(mt) = u32_at(mt_at) else { return false };
+    let Some(data_at) = (mt_at + 4).checked_add(mt) else { return false };
+    let Some(data_len) = u64_at(data_at).and_then(|l| usize::try_from(l).ok()) else { return false };
+    let Some(crc_at) = (data_at + 8).checked_add(data_len) else { return false };
+    if crc_at.checked_add(4) != Some(body.len()) {
+        return false;
+    }
+    let crc = u32::from_le_bytes(body[crc_at..].try_into().unwrap());
+    crc == 0 || crc32fast::hash(&body[..crc_at]) == crc
+}
+
+/// The records of a damaged or unfinished recording that can be trusted,
+/// laid out as a readable MCAP data section: the header, the schemas and
+/// channels of the summary section (when it survived, so that chunks whose
+/// channel was defined in a lost chunk still read), then every whole
+/// record in file order. After damage the scan resynchronises on the next
+/// chunk whose CRC holds, attachment whose CRC holds, or whole metadata
+/// record. Returns the bytes and how many of the input were skipped.
+pub fn salvage(bytes: &[u8]) -> Result<(Vec<u8>, usize), String> {
+    if bytes.len() < MAGIC.len() || &bytes[..8] != MAGIC {
+        return Err("no MCAP magic at the start (is this an MCAP file?)".into());
+    }
+    let len_at = |at: usize| -> Option<usize> {
+        let l = u64::from_le_bytes(bytes.get(at + 1..at + 9)?.try_into().ok()?);
+        let l = usize::try_from(l).ok()?;
+        (at + 9).checked_add(l).filter(|&end| end <= bytes.len()).map(|_| l)
+    };
+    // a record that can be trusted starts at `at`: its length (body)
+    let trusted = |at: usize, strict: bool| -> Option<usize> {
+        let len = len_at(at)?;
+        let body = &bytes[at + 9..at + 9 + len];
+        match bytes[at] {
+            OP_CHUNK => check_chunk(body).is_ok().then_some(len),
+            OP_ATTACHMENT => is_attachment(body).then_some(len),
+            OP_METADATA => is_metadata(body).then_some(len),
+            _ if strict => None,
+            _ => Some(len),
+        }
+    };
+    let mut out = MAGIC.to_vec();
+    let mut data: Vec<u8> = Vec::new();
+    let mut skipped = 0usize;
+    let mut at = MAGIC.len();
+    let mut first = true;
+    while at < bytes.len() {
+        // after damage only self-checking records resynchronise the scan
+        match trusted(at, false) {
+            Some(len) if bytes[at] == OP_DATA_END || bytes[at] == OP_FOOTER => {
+                let _ = len;
+                break;
+            }
+            Some(len) => {
+                let op = bytes[at];
+                if op == OP_HEADER && first {
+                    out.extend_from_slice(&bytes[at..at + 9 + len]);
+                } else if matches!(
+                    op,
+                    OP_SCHEMA | OP_CHANNEL | OP_CHUNK | OP_ATTACHMENT | OP_METADATA
+                ) {
+                    data.extend_from_slice(&bytes[at..at + 9 + len]);
+                }
+                first = false;
+                at += 9 + len;
+            }
+            None => {
+                let from = at;
+                at += 1;
+                while at < bytes.len() && trusted(at, true).is_none() {
+                    at += 1;
+                }
+                skipped += at - from;
+            }
+        }
+    }
+    // schemas and channels of the summary section, if its footer survived
+    if bytes.len() >= MAGIC.len() + 29 {
+        let footer = bytes.len() - MAGIC.len() - 29;
+        if bytes[footer] == OP_FOOTER && &bytes[bytes.len() - 8..] == MAGIC {
+            let start = u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap());
+            if let Ok(mut s) = usize::try_from(start)
+                && s > MAGIC.len()
+                && s < footer
+            {
+                while s < footer {
+                    let Some(len) = len_at(s) else { break };
+                    if matches!(bytes[s], OP_SCHEMA | OP_CHANNEL) {
+                        out.extend_from_slice(&bytes[s..s + 9 + len]);
+                    }
+                    s += 9 + len;
+                }
+            }
+        }
+    }
+    out.extend_from_slice(&data);
+    Ok((out, skipped))
+}
+
 /// What [`recover`] kept.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Recovered {
@@ -241,8 +361,8 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         path: input.to_owned(),
         detail: e.to_string(),
     };
-    let cut = complete_prefix(&bytes).map_err(|e| format(&e))?;
-    let good = &bytes[..cut];
+    let (salvaged, skipped) = salvage(&bytes).map_err(|e| format(&e))?;
+    let good = &salvaged[..];
     let file = std::fs::File::create(output).map_err(|e| io(output, &e))?;
     let mut w = mcap::WriteOptions::new()
         .profile(crate::recording::PROFILE)
@@ -253,7 +373,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         messages: 0,
         metadata: 0,
         attachments: 0,
-        lost_bytes: bytes.len() - cut,
+        lost_bytes: skipped,
     };
     // metadata and attachments are top-level records
     let records = mcap::read::LinearReader::new_with_options(
@@ -323,6 +443,20 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
     Ok(out)
 }
 
+/// The environment variable that raises [`DEFAULT_READ_LIMIT_MB`].
+pub const READ_LIMIT_ENV: &str = "FBAGG_READ_LIMIT_MB";
+/// The largest uncompressed chunk a reader accepts unless told otherwise
+/// (a corrupt length must not make it allocate without bound).
+pub const DEFAULT_READ_LIMIT_MB: u64 = 4096;
+
+fn read_limit_bytes() -> u64 {
+    std::env::var(READ_LIMIT_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .unwrap_or(DEFAULT_READ_LIMIT_MB)
+        .saturating_mul(1 << 20)
+}
+
 fn check_chunk(c: &[u8]) -> Result<(), String> {
     let cut = || "cut off".to_string();
     let u64_at = |i: usize| {
@@ -342,9 +476,13 @@ fn check_chunk(c: &[u8]) -> Result<(), String> {
     let rec_len = u64_at(32 + name_len).ok_or_else(cut)?;
     let records =
         span(40 + name_len, usize::try_from(rec_len).map_err(|_| cut())?).ok_or_else(cut)?;
-    if size > (1u64 << 32) || size > rec_len.max(1).saturating_mul(1000) {
+    // no ratio limit: the writer's own chunks compress 13 000 : 1 and more
+    // (one large, repetitive message); memory is bounded by a size instead
+    let limit = read_limit_bytes();
+    if size > limit {
         return Err(format!(
-            "claims {size} uncompressed bytes from {rec_len} (corrupt)"
+            "claims {size} uncompressed bytes, more than the reading limit of {} MB: if the file is sound, raise the limit with {READ_LIMIT_ENV}=<MB>",
+            limit >> 20
         ));
     }
     let data = match name {
@@ -391,6 +529,54 @@ mod tests {
     use crate::messages::{Interval, K0Model, KernelUpdate};
     use crate::recording::{McapFile, RecordSink, RecordedMessage};
     use crate::topics::KERNEL;
+
+    /// One large, repetitive message (a window of a run with p = 1 holds
+    /// hundreds of thousands of alike merges) compresses far beyond 1000 : 1;
+    /// what the writer wrote, the reader reads.
+    #[test]
+    fn a_chunk_compressing_beyond_a_thousand_to_one_reads_back() {
+        use crate::messages::{Merge, StatsWindow};
+        use crate::topics::STATS;
+        let dir = std::env::temp_dir().join(format!("fbagg-ratio-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.mcap");
+        let mut file = McapFile::create(&path).unwrap();
+        let w = StatsWindow {
+            window: 0,
+            t0_s: 0.0,
+            t1_s: 1.0,
+            counts_t0: vec![],
+            merges: vec![Merge { t_s: 0.5, i: 1, j: 1 }; 4_000_000],
+            pairs: vec![],
+            counts_t1: vec![],
+            bed_volume_m3: 1.0,
+            mean_bed_height_m: 1.0,
+            pressure_drop_pa: 0.0,
+            events: 0,
+            wall_s: 0.0,
+        };
+        let sent = Sent {
+            header: WireHeader {
+                sequence: 0,
+                log_time_ns: 1,
+                publish_time_ns: 1,
+            },
+            postcard: postcard::to_stdvec(&w).unwrap(),
+        };
+        file.message(RecordedMessage::from_sent(STATS.channel(), &sent).unwrap())
+            .unwrap();
+        file.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let json_len = serde_json::to_vec(&w).unwrap().len();
+        assert!(
+            json_len > 1000 * bytes.len(),
+            "{json_len} bytes of JSON in a {} byte file: not above 1000 : 1",
+            bytes.len()
+        );
+        let rec = Recording::open(&path).unwrap();
+        assert_eq!(rec.messages(STATS).unwrap()[0].1, w);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_written_recording_reads_back_bit_for_bit() {
@@ -515,6 +701,88 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// One flipped byte inside chunk 0 (schemas and channels), 1, 5 or the
+    /// last of a finished file:
+    /// `recover` keeps every other chunk (it resynchronises on the next
+    /// chunk whose CRC holds), the metadata and the attachment.
+    #[test]
+    fn recover_keeps_every_whole_chunk_around_a_damaged_one() {
+        let dir = std::env::temp_dir().join(format!("fbagg-resync-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let full = dir.join("full.mcap");
+        let mut file = McapFile::create(&full).unwrap();
+        file.metadata("run", [("seed".to_owned(), "7".to_owned())].into())
+            .unwrap();
+        file.attachment("scene.toml", "application/toml", b"x = 1".to_vec())
+            .unwrap();
+        let n = 3000u64;
+        for k in 0..n {
+            let sent = Sent {
+                header: WireHeader {
+                    sequence: k,
+                    log_time_ns: k,
+                    publish_time_ns: k,
+                },
+                postcard: postcard::to_stdvec(&schemas_test_lifecycle(k)).unwrap(),
+            };
+            file.message(
+                RecordedMessage::from_sent(crate::topics::MICRO_LIFECYCLE.channel(), &sent)
+                    .unwrap(),
+            )
+            .unwrap();
+        }
+        file.metadata("summary", [("wall_s".to_owned(), "1".to_owned())].into())
+            .unwrap();
+        file.finish().unwrap();
+        let bytes = std::fs::read(&full).unwrap();
+        // the top-level chunks
+        let mut chunks = Vec::new();
+        let mut at = 8;
+        while at + 9 <= bytes.len() {
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+            if bytes[at] == OP_CHUNK {
+                chunks.push((at, len));
+            }
+            if bytes[at] == OP_FOOTER {
+                break;
+            }
+            at += 9 + len;
+        }
+        assert!(chunks.len() >= 8, "{} chunks", chunks.len());
+        for victim in [0, 1, 5, chunks.len() - 1] {
+            let (at, len) = chunks[victim];
+            let mut bad = bytes.clone();
+            bad[at + 9 + len - 10] ^= 0x40;
+            let (broken, fixed) = (dir.join("broken.mcap"), dir.join("fixed.mcap"));
+            std::fs::write(&broken, &bad).unwrap();
+            assert!(Recording::open(&broken).is_err(), "chunk {victim}: damage not seen");
+            let r = recover(&broken, &fixed).unwrap();
+            let rec = Recording::open(&fixed).unwrap();
+            let seq: Vec<u64> = rec.entries.iter().map(|e| e.header.sequence).collect();
+            // exactly one contiguous run of sequence numbers is missing
+            let missing: Vec<u64> = (0..n).filter(|k| seq.binary_search(k).is_err()).collect();
+            if victim == 0 {
+                // the writer's first chunk holds the schemas and channels
+                // only: read from the summary section, nothing is lost
+                assert!(missing.is_empty(), "chunk 0: lost {missing:?}");
+            } else {
+                assert!(!missing.is_empty(), "chunk {victim}: nothing lost?");
+            }
+            assert_eq!(
+                missing.last().map_or(0, |l| l - missing[0] + 1),
+                missing.len() as u64,
+                "chunk {victim}: lost {missing:?}"
+            );
+            assert!(missing.len() < 400, "chunk {victim}: lost {} messages", missing.len());
+            // the chunk and its message index (not self-checking, so skipped)
+            assert!(r.lost_bytes >= 9 + len && r.lost_bytes < 9 + len + 6000, "{r:?}");
+            assert_eq!(rec.metadata["run"]["seed"], "7", "chunk {victim}");
+            assert_eq!(rec.metadata["summary"]["wall_s"], "1", "chunk {victim}");
+            assert_eq!(rec.attachments["scene.toml"], b"x = 1", "chunk {victim}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     fn schemas_test_lifecycle(k: u64) -> crate::messages::Lifecycle {
         crate::messages::Lifecycle {
             process: "micro-dpm".into(),
@@ -534,6 +802,7 @@ mod tests {
         let bytes = include_bytes!("../tests/fuzz-regressions/regression-chunk-length-overflow");
         assert!(Recording::from_bytes(Path::new("x.mcap"), bytes).is_err());
         let _ = complete_prefix(bytes);
+        let _ = salvage(bytes);
     }
 
     #[test]

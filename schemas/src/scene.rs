@@ -335,6 +335,14 @@ impl Default for MacroSpec {
     }
 }
 
+/// The largest `macro.cells`: the pair tables grow as cells².
+pub const MAX_MACRO_CELLS: u32 = 4096;
+/// The largest Σ i·N_i of a well-mixed start (its tables span every class
+/// up to it: ~24 bytes each).
+pub const MAX_WELL_MIXED_VOLUME_UNITS: u64 = 50_000_000;
+/// The most particles of a bed (~1 kB each with their neighbour lists).
+pub const MAX_BED_PARTICLES: u64 = 2_000_000;
+
 impl MacroSpec {
     /// Checks the combination; the message names the key.
     pub fn validate(&self, initial_classes: usize) -> Result<(), String> {
@@ -357,6 +365,12 @@ impl MacroSpec {
         }
         if self.cells == 1 {
             return Err("`macro.cells` = 1: needs at least 2 cells (or 0 for automatic)".into());
+        }
+        if self.cells > MAX_MACRO_CELLS {
+            return Err(format!(
+                "`macro.cells` = {}: at most {MAX_MACRO_CELLS} (the solver's pair tables grow as cells²; a geometric grid reaches far with fewer cells)",
+                self.cells
+            ));
         }
         if self.grid == GridChoice::Uniform
             && self.cells != 0
@@ -445,8 +459,33 @@ impl Scene {
         let p = &self.particles;
         positive("particles.smallest_diameter_m", p.smallest_diameter_m)?;
         positive("particles.density_kg_m3", p.density_kg_m3)?;
-        if p.initial_counts.iter().sum::<u64>() < 2 {
+        let total = p
+            .initial_counts
+            .iter()
+            .try_fold(0u64, |a, &n| a.checked_add(n))
+            .ok_or("`particles.initial_counts`: the counts add up to more than 2^64")?;
+        if total < 2 {
             return Err("`particles.initial_counts`: needs at least two particles in all".into());
+        }
+        // Σ i N_i: the largest class the particles could merge into
+        let volume_units = p
+            .initial_counts
+            .iter()
+            .enumerate()
+            .try_fold(0u64, |a, (i, &n)| a.checked_add(n.checked_mul(i as u64 + 1)?))
+            .unwrap_or(u64::MAX);
+        match self.scene.model {
+            MicroModel::WellMixed if volume_units > MAX_WELL_MIXED_VOLUME_UNITS => {
+                return Err(format!(
+                    "`particles.initial_counts`: Σ i·N_i = {volume_units} smallest volumes, at most {MAX_WELL_MIXED_VOLUME_UNITS} for the well-mixed sampler (it keeps tables over every class the particles could merge into)"
+                ));
+            }
+            MicroModel::Pseudo3dBed | MicroModel::Bed3d if total > MAX_BED_PARTICLES => {
+                return Err(format!(
+                    "`particles.initial_counts`: {total} particles, at most {MAX_BED_PARTICLES} in a bed"
+                ));
+            }
+            _ => {}
         }
         match self.scene.model {
             MicroModel::WellMixed => {
