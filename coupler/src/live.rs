@@ -233,6 +233,43 @@ struct RunState {
     kernel_sent: u32,
     /// Statistics windows recorded but not yet fitted.
     pending_stats: std::collections::VecDeque<Sent>,
+    /// Since when an exited peer's messages have been seen missing.
+    short_since: Option<Instant>,
+}
+
+/// How long an exited peer's missing messages must stay missing before
+/// the run fails for them (they could still be in a buffer being drained).
+const SHORT_CONFIRM: Duration = Duration::from_millis(200);
+
+/// The messages a finished peer that has exited said it published but
+/// that never arrived, as a sentence, or `None`.
+fn missing_from_exited(state: &RunState, exited: &[Process], rec: &Recorder) -> Option<String> {
+    for (process, last) in [
+        (Process::Micro, &state.micro_finished),
+        (Process::Macro, &state.macro_finished),
+    ] {
+        let Some(last) = last.as_ref().filter(|_| exited.contains(&process)) else {
+            continue;
+        };
+        let short: Vec<String> = last
+            .published
+            .iter()
+            .filter_map(|c| {
+                // the last message counted those before it
+                let want = c.count + u64::from(c.topic.ends_with("/lifecycle"));
+                let got = rec.counts.get(c.topic.as_str()).copied().unwrap_or(0);
+                (got < want).then(|| format!("{} of {want} on {}", want - got, c.topic))
+            })
+            .collect();
+        if !short.is_empty() {
+            return Some(format!(
+                "{} exited, but {} never arrived (it was not acknowledged: was the coupler stopped or frozen?); the recording holds what did",
+                process.name(),
+                short.join(", ")
+            ));
+        }
+    }
+    None
 }
 
 /// Kernel updates sent ahead of the PSD snapshots that answer them. The
@@ -599,6 +636,34 @@ fn run_loop(
         }
         if coupler_finished {
             break;
+        }
+        // a peer that said its last word and then exited: everything it
+        // said it published must have arrived (a peer whose last messages
+        // were never acknowledged, e.g. while the coupler was stopped,
+        // takes unread samples with it)
+        if interrupted_at.is_none() && failed_at.is_none() && state.failure.is_none() {
+            let exited: Vec<Process> = peers
+                .iter_mut()
+                .filter_map(|p| matches!(p.child.try_wait(), Ok(Some(_))).then_some(p.process))
+                .chain(
+                    args.attach
+                        .then(|| [Process::Micro, Process::Macro])
+                        .into_iter()
+                        .flatten()
+                        .filter(|&p| bus.peer_gone(p).is_some()),
+                )
+                .collect();
+            match missing_from_exited(&state, &exited, rec) {
+                Some(why) if state.short_since.is_some_and(|t| t.elapsed() > SHORT_CONFIRM) => {
+                    let sent = life.send(LifecycleEvent::Failed, state.sim_time_s, &why, vec![])?;
+                    rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+                    state.failure = Some(why);
+                }
+                Some(_) => {
+                    state.short_since.get_or_insert_with(Instant::now);
+                }
+                None => state.short_since = None,
+            }
         }
         if interrupted_at.is_none() && failed_at.is_none() && state.failure.is_none() {
             let mut lost = None;

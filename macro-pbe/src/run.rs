@@ -289,7 +289,11 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     }
     let t = solver.as_ref().map_or(0.0, |s| s.time_s());
     let last = life.send(LifecycleEvent::Finished, t, "", counts(&psd_pub))?;
-    schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last);
+    // finished, but with no acknowledgement the recording may lack the
+    // last messages (said on stderr): not a success
+    if !schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last) {
+        return Ok(ExitCode::from(1));
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -293,7 +293,11 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         "",
         counts(&run_pub, &stats_pub, &particles_pub),
     )?;
-    schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
+    // finished, but with no acknowledgement the recording may lack the
+    // last messages (said on stderr): not a success
+    if !schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last) {
+        return Ok(ExitCode::from(1));
+    }
     Ok(ExitCode::SUCCESS)
 }
 
