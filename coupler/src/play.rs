@@ -42,6 +42,11 @@ enum Item {
 
 /// What `macro-pbe` needs of a recording, selected and in time order.
 fn playlist(rec: &Recording, args: &PlayArgs) -> Result<Vec<(u64, Item)>> {
+    if let (Some(s), Some(e)) = (args.start_s, args.end_s)
+        && s >= e
+    {
+        anyhow::bail!("--start {s} is not before --end {e}: give a start earlier than the end");
+    }
     let pattern = args
         .topics
         .as_deref()
@@ -193,13 +198,12 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         args.rate,
         args.run_id
     );
-    for wait in [
-        run_pub.wait_for_subscribers(&stop),
-        kernel_pub.wait_for_subscribers(&stop),
-        life.publisher().wait_for_subscribers(&stop),
-    ] {
-        wait?;
-    }
+    // one deadline for the three waits, each given up on its own error
+    let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
+    run_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
+    kernel_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
+    life.publisher()
+        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
 
     let paused = Arc::new(AtomicBool::new(false));

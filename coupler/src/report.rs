@@ -650,9 +650,27 @@ pub fn compare(a: &Path, b: &Path, out: &Path) -> Result<()> {
         compare_eta(&da, &db, &panels[2])?;
         root.present()?;
     }
+    let pairs = pairs_by_time(&da, &db);
+    if pairs.is_empty() {
+        anyhow::bail!(
+            "{} and {} have no snapshot at a common time (A's end at {:?} s, B's at {:?} s): compare runs on the same window times",
+            a.display(),
+            b.display(),
+            da.psd.iter().map(|p| p.t_s).take(4).collect::<Vec<_>>(),
+            db.psd.iter().map(|p| p.t_s).take(4).collect::<Vec<_>>()
+        );
+    }
+    if pairs.len() < da.psd.len().max(db.psd.len()) {
+        eprintln!(
+            "coupler: compared the {} snapshots at times both have; A has {} and B {} (their windows differ)",
+            pairs.len(),
+            da.psd.len(),
+            db.psd.len()
+        );
+    }
     println!("window  t_s  mu0_a  mu0_b  rel_diff_mu0  rel_diff_mu2  eta_a  eta_b");
     let mut worst = [0.0f64; 2];
-    for (pa, pb) in da.psd.iter().zip(&db.psd) {
+    for &(pa, pb) in &pairs {
         let r0 = (pb.mu0 - pa.mu0) / pa.mu0;
         let r2 = (pb.mu2_m6 - pa.mu2_m6) / pa.mu2_m6;
         worst[0] = worst[0].max(r0.abs());
@@ -674,7 +692,7 @@ pub fn compare(a: &Path, b: &Path, out: &Path) -> Result<()> {
     }
     println!(
         "largest relative difference over {} snapshots: mu0 {:.3e}, mu2 {:.3e} ({} vs {})",
-        da.psd.len().min(db.psd.len()),
+        pairs.len(),
         worst[0],
         worst[1],
         da.psd.first().map_or("?", |p| p.solver.method.as_str()),
@@ -682,6 +700,20 @@ pub fn compare(a: &Path, b: &Path, out: &Path) -> Result<()> {
     );
     println!("{}", svg.display());
     Ok(())
+}
+
+/// The snapshots of A and B taken at the same sim time (to 1e-9 s), in A's
+/// order: recordings with other window lengths pair where they meet.
+fn pairs_by_time<'a>(da: &'a Data, db: &'a Data) -> Vec<(&'a PsdSnapshot, &'a PsdSnapshot)> {
+    da.psd
+        .iter()
+        .filter_map(|pa| {
+            db.psd
+                .iter()
+                .find(|pb| (pb.t_s - pa.t_s).abs() <= 1e-9 * pa.t_s.abs().max(1.0))
+                .map(|pb| (pa, pb))
+        })
+        .collect()
 }
 
 fn psd_moments(p: &PsdSnapshot) -> [f64; 3] {
@@ -727,16 +759,7 @@ fn compare_moments(da: &Data, db: &Data, area: &Plot) -> Result<()> {
 
 /// B/A − 1 of μ0, μ1, μ2 per snapshot, at the snapshots both have.
 fn compare_differences(da: &Data, db: &Data, area: &Plot) -> Result<()> {
-    let pairs: Vec<(&PsdSnapshot, &PsdSnapshot)> = da
-        .psd
-        .iter()
-        .filter_map(|pa| {
-            db.psd
-                .iter()
-                .find(|pb| pb.window == pa.window)
-                .map(|pb| (pa, pb))
-        })
-        .collect();
+    let pairs = pairs_by_time(da, db);
     let rel = |pa: &PsdSnapshot, pb: &PsdSnapshot, i: usize| {
         let (a, b) = (psd_moments(pa)[i], psd_moments(pb)[i]);
         if a != 0.0 { b / a - 1.0 } else { 0.0 }

@@ -60,3 +60,20 @@ pub fn read_input_file(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
     file.read_to_end(&mut bytes)?;
     Ok(bytes)
 }
+
+/// ", with N MB free on the disk holding PATH" for a write error's message
+/// (a full disk says only "No space left on device"), or nothing when the
+/// disk cannot be asked.
+pub fn disk_space_note(path: &std::path::Path) -> String {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let Ok(c) = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()) else {
+        return String::new();
+    };
+    // SAFETY: statvfs(3) fills the struct it is given; all-zero is valid.
+    let mut v: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(c.as_ptr(), &mut v) } != 0 {
+        return String::new();
+    }
+    let free_mb = v.f_bavail as f64 * v.f_frsize as f64 / 1e6;
+    format!(" ({free_mb:.0} MB free on the disk holding {})", dir.display())
+}

@@ -12,10 +12,12 @@ use crate::topics::{Message, Topic};
 pub enum ReadError {
     #[error("{path}: cannot read the file: {detail}")]
     Io { path: PathBuf, detail: String },
+    #[error("{path}: cannot write the recovered recording: {detail}")]
+    Write { path: PathBuf, detail: String },
     #[error("{path}: not a readable MCAP recording: {detail}")]
     Format { path: PathBuf, detail: String },
     #[error(
-        "{path}: not a finished MCAP recording: it has no summary section (its writer did not finish: killed or out of disk?)"
+        "{path}: not a finished MCAP recording: it has no summary section (its writer did not finish: killed or out of disk?); `coupler recover {path}` rewrites what survives"
     )]
     Unfinished { path: PathBuf },
     #[error("{path}: message {sequence} on {topic} does not decode as {schema}: {detail}")]
@@ -182,7 +184,7 @@ fn check_record_lengths(bytes: &[u8]) -> Result<(), String> {
         let body = at + 9;
         if len > (end - body.min(end)) as u64 {
             return Err(format!(
-                "record at byte {at} (opcode {op:#04x}) claims {len} bytes but the file has {} left (truncated or corrupt)",
+                "record at byte {at} (opcode {op:#04x}) claims {len} bytes but the file has {} left (truncated or corrupt: if its writer was killed, `coupler recover FILE` rewrites what survives)",
                 end.saturating_sub(body)
             ));
         }
@@ -360,6 +362,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
     let format = |e: &dyn std::fmt::Display| ReadError::Format {
         path: input.to_owned(),
         detail: e.to_string(),
+    };
+    let io = |p: &Path, e: &dyn std::fmt::Display| ReadError::Write {
+        path: p.to_owned(),
+        detail: format!("{e}{}", crate::disk_space_note(p)),
     };
     let (salvaged, skipped) = salvage(&bytes).map_err(|e| format(&e))?;
     let good = &salvaged[..];

@@ -127,8 +127,21 @@ impl McapFile {
     fn io(&self, e: impl std::fmt::Display) -> RecordError {
         RecordError::Io {
             path: self.path.clone(),
-            detail: e.to_string(),
+            detail: format!("writing failed: {e}{}", crate::disk_space_note(&self.path)),
         }
+    }
+
+    /// [`McapFile::io`] for an error with causes: mcap's I/O error hides
+    /// the one that matters ("No space left on device") in its source.
+    fn io_chain(&self, e: &dyn std::error::Error) -> RecordError {
+        let mut text = e.to_string();
+        let mut cause = e.source();
+        while let Some(c) = cause {
+            text.push_str(": ");
+            text.push_str(&c.to_string());
+            cause = c.source();
+        }
+        self.io(text)
     }
 
     fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, RecordError> {
@@ -151,7 +164,7 @@ impl RecordSink for McapFile {
             publish_time: msg.header.publish_time_ns,
         };
         let r = self.writer()?.write_to_known_channel(&header, &msg.json);
-        r.map_err(|e| self.io(e))
+        r.map_err(|e| self.io_chain(&e))
     }
 
     fn metadata(
@@ -164,7 +177,7 @@ impl RecordSink for McapFile {
             metadata: entries,
         };
         let r = self.writer()?.write_metadata(&m);
-        r.map_err(|e| self.io(e))
+        r.map_err(|e| self.io_chain(&e))
     }
 
     fn attachment(
@@ -182,7 +195,7 @@ impl RecordSink for McapFile {
             data: data.into(),
         };
         let r = self.writer()?.attach(&a);
-        r.map_err(|e| self.io(e))
+        r.map_err(|e| self.io_chain(&e))
     }
 
     fn finish(&mut self) -> Result<(), RecordError> {
@@ -190,10 +203,10 @@ impl RecordSink for McapFile {
             .writer
             .take()
             .ok_or_else(|| self.io("recording already finished"))?;
-        w.finish().map_err(|e| self.io(e))?;
+        w.finish().map_err(|e| self.io_chain(&e))?;
         let mut inner = w.into_inner();
-        std::io::Write::flush(&mut inner).map_err(|e| self.io(e))?;
-        inner.get_ref().sync_all().map_err(|e| self.io(e))
+        std::io::Write::flush(&mut inner).map_err(|e| self.io_chain(&e))?;
+        inner.get_ref().sync_all().map_err(|e| self.io_chain(&e))
     }
 }
 

@@ -458,6 +458,13 @@ impl Scene {
         }
         let p = &self.particles;
         positive("particles.smallest_diameter_m", p.smallest_diameter_m)?;
+        let v0 = self.v0_m3();
+        if !(v0.is_normal() && (v0 * f64::from(u32::MAX)).is_finite()) {
+            return Err(format!(
+                "`particles.smallest_diameter_m` = {}: its volume π d³/6 = {v0:e} m³ is not a usable number (use SI metres, e.g. 1.0e-3)",
+                p.smallest_diameter_m
+            ));
+        }
         positive("particles.density_kg_m3", p.density_kg_m3)?;
         let total = p
             .initial_counts
