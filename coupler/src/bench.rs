@@ -84,13 +84,16 @@ fn postcard_bytes(w: &StatsWindow) -> Vec<u8> {
 /// estimators (tally, exposures, η, K0 and their intervals, the rate fits,
 /// the collision surface) at the study's scale and beyond. Each row feeds
 /// nine windows of its scale, then times the tenth (median of `repeats`).
-pub fn bench_estimators(repeats: u32, json: bool) -> Result<()> {
+pub fn bench_estimators(repeats: u32, json: bool, only_classes: Option<u32>) -> Result<()> {
     use coupler::feed::Feeder;
     use coupler::synthetic::{Scale, window};
     let v0_m3 = 1.0e-9;
     let volume_m3 = 1.0e-3;
     let mut rows = Vec::new();
     for &classes in &[14u32, 44, 140] {
+        if only_classes.is_some_and(|c| c != classes) {
+            continue;
+        }
         for &collisions in &[10_000_000u64, 100_000_000, 1_000_000_000] {
             for &aggregations in &[0u64, 10_000, 1_000_000] {
                 let scale = Scale { classes, collisions, aggregations };

@@ -161,6 +161,10 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        /// Only the rows with this many classes (14, 44 or 140: 105, 990
+        /// or 9870 class pairs).
+        #[arg(long)]
+        classes: Option<u32>,
     },
     /// Measure the recorder: messages per second through the MCAP file sink.
     BenchRecorder {
@@ -283,7 +287,11 @@ fn run() -> Result<ExitCode> {
             variants,
         })?,
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, &out)?,
-        Command::BenchEstimators { repeats, json } => bench::bench_estimators(repeats, json)?,
+        Command::BenchEstimators {
+            repeats,
+            json,
+            classes,
+        } => bench::bench_estimators(repeats, json, classes)?,
         Command::Report { recording, out, at } => {
             report::report(&recording, &out, &at)?;
             eprintln!(
