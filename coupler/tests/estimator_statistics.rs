@@ -203,3 +203,48 @@ fn the_batch_means_interval_covers_eta_on_poisson_counts() {
     // t with 7 degrees of freedom and a scatter estimate: a little wider on average
     assert!((0.9..1.4).contains(&ratio), "width ratio {ratio}");
 }
+
+/// K0 as the quickstart scene runs it (2000 particles over five classes,
+/// twelve windows of 0.5 s, aggregation from 1 s, p = 0.001, ~750
+/// aggregations), over 300 seeds (fixed: the test is deterministic): the
+/// Clopper–Pearson interval fed with the last window covers p in
+/// 92.5–97.5 % of runs (binomial sd of the coverage: 1.3 %), and its mean
+/// half-width is 1.96 standard deviations of the estimates' own scatter
+/// to within 12 % (the sd of a sample sd over 300 runs is 4 %).
+#[test]
+fn k0_interval_covers_p_at_its_level_over_a_whole_run() {
+    let v0 = std::f64::consts::PI / 6.0 * 1e-9;
+    let p = 0.001;
+    let seeds = 300u64;
+    let (mut estimates, mut half, mut covered) = (Vec::new(), 0.0, 0u32);
+    for seed in 0..seeds {
+        let mut sim = WellMixed::new(WellMixedParams {
+            v0_m3: v0,
+            volume_m3: 5e-5,
+            eta_per_s: 400.0,
+            success_probability: p,
+            initial_counts: vec![400; 5],
+            seed: 777_000 + seed,
+        });
+        let mut f = Feeder::new(v0, 1.0);
+        let mut last = None;
+        for k in 0..12u32 {
+            let (t0, t1) = (0.5 * f64::from(k), 0.5 * f64::from(k + 1));
+            let w = sim.run_window(k, t1, t0 >= 1.0 - 1e-12);
+            last = Some(f.window(&w).0);
+        }
+        let u = last.unwrap();
+        let k0 = u.k0.coefficients[0];
+        estimates.push(k0);
+        half += 0.5 * (u.k0_ci95.hi - u.k0_ci95.lo);
+        covered += u32::from(u.k0_ci95.lo <= p && p <= u.k0_ci95.hi);
+    }
+    let n = seeds as f64;
+    let mean = estimates.iter().sum::<f64>() / n;
+    let sd = (estimates.iter().map(|k| (k - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let (share, ratio) = (f64::from(covered) / n, half / n / (1.96 * sd));
+    eprintln!("K0 over {seeds} runs: mean {mean:.4e}, sd {sd:.3e}, covered {share}, half-width / 1.96 sd {ratio:.3}");
+    assert!((mean - p).abs() < 4.0 * sd / n.sqrt(), "mean {mean}");
+    assert!((0.925..=0.975).contains(&share), "covered in {share}");
+    assert!((ratio - 1.0).abs() < 0.12, "half-width / 1.96 sd = {ratio}");
+}

@@ -119,6 +119,12 @@ impl Rate {
     }
 }
 
+/// An interval that carries more than this share of the volume past the
+/// grid's last cell is redone on a longer grid (1/1000 of the default
+/// failure limit, `macro.max_lost_volume_fraction` = 1e-3).
+pub const GROW_AT_LOST_FRACTION: f64 = 1e-6;
+const MAX_CELLS: usize = schemas::scene::MAX_MACRO_CELLS as usize;
+
 /// The macro solver's state.
 pub struct PbeSolver {
     config: SolverConfig,
@@ -190,8 +196,71 @@ impl PbeSolver {
     }
 
     /// Integrates to `t1_s` with `rate`; returns the step statistics.
+    ///
+    /// A uniform grid grows when it is too short: an interval that carries
+    /// more than [`GROW_AT_LOST_FRACTION`] of the volume past the last cell
+    /// is redone from its start on a grid with twice the cells (at most
+    /// what [`PbeSolver::growth_room`] allows; pivots and edges of the old
+    /// cells are unchanged, the new ones start empty), so a run is not
+    /// lost to a grid sized at its start. What no grid holds (gelation)
+    /// still ends in [`SolveError::VolumeLost`]. The decisions depend on
+    /// the state alone, so a replay grows the grid where the live run did;
+    /// each snapshot's `solver.method` names the cells in use.
     pub fn advance_to(&mut self, t1_s: f64, rate: Rate) -> Result<SolverStats, SolveError> {
         let started = Instant::now();
+        let saved = self.y.clone();
+        let mut wasted = 0u64;
+        loop {
+            let lost_before = self.y[self.scheme.cells()];
+            let mut stats = self.integrate_interval(t1_s, rate)?;
+            let newly_lost =
+                (self.y[self.scheme.cells()] - lost_before) * self.scheme.grid.v0_m3 / self.initial_volume_m3;
+            let cells = self.scheme.cells();
+            let room = self.growth_room();
+            if newly_lost > GROW_AT_LOST_FRACTION && room > cells {
+                wasted += stats.rhs_evals;
+                self.y = saved.clone();
+                self.grow((2 * cells).min(room))?;
+                continue;
+            }
+            stats.rhs_evals += wasted;
+            self.t_s = t1_s;
+            self.check_state()?;
+            stats.wall_s = started.elapsed().as_secs_f64();
+            return Ok(stats);
+        }
+    }
+
+    /// The most cells a uniform grid may grow to: no particle is larger
+    /// than all of them merged (Σ k N_k, the volume in units of V0, when
+    /// the numbers are particle counts), nor the solver's limit. Geometric
+    /// grids do not grow: 60 cells of ratio 1.25 (the default) already
+    /// span 6·10⁵ V0, and a method that drops volume at the grid's end by
+    /// design (fixed pivot) would grow one without end.
+    fn growth_room(&self) -> usize {
+        if self.config.grid != GridChoice::Uniform {
+            return 0;
+        }
+        let units: f64 = self.numbers().iter().enumerate().map(|(k, n)| (k + 1) as f64 * n).sum();
+        (units.ceil() as usize).min(MAX_CELLS)
+    }
+
+    /// The grid extended to `cells` cells, the state carried over exactly
+    /// (the new cells empty, the volume lost so far kept).
+    fn grow(&mut self, cells: usize) -> Result<(), SolveError> {
+        let old = self.scheme.cells();
+        let lost = self.y[old];
+        self.config.cells = cells;
+        let grid = self.config.grid(self.scheme.grid.v0_m3)?;
+        self.scheme = Scheme::new(self.config.method, grid, self.scheme.shape)?;
+        self.y.truncate(old);
+        self.y.resize(cells, 0.0);
+        self.y.push(lost);
+        Ok(())
+    }
+
+    /// One integration over [t, t1) on the current grid, without the checks.
+    fn integrate_interval(&mut self, t1_s: f64, rate: Rate) -> Result<SolverStats, SolveError> {
         let t0 = self.t_s;
         let mut stats = SolverStats {
             method: format!("{}/{}", self.config.label(), self.config.integrator.name()),
@@ -221,9 +290,6 @@ impl PbeSolver {
             stats.rejected_steps = steps.rejected;
             stats.rhs_evals = steps.rhs_evals;
         }
-        self.t_s = t1_s;
-        self.check_state()?;
-        stats.wall_s = started.elapsed().as_secs_f64();
         Ok(stats)
     }
 
@@ -402,6 +468,49 @@ mod tests {
                 Err(SolveError::Gap { .. })
             ));
         }
+    }
+
+    /// A uniform grid far too short for the run (8 cells where the run
+    /// reaches past class 30) grows, and ends where a run on a long grid
+    /// from the start ends: the same numbers to the integrator's
+    /// tolerance, volume kept, and the label names the cells in use.
+    #[test]
+    fn a_short_uniform_grid_grows_and_matches_a_long_one() {
+        let init = [ClassCount {
+            class: 1,
+            count: 2000,
+        }];
+        let run = |cells: usize| {
+            let mut s = PbeSolver::new(
+                config(Method::ExactDiscrete, GridChoice::Uniform, cells),
+                Shape::Shear,
+                1e-9,
+                0.0,
+                &init,
+            )
+            .unwrap();
+            let mut last = None;
+            for k in 0..6u32 {
+                let t = f64::from(k);
+                last = Some(s.advance(&update(k, t, t + 1.0, 0.02)).unwrap());
+            }
+            last.unwrap()
+        };
+        let (short, long) = (run(8), run(256));
+        assert!(short.solver.method.contains("x128"), "{}", short.solver.method);
+        assert!(long.solver.method.contains("x256"), "{}", long.solver.method);
+        // the long grid loses nothing measurable; the grown one at most
+        // GROW_AT_LOST_FRACTION per interval
+        assert!(long.volume_lost_m3 < 1e-12 * long.mu1_m3, "{}", long.volume_lost_m3);
+        assert!(short.volume_lost_m3 < 6.0 * GROW_AT_LOST_FRACTION * short.mu1_m3);
+        for (k, (a, b)) in short.numbers.iter().zip(&long.numbers).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-5 * b.max(1.0),
+                "class {}: grown {a} against long {b}",
+                k + 1
+            );
+        }
+        assert!((short.mu0 - long.mu0).abs() < 1e-6 * long.mu0);
     }
 
     #[test]
