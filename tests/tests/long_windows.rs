@@ -128,3 +128,58 @@ fn a_coupler_killed_inside_a_long_window_is_noticed_at_once() {
     assert!(took < Duration::from_millis(500), "took {took:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The same inside a bed's long work: the mini bed with a 0.2 s warm-up
+/// and one 0.4 s window (~3 s of wall time), Ctrl-C 1.5 s in: the bed is
+/// asked after every flow step, so all three stop within 0.5 s (a bed used
+/// to run its warm-up or window to the end first).
+#[test]
+fn ctrl_c_inside_a_bed_window_stops_all_three_at_once() {
+    let dir = scratch("long-bed-window-int");
+    let text = std::fs::read_to_string(repo().join("scenes/pseudo3d-mini.toml")).unwrap();
+    let scene = dir.join("bed.toml");
+    std::fs::write(
+        &scene,
+        text.replace("window_s = 0.1", "window_s = 0.4")
+            .replace("aggregation_from_s = 0.3", "aggregation_from_s = 0.2"),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let mut child = common::live_command(&scene, &out, &format!("longbed-{}", std::process::id()))
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    wait_for_run(&out, &mut child);
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: kill(2) on the process group we just created.
+    unsafe {
+        libc::kill(-(child.id() as libc::pid_t), libc::SIGINT);
+    }
+    let signalled = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if signalled.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+            panic!("still running 10 s after Ctrl-C");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let took = signalled.elapsed();
+    eprintln!("Ctrl-C inside a bed window: exit {status} after {took:?}");
+    assert_eq!(status.code(), Some(130), "{status}");
+    assert!(took < Duration::from_millis(500), "took {took:?}");
+    let rec = Recording::open(&out.join("run.mcap")).unwrap();
+    let lives: Vec<Lifecycle> = rec.payloads(MICRO_LIFECYCLE).unwrap();
+    let last = lives.last().expect("micro lifecycle recorded");
+    assert!(last.reason.contains("interrupted"), "{last:?}");
+    // stopped inside the warm-up [0, 0.2) or the window [0.2, 0.6): each
+    // is one uninterrupted advance, which used to run to its end
+    assert!(
+        last.sim_time_s > 0.0 && last.sim_time_s < 0.6,
+        "stopped at {} s",
+        last.sim_time_s
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
