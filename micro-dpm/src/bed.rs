@@ -93,6 +93,8 @@ pub struct BedParams {
     pub elastic_below_m_s: f64,
     pub tc_s: f64,
     pub freeze_after_collisions: u32,
+    /// `contact.wall = "elastic"`: walls reflect specularly.
+    pub elastic_walls: bool,
     pub max_collisions_per_particle_step: u32,
     /// Soft spheres instead of hard ones: the spring–dashpot and the
     /// longest particle substep, s.
@@ -141,6 +143,7 @@ impl BedParams {
             elastic_below_m_s: c.elastic_below_m_s,
             tc_s: c.tc_s,
             freeze_after_collisions: c.freeze_after_collisions,
+            elastic_walls: c.wall == schemas::bed_spec::WallContact::Elastic,
             max_collisions_per_particle_step: b.max_collisions_per_particle_step.ceil() as u32,
             soft: (c.model == ContactModel::SoftSphere).then(|| {
                 let smallest = scene
@@ -271,6 +274,7 @@ impl Bed {
         );
         spheres.tc_s = params.tc_s;
         spheres.freeze_after = params.freeze_after_collisions;
+        spheres.elastic_walls = params.elastic_walls;
         let soft = params
             .soft
             .map(|(contact, substep)| SoftSpheres::new(contact, substep, &spheres));

@@ -136,6 +136,37 @@ mod tests {
         ) * scale
     }
 
+    /// `contact.wall = "elastic"`: e = 1 and no friction reflect a sphere
+    /// specularly, whatever its spin and tangential speed (β0 has no grip
+    /// without friction): normal velocity reversed, the rest kept, and the
+    /// kinetic energy with it.
+    #[test]
+    fn an_elastic_smooth_wall_reflects_specularly() {
+        let mut rng = Pcg64::seed_from_u64(5);
+        for _ in 0..100 {
+            let n = Vec3::new(0.0, 0.0, 1.0);
+            let mut a = Sphere {
+                x: Vec3::zeros(),
+                v: v3(&mut rng, 2.0),
+                omega: v3(&mut rng, 300.0),
+                mass: 1e-6,
+                radius: 1e-3,
+            };
+            a.v.z = -a.v.z.abs() - 0.01;
+            let before = a.clone();
+            let c = Contact {
+                restitution: 1.0,
+                friction: 0.0,
+                tangential_restitution: rng.random_range(-1.0..1.0),
+            };
+            let j = collide_wall(&c, &mut a, &n);
+            assert!((a.v.z + before.v.z).abs() < 1e-12, "{:?} → {:?}", before.v, a.v);
+            assert!((a.v.x - before.v.x).abs() < 1e-12 && (a.v.y - before.v.y).abs() < 1e-12);
+            assert!((a.omega - before.omega).norm() < 1e-9 * before.omega.norm().max(1.0));
+            assert!((j - n * (2.0 * a.mass * a.v.z)).norm() < 1e-15, "{j:?}");
+        }
+    }
+
     /// Two glass spheres of random size touching along a random normal, with
     /// random velocities and spins, approaching.
     fn pair(rng: &mut Pcg64) -> (Sphere, Sphere) {

@@ -133,6 +133,9 @@ pub struct HardSpheres {
     pub elastic_below_m_s: f64,
     /// TC model (Luding & McNamara 1998): a collision of a particle that
     /// collided less than this long ago is elastic, s (0: off).
+    /// Walls reflect specularly (e = 1, no friction) instead of taking
+    /// the particle–particle parameters.
+    pub elastic_walls: bool,
     pub tc_s: f64,
     last_hit: Vec<f64>,
     clock: f64,
@@ -205,6 +208,7 @@ impl HardSpheres {
             last_hit: vec![f64::NEG_INFINITY; n],
             clock: 0.0,
             freeze_after: 0,
+            elastic_walls: false,
             frozen: vec![false; n],
             freezes: 0,
             max_collisions_per_step,
@@ -689,7 +693,14 @@ impl HardSpheres {
                 n[axis] = if side == 0 { 1.0 } else { -1.0 };
                 self.advance(i, now);
                 let mut a = self.sphere(i);
-                let contact = self.contact_for(a.v.dot(&n), now, i, None);
+                let mut contact = self.contact_for(a.v.dot(&n), now, i, None);
+                if self.elastic_walls {
+                    contact = Contact {
+                        restitution: 1.0,
+                        friction: 0.0,
+                        ..contact
+                    };
+                }
                 let impulse = collide_wall(&contact, &mut a, &n);
                 self.wall_impulse[code as usize] += impulse;
                 (self.v[i], self.omega[i]) = (a.v, a.omega);

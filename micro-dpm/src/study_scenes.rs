@@ -62,7 +62,13 @@ struct Run<'a> {
     aggregation_probability: f64,
     contact: (&'a str, f64, f64, f64),
     bed: Geometry,
+    /// `bed.drag`: the study's code used Beetstra's polydisperse drag (its
+    /// chapter 3); `ergun-wen-yu` stays as a named variant.
+    drag: &'static str,
 }
+
+/// The study's drag.
+const BEETSTRA: &str = "beetstra";
 
 /// Which of the study's beds a scene runs in.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -134,7 +140,7 @@ initial_counts = [{counts}]{criterion}
 {geometry}
 inflow_m_s = 2.4
 flow_step_s = 1.0e-4
-drag = \"ergun-wen-yu\"
+drag = \"{drag}\"
 gas_viscosity_pa_s = 1.82e-5
 gas_density_kg_m3 = 1.21
 aggregation_probability = {p:?}
@@ -161,6 +167,7 @@ method = \"exact-discrete\"
         stats = r.statistics_from_s,
         agg = r.aggregation_from_s,
         p = r.aggregation_probability,
+        drag = r.drag,
         cname = r.contact.0,
         e = r.contact.1,
         mu = r.contact.2,
@@ -205,6 +212,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             aggregation_probability: 0.0,
             contact: TEXT_CONTACT,
             bed: Geometry::Pseudo3d,
+            drag: BEETSTRA,
         });
     }
     // the other contact parameter set, on one start
@@ -220,6 +228,21 @@ pub fn scene_files() -> Vec<(String, String)> {
         aggregation_probability: 0.0,
         contact: TABLE_CONTACT,
         bed: Geometry::Pseudo3d,
+        drag: BEETSTRA,
+    });
+    // the drag the scenes used before (Ergun below ε = 0.8, Wen & Yu above)
+    runs.push(Run {
+        name: "pseudo3d-n15000-i10-equal-number-ergun".into(),
+        comment: "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, with the Ergun / Wen–Yu drag in place of the study's Beetstra drag.".into(),
+        counts: base.clone(),
+        criterion: Some("equal-number"),
+        statistics_from_s: 5.0,
+        aggregation_from_s: 15.0,
+        end_s: 15.0,
+        aggregation_probability: 0.0,
+        contact: TEXT_CONTACT,
+        bed: Geometry::Pseudo3d,
+        drag: "ergun-wen-yu",
     });
     // shifted-volume series: classes s+1..s+5, equal number, N0 = 5000
     for shift in 0..5usize {
@@ -240,6 +263,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             aggregation_probability: 0.0,
             contact: TEXT_CONTACT,
             bed: Geometry::Pseudo3d,
+            drag: BEETSTRA,
         });
     }
     // the log-normal start over 14 classes
@@ -254,6 +278,7 @@ pub fn scene_files() -> Vec<(String, String)> {
         aggregation_probability: 0.0,
         contact: TEXT_CONTACT,
         bed: Geometry::Pseudo3d,
+        drag: BEETSTRA,
     });
     // aggregation runs: from 3 s to 30 s, p = 0.001
     for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
@@ -278,6 +303,7 @@ pub fn scene_files() -> Vec<(String, String)> {
                 aggregation_probability: 0.0,
                 contact: TEXT_CONTACT,
                 bed: Geometry::Bed3d,
+                drag: BEETSTRA,
             });
         }
         runs.push(aggregation_run(Geometry::Bed3d, criterion, k));
@@ -312,6 +338,7 @@ fn aggregation_run(bed: Geometry, criterion: &'static str, k: u32) -> Run<'stati
         aggregation_probability: 0.001,
         contact: TEXT_CONTACT,
         bed,
+        drag: BEETSTRA,
     }
 }
 

@@ -97,6 +97,17 @@ pub enum ContactModel {
     SoftSphere,
 }
 
+/// How a sphere meets a wall (`contact.wall`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WallContact {
+    /// The particle–particle e, μ_f and β0 (and the collapse remedies).
+    #[default]
+    Particle,
+    /// Specular and elastic: e = 1, no friction.
+    Elastic,
+}
+
 /// The contact model: the hard-sphere three-parameter model [MODEL.md
 /// §2.3], or a linear spring–dashpot (the parameter table's spring constant).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -127,6 +138,12 @@ pub struct ContactSpec {
     /// `bed.max_collisions_per_particle_step` to act.
     #[serde(default)]
     pub freeze_after_collisions: u32,
+    /// Particle–wall collisions: `particle` (the particle–particle
+    /// parameters, as the study's §3.4.1 says) or `elastic` (specular
+    /// reflection: normal velocity reversed, tangential velocity and spin
+    /// kept, as its §3.1 describes the boundary). Hard spheres only.
+    #[serde(default)]
+    pub wall: WallContact,
     /// Soft spheres: the normal spring constant k, N/m (the study's
     /// parameter table: 5e5). The tangential spring is 2/7 k.
     #[serde(default)]
@@ -251,6 +268,7 @@ impl ContactSpec {
         model: ContactModel::HardSphere,
         spring_constant_n_per_m: 0.0,
         particle_step_s: 0.0,
+        wall: WallContact::Particle,
     };
 
     /// Soft spheres: the contact time of the lightest pair (two particles
@@ -288,6 +306,9 @@ impl ContactSpec {
                 }
             }
             ContactModel::SoftSphere => {
+                if self.wall != WallContact::Particle {
+                    return Err("`contact.wall` = \"elastic\": only hard spheres have it; soft spheres meet walls with the particle springs (remove the key)".into());
+                }
                 let k = self.spring_constant_n_per_m;
                 if !(k.is_finite() && k > 0.0) {
                     return Err(format!(
