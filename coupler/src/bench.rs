@@ -96,9 +96,14 @@ pub fn bench_estimators(repeats: u32, json: bool, only_classes: Option<u32>) -> 
         }
         for &collisions in &[10_000_000u64, 100_000_000, 1_000_000_000] {
             for &aggregations in &[0u64, 10_000, 1_000_000] {
-                let scale = Scale { classes, collisions, aggregations };
-                let windows: Vec<StatsWindow> =
-                    (0..10).map(|k| window(k, scale, v0_m3, volume_m3)).collect();
+                let scale = Scale {
+                    classes,
+                    collisions,
+                    aggregations,
+                };
+                let windows: Vec<StatsWindow> = (0..10)
+                    .map(|k| window(k, scale, v0_m3, volume_m3))
+                    .collect();
                 let mut times = Vec::new();
                 for _ in 0..repeats.max(1) {
                     let mut feeder = Feeder::new(v0_m3, 0.0);
@@ -126,8 +131,13 @@ pub fn bench_estimators(repeats: u32, json: bool, only_classes: Option<u32>) -> 
             .collect();
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        println!("one window through the estimators (median of {repeats}, after 9 windows of the same scale)");
-        println!("{:>7} {:>14} {:>14} {:>12}", "pairs", "collisions", "aggregations", "ms/window");
+        println!(
+            "one window through the estimators (median of {repeats}, after 9 windows of the same scale)"
+        );
+        println!(
+            "{:>7} {:>14} {:>14} {:>12}",
+            "pairs", "collisions", "aggregations", "ms/window"
+        );
         for (p, c, a, ms) in rows {
             println!("{p:>7} {c:>14.0e} {a:>14.0e} {ms:>12.3}");
         }

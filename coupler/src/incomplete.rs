@@ -173,7 +173,9 @@ fn beta_prefactor(a: f64, b: f64, x: f64, y: f64) -> f64 {
         return 0.0;
     }
     let c = a + b;
-    let log = stirling_remainder(c) - stirling_remainder(a) - stirling_remainder(b)
+    let log = stirling_remainder(c)
+        - stirling_remainder(a)
+        - stirling_remainder(b)
         - bd0(a, c * x)
         - bd0(b, c * y);
     (a * b / (2.0 * std::f64::consts::PI * c)).sqrt() * log.exp()
@@ -186,7 +188,11 @@ fn beta_fraction(a: f64, b: f64, x: f64, y: f64) -> f64 {
     let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
     let mut c = 1.0;
     // 1 − (a + b)x/(a + 1) = (1 − b + (a + b)y)/(a + 1)
-    let mut d = if x < 0.5 { 1.0 - qab * x / qap } else { (1.0 - b + qab * y) / qap };
+    let mut d = if x < 0.5 {
+        1.0 - qab * x / qap
+    } else {
+        (1.0 - b + qab * y) / qap
+    };
     if d.abs() < tiny {
         d = tiny;
     }
@@ -309,7 +315,13 @@ fn solve_log(
             reach *= 2.0;
             let step = u - reach.copysign(gu);
             // halfway to the end of the range rather than onto it
-            if step > lo && step < hi { step } else if gu > 0.0 { 0.5 * (u + lo) } else { 0.5 * (u + hi) }
+            if step > lo && step < hi {
+                step
+            } else if gu > 0.0 {
+                0.5 * (u + lo)
+            } else {
+                0.5 * (u + hi)
+            }
         };
         if (next - u).abs() <= tol || (lo_known && hi_known && hi - lo <= tol) {
             return next;
@@ -379,7 +391,11 @@ fn unit_quantile(
             let (x, y) = at(u);
             let (lower, upper) = tails(x, y);
             // dF/du: x F′ for u = ln x, −y F′ for u = ln(1 − x)
-            let d = if in_y { -y * density(x, y) } else { x * density(x, y) };
+            let d = if in_y {
+                -y * density(x, y)
+            } else {
+                x * density(x, y)
+            };
             match tail {
                 Tail::Lower => (lower, d),
                 Tail::Upper => (upper, -d),
@@ -416,7 +432,9 @@ fn binomial_pmf(j: f64, n: f64, p: f64, q: f64) -> f64 {
     if j == n {
         return (n * ln_p).exp();
     }
-    let lc = stirling_remainder(n) - stirling_remainder(j) - stirling_remainder(n - j)
+    let lc = stirling_remainder(n)
+        - stirling_remainder(j)
+        - stirling_remainder(n - j)
         - bd0(j, n * p)
         - bd0(n - j, n * q);
     lc.exp() * (n / (2.0 * std::f64::consts::PI * j * (n - j))).sqrt()
@@ -537,7 +555,10 @@ mod tests {
     fn ln_gamma_matches_factorials() {
         for n in 1..30u32 {
             let f: f64 = (1..n).map(f64::from).map(f64::ln).sum();
-            assert!((ln_gamma(n as f64) - f).abs() < 1e-13 * f.max(1.0), "n = {n}");
+            assert!(
+                (ln_gamma(n as f64) - f).abs() < 1e-13 * f.max(1.0),
+                "n = {n}"
+            );
         }
         // Γ(½) = √π
         assert!((ln_gamma(0.5) - 0.5 * std::f64::consts::PI.ln()).abs() < 1e-14);
@@ -555,8 +576,14 @@ mod tests {
                 gamma_tails(a - 1e-9, x)
             };
             let (pt, qt) = temme_tails(a, x);
-            assert!((ps - pt).abs() <= 1e-9 * ps.min(qs).max(1e-300) + 1e-12, "x {x}: {ps} {pt}");
-            assert!((qs - qt).abs() <= 1e-9 * ps.min(qs).max(1e-300) + 1e-12, "x {x}: {qs} {qt}");
+            assert!(
+                (ps - pt).abs() <= 1e-9 * ps.min(qs).max(1e-300) + 1e-12,
+                "x {x}: {ps} {pt}"
+            );
+            assert!(
+                (qs - qt).abs() <= 1e-9 * ps.min(qs).max(1e-300) + 1e-12,
+                "x {x}: {qs} {qt}"
+            );
         }
     }
 

@@ -86,6 +86,12 @@ pub fn recover(input: &Path, output: &Path) -> Result<()> {
 /// sequences a file could carry) shown escaped, not sent to the terminal.
 fn printable(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() })
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
         .collect()
 }

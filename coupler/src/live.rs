@@ -416,7 +416,7 @@ fn run_loop(
         .filter(|c| c.publisher != Process::Coupler)
         .map(|c| bus.raw_subscriber(c))
         .collect::<Result<_, _>>()?;
-    let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
+    let mut life = LifecyclePublisher::new(bus, env!("CARGO_PKG_VERSION"))?;
     let mut kernel_pub = bus.publisher(KERNEL)?;
     let mut comparison_pub = bus.publisher(COMPARISON)?;
 
@@ -493,6 +493,9 @@ fn run_loop(
     let mut last_work = Instant::now();
     loop {
         let mut worked = false;
+        // once stopping, record but feed no more
+        let feeding =
+            interrupted_at.is_none() && failed_at.is_none() && !stop.load(Ordering::Relaxed);
         for sub in &subs {
             while let Some(sent) = sub.try_recv()? {
                 worked = true;
@@ -510,18 +513,17 @@ fn run_loop(
                     state.pending_stats.push_back(sent);
                     continue;
                 }
-                // once stopping, record but feed no more
-                let feeding = interrupted_at.is_none()
-                    && failed_at.is_none()
-                    && !stop.load(Ordering::Relaxed);
+                let mut out = Outputs {
+                    feeder: &mut feeder,
+                    kernel_pub: &mut kernel_pub,
+                    comparison_pub: &mut comparison_pub,
+                    rec,
+                };
                 handle(
                     sub.channel().topic,
                     &sent,
                     &mut state,
-                    &mut feeder,
-                    &mut kernel_pub,
-                    &mut comparison_pub,
-                    rec,
+                    &mut out,
                     scene.v0_m3(),
                     feeding,
                 )?;
@@ -529,16 +531,17 @@ fn run_loop(
         }
         if let Some(sent) = state.pending_stats.pop_front() {
             worked = true;
-            let feeding =
-                interrupted_at.is_none() && failed_at.is_none() && !stop.load(Ordering::Relaxed);
+            let mut out = Outputs {
+                feeder: &mut feeder,
+                kernel_pub: &mut kernel_pub,
+                comparison_pub: &mut comparison_pub,
+                rec,
+            };
             handle(
                 STATS.name,
                 &sent,
                 &mut state,
-                &mut feeder,
-                &mut kernel_pub,
-                &mut comparison_pub,
-                rec,
+                &mut out,
                 scene.v0_m3(),
                 feeding,
             )?;
@@ -647,14 +650,18 @@ fn run_loop(
                 .filter_map(|p| matches!(p.child.try_wait(), Ok(Some(_))).then_some(p.process))
                 .chain(
                     args.attach
-                        .then(|| [Process::Micro, Process::Macro])
+                        .then_some([Process::Micro, Process::Macro])
                         .into_iter()
                         .flatten()
                         .filter(|&p| bus.peer_gone(p).is_some()),
                 )
                 .collect();
             match missing_from_exited(&state, &exited, rec) {
-                Some(why) if state.short_since.is_some_and(|t| t.elapsed() > SHORT_CONFIRM) => {
+                Some(why)
+                    if state
+                        .short_since
+                        .is_some_and(|t| t.elapsed() > SHORT_CONFIRM) =>
+                {
                     let sent = life.send(LifecycleEvent::Failed, state.sim_time_s, &why, vec![])?;
                     rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
                     state.failure = Some(why);
@@ -929,18 +936,29 @@ fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
     bar
 }
 
-#[allow(clippy::too_many_arguments)]
+/// What handling a message may write to: the estimators, the coupler's
+/// publishers and the recording.
+struct Outputs<'a> {
+    feeder: &'a mut Feeder,
+    kernel_pub: &'a mut Publisher<schemas::messages::KernelUpdate>,
+    comparison_pub: &'a mut Publisher<schemas::messages::Comparison>,
+    rec: &'a mut Recorder,
+}
+
 fn handle(
     topic: &str,
     sent: &Sent,
     state: &mut RunState,
-    feeder: &mut Feeder,
-    kernel_pub: &mut Publisher<schemas::messages::KernelUpdate>,
-    comparison_pub: &mut Publisher<schemas::messages::Comparison>,
-    rec: &mut Recorder,
+    out: &mut Outputs,
     v0_m3: f64,
     feeding: bool,
 ) -> Result<()> {
+    let Outputs {
+        feeder,
+        kernel_pub,
+        comparison_pub,
+        rec,
+    } = out;
     if topic == RUN.name {
         state.run = Some(decode(topic, &sent.postcard)?);
     } else if topic == STATS.name {
@@ -952,7 +970,9 @@ fn handle(
         )?;
         let (update, _) = feeder.window(&w);
         if feeding {
-            state.pending_kernel.push_back((sent.header.log_time_ns, update));
+            state
+                .pending_kernel
+                .push_back((sent.header.log_time_ns, update));
             send_kernel_updates(state, kernel_pub, rec)?;
         }
         state

@@ -6,8 +6,6 @@
 //! link to the newest. Everything is checked before anything is written.
 
 use std::fs::File;
-use std::io::{Read, Seek, Write};
-use std::os::unix::io::AsRawFd;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -58,7 +56,11 @@ impl OutDir {
         // create_dir is atomic: two runs started in the same second differ by a suffix
         let mut n = 1;
         let path = loop {
-            let name = if n == 1 { stem.clone() } else { format!("{stem}-{n}") };
+            let name = if n == 1 {
+                stem.clone()
+            } else {
+                format!("{stem}-{n}")
+            };
             let path = runs.join(name);
             match std::fs::create_dir(&path) {
                 Ok(()) => break path,
@@ -99,34 +101,29 @@ fn point_latest(runs: &Path, target: &Path) {
 /// An exclusive lock on `dir/.lock`, with this process's pid in it.
 fn lock(dir: &Path) -> Result<File> {
     let path = dir.join(".lock");
-    let mut file = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path)
-        .with_context(|| format!("opening {}", path.display()))?;
-    // SAFETY: flock(2) on a descriptor this function owns.
-    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-        let mut pid = String::new();
-        let _ = file.read_to_string(&mut pid);
-        bail!(
-            "{} is being written by another run (pid {}); give another --out",
-            dir.display(),
-            pid.trim()
-        );
+    match schemas::lock_exclusive(&path) {
+        Ok(file) => Ok(file),
+        Err(schemas::LockError::Held(pid)) => bail!(
+            "{} is being written by another run (pid {pid}); give another --out",
+            dir.display()
+        ),
+        Err(schemas::LockError::Io(e)) => {
+            Err(e).with_context(|| format!("opening {}", path.display()))
+        }
     }
-    file.set_len(0)?;
-    file.rewind()?;
-    write!(file, "{}", std::process::id())?;
-    Ok(file)
 }
 
 /// A scene name as a file-name part: [A-Za-z0-9._-], at most 64.
 fn plain(name: &str) -> String {
     let s: String = name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') {
+                c
+            } else {
+                '_'
+            }
+        })
         .take(64)
         .collect();
     let s = s.trim_start_matches('.').to_owned();
@@ -163,7 +160,10 @@ mod tests {
 
     #[test]
     fn names_are_plain() {
-        assert_eq!(plain("<script>alert(1)</script>"), "_script_alert_1___script_");
+        assert_eq!(
+            plain("<script>alert(1)</script>"),
+            "_script_alert_1___script_"
+        );
         assert_eq!(plain("..x"), "x");
         assert_eq!(plain(""), "run");
         assert_eq!(utc_stamp().len(), 15);

@@ -53,7 +53,10 @@ pub fn window(k: u32, scale: Scale, v0_m3: f64, volume_m3: f64) -> StatsWindow {
         let (a, b) = (counts[i as usize - 1] as f64, counts[j as usize - 1] as f64);
         shear_kernel_m3(i, j, v0_m3) * if i == j { a * (a - 1.0) / 2.0 } else { a * b }
     };
-    let total: f64 = (1..=c).flat_map(|i| (i..=c).map(move |j| (i, j))).map(|(i, j)| weight(i, j)).sum();
+    let total: f64 = (1..=c)
+        .flat_map(|i| (i..=c).map(move |j| (i, j)))
+        .map(|(i, j)| weight(i, j))
+        .sum();
     let mut aggregations_of = std::collections::BTreeMap::new();
     for m in &merges {
         *aggregations_of.entry((m.i, m.j)).or_insert(0u64) += 1;
@@ -62,16 +65,26 @@ pub fn window(k: u32, scale: Scale, v0_m3: f64, volume_m3: f64) -> StatsWindow {
         .flat_map(|i| (i..=c).map(move |j| (i, j)))
         .map(|(i, j)| {
             let aggregations = aggregations_of.get(&(i, j)).copied().unwrap_or(0);
-            let collisions =
-                ((scale.collisions as f64 * weight(i, j) / total).round() as u64).max(aggregations).max(1);
-            PairCount { i, j, collisions, aggregations, refusals: 0 }
+            let collisions = ((scale.collisions as f64 * weight(i, j) / total).round() as u64)
+                .max(aggregations)
+                .max(1);
+            PairCount {
+                i,
+                j,
+                collisions,
+                aggregations,
+                refusals: 0,
+            }
         })
         .collect();
     let as_counts = |v: &[u64]| {
         v.iter()
             .enumerate()
             .filter(|(_, x)| **x > 0)
-            .map(|(i, &count)| ClassCount { class: i as u32 + 1, count })
+            .map(|(i, &count)| ClassCount {
+                class: i as u32 + 1,
+                count,
+            })
             .collect::<Vec<_>>()
     };
     StatsWindow {

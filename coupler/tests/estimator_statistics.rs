@@ -243,7 +243,9 @@ fn k0_interval_covers_p_at_its_level_over_a_whole_run() {
     let mean = estimates.iter().sum::<f64>() / n;
     let sd = (estimates.iter().map(|k| (k - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
     let (share, ratio) = (f64::from(covered) / n, half / n / (1.96 * sd));
-    eprintln!("K0 over {seeds} runs: mean {mean:.4e}, sd {sd:.3e}, covered {share}, half-width / 1.96 sd {ratio:.3}");
+    eprintln!(
+        "K0 over {seeds} runs: mean {mean:.4e}, sd {sd:.3e}, covered {share}, half-width / 1.96 sd {ratio:.3}"
+    );
     assert!((mean - p).abs() < 4.0 * sd / n.sqrt(), "mean {mean}");
     assert!((0.925..=0.975).contains(&share), "covered in {share}");
     assert!((ratio - 1.0).abs() < 0.12, "half-width / 1.96 sd = {ratio}");

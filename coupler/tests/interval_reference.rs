@@ -26,11 +26,21 @@ fn rows() -> Vec<Row> {
         .skip(1)
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            let num = |s: &str| if s.is_empty() { f64::NAN } else { s.parse::<f64>().unwrap() };
+            let num = |s: &str| {
+                if s.is_empty() {
+                    f64::NAN
+                } else {
+                    s.parse::<f64>().unwrap()
+                }
+            };
             Row {
                 kind: f[0].to_string(),
                 k: f[1].parse().unwrap(),
-                n: if f[2].is_empty() { 0 } else { f[2].parse().unwrap() },
+                n: if f[2].is_empty() {
+                    0
+                } else {
+                    f[2].parse().unwrap()
+                },
                 alpha: f[3].parse().unwrap(),
                 lo: num(f[4]),
                 hi: num(f[5]),
@@ -40,8 +50,15 @@ fn rows() -> Vec<Row> {
 }
 
 fn close(got: f64, want: f64, what: &str) -> f64 {
-    let err = if want == 0.0 { got.abs() } else { ((got - want) / want).abs() };
-    assert!(err < 1e-10, "{what}: {got:e} against {want:e} (relative {err:e})");
+    let err = if want == 0.0 {
+        got.abs()
+    } else {
+        ((got - want) / want).abs()
+    };
+    assert!(
+        err < 1e-10,
+        "{what}: {got:e} against {want:e} (relative {err:e})"
+    );
     err
 }
 
@@ -72,7 +89,10 @@ fn intervals_match_high_precision_references() {
                 kinds[1] += 1;
             }
             "student_t" => {
-                note(close(student_t_two_sided(r.k as f64, r.alpha), r.lo, &what), &what);
+                note(
+                    close(student_t_two_sided(r.k as f64, r.alpha), r.lo, &what),
+                    &what,
+                );
                 kinds[2] += 1;
             }
             other => panic!("unknown kind {other}"),
@@ -89,7 +109,15 @@ fn intervals_match_high_precision_references() {
 #[test]
 fn every_interval_returns_quickly_at_any_count() {
     let mut worst = (0.0f64, String::new());
-    for &n in &[1u64, 10, 1_000, 2_000_000, 20_000_000, 1_000_000_000, 10_000_000_000] {
+    for &n in &[
+        1u64,
+        10,
+        1_000,
+        2_000_000,
+        20_000_000,
+        1_000_000_000,
+        10_000_000_000,
+    ] {
         for &k in &[0u64, 1, 3, 100, 10_000, 1_000_000] {
             if k > n {
                 continue;
@@ -99,7 +127,10 @@ fn every_interval_returns_quickly_at_any_count() {
                 let b = binomial_proportion(k, n, alpha);
                 let p = poisson_mean(n, alpha);
                 let dt = t.elapsed().as_secs_f64();
-                assert!(b.lo <= k as f64 / n as f64 && k as f64 / n as f64 <= b.hi, "{k}/{n}: {b:?}");
+                assert!(
+                    b.lo <= k as f64 / n as f64 && k as f64 / n as f64 <= b.hi,
+                    "{k}/{n}: {b:?}"
+                );
                 assert!(p.lo <= n as f64 && n as f64 <= p.hi, "{n}: {p:?}");
                 if dt > worst.0 {
                     worst = (dt, format!("k = {k}, n = {n}, alpha = {alpha}"));
@@ -107,7 +138,11 @@ fn every_interval_returns_quickly_at_any_count() {
             }
         }
     }
-    eprintln!("slowest pair of intervals: {:.1} µs at {}", worst.0 * 1e6, worst.1);
+    eprintln!(
+        "slowest pair of intervals: {:.1} µs at {}",
+        worst.0 * 1e6,
+        worst.1
+    );
     assert!(worst.0 < 50e-3, "{:.3} ms at {}", worst.0 * 1e3, worst.1);
 }
 
@@ -119,7 +154,10 @@ fn bounds_are_monotone_in_the_counts() {
         let mut last = binomial_proportion(0, n, 0.05);
         for k in [1u64, 2, 5, 10, 50, 99] {
             let i = binomial_proportion(k, n, 0.05);
-            assert!(i.lo > last.lo && i.hi > last.hi, "k = {k}, n = {n}: {i:?} after {last:?}");
+            assert!(
+                i.lo > last.lo && i.hi > last.hi,
+                "k = {k}, n = {n}: {i:?} after {last:?}"
+            );
             last = i;
         }
     }

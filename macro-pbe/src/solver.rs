@@ -213,8 +213,8 @@ impl PbeSolver {
         loop {
             let lost_before = self.y[self.scheme.cells()];
             let mut stats = self.integrate_interval(t1_s, rate)?;
-            let newly_lost =
-                (self.y[self.scheme.cells()] - lost_before) * self.scheme.grid.v0_m3 / self.initial_volume_m3;
+            let newly_lost = (self.y[self.scheme.cells()] - lost_before) * self.scheme.grid.v0_m3
+                / self.initial_volume_m3;
             let cells = self.scheme.cells();
             let room = self.growth_room();
             if newly_lost > GROW_AT_LOST_FRACTION && room > cells {
@@ -241,7 +241,12 @@ impl PbeSolver {
         if self.config.grid != GridChoice::Uniform {
             return 0;
         }
-        let units: f64 = self.numbers().iter().enumerate().map(|(k, n)| (k + 1) as f64 * n).sum();
+        let units: f64 = self
+            .numbers()
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (k + 1) as f64 * n)
+            .sum();
         (units.ceil() as usize).min(MAX_CELLS)
     }
 
@@ -497,11 +502,23 @@ mod tests {
             last.unwrap()
         };
         let (short, long) = (run(8), run(256));
-        assert!(short.solver.method.contains("x128"), "{}", short.solver.method);
-        assert!(long.solver.method.contains("x256"), "{}", long.solver.method);
+        assert!(
+            short.solver.method.contains("x128"),
+            "{}",
+            short.solver.method
+        );
+        assert!(
+            long.solver.method.contains("x256"),
+            "{}",
+            long.solver.method
+        );
         // the long grid loses nothing measurable; the grown one at most
         // GROW_AT_LOST_FRACTION per interval
-        assert!(long.volume_lost_m3 < 1e-12 * long.mu1_m3, "{}", long.volume_lost_m3);
+        assert!(
+            long.volume_lost_m3 < 1e-12 * long.mu1_m3,
+            "{}",
+            long.volume_lost_m3
+        );
         assert!(short.volume_lost_m3 < 6.0 * GROW_AT_LOST_FRACTION * short.mu1_m3);
         for (k, (a, b)) in short.numbers.iter().zip(&long.numbers).enumerate() {
             assert!(

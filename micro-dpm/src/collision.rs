@@ -153,14 +153,19 @@ mod tests {
                 radius: 1e-3,
             };
             a.v.z = -a.v.z.abs() - 0.01;
-            let before = a.clone();
+            let before = a;
             let c = Contact {
                 restitution: 1.0,
                 friction: 0.0,
                 tangential_restitution: rng.random_range(-1.0..1.0),
             };
             let j = collide_wall(&c, &mut a, &n);
-            assert!((a.v.z + before.v.z).abs() < 1e-12, "{:?} → {:?}", before.v, a.v);
+            assert!(
+                (a.v.z + before.v.z).abs() < 1e-12,
+                "{:?} → {:?}",
+                before.v,
+                a.v
+            );
             assert!((a.v.x - before.v.x).abs() < 1e-12 && (a.v.y - before.v.y).abs() < 1e-12);
             assert!((a.omega - before.omega).norm() < 1e-9 * before.omega.norm().max(1.0));
             assert!((j - n * (2.0 * a.mass * a.v.z)).norm() < 1e-15, "{j:?}");

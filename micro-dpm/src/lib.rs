@@ -129,7 +129,11 @@ impl Micro {
 
     /// [`Micro::warm_up`], asking `check` as the run goes (a stop is
     /// [`bed::BedError::Stopped`]).
-    pub fn warm_up_checked(&mut self, t_s: f64, check: bed::StopCheck) -> Result<(), bed::BedError> {
+    pub fn warm_up_checked(
+        &mut self,
+        t_s: f64,
+        check: bed::StopCheck,
+    ) -> Result<(), bed::BedError> {
         match self {
             Micro::WellMixed(m) => m
                 .run_window_checked(u32::MAX, t_s, false, check)

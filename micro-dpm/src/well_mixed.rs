@@ -163,7 +163,7 @@ impl WellMixed {
         while self.next_event_s < t1_s {
             let t = self.next_event_s;
             events += 1;
-            if events % CHECK_EVERY == 0
+            if events.is_multiple_of(CHECK_EVERY)
                 && let Some(reason) = check(t)
             {
                 return Err((t, reason));

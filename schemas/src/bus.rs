@@ -107,8 +107,6 @@ pub struct RunClaim {
 
 /// Claims `run_id` for `process` (see [`RunClaim`]).
 pub fn claim_run_id(process: Process, run_id: &str) -> Result<RunClaim, BusError> {
-    use std::io::{Read, Seek, Write};
-    use std::os::unix::io::AsRawFd;
     validate_run_id(run_id)?;
     let dir = std::env::temp_dir().join("fbagg-runs");
     let path = dir.join(format!("{run_id}.{}.lock", process.name()));
@@ -118,27 +116,15 @@ pub fn claim_run_id(process: Process, run_id: &str) -> Result<RunClaim, BusError
         source,
     };
     std::fs::create_dir_all(&dir).map_err(claim_err)?;
-    let mut file = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path)
-        .map_err(claim_err)?;
-    // SAFETY: flock(2) on a descriptor this function owns.
-    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-        let mut pid = String::new();
-        let _ = file.read_to_string(&mut pid);
-        return Err(BusError::RunIdInUse {
+    match crate::lock_exclusive(&path) {
+        Ok(file) => Ok(RunClaim { _file: file }),
+        Err(crate::LockError::Held(pid)) => Err(BusError::RunIdInUse {
             run_id: run_id.to_owned(),
             process: process.name().to_owned(),
-            pid: pid.trim().to_owned(),
-        });
+            pid,
+        }),
+        Err(crate::LockError::Io(e)) => Err(claim_err(e)),
     }
-    file.set_len(0).map_err(claim_err)?;
-    file.rewind().map_err(claim_err)?;
-    write!(file, "{}", std::process::id()).map_err(claim_err)?;
-    Ok(RunClaim { _file: file })
 }
 
 fn ice(what: impl Into<String>, e: impl std::fmt::Debug) -> BusError {
@@ -439,7 +425,9 @@ impl<M: Message> Publisher<M> {
         give_up: &mut dyn FnMut() -> Option<String>,
     ) -> Result<(), BusError> {
         let want = self.channel.subscribers.len();
-        let waited_from = deadline.checked_sub(CONNECT_TIMEOUT).unwrap_or_else(Instant::now);
+        let waited_from = deadline
+            .checked_sub(CONNECT_TIMEOUT)
+            .unwrap_or_else(Instant::now);
         loop {
             let have = self.service.dynamic_config().number_of_subscribers();
             if have >= want {

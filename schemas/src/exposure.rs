@@ -61,10 +61,10 @@ impl Exposures {
         let flush = |rows: &mut [f64], seen: &mut [f64], s_now: &[f64], c: usize, nc: f64| {
             let row = &mut rows[c * max..(c + 1) * max];
             let then = &mut seen[c * max..(c + 1) * max];
-            for b in 0..max {
-                row[b] += nc * (s_now[b] - then[b]);
-                then[b] = s_now[b];
+            for ((r, t), s) in row.iter_mut().zip(then.iter()).zip(s_now) {
+                *r += nc * (s - t);
             }
+            then.copy_from_slice(s_now);
         };
         for m in &w.merges {
             let (i, j, k) = (m.i as usize - 1, m.j as usize - 1, (m.i + m.j) as usize - 1);
@@ -81,8 +81,8 @@ impl Exposures {
             n[k] += 1.0;
         }
         fill_s(&mut s_now, &n, &s_last, &t_last, w.t1_s);
-        for c in 0..max {
-            flush(&mut rows, &mut seen, &s_now, c, n[c]);
+        for (c, &nc) in n.iter().enumerate() {
+            flush(&mut rows, &mut seen, &s_now, c, nc);
         }
         let size = max * (max + 1) / 2;
         let mut e = vec![0.0; size];
@@ -182,7 +182,7 @@ mod tests {
             state
         };
         let counts: Vec<(u32, u64)> = (1..=6).map(|c| (c, 3000 / c as u64)).collect();
-        let mut n = vec![0.0f64; 13];
+        let mut n = [0.0f64; 13];
         for &(c, k) in &counts {
             n[c as usize] = k as f64;
         }
@@ -209,10 +209,14 @@ mod tests {
         }
         let mut e = vec![vec![0.0f64; 13]; 13];
         let mut last = w.t0_s;
-        let mut add = |n: &[f64], dt: f64, e: &mut Vec<Vec<f64>>| {
+        let add = |n: &[f64], dt: f64, e: &mut Vec<Vec<f64>>| {
             for i in 1..13 {
                 for j in i..13 {
-                    e[i][j] += if i == j { n[i] * (n[i] - 1.0) / 2.0 } else { n[i] * n[j] } * dt;
+                    e[i][j] += if i == j {
+                        n[i] * (n[i] - 1.0) / 2.0
+                    } else {
+                        n[i] * n[j]
+                    } * dt;
                 }
             }
         };

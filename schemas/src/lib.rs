@@ -65,7 +65,10 @@ pub fn read_input_file(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
 /// (a full disk says only "No space left on device"), or nothing when the
 /// disk cannot be asked.
 pub fn disk_space_note(path: &std::path::Path) -> String {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
     let Ok(c) = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()) else {
         return String::new();
     };
@@ -75,5 +78,41 @@ pub fn disk_space_note(path: &std::path::Path) -> String {
         return String::new();
     }
     let free_mb = v.f_bavail as f64 * v.f_frsize as f64 / 1e6;
-    format!(" ({free_mb:.0} MB free on the disk holding {})", dir.display())
+    format!(
+        " ({free_mb:.0} MB free on the disk holding {})",
+        dir.display()
+    )
+}
+
+/// Why [`lock_exclusive`] did not get its lock.
+#[derive(Debug)]
+pub enum LockError {
+    /// Another process holds it; the pid it wrote, if readable.
+    Held(String),
+    Io(std::io::Error),
+}
+
+/// An exclusive `flock` on `path` (created if need be) with this process's
+/// pid written in it, held for as long as the file is open: a lock that
+/// goes with its process however it ends.
+pub fn lock_exclusive(path: &std::path::Path) -> Result<std::fs::File, LockError> {
+    use std::io::{Read, Seek, Write};
+    use std::os::unix::io::AsRawFd;
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(LockError::Io)?;
+    // SAFETY: flock(2) on a descriptor this function owns.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let mut pid = String::new();
+        let _ = file.read_to_string(&mut pid);
+        return Err(LockError::Held(pid.trim().to_owned()));
+    }
+    file.set_len(0).map_err(LockError::Io)?;
+    file.rewind().map_err(LockError::Io)?;
+    write!(file, "{}", std::process::id()).map_err(LockError::Io)?;
+    Ok(file)
 }

@@ -229,24 +229,45 @@ pub fn complete_prefix(bytes: &[u8]) -> Result<usize, String> {
 /// Whether `body` is a whole metadata record: a name, then a map whose
 /// byte length fills the record exactly (a strong test for a random spot).
 fn is_metadata(body: &[u8]) -> bool {
-    let u32_at = |i: usize| body.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize);
+    let u32_at = |i: usize| {
+        body.get(i..i + 4)
+            .map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize)
+    };
     let Some(name) = u32_at(0) else { return false };
-    let Some(map) = 4usize.checked_add(name).and_then(u32_at) else { return false };
+    let Some(map) = 4usize.checked_add(name).and_then(u32_at) else {
+        return false;
+    };
     8usize.checked_add(name).and_then(|n| n.checked_add(map)) == Some(body.len())
         && std::str::from_utf8(&body[4..4 + name]).is_ok()
 }
 
 /// Whether `body` is a whole attachment record whose CRC holds.
 fn is_attachment(body: &[u8]) -> bool {
-    let u32_at = |i: usize| body.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize);
-    let u64_at = |i: usize| body.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().unwrap()));
+    let u32_at = |i: usize| {
+        body.get(i..i + 4)
+            .map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize)
+    };
+    let u64_at = |i: usize| {
+        body.get(i..i + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+    };
     // log_time, create_time, name, media_type, data (u64 length), crc
     let Some(name) = u32_at(16) else { return false };
-    let Some(mt_at) = 20usize.checked_add(name) else { return false };
-    let Some(mt) = u32_at(mt_at) else { return false };
-    let Some(data_at) = (mt_at + 4).checked_add(mt) else { return false };
-    let Some(data_len) = u64_at(data_at).and_then(|l| usize::try_from(l).ok()) else { return false };
-    let Some(crc_at) = (data_at + 8).checked_add(data_len) else { return false };
+    let Some(mt_at) = 20usize.checked_add(name) else {
+        return false;
+    };
+    let Some(mt) = u32_at(mt_at) else {
+        return false;
+    };
+    let Some(data_at) = (mt_at + 4).checked_add(mt) else {
+        return false;
+    };
+    let Some(data_len) = u64_at(data_at).and_then(|l| usize::try_from(l).ok()) else {
+        return false;
+    };
+    let Some(crc_at) = (data_at + 8).checked_add(data_len) else {
+        return false;
+    };
     if crc_at.checked_add(4) != Some(body.len()) {
         return false;
     }
@@ -268,7 +289,10 @@ pub fn salvage(bytes: &[u8]) -> Result<(Vec<u8>, usize), String> {
     let len_at = |at: usize| -> Option<usize> {
         let l = u64::from_le_bytes(bytes.get(at + 1..at + 9)?.try_into().ok()?);
         let l = usize::try_from(l).ok()?;
-        (at + 9).checked_add(l).filter(|&end| end <= bytes.len()).map(|_| l)
+        (at + 9)
+            .checked_add(l)
+            .filter(|&end| end <= bytes.len())
+            .map(|_| l)
     };
     // a record that can be trusted starts at `at`: its length (body)
     let trusted = |at: usize, strict: bool| -> Option<usize> {
@@ -552,7 +576,14 @@ mod tests {
             t0_s: 0.0,
             t1_s: 1.0,
             counts_t0: vec![],
-            merges: vec![Merge { t_s: 0.5, i: 1, j: 1 }; 4_000_000],
+            merges: vec![
+                Merge {
+                    t_s: 0.5,
+                    i: 1,
+                    j: 1
+                };
+                4_000_000
+            ],
             pairs: vec![],
             counts_t1: vec![],
             bed_volume_m3: 1.0,
@@ -761,7 +792,10 @@ mod tests {
             bad[at + 9 + len - 10] ^= 0x40;
             let (broken, fixed) = (dir.join("broken.mcap"), dir.join("fixed.mcap"));
             std::fs::write(&broken, &bad).unwrap();
-            assert!(Recording::open(&broken).is_err(), "chunk {victim}: damage not seen");
+            assert!(
+                Recording::open(&broken).is_err(),
+                "chunk {victim}: damage not seen"
+            );
             let r = recover(&broken, &fixed).unwrap();
             let rec = Recording::open(&fixed).unwrap();
             let seq: Vec<u64> = rec.entries.iter().map(|e| e.header.sequence).collect();
@@ -779,9 +813,16 @@ mod tests {
                 missing.len() as u64,
                 "chunk {victim}: lost {missing:?}"
             );
-            assert!(missing.len() < 400, "chunk {victim}: lost {} messages", missing.len());
+            assert!(
+                missing.len() < 400,
+                "chunk {victim}: lost {} messages",
+                missing.len()
+            );
             // the chunk and its message index (not self-checking, so skipped)
-            assert!(r.lost_bytes >= 9 + len && r.lost_bytes < 9 + len + 6000, "{r:?}");
+            assert!(
+                r.lost_bytes >= 9 + len && r.lost_bytes < 9 + len + 6000,
+                "{r:?}"
+            );
             assert_eq!(rec.metadata["run"]["seed"], "7", "chunk {victim}");
             assert_eq!(rec.metadata["summary"]["wall_s"], "1", "chunk {victim}");
             assert_eq!(rec.attachments["scene.toml"], b"x = 1", "chunk {victim}");

@@ -479,7 +479,9 @@ impl Scene {
             .initial_counts
             .iter()
             .enumerate()
-            .try_fold(0u64, |a, (i, &n)| a.checked_add(n.checked_mul(i as u64 + 1)?))
+            .try_fold(0u64, |a, (i, &n)| {
+                a.checked_add(n.checked_mul(i as u64 + 1)?)
+            })
             .unwrap_or(u64::MAX);
         match self.scene.model {
             MicroModel::WellMixed if volume_units > MAX_WELL_MIXED_VOLUME_UNITS => {

@@ -19,7 +19,9 @@ fn compare_pairs_by_time_and_refuses_disjoint_runs() {
         out.join("run.mcap")
     };
     let half = run("half", &|t| t.to_owned());
-    let quarter = run("quarter", &|t| t.replace("window_s = 0.5", "window_s = 0.25"));
+    let quarter = run("quarter", &|t| {
+        t.replace("window_s = 0.5", "window_s = 0.25")
+    });
     let shifted = run("shifted", &|t| {
         t.replace("statistics_from_s = 0.0", "statistics_from_s = 0.1")
             .replace("aggregation_from_s = 1.0", "aggregation_from_s = 1.1")
@@ -39,12 +41,22 @@ fn compare_pairs_by_time_and_refuses_disjoint_runs() {
         String::from_utf8_lossy(&out.stderr),
     );
     assert!(out.status.success(), "{stderr}");
-    assert!(stderr.contains("compared the 12 snapshots at times both have"), "{stderr}");
+    assert!(
+        stderr.contains("compared the 12 snapshots at times both have"),
+        "{stderr}"
+    );
     assert!(stdout.contains("over 12 snapshots"), "{stdout}");
     // every printed row is a time both runs have: 0.5, 1.0, … 6.0
-    for line in stdout.lines().skip(1).filter(|l| l.trim_start().starts_with(char::is_numeric)) {
+    for line in stdout
+        .lines()
+        .skip(1)
+        .filter(|l| l.trim_start().starts_with(char::is_numeric))
+    {
         let t: f64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
-        assert!((t / 0.5 - (t / 0.5).round()).abs() < 1e-9, "row at t = {t}: {line}");
+        assert!(
+            (t / 0.5 - (t / 0.5).round()).abs() < 1e-9,
+            "row at t = {t}: {line}"
+        );
     }
     // no time in common: refused
     let out = Command::new(bin("coupler"))

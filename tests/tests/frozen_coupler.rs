@@ -18,19 +18,25 @@ fn a_frozen_coupler_finishes_saying_what_never_arrived() {
     let dir = scratch("frozen");
     let out = dir.join("run");
     let run_id = format!("frozen-{}", std::process::id());
-    let mut coupler = common::live_command(&repo().join("scenes/pseudo3d-mini.toml"), &out, &run_id)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut coupler =
+        common::live_command(&repo().join("scenes/pseudo3d-mini.toml"), &out, &run_id)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
     // frozen once the bed is simulating (micro-dpm has used 0.5 s of CPU:
     // past the start-up handshake), well before its end (~4 s)
     let started = Instant::now();
     let micro = loop {
-        assert!(started.elapsed() < Duration::from_secs(20), "micro-dpm never ran");
-        let children = std::fs::read_to_string(format!("/proc/{0}/task/{0}/children", coupler.id()))
-            .unwrap_or_default();
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "micro-dpm never ran"
+        );
+        let children =
+            std::fs::read_to_string(format!("/proc/{0}/task/{0}/children", coupler.id()))
+                .unwrap_or_default();
         let found = children.split_whitespace().find(|pid| {
-            std::fs::read_to_string(format!("/proc/{pid}/cmdline")).is_ok_and(|c| c.contains("micro-dpm"))
+            std::fs::read_to_string(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| c.contains("micro-dpm"))
         });
         if let Some(pid) = found {
             break pid.to_owned();
@@ -39,33 +45,38 @@ fn a_frozen_coupler_finishes_saying_what_never_arrived() {
     };
     let cpu_s = || {
         std::fs::read_to_string(format!("/proc/{micro}/stat")).map_or(f64::INFINITY, |s| {
-            let f: Vec<&str> = s.rsplit(')').next().unwrap_or("").split_whitespace().collect();
-            let ticks: f64 = f[11].parse::<f64>().unwrap_or(0.0) + f[12].parse::<f64>().unwrap_or(0.0);
+            let f: Vec<&str> = s
+                .rsplit(')')
+                .next()
+                .unwrap_or("")
+                .split_whitespace()
+                .collect();
+            let ticks: f64 =
+                f[11].parse::<f64>().unwrap_or(0.0) + f[12].parse::<f64>().unwrap_or(0.0);
             ticks / 100.0
         })
     };
     while cpu_s() < 0.5 {
-        assert!(started.elapsed() < Duration::from_secs(20), "micro-dpm never got going");
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "micro-dpm never got going"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
     // SAFETY: kill(2) on our child.
     unsafe { libc::kill(coupler.id() as libc::pid_t, libc::SIGSTOP) };
     std::thread::sleep(Duration::from_secs(8));
     unsafe { libc::kill(coupler.id() as libc::pid_t, libc::SIGCONT) };
-    let thawed = Instant::now();
-    let status = loop {
-        if let Some(s) = coupler.try_wait().unwrap() {
-            break s;
-        }
-        if thawed.elapsed() > Duration::from_secs(20) {
-            let _ = coupler.kill();
-            panic!("the coupler still runs 20 s after it was thawed");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let (status, took) =
+        common::wait_within(&mut coupler, Duration::from_secs(20), "the thawed coupler");
     let mut err = String::new();
-    coupler.stderr.take().unwrap().read_to_string(&mut err).unwrap();
-    eprintln!("thawed coupler: {status} after {:?}\n{err}", thawed.elapsed());
+    coupler
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    eprintln!("thawed coupler: {status} after {took:?}\n{err}");
     assert!(!status.success(), "{status}");
     assert!(
         err.contains("micro-dpm: the coupler did not acknowledge"),

@@ -17,7 +17,10 @@ fn a_full_disk_is_named_with_its_free_space() {
         .arg(&small)
         .status()
         .unwrap();
-    assert!(mounted.success(), "mount a 200 KiB tmpfs (the tests need root, as in CI)");
+    assert!(
+        mounted.success(),
+        "mount a 200 KiB tmpfs (the tests need root, as in CI)"
+    );
     let out = live_command(
         &repo().join("scenes/pseudo3d-mini.toml"),
         &small.join("run"),

@@ -28,10 +28,24 @@ fn quickstart_completes_over_seeds_on_a_grid_that_grows() {
         let mcap = out.join("run.mcap");
         let psd: Vec<PsdSnapshot> = Recording::open(&mcap).unwrap().payloads(PSD).unwrap();
         let last = psd.last().unwrap();
-        assert!(last.numbers.len() > 24, "seed {seed}: the grid did not grow ({})", last.solver.method);
-        assert!(last.solver.method.contains(&format!("x{}", last.numbers.len())), "{}", last.solver.method);
+        assert!(
+            last.numbers.len() > 24,
+            "seed {seed}: the grid did not grow ({})",
+            last.solver.method
+        );
+        assert!(
+            last.solver
+                .method
+                .contains(&format!("x{}", last.numbers.len())),
+            "{}",
+            last.solver.method
+        );
         // volume kept: what left the grid stays far below the failure limit
-        assert!(last.volume_lost_m3 < 1e-4 * last.mu1_m3, "seed {seed}: lost {}", last.volume_lost_m3);
+        assert!(
+            last.volume_lost_m3 < 1e-4 * last.mu1_m3,
+            "seed {seed}: lost {}",
+            last.volume_lost_m3
+        );
         if seed < 3 {
             common::assert_replays_bit_for_bit(&mcap);
         }

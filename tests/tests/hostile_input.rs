@@ -25,9 +25,16 @@ fn a_hostile_scene_name_is_shown_not_obeyed() {
     .unwrap();
     let out = dir.join("run");
     live(&scene, &out, &format!("hostile-{}", std::process::id()));
-    let info = common::run_ok(Command::new(bin("coupler")).arg("info").arg(out.join("run.mcap")));
+    let info = common::run_ok(
+        Command::new(bin("coupler"))
+            .arg("info")
+            .arg(out.join("run.mcap")),
+    );
     let stdout = String::from_utf8_lossy(&info.stdout);
-    assert!(!stdout.contains('\u{1b}'), "a raw escape reached the terminal:\n{stdout:?}");
+    assert!(
+        !stdout.contains('\u{1b}'),
+        "a raw escape reached the terminal:\n{stdout:?}"
+    );
     assert!(stdout.contains("\\u{1b}[31mred"), "{stdout}");
     let report = dir.join("report");
     common::run_ok(
@@ -38,7 +45,10 @@ fn a_hostile_scene_name_is_shown_not_obeyed() {
             .arg(&report),
     );
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
-    assert!(!html.contains("<script>"), "markup went into the page unescaped");
+    assert!(
+        !html.contains("<script>"),
+        "markup went into the page unescaped"
+    );
     assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"));
     let _ = std::fs::remove_dir_all(&dir);
 }

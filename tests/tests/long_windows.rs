@@ -54,22 +54,8 @@ fn ctrl_c_inside_a_long_window_stops_all_three_at_once() {
         .spawn()
         .unwrap();
     wait_for_run(&out, &mut child);
-    // SAFETY: kill(2) on the process group we just created.
-    unsafe {
-        libc::kill(-(child.id() as libc::pid_t), libc::SIGINT);
-    }
-    let signalled = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if signalled.elapsed() > Duration::from_secs(5) {
-            let _ = child.kill();
-            panic!("still running 5 s after Ctrl-C");
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    };
-    let took = signalled.elapsed();
+    common::ctrl_c_group(&child);
+    let (status, took) = common::wait_within(&mut child, Duration::from_secs(5), "after Ctrl-C");
     eprintln!("Ctrl-C inside a window: exit {status} after {took:?}");
     assert_eq!(status.code(), Some(130), "{status}");
     assert!(took < Duration::from_millis(500), "took {took:?}");
@@ -100,17 +86,18 @@ fn a_coupler_killed_inside_a_long_window_is_noticed_at_once() {
         .spawn()
         .unwrap();
     wait_for_run(&out, &mut child);
-    let children: Vec<u32> = std::fs::read_to_string(format!("/proc/{}/task/{}/children", child.id(), child.id()))
-        .unwrap()
-        .split_whitespace()
-        .map(|p| p.parse().unwrap())
-        .collect();
+    let children: Vec<u32> =
+        std::fs::read_to_string(format!("/proc/{}/task/{}/children", child.id(), child.id()))
+            .unwrap()
+            .split_whitespace()
+            .map(|p| p.parse().unwrap())
+            .collect();
     assert_eq!(children.len(), 2, "{children:?}");
     child.kill().unwrap();
     let killed = Instant::now();
     let alive = |pid: u32| {
         std::fs::read_to_string(format!("/proc/{pid}/stat"))
-            .map(|s| !s.split_whitespace().nth(2).is_some_and(|st| st == "Z"))
+            .map(|s| s.split_whitespace().nth(2).is_none_or(|st| st != "Z"))
             .unwrap_or(false)
     };
     while children.iter().any(|&p| alive(p)) {
@@ -123,7 +110,12 @@ fn a_coupler_killed_inside_a_long_window_is_noticed_at_once() {
     let took = killed.elapsed();
     let _ = child.wait();
     let mut err = String::new();
-    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
     eprintln!("coupler killed inside a window: peers gone after {took:?}\n{err}");
     assert!(took < Duration::from_millis(500), "took {took:?}");
     let _ = std::fs::remove_dir_all(&dir);
@@ -151,22 +143,8 @@ fn ctrl_c_inside_a_bed_window_stops_all_three_at_once() {
         .unwrap();
     wait_for_run(&out, &mut child);
     std::thread::sleep(Duration::from_millis(700));
-    // SAFETY: kill(2) on the process group we just created.
-    unsafe {
-        libc::kill(-(child.id() as libc::pid_t), libc::SIGINT);
-    }
-    let signalled = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if signalled.elapsed() > Duration::from_secs(10) {
-            let _ = child.kill();
-            panic!("still running 10 s after Ctrl-C");
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    };
-    let took = signalled.elapsed();
+    common::ctrl_c_group(&child);
+    let (status, took) = common::wait_within(&mut child, Duration::from_secs(10), "after Ctrl-C");
     eprintln!("Ctrl-C inside a bed window: exit {status} after {took:?}");
     assert_eq!(status.code(), Some(130), "{status}");
     assert!(took < Duration::from_millis(500), "took {took:?}");

@@ -26,7 +26,13 @@ fn six_hundred_windows_all_arrive_and_replay() {
     let kernel: Vec<KernelUpdate> = rec.payloads(KERNEL).unwrap();
     let psd: Vec<PsdSnapshot> = rec.payloads(PSD).unwrap();
     assert_eq!((stats.len(), kernel.len(), psd.len()), (600, 600, 600));
-    assert_eq!(rec.entries.iter().filter(|e| e.topic == COMPARISON.name).count(), 600);
+    assert_eq!(
+        rec.entries
+            .iter()
+            .filter(|e| e.topic == COMPARISON.name)
+            .count(),
+        600
+    );
     assert!(psd.iter().enumerate().all(|(k, p)| p.window == k as u32));
     common::assert_replays_bit_for_bit(&mcap);
     let _ = std::fs::remove_dir_all(&dir);

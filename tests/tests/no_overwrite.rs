@@ -14,7 +14,10 @@ use common::{bin, live, live_command, repo, scratch};
 
 fn stderr_of(cmd: &mut Command) -> (Option<i32>, String) {
     let out = cmd.output().unwrap();
-    (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -29,14 +32,27 @@ fn an_existing_recording_survives_bad_arguments_and_a_second_run() {
     let (code, err) = stderr_of(live_command(&scene, &out, "bad id").arg("--force"));
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("--run-id"), "{err}");
-    assert_eq!(std::fs::read(&mcap).unwrap(), before, "a bad run id touched the recording");
+    assert_eq!(
+        std::fs::read(&mcap).unwrap(),
+        before,
+        "a bad run id touched the recording"
+    );
     // a good run into the same folder without --force: refused, untouched
-    let (code, err) = stderr_of(&mut live_command(&scene, &out, &format!("again-{}", std::process::id())));
+    let (code, err) = stderr_of(&mut live_command(
+        &scene,
+        &out,
+        &format!("again-{}", std::process::id()),
+    ));
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("never overwritten") && err.contains("--force"), "{err}");
+    assert!(
+        err.contains("never overwritten") && err.contains("--force"),
+        "{err}"
+    );
     assert_eq!(std::fs::read(&mcap).unwrap(), before);
     // with --force: replaced by a finished recording
-    common::run_ok(live_command(&scene, &out, &format!("force-{}", std::process::id())).arg("--force"));
+    common::run_ok(
+        live_command(&scene, &out, &format!("force-{}", std::process::id())).arg("--force"),
+    );
     Recording::open(&mcap).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -56,7 +72,10 @@ fn a_folder_being_written_and_a_run_id_in_use_are_refused_at_once() {
     .unwrap();
     let out = dir.join("first");
     let id = format!("dup-{}", std::process::id());
-    let mut first = live_command(&scene, &out, &id).stderr(Stdio::piped()).spawn().unwrap();
+    let first = live_command(&scene, &out, &id)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     while !out.join("run.mcap").exists() {
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -68,7 +87,10 @@ fn a_folder_being_written_and_a_run_id_in_use_are_refused_at_once() {
     let (code, err) = stderr_of(&mut live_command(&scene, &dir.join("second"), &id));
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains(&format!("run id {id} is in use")), "{err}");
-    assert!(!dir.join("second").join("run.mcap").exists(), "the refused run wrote a recording");
+    assert!(
+        !dir.join("second").join("run.mcap").exists(),
+        "the refused run wrote a recording"
+    );
     // the first finishes untouched
     let first = first.wait_with_output().unwrap();
     assert!(

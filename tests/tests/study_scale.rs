@@ -28,7 +28,10 @@ fn the_study_aggregation_bed_runs_two_windows_through_the_live_loop() {
     let out = dir.join("run");
     let started = std::time::Instant::now();
     common::live(&scene, &out, &format!("study-{}", std::process::id()));
-    eprintln!("study-scale live run: {:.0} s", started.elapsed().as_secs_f64());
+    eprintln!(
+        "study-scale live run: {:.0} s",
+        started.elapsed().as_secs_f64()
+    );
     let mcap = out.join("run.mcap");
     let rec = Recording::open(&mcap).unwrap();
     common::assert_gapless(&rec, "study scale");
@@ -48,7 +51,10 @@ fn the_study_aggregation_bed_runs_two_windows_through_the_live_loop() {
         assert!(attempts > 100, "window {}: {attempts} attempts", w.window);
         // the interval is finite, ordered and holds the estimate
         let (k0, ci) = (u.k0.coefficients[0], u.k0_ci95);
-        assert!(ci.lo.is_finite() && ci.hi.is_finite() && ci.lo <= k0 && k0 <= ci.hi, "{u:?}");
+        assert!(
+            ci.lo.is_finite() && ci.hi.is_finite() && ci.lo <= k0 && k0 <= ci.hi,
+            "{u:?}"
+        );
         assert!(u.eta_ci95.lo < u.eta_per_s && u.eta_per_s < u.eta_ci95.hi);
     }
     common::assert_replays_bit_for_bit(&mcap);

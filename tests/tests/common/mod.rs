@@ -125,3 +125,32 @@ pub fn assert_report_renders(mcap: &Path, report: &Path) {
         );
     }
 }
+
+/// SIGINT to the process group of `child` (spawned with `process_group(0)`),
+/// as a terminal's Ctrl-C.
+pub fn ctrl_c_group(child: &std::process::Child) {
+    // SAFETY: kill(2) on the process group the test created.
+    unsafe {
+        libc::kill(-(child.id() as libc::pid_t), libc::SIGINT);
+    }
+}
+
+/// Waits for `child` to exit; kills it and fails, saying `what`, after
+/// `limit`. Returns its status and the time waited.
+pub fn wait_within(
+    child: &mut std::process::Child,
+    limit: std::time::Duration,
+    what: &str,
+) -> (std::process::ExitStatus, std::time::Duration) {
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return (s, start.elapsed());
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("{what}: still running after {limit:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
