@@ -1,4 +1,4 @@
-//! A coupler frozen (SIGSTOP) for 8 s while the mini bed runs to its end:
+//! A coupler frozen (SIGSTOP) while the mini bed runs to its end:
 //! micro-dpm finishes without the coupler's acknowledgement and says so
 //! (exit 1); once thawed, the coupler finds that the micro side's windows
 //! never arrived, says which, finishes the recording and exits non-zero
@@ -65,7 +65,22 @@ fn a_frozen_coupler_finishes_saying_what_never_arrived() {
     }
     // SAFETY: kill(2) on our child.
     unsafe { libc::kill(coupler.id() as libc::pid_t, libc::SIGSTOP) };
-    std::thread::sleep(Duration::from_secs(8));
+    // frozen until the micro side has run to its end and given up on the
+    // acknowledgement (its process a zombie of the stopped coupler)
+    let frozen = Instant::now();
+    let exited = || {
+        std::fs::read_to_string(format!("/proc/{micro}/stat")).map_or(true, |s| {
+            s.rsplit(')').next().unwrap_or("").split_whitespace().next() == Some("Z")
+        })
+    };
+    while !exited() {
+        assert!(
+            frozen.elapsed() < Duration::from_secs(120),
+            "micro-dpm never finished"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: kill(2) on our child.
     unsafe { libc::kill(coupler.id() as libc::pid_t, libc::SIGCONT) };
     let (status, took) =
         common::wait_within(&mut coupler, Duration::from_secs(20), "the thawed coupler");
