@@ -1,9 +1,9 @@
 //! The `[bed]` and `[contact]` tables of a fluidized-bed scene
-//! (`scene.model = "pseudo3d-bed"` or `"bed3d"`) [MODEL.md §2, §4].
+//! (`scene.model = "pseudo3d-bed"` or `"bed3d"`) [docs/model.md §2, §4].
 
 use serde::Deserialize;
 
-/// Inter-phase momentum transfer closure [MODEL.md §2.1].
+/// Inter-phase momentum transfer closure [docs/model.md §2.1].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DragChoice {
@@ -44,7 +44,7 @@ pub struct BedSpec {
     /// Gravity along −z, m/s² (0 for a scene without gravity).
     #[serde(default = "gravity")]
     pub gravity_m_s2: f64,
-    /// Probability that a collision merges the pair (when there is room) [MODEL.md §2.5].
+    /// Probability that a collision merges the pair (when there is room) [docs/model.md §2.5].
     #[serde(default)]
     pub aggregation_probability: f64,
     /// Particles are placed at random below this height, m (0: the height
@@ -89,7 +89,7 @@ fn collapse() -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ContactModel {
-    /// Instantaneous binary collisions in time order [MODEL.md §2.3].
+    /// Instantaneous binary collisions in time order [docs/model.md §2.3].
     #[default]
     HardSphere,
     /// Linear spring–dashpot with Coulomb friction, integrated in particle
@@ -108,7 +108,7 @@ pub enum WallContact {
     Elastic,
 }
 
-/// The contact model: the hard-sphere three-parameter model [MODEL.md
+/// The contact model: the hard-sphere three-parameter model [docs/model.md
 /// §2.3], or a linear spring–dashpot (the parameter table's spring constant).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,4 +1,4 @@
-//! Initial class tables by criterion [MODEL.md §4]: N_i ∝ i^(−k/3) over I
+//! Initial class tables by criterion [docs/model.md §4]: N_i ∝ i^(−k/3) over I
 //! classes (k = 0 equal number, 1 equal length, 2 equal surface, 3 equal
 //! volume per class), rounded by largest remainder so that Σ N_i = N0.
 

@@ -2,7 +2,7 @@
 //!
 //! The exposure of an unordered class pair over [t0, t1) is
 //! E_ij = ∫ N_i N_j dt (i ≠ j) and E_ii = ∫ N_i (N_i − 1)/2 dt, the number of
-//! distinct pairs integrated over time [T4.3, MODEL.md §2.4]; with no
+//! distinct pairs integrated over time [T4.3, docs/model.md §2.4]; with no
 //! aggregation it is N_i N_j (t1 − t0). The class numbers are piecewise
 //! constant between the window's merges, so the integral is exact.
 

@@ -8,7 +8,7 @@
 //!   not self-describing);
 //! * SI units, with the unit in the field name.
 //!
-//! Size classes are volume based [MODEL.md §2.4]: class `k` holds particles of
+//! Size classes are volume based [docs/model.md §2.4]: class `k` holds particles of
 //! volume `k·V0`. Class data is sparse and unbounded (`Vec`), because
 //! aggregation grows particles to hundreds of `V0`.
 
@@ -64,7 +64,7 @@ pub struct PairCount {
     pub collisions: u64,
     /// Collisions that merged the two particles.
     pub aggregations: u64,
-    /// Collisions drawn to merge that rebounded for lack of room [MODEL.md §2.5].
+    /// Collisions drawn to merge that rebounded for lack of room [docs/model.md §2.5].
     pub refusals: u64,
 }
 
@@ -163,7 +163,7 @@ impl Interval {
 }
 
 /// The coupler's kernel for the macro solver over [t0, t1):
-/// β_ij(t) = K0(t) · η · V0 (i^⅓ + j^⅓)³ / V_bed  [T2.7, T4.4, MODEL.md §1 units].
+/// β_ij(t) = K0(t) · η · V0 (i^⅓ + j^⅓)³ / V_bed  [T2.7, T4.4, docs/model.md §1 units].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct KernelUpdate {
     /// The statistics window this update answers.

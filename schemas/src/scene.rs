@@ -38,7 +38,7 @@ pub struct Scene {
     pub coupler: CouplerSpec,
 }
 
-/// How the coupler fits and feeds [MODEL.md §2.4–2.5].
+/// How the coupler fits and feeds [docs/model.md §2.4–2.5].
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplerSpec {
@@ -86,12 +86,12 @@ pub struct SceneMeta {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MicroModel {
-    /// No geometry, no gas: the exact Marcus–Lushnikov process [MODEL.md §1].
+    /// No geometry, no gas: the exact Marcus–Lushnikov process [docs/model.md §1].
     WellMixed,
-    /// The pseudo-3D fluidized bed: hard spheres in 3D, gas in 2D [MODEL.md §2].
+    /// The pseudo-3D fluidized bed: hard spheres in 3D, gas in 2D [docs/model.md §2].
     #[serde(rename = "pseudo3d-bed")]
     Pseudo3dBed,
-    /// The 3D fluidized bed: the same spheres, gas in 3D [MODEL.md §4].
+    /// The 3D fluidized bed: the same spheres, gas in 3D [docs/model.md §4].
     #[serde(rename = "bed3d")]
     Bed3d,
 }
@@ -138,7 +138,7 @@ pub struct Particles {
     /// `criterion`, `n0` and `classes`, made by the criterion.
     #[serde(default)]
     pub initial_counts: Vec<u64>,
-    /// The class table's criterion [MODEL.md §4]: with `n0` and `classes`
+    /// The class table's criterion [docs/model.md §4]: with `n0` and `classes`
     /// it makes `initial_counts`; beside `initial_counts` it checks them.
     #[serde(default)]
     pub criterion: Option<crate::criteria::Criterion>,
@@ -220,7 +220,7 @@ pub struct WellMixed {
     pub success_probability: f64,
 }
 
-/// Discretisation of the population balance [MODEL.md §1.1].
+/// Discretisation of the population balance [docs/model.md §1.1].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PbeMethod {
