@@ -198,31 +198,29 @@ fn beta_fraction(a: f64, b: f64, x: f64, y: f64) -> f64 {
     }
     d = 1.0 / d;
     let mut h = d;
+    // one step of the modified Lentz algorithm for the partial numerator
+    // aa: (c, d) ← (1 + aa/c, 1/(1 + aa d)), the convergent times c·d
+    let step = |aa: f64, c: &mut f64, d: &mut f64| {
+        *d = 1.0 + aa * *d;
+        if d.abs() < tiny {
+            *d = tiny;
+        }
+        *c = 1.0 + aa / *c;
+        if c.abs() < tiny {
+            *c = tiny;
+        }
+        *d = 1.0 / *d;
+        *c * *d
+    };
     for m in 1..MAX_TERMS {
         let m = m as f64;
         let m2 = 2.0 * m;
-        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < tiny {
-            d = tiny;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < tiny {
-            c = tiny;
-        }
-        d = 1.0 / d;
-        h *= d * c;
-        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < tiny {
-            d = tiny;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < tiny {
-            c = tiny;
-        }
-        d = 1.0 / d;
-        let del = d * c;
+        h *= step(m * (b - m) * x / ((qam + m2) * (a + m2)), &mut c, &mut d);
+        let del = step(
+            -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)),
+            &mut c,
+            &mut d,
+        );
         h *= del;
         if (del - 1.0).abs() < 1e-16 {
             break;
@@ -569,12 +567,8 @@ mod tests {
     fn temme_meets_the_series() {
         for &x in &[900.0, 950.0, 1000.0, 1060.0, 1120.0] {
             let a = TEMME_FROM;
-            let (ps, qs) = {
-                // the series/fraction path at the same a
-                let d = gamma_prefactor(a, x);
-                let _ = d;
-                gamma_tails(a - 1e-9, x)
-            };
+            // the series/fraction path, just below the switch
+            let (ps, qs) = gamma_tails(a - 1e-9, x);
             let (pt, qt) = temme_tails(a, x);
             assert!(
                 (ps - pt).abs() <= 1e-9 * ps.min(qs).max(1e-300) + 1e-12,

@@ -496,6 +496,12 @@ fn run_loop(
         // once stopping, record but feed no more
         let feeding =
             interrupted_at.is_none() && failed_at.is_none() && !stop.load(Ordering::Relaxed);
+        let mut out = Outputs {
+            feeder: &mut feeder,
+            kernel_pub: &mut kernel_pub,
+            comparison_pub: &mut comparison_pub,
+            rec,
+        };
         for sub in &subs {
             while let Some(sent) = sub.try_recv()? {
                 worked = true;
@@ -505,7 +511,7 @@ fn run_loop(
                         .stats_latency_ns
                         .push(now.saturating_sub(sent.header.publish_time_ns));
                 }
-                rec.record(sub.channel(), &sent)?;
+                out.rec.record(sub.channel(), &sent)?;
                 acks.note(sub.channel().topic, &sent);
                 if sub.channel().topic == STATS.name {
                     // fitted below, one per pass: recording and acks never
@@ -513,30 +519,12 @@ fn run_loop(
                     state.pending_stats.push_back(sent);
                     continue;
                 }
-                let mut out = Outputs {
-                    feeder: &mut feeder,
-                    kernel_pub: &mut kernel_pub,
-                    comparison_pub: &mut comparison_pub,
-                    rec,
-                };
-                handle(
-                    sub.channel().topic,
-                    &sent,
-                    &mut state,
-                    &mut out,
-                    scene.v0_m3(),
-                    feeding,
-                )?;
+                let topic = sub.channel().topic;
+                handle(topic, &sent, &mut state, &mut out, scene.v0_m3(), feeding)?;
             }
         }
         if let Some(sent) = state.pending_stats.pop_front() {
             worked = true;
-            let mut out = Outputs {
-                feeder: &mut feeder,
-                kernel_pub: &mut kernel_pub,
-                comparison_pub: &mut comparison_pub,
-                rec,
-            };
             handle(
                 STATS.name,
                 &sent,

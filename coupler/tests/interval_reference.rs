@@ -164,7 +164,7 @@ fn bounds_are_monotone_in_the_counts() {
     let mut last_width = f64::INFINITY;
     for n in [1_000u64, 100_000, 10_000_000, 1_000_000_000] {
         let i = binomial_proportion(n / 1000, n, 0.05);
-        let w = (i.hi - i.lo) * 1000.0 / 1.0;
+        let w = i.hi - i.lo;
         assert!(w < last_width, "n = {n}: {i:?}");
         last_width = w;
     }

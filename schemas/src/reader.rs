@@ -200,32 +200,6 @@ fn check_record_lengths(bytes: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
-/// The length of the longest prefix of `bytes` made of whole, valid
-/// top-level records (magic, then records whose lengths fit and whose
-/// chunks pass their CRC): what survives of a recording whose writer died.
-pub fn complete_prefix(bytes: &[u8]) -> Result<usize, String> {
-    if bytes.len() < MAGIC.len() || &bytes[..8] != MAGIC {
-        return Err("no MCAP magic at the start (is this an MCAP file?)".into());
-    }
-    let mut at = MAGIC.len();
-    loop {
-        let Some(len) = bytes
-            .get(at + 1..at + 9)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
-        else {
-            return Ok(at);
-        };
-        let body = at + 9;
-        if len > (bytes.len() - body.min(bytes.len())) as u64 {
-            return Ok(at);
-        }
-        if bytes[at] == OP_CHUNK && check_chunk(&bytes[body..body + len as usize]).is_err() {
-            return Ok(at);
-        }
-        at = body + len as usize;
-    }
-}
-
 /// Whether `body` is a whole metadata record: a name, then a map whose
 /// byte length fills the record exactly (a strong test for a random spot).
 fn is_metadata(body: &[u8]) -> bool {
@@ -848,7 +822,6 @@ mod tests {
     fn fuzz_regressions_are_errors_not_panics() {
         let bytes = include_bytes!("../tests/fuzz-regressions/regression-chunk-length-overflow");
         assert!(Recording::from_bytes(Path::new("x.mcap"), bytes).is_err());
-        let _ = complete_prefix(bytes);
         let _ = salvage(bytes);
     }
 
