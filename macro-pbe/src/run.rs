@@ -16,7 +16,8 @@ use schemas::scene::{Scene, SceneSource};
 use schemas::topics::{COUPLER_LIFECYCLE, KERNEL, PSD, Process, RUN};
 
 use macro_pbe::kernels::Shape;
-use macro_pbe::solver::{PbeSolver, SolverConfig};
+use macro_pbe::solver::{PbeSolver, SolverConfig, SolverState};
+use schemas::checkpoint::Checkpointer;
 use schemas::scene::{GridChoice, IntegratorChoice, MacroSpec, PbeMethod};
 
 #[derive(Parser)]
@@ -38,6 +39,13 @@ enum Command {
         scene: Option<PathBuf>,
         #[arg(long)]
         run_id: String,
+        /// Write checkpoints into DIR (`time.checkpoint_every_s` apart).
+        #[arg(long, value_name = "DIR")]
+        checkpoints: Option<PathBuf>,
+        /// Resume from a checkpoint: a boundary folder (`…/checkpoints/w000012`),
+        /// or a checkpoints or run folder (its latest complete boundary).
+        #[arg(long, value_name = "PATH")]
+        resume: Option<PathBuf>,
     },
     /// Run the solver alone on a recording's kernel updates and compare with
     /// its recorded snapshots.
@@ -105,10 +113,19 @@ pub fn main() -> Result<ExitCode> {
         schemas::signals::quiet_on_broken_pipe();
     }
     match cli.command {
-        Command::Run { scene, run_id } => {
+        Command::Run {
+            scene,
+            run_id,
+            checkpoints,
+            resume,
+        } => {
             let scene = SceneSource::load(scene.as_deref())?;
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
-            schemas::signals::unless_interrupted(live(&scene.scene, &run_id, stop.clone()), &stop)
+            let ckpt = Checkpointer::open(Process::Macro, checkpoints, resume, &scene.text)?;
+            schemas::signals::unless_interrupted(
+                live(&scene.scene, &run_id, ckpt, stop.clone()),
+                &stop,
+            )
         }
         Command::Bench { json, out } => {
             crate::bench::bench(json, &out)?;
@@ -153,15 +170,28 @@ pub fn main() -> Result<ExitCode> {
     }
 }
 
-/// The solver for a run, from the `[macro]` settings and the run's start.
-fn solver_for(spec: &MacroSpec, run: &RunDescription) -> Result<PbeSolver> {
+/// What macro-pbe's checkpoint holds: the run's description (a resumed
+/// run is not sent it again) and the solver.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct MacroState {
+    run: RunDescription,
+    solver: SolverState,
+}
+
+/// The solver configuration for a run, from the `[macro]` settings.
+fn config_for(spec: &MacroSpec, run: &RunDescription) -> SolverConfig {
     let classes = run
         .initial
         .iter()
         .map(|c| c.class as usize)
         .max()
         .unwrap_or(1);
-    let config = SolverConfig::from_spec(spec, classes);
+    SolverConfig::from_spec(spec, classes)
+}
+
+/// The solver for a run, from the `[macro]` settings and the run's start.
+fn solver_for(spec: &MacroSpec, run: &RunDescription) -> Result<PbeSolver> {
+    let config = config_for(spec, run);
     Ok(PbeSolver::new(
         config,
         Shape::Shear,
@@ -171,7 +201,12 @@ fn solver_for(spec: &MacroSpec, run: &RunDescription) -> Result<PbeSolver> {
     )?)
 }
 
-fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+fn live(
+    scene: &Scene,
+    run_id: &str,
+    mut ckpt: Checkpointer<MacroState>,
+    stop: Arc<AtomicBool>,
+) -> Result<ExitCode> {
     // a long solve stops at its next step on Ctrl-C
     macro_pbe::integrate::interrupt_on(stop.clone());
     let bus = Bus::new(Process::Macro, run_id, stop.clone())?;
@@ -185,7 +220,6 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     life.publisher()
         .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     psd_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
     let counts = |p: &schemas::bus::Publisher<_>| {
         vec![TopicCount {
             topic: p.topic().into(),
@@ -194,11 +228,43 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
     };
 
     let mut solver: Option<PbeSolver> = None;
+    let mut run: Option<RunDescription> = None;
     // the number of windows of the run, from its description
     let mut windows: Option<u64> = None;
     // Some(n): the coupler finished after publishing n kernel updates
     let mut coupler_done: Option<u64> = None;
     let mut updates = 0u64;
+    // a resumed run starts from the checkpoint's solver, its channels
+    // going on where the checkpoint left them
+    let mut started = String::new();
+    if let Some(schemas::checkpoint::Checkpoint { header, state }) = ckpt.resumed.take() {
+        psd_pub.resume_at(header.published_on(PSD.name));
+        life.resume_at(header.published_on(life.publisher().topic()));
+        let config = config_for(&scene.macro_solver, &state.run);
+        solver = Some(PbeSolver::from_state(
+            config,
+            Shape::Shear,
+            state.run.v0_m3,
+            state.solver,
+        )?);
+        windows = Some(state.run.windows as u64);
+        updates = u64::from(header.windows_done);
+        run = Some(state.run);
+        started = format!(
+            "resumed from checkpoint {}",
+            ckpt.resumed_from.as_deref().unwrap_or("?")
+        );
+    }
+    let t0 = solver.as_ref().map_or(0.0, |s| s.time_s());
+    life.send(LifecycleEvent::Started, t0, &started, vec![])?;
+    let published = |life: &LifecyclePublisher, psd_pub: &schemas::bus::Publisher<_>| {
+        let mut c = counts(psd_pub);
+        c.push(TopicCount {
+            topic: life.publisher().topic().into(),
+            count: life.publisher().published(),
+        });
+        c
+    };
     let mut last_check = std::time::Instant::now();
     'run: loop {
         if let Some(dead) = bus.lost_peer_every(&[Process::Coupler], &mut last_check) {
@@ -242,8 +308,19 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
         if solver.is_none()
             && let Some(r) = run_sub.try_recv()?
         {
-            solver = Some(solver_for(&scene.macro_solver, &r.message)?);
+            let s = solver_for(&scene.macro_solver, &r.message)?;
             windows = Some(r.message.windows as u64);
+            // the boundary before the first window, which a checkpoint
+            // of the micro side's warm-up needs
+            if !scene.warm_up_checkpoints_s().is_empty() {
+                let state = MacroState {
+                    run: r.message.clone(),
+                    solver: s.state(),
+                };
+                ckpt.write(0, s.time_s(), published(&life, &psd_pub), &state);
+            }
+            solver = Some(s);
+            run = Some(r.message);
         }
         let mut worked = false;
         if let Some(s) = solver.as_mut() {
@@ -266,6 +343,20 @@ fn live(scene: &Scene, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> 
                 psd_pub.send(u.header.log_time_ns, &snap)?;
                 updates += 1;
                 worked = true;
+                if scene.checkpoint_after_window(u.message.window)
+                    && let Some(r) = &run
+                {
+                    let state = MacroState {
+                        run: r.clone(),
+                        solver: s.state(),
+                    };
+                    ckpt.write(
+                        updates as u32,
+                        s.time_s(),
+                        published(&life, &psd_pub),
+                        &state,
+                    );
+                }
             }
         }
         // every window answered: done (the coupler speaks last)

@@ -41,6 +41,8 @@ pub enum SolveError {
         value: f64,
         what: &'static str,
     },
+    #[error("a checkpoint holds {numbers} numbers for a grid of {cells} cells (and the lost volume)")]
+    BadCheckpoint { numbers: usize, cells: usize },
     #[error(
         "at t = {t_s} s, {percent:.3} % of the volume has left the grid past cell {cells} (limit {limit_percent} %): \
 the grid is too short for this run, or the kernel has gelled (product-like kernels past t_g = 1/(β μ2(0))); \
@@ -125,6 +127,19 @@ impl Rate {
 pub const GROW_AT_LOST_FRACTION: f64 = 1e-6;
 const MAX_CELLS: usize = schemas::scene::MAX_MACRO_CELLS as usize;
 
+/// What a checkpoint keeps of a solver: with its configuration this is
+/// all of it (the pair tables are rebuilt from the grid, and each interval
+/// starts the integrator afresh).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolverState {
+    /// Cells in use (a uniform grid may have grown).
+    pub cells: usize,
+    pub t_s: f64,
+    /// Cell numbers, then the volume lost in units of V0.
+    pub y: Vec<f64>,
+    pub initial_volume_m3: f64,
+}
+
 /// The macro solver's state.
 pub struct PbeSolver {
     config: SolverConfig,
@@ -185,6 +200,41 @@ impl PbeSolver {
 
     pub fn time_s(&self) -> f64 {
         self.t_s
+    }
+
+    /// The state a checkpoint keeps.
+    pub fn state(&self) -> SolverState {
+        SolverState {
+            cells: self.scheme.cells(),
+            t_s: self.t_s,
+            y: self.y.clone(),
+            initial_volume_m3: self.initial_volume_m3,
+        }
+    }
+
+    /// A solver from a checkpoint's state, with the run's configuration.
+    pub fn from_state(
+        mut config: SolverConfig,
+        shape: Shape,
+        v0_m3: f64,
+        state: SolverState,
+    ) -> Result<Self, SolveError> {
+        config.cells = state.cells;
+        let grid = config.grid(v0_m3)?;
+        let scheme = Scheme::new(config.method, grid, shape)?;
+        if state.y.len() != scheme.cells() + 1 {
+            return Err(SolveError::BadCheckpoint {
+                numbers: state.y.len(),
+                cells: scheme.cells(),
+            });
+        }
+        Ok(PbeSolver {
+            config,
+            scheme,
+            t_s: state.t_s,
+            y: state.y,
+            initial_volume_m3: state.initial_volume_m3,
+        })
     }
 
     pub fn grid(&self) -> &Grid {

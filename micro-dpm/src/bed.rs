@@ -76,7 +76,7 @@ pub fn never(_: f64) -> Option<String> {
 }
 
 /// Parameters of a bed, from a scene.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct BedParams {
     pub size: Vec3,
     /// Gas cells (x, y, z); one across the depth for the pseudo-3D bed.
@@ -168,7 +168,7 @@ impl BedParams {
 }
 
 /// Running sums over a window's flow steps.
-#[derive(Debug, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Default)]
 struct WindowSums {
     steps: u64,
     mean_height: f64,
@@ -176,7 +176,7 @@ struct WindowSums {
 }
 
 /// The bed at one instant, for Foxglove: particles and gas fields.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Snapshot {
     /// Sim time, ns.
     pub t_ns: u64,
@@ -203,9 +203,11 @@ pub type ProgressHook = Box<dyn FnMut(&Progress)>;
 pub const PROGRESS_EVERY: u64 = 50;
 
 /// The bed and its gas.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct Bed {
     /// Told where the run is every [`PROGRESS_EVERY`] steps (the library
     /// draws nothing itself).
+    #[serde(skip)]
     pub on_progress: Option<ProgressHook>,
     pub params: BedParams,
     /// The particles; with hard spheres also their collision machinery.
@@ -232,6 +234,7 @@ pub struct Bed {
     snapshot_every_steps: u64,
     /// Wall time of the kick, soft-sphere substeps, porosity and gas
     /// phases (the hard spheres keep their own in `spheres.times`).
+    #[serde(skip)]
     times: PhaseTimes,
 }
 

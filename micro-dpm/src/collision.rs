@@ -29,7 +29,7 @@ use nalgebra::Vector3;
 pub type Vec3 = Vector3<f64>;
 
 /// The three parameters of the model.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
     /// Normal restitution e ∈ [0, 1].
     pub restitution: f64,

@@ -9,7 +9,7 @@
 use schemas::scene::DragChoice;
 
 /// Gas properties the closures need.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct GasProps {
     pub viscosity_pa_s: f64,
     pub density_kg_m3: f64,

@@ -1,7 +1,7 @@
 //! A Fenwick (binary indexed) tree of integer weights with prefix search,
 //! for drawing a class in proportion to its count or volume in O(log K).
 
-#[derive(Debug, Clone)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct Fenwick {
     tree: Vec<u64>,
     top_bit: usize,

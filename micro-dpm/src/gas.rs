@@ -34,7 +34,7 @@
 use crate::pressure_solve::PressureMatrix;
 
 /// The staggered grid. Cells are numbered c = (k ny + j) nx + i.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct GasGrid {
     pub nx: usize,
     pub ny: usize,
@@ -151,7 +151,7 @@ pub enum GasError {
 }
 
 /// Gas state and the per-step work arrays.
-#[derive(Debug, Clone)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct Gas {
     pub grid: GasGrid,
     pub density_kg_m3: f64,

@@ -41,7 +41,7 @@ use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
 use crate::neighbours::{CellGrid, NeighbourList, largest_live_radius};
 use crate::phase_times::PhaseTimes;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 struct Event {
     t: f64,
     i: u32,
@@ -82,7 +82,7 @@ struct Mover {
 }
 
 /// What became of one particle–particle collision.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
     Rebound,
     Merged,
@@ -91,7 +91,7 @@ pub enum Outcome {
 }
 
 /// One particle–particle collision of a step, by class (before a merge).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct CollisionRecord {
     /// Time within the step, s.
     pub t_s: f64,
@@ -125,6 +125,7 @@ pub struct Body {
 }
 
 /// The spheres of a bed and their collision machinery.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct HardSpheres {
     /// Box size (x width, y depth, z height), m; walls at 0 and at the size.
     pub size: Vec3,
@@ -184,6 +185,7 @@ pub struct HardSpheres {
     pub events: u64,
     pub builds: u64,
     /// Wall time of the list builds, first predictions and events.
+    #[serde(skip)]
     pub times: PhaseTimes,
 }
 

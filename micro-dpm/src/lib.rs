@@ -67,6 +67,7 @@ pub fn class_counts(counts: &[u64]) -> Vec<ClassCount> {
 }
 
 /// Either micro model, behind the one interface the bus loop needs.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub enum Micro {
     WellMixed(Box<WellMixed>),
     Bed(Box<bed::Bed>),

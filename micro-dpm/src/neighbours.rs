@@ -9,7 +9,7 @@ use crate::collision::Vec3;
 
 /// A neighbour list in CSR form, both directions: the neighbours of i are
 /// `nbr[start[i]..start[i + 1]]`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Default, PartialEq)]
 pub struct NeighbourList {
     pub start: Vec<usize>,
     pub nbr: Vec<u32>,

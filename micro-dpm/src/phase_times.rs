@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 /// Seconds of wall time per phase, summed over the steps run.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 pub struct PhaseTimes {
     /// Gas at the particles, drag, and the velocity kick.
     pub kick_s: f64,

@@ -19,7 +19,7 @@
 /// with its x− neighbour (0 on the wall), `back[c]` with its y− neighbour
 /// and `south[c]` with its z− neighbour; the x+, y+, z+ couplings are
 /// their transposes.
-#[derive(Debug, Clone)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct PressureMatrix {
     pub nx: usize,
     pub ny: usize,

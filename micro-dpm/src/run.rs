@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use schemas::bus::Bus;
+use schemas::checkpoint::Checkpointer;
 use schemas::lifecycle::LifecyclePublisher;
 use schemas::messages::{LifecycleEvent, RunDescription, TopicCount};
 use schemas::scene::SceneSource;
@@ -38,6 +39,14 @@ enum Command {
         /// Run id shared by the three processes of one run.
         #[arg(long)]
         run_id: String,
+        /// Write checkpoints into DIR (`time.checkpoint_every_s` apart).
+        #[arg(long, value_name = "DIR")]
+        checkpoints: Option<PathBuf>,
+        /// Resume from a checkpoint: a boundary folder (`…/checkpoints/w000012`),
+        /// or a checkpoints or run folder (its latest complete boundary).
+        /// Checkpoints go on in the same folder.
+        #[arg(long, value_name = "PATH")]
+        resume: Option<PathBuf>,
     },
     /// Run a bed scene and write PNG front views of the bed at the given times.
     Snapshot {
@@ -80,10 +89,16 @@ pub fn main() -> Result<ExitCode> {
         schemas::signals::quiet_on_broken_pipe();
     }
     match cli.command {
-        Command::Run { scene, run_id } => {
+        Command::Run {
+            scene,
+            run_id,
+            checkpoints,
+            resume,
+        } => {
             let scene = SceneSource::load(scene.as_deref())?;
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
-            schemas::signals::unless_interrupted(run(&scene, &run_id, stop.clone()), &stop)
+            let ckpt = Checkpointer::open(Process::Micro, checkpoints, resume, &scene.text)?;
+            schemas::signals::unless_interrupted(run(&scene, &run_id, ckpt, stop.clone()), &stop)
         }
         Command::Snapshot {
             scene,
@@ -116,10 +131,24 @@ pub fn main() -> Result<ExitCode> {
     }
 }
 
-fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+fn run(
+    source: &SceneSource,
+    run_id: &str,
+    mut ckpt: Checkpointer<Micro>,
+    stop: Arc<AtomicBool>,
+) -> Result<ExitCode> {
     let scene = &source.scene;
-    let mut sim = Micro::from_scene(scene)
-        .with_context(|| format!("setting up {}", source.display_name()))?;
+    // a resumed run starts from the checkpoint's micro model
+    let resumed = ckpt.resumed.take();
+    let resumed_published = resumed.as_ref().map(|r| r.header.published.clone());
+    let (mut sim, windows_done) = match resumed {
+        Some(r) => (r.state, r.header.windows_done),
+        None => (
+            Micro::from_scene(scene)
+                .with_context(|| format!("setting up {}", source.display_name()))?,
+            0,
+        ),
+    };
     let bus = Bus::new(Process::Micro, run_id, stop.clone())?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
     let life = Rc::new(RefCell::new(LifecyclePublisher::new(
@@ -141,8 +170,32 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     run_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     stats_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    life.borrow_mut()
-        .send(LifecycleEvent::Started, 0.0, "", vec![])?;
+    // a resumed run's channels go on where the checkpoint left them
+    let started_from = ckpt.resumed_from.clone();
+    if let Some(published) = &resumed_published {
+        let at = |topic: &str| {
+            published
+                .iter()
+                .find(|c| c.topic == topic)
+                .map_or(0, |c| c.count)
+        };
+        run_pub.resume_at(at(RUN.name));
+        stats_pub.resume_at(at(STATS.name));
+        if let Some((p, g)) = particles_pub.as_mut() {
+            p.resume_at(at(PARTICLES.name));
+            g.resume_at(at(GAS.name));
+        }
+        let life_topic = life.borrow().publisher().topic();
+        life.borrow_mut().resume_at(at(life_topic));
+    }
+    life.borrow_mut().send(
+        LifecycleEvent::Started,
+        sim.time_s(),
+        &started_from
+            .map(|w| format!("resumed from checkpoint {w}"))
+            .unwrap_or_default(),
+        vec![],
+    )?;
     // nothing else until the coupler's subscribers are connected
     schemas::lifecycle::await_attached(&bus, &coupler_life, Process::Micro, &stop)?;
     // a bed shows a bar of its own when started by hand on a terminal
@@ -181,7 +234,9 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         window_s: scene.time.window_s,
         windows: scene.windows(),
     };
-    run_pub.send(0, &description)?;
+    if resumed_published.is_none() {
+        run_pub.send(0, &description)?;
+    }
 
     let counts = |run_pub: &schemas::bus::Publisher<_>,
                   stats_pub: &schemas::bus::Publisher<_>,
@@ -223,15 +278,37 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
         *halt.borrow_mut() = Some(h);
         Some(why)
     };
-    // warm-up before the statistics start: simulate, publish nothing
+    let published = |life: &LifecyclePublisher, run_pub: &_, stats_pub: &_, particles_pub: &_| {
+        let mut c = counts(run_pub, stats_pub, particles_pub);
+        c.push(TopicCount {
+            topic: life.publisher().topic().into(),
+            count: life.publisher().published(),
+        });
+        c
+    };
+    // warm-up before the statistics start: simulate, publish nothing but
+    // snapshots; checkpoints at the multiples of the interval
     let mut result = Ok(());
-    if scene.time.statistics_from_s > 0.0 {
-        result = sim.warm_up_checked(scene.time.statistics_from_s, &mut check);
+    if windows_done == 0 {
+        for t in scene.warm_up_checkpoints_s() {
+            if result.is_err() || sim.time_s() >= t {
+                continue;
+            }
+            result = sim.warm_up_checked(t, &mut check);
+            if result.is_ok() {
+                publish_snapshots(&mut sim, &mut particles_pub)?;
+                let c = published(&life.borrow(), &run_pub, &stats_pub, &particles_pub);
+                ckpt.write(0, sim.time_s(), c, &sim);
+            }
+        }
+        if result.is_ok() && scene.time.statistics_from_s > 0.0 {
+            result = sim.warm_up_checked(scene.time.statistics_from_s, &mut check);
+        }
+        if result.is_ok() {
+            publish_snapshots(&mut sim, &mut particles_pub)?;
+        }
     }
-    if result.is_ok() {
-        publish_snapshots(&mut sim, &mut particles_pub)?;
-    }
-    let mut k = 0;
+    let mut k = windows_done;
     while result.is_ok() && k < scene.windows() {
         if let Some(why) = check(sim.time_s()) {
             result = Err(micro_dpm::bed::BedError::Stopped {
@@ -246,6 +323,10 @@ fn run(source: &SceneSource, run_id: &str, stop: Arc<AtomicBool>) -> Result<Exit
             Ok(window) => {
                 publish_snapshots(&mut sim, &mut particles_pub)?;
                 stats_pub.send(schemas::sim_time_ns(t1), &window)?;
+                if scene.checkpoint_after_window(k) {
+                    let c = published(&life.borrow(), &run_pub, &stats_pub, &particles_pub);
+                    ckpt.write(k + 1, sim.time_s(), c, &sim);
+                }
             }
             Err(e) => result = Err(e),
         }

@@ -53,7 +53,7 @@ const PARALLEL_FROM: usize = 4000;
 const CHECK_EVERY: u64 = 16;
 
 /// Spring–dashpot parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct SoftContact {
     /// Normal spring k, N/m.
     pub spring_n_per_m: f64,
@@ -104,14 +104,14 @@ impl SoftContact {
 }
 
 /// One side of one listed pair: is it touching, and its tangential spring.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 struct Slot {
     touching: bool,
     xi: Vec3,
 }
 
 /// The springs of the walls on one particle (x−, x+, y−, y+, z−, z+).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 struct WallSlots([Slot; 6]);
 
 /// A step stopped by a non-finite force (a step far too long for the spring).
@@ -126,6 +126,7 @@ pub struct SoftBlowUp {
 }
 
 /// The soft-sphere contact machinery of a bed.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct SoftSpheres {
     pub contact: SoftContact,
     /// Longest substep, s.
@@ -146,7 +147,7 @@ pub struct SoftSpheres {
 }
 
 /// What one particle's side of its contacts gives in a substep.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 struct Side {
     force: Vec3,
     torque: Vec3,

@@ -29,7 +29,7 @@ use crate::fenwick::Fenwick;
 pub const CHECK_EVERY: u64 = 1 << 14;
 
 /// Parameters of a well-mixed run.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct WellMixedParams {
     pub v0_m3: f64,
     pub volume_m3: f64,
@@ -41,6 +41,7 @@ pub struct WellMixedParams {
 }
 
 /// The state of the process.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct WellMixed {
     params: WellMixedParams,
     rng: Pcg64,

@@ -1,10 +1,10 @@
 //! The `[bed]` and `[contact]` tables of a fluidized-bed scene
 //! (`scene.model = "pseudo3d-bed"` or `"bed3d"`) [docs/model.md §2, §4].
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Inter-phase momentum transfer closure [docs/model.md §2.1].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DragChoice {
     /// Ergun below ε = 0.8, Wen & Yu above, each particle with its own diameter [T3.3–T3.4].

@@ -399,6 +399,13 @@ impl<M: Message> Publisher<M> {
         self.next_sequence
     }
 
+    /// A resumed run's publisher: its next message carries sequence number
+    /// `published` (what the checkpoint says was sent before it), so the
+    /// channel stays gapless across the resume.
+    pub fn resume_at(&mut self, published: u64) {
+        self.next_sequence = published;
+    }
+
     /// Waits until every process listed as a subscriber of this channel has
     /// connected, so the first message cannot be missed.
     pub fn wait_for_subscribers(&self, stop: &AtomicBool) -> Result<(), BusError> {

@@ -173,7 +173,7 @@ pub struct PointCloud {
 }
 
 /// One particle of a snapshot: position (m), class, diameter (m).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct ParticlePoint {
     pub x: f32,
     pub y: f32,

@@ -9,11 +9,13 @@
 //!   memory sink for tests) and [`reader`], which turns a recording back into
 //!   typed messages.
 //! * [`scene`]: the scene file every process reads.
+//! * [`checkpoint`]: the state files a killed run resumes from.
 //! * [`exposure`]: the pair exposures ∫N_i N_j dt reconstructed from a window.
 
 pub mod bed_spec;
 pub mod bus;
 pub mod chart;
+pub mod checkpoint;
 pub mod criteria;
 pub mod exposure;
 pub mod foxglove;

@@ -26,6 +26,11 @@ impl LifecyclePublisher {
         &self.publisher
     }
 
+    /// See [`Publisher::resume_at`].
+    pub fn resume_at(&mut self, published: u64) {
+        self.publisher.resume_at(published);
+    }
+
     /// Sends one lifecycle event. `published` lists the process's other
     /// channels with their message counts; this channel is added to it.
     pub fn send(

@@ -50,7 +50,37 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// A recording file, or a run's folder: its segments (`run.mcap`,
+    /// `run.1.mcap`, …, see [`crate::recording::segments`]) read as one
+    /// recording, messages in order, metadata of later segments over
+    /// earlier ones (each segment has its own `summary`), attachments of all.
     pub fn open(path: &Path) -> Result<Self, ReadError> {
+        if path.is_dir() {
+            let files = crate::recording::segments(path);
+            if files.is_empty() {
+                return Err(ReadError::Io {
+                    path: path.to_owned(),
+                    detail: "a folder without run.mcap: give a recording file, or a run's folder as `coupler live` writes it".into(),
+                });
+            }
+            let mut all = Recording {
+                path: path.to_owned(),
+                entries: Vec::new(),
+                metadata: BTreeMap::new(),
+                attachments: BTreeMap::new(),
+            };
+            for f in files {
+                let r = Self::open_file(&f)?;
+                all.entries.extend(r.entries);
+                all.metadata.extend(r.metadata);
+                all.attachments.extend(r.attachments);
+            }
+            return Ok(all);
+        }
+        Self::open_file(path)
+    }
+
+    fn open_file(path: &Path) -> Result<Self, ReadError> {
         let bytes = crate::read_input_file(path).map_err(|e| ReadError::Io {
             path: path.to_owned(),
             detail: e.to_string(),

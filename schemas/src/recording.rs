@@ -22,12 +22,32 @@ use thiserror::Error;
 use crate::bus::{Sent, WireHeader};
 use crate::topics::{CHANNELS, ChannelInfo};
 
+/// The file of a run's recording segment `index` in the run's folder:
+/// `run.mcap`, then `run.1.mcap`, `run.2.mcap`, … (one more per resume),
+/// as rosbag2 splits a bag. Sequence numbers go on across segments.
+pub fn segment_path(dir: &Path, index: usize) -> PathBuf {
+    if index == 0 {
+        dir.join("run.mcap")
+    } else {
+        dir.join(format!("run.{index}.mcap"))
+    }
+}
+
+/// The recording segments in a run's folder, in order (they are numbered
+/// without gaps; the first missing number ends the list).
+pub fn segments(dir: &Path) -> Vec<PathBuf> {
+    (0..)
+        .map(|i| segment_path(dir, i))
+        .take_while(|p| p.is_file())
+        .collect()
+}
+
 /// MCAP profile string of these recordings.
 pub const PROFILE: &str = "fbagg";
 /// Target uncompressed chunk size: a killed recorder loses at most this much.
 pub const CHUNK_SIZE: u64 = 64 * 1024;
 
-#[derive(Debug, Error)]
+#[derive(Debug, Clone, Error)]
 pub enum RecordError {
     #[error("{path}: {detail}")]
     Io { path: PathBuf, detail: String },
@@ -82,6 +102,10 @@ pub trait RecordSink {
     ) -> Result<(), RecordError>;
     /// Writes the summary and closes the file; later calls are errors.
     fn finish(&mut self) -> Result<(), RecordError>;
+    /// Puts everything given so far into the file (a whole chunk, handed
+    /// to the operating system), and returns once it is there: what a
+    /// checkpoint needs before it may count the messages as recorded.
+    fn flush(&mut self) -> Result<(), RecordError>;
 }
 
 /// Synchronous MCAP writer with every channel of [`CHANNELS`] declared.
@@ -198,6 +222,11 @@ impl RecordSink for McapFile {
         r.map_err(|e| self.io_chain(&e))
     }
 
+    fn flush(&mut self) -> Result<(), RecordError> {
+        let r = self.writer()?.flush();
+        r.map_err(|e| self.io_chain(&e))
+    }
+
     fn finish(&mut self) -> Result<(), RecordError> {
         let mut w = self
             .writer
@@ -215,6 +244,7 @@ enum Command {
     Metadata(String, BTreeMap<String, String>),
     Attachment(String, String, Vec<u8>),
     Finish(mpsc::Sender<Result<(), RecordError>>),
+    Flush(mpsc::Sender<Result<(), RecordError>>),
 }
 
 /// An MCAP file written on a writer thread.
@@ -238,6 +268,10 @@ impl FileSink {
                             let r = result.and_then(|()| file.finish());
                             let _ = reply.send(r);
                             return Ok(());
+                        }
+                        Command::Flush(reply) => {
+                            let r = result.as_ref().map_err(Clone::clone).and_then(|()| file.flush());
+                            let _ = reply.send(r);
                         }
                         _ if result.is_err() => {}
                         Command::Message(m) => result = file.message(m),
@@ -282,6 +316,13 @@ impl RecordSink for FileSink {
         data: Vec<u8>,
     ) -> Result<(), RecordError> {
         self.send(Command::Attachment(name.into(), media_type.into(), data))
+    }
+    fn flush(&mut self) -> Result<(), RecordError> {
+        let (reply_tx, reply_rx) = mpsc::channel();
+        self.send(Command::Flush(reply_tx))?;
+        reply_rx
+            .recv()
+            .map_err(|e| RecordError::WriterGone(e.to_string()))?
     }
     fn finish(&mut self) -> Result<(), RecordError> {
         let (reply_tx, reply_rx) = mpsc::channel();
@@ -343,6 +384,9 @@ impl RecordSink for MemorySink {
     }
     fn finish(&mut self) -> Result<(), RecordError> {
         self.0.lock().unwrap().finished = true;
+        Ok(())
+    }
+    fn flush(&mut self) -> Result<(), RecordError> {
         Ok(())
     }
 }

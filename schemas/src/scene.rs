@@ -124,6 +124,16 @@ pub struct TimeSpec {
     /// Collisions may merge from here on, s (the study: 3 s). Must not be
     /// before `statistics_from_s` and must fall on a window boundary.
     pub aggregation_from_s: f64,
+    /// Every process writes a checkpoint at the first window boundary at or
+    /// after each multiple of this, s of simulated time (and the micro side
+    /// at the multiples within the warm-up), so that `coupler live --resume`
+    /// loses at most this much of a killed run. 0: no checkpoints.
+    #[serde(default = "default_checkpoint_every_s")]
+    pub checkpoint_every_s: f64,
+}
+
+fn default_checkpoint_every_s() -> f64 {
+    1.0
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -449,6 +459,12 @@ impl Scene {
                 t.aggregation_from_s
             ));
         }
+        if !(t.checkpoint_every_s.is_finite() && t.checkpoint_every_s >= 0.0) {
+            return Err(format!(
+                "`time.checkpoint_every_s` = {}: must be a finite number ≥ 0 (0: no checkpoints)",
+                t.checkpoint_every_s
+            ));
+        }
         let w = (t.end_s - t.statistics_from_s) / t.window_s;
         if (w - w.round()).abs() > 1e-9 {
             return Err(format!(
@@ -562,6 +578,31 @@ impl Scene {
     /// Start of window `k`, s.
     pub fn window_start_s(&self, k: u32) -> f64 {
         self.time.statistics_from_s + k as f64 * self.time.window_s
+    }
+
+    /// Whether the processes checkpoint after window `k` (0-based): the
+    /// window ends at or crosses a multiple of `time.checkpoint_every_s`.
+    /// Never after the last window (the run is done).
+    pub fn checkpoint_after_window(&self, k: u32) -> bool {
+        let every = self.time.checkpoint_every_s;
+        if every <= 0.0 || k + 1 >= self.windows() {
+            return false;
+        }
+        let n = |t: f64| (t / every + 1e-9).floor();
+        n(self.window_start_s(k + 1)) > n(self.window_start_s(k))
+    }
+
+    /// The warm-up's checkpoint times (multiples of
+    /// `time.checkpoint_every_s` before `time.statistics_from_s`), s.
+    pub fn warm_up_checkpoints_s(&self) -> Vec<f64> {
+        let every = self.time.checkpoint_every_s;
+        if every <= 0.0 {
+            return Vec::new();
+        }
+        (1..)
+            .map(|m| m as f64 * every)
+            .take_while(|&t| t < self.time.statistics_from_s - 1e-9 * every)
+            .collect()
     }
 
     /// Number of cells of the macro grid.

@@ -1,0 +1,458 @@
+//! Checkpoints: what each process writes at a window boundary so that a
+//! killed run resumes there (`coupler live --resume DIR`).
+//!
+//! In the run's folder:
+//!
+//! ```text
+//! checkpoints/w000012/micro.ckpt    the micro side after 12 windows
+//!                     macro.ckpt    the PBE after 12 kernel updates
+//!                     coupler.ckpt  the coupler after 12 windows fitted and answered
+//! checkpoints/w000000/...           before the first window: the micro side's
+//!                                   file is replaced at each warm-up checkpoint
+//! ```
+//!
+//! A boundary is *complete* when all three files are there. Each file is
+//! written under a temporary name, synced and renamed, so a file that
+//! exists is whole: a process killed while writing leaves only the
+//! temporary, which is never read. Each process's state is a pure function
+//! of its scene and of what it received, so three files of one boundary,
+//! written at different moments, still form one consistent cut.
+//!
+//! A file holds the [`Checkpoint`] header (format, scene hash, boundary,
+//! the messages published so far on each channel: where the recording is
+//! cut and the sequence numbers go on) and the process's own state, in
+//! postcard.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
+use thiserror::Error;
+
+use crate::messages::TopicCount;
+use crate::topics::Process;
+
+/// Raised when a state's layout changes: a checkpoint of another format is
+/// refused, not misread.
+pub const FORMAT: u32 = 1;
+const MAGIC: &[u8; 8] = b"FBAGGCK\0";
+/// The folder of a run's checkpoints, inside the run's folder.
+pub const DIR_NAME: &str = "checkpoints";
+/// Complete boundaries kept; older ones are removed.
+pub const KEEP: usize = 2;
+
+/// What every checkpoint file starts with: enough to cut the recording
+/// and continue the sequence numbers without reading the state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub format: u32,
+    pub process: String,
+    /// [`scene_hash`] of the scene the run was started with.
+    pub scene_hash: u64,
+    /// Statistics windows completed before this boundary.
+    pub windows_done: u32,
+    /// The process's sim time at the boundary, s.
+    pub t_s: f64,
+    /// Messages published so far on each of the process's channels.
+    pub published: Vec<TopicCount>,
+}
+
+impl Header {
+    /// Messages published on `topic` before the boundary.
+    pub fn published_on(&self, topic: &str) -> u64 {
+        self.published
+            .iter()
+            .find(|c| c.topic == topic)
+            .map_or(0, |c| c.count)
+    }
+}
+
+/// One process's checkpoint: the header, then the state.
+#[derive(Debug, Clone)]
+pub struct Checkpoint<T> {
+    pub header: Header,
+    pub state: T,
+}
+
+impl<T> std::ops::Deref for Checkpoint<T> {
+    type Target = Header;
+    fn deref(&self) -> &Header {
+        &self.header
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum CheckpointError {
+    #[error("{path}: {detail}")]
+    Io { path: PathBuf, detail: String },
+    #[error(
+        "{path}: not a checkpoint this version can read ({detail}); resume with the binaries that wrote it, or start the run again"
+    )]
+    Format { path: PathBuf, detail: String },
+    #[error(
+        "{dir}: no complete checkpoint (a boundary with micro.ckpt, macro.ckpt and coupler.ckpt); nothing to resume from: start the run again"
+    )]
+    NoComplete { dir: PathBuf },
+    #[error("{path}: {detail}")]
+    Mismatch { path: PathBuf, detail: String },
+}
+
+/// FNV-1a of the scene text: a resumed run must read the scene it began with.
+pub fn scene_hash(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The folder of the boundary after `windows_done` windows.
+pub fn boundary_dir(checkpoints: &Path, windows_done: u32) -> PathBuf {
+    checkpoints.join(format!("w{windows_done:06}"))
+}
+
+fn file_name(process: Process) -> &'static str {
+    match process {
+        Process::Micro => "micro.ckpt",
+        Process::Macro => "macro.ckpt",
+        Process::Coupler => "coupler.ckpt",
+    }
+}
+
+/// The boundary a folder name stands for (`w000012` → 12).
+fn boundary_of(path: &Path) -> Option<u32> {
+    let name = path.file_name()?.to_str()?;
+    let digits = name.strip_prefix('w')?;
+    (digits.len() == 6).then(|| digits.parse().ok())?
+}
+
+fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
+    CheckpointError::Io {
+        path: path.to_owned(),
+        detail: format!("{e}{}", crate::disk_space_note(path)),
+    }
+}
+
+/// Writes `header` and `state` for `process` into the boundary's folder: a
+/// temporary file, synced, then renamed (the folder synced too). Returns
+/// the path.
+pub fn write<T: Serialize + ?Sized>(
+    checkpoints: &Path,
+    process: Process,
+    header: &Header,
+    state: &T,
+) -> Result<PathBuf, CheckpointError> {
+    use std::io::Write;
+    let dir = boundary_dir(checkpoints, header.windows_done);
+    std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+    let path = dir.join(file_name(process));
+    let tmp = dir.join(format!("{}.tmp", file_name(process)));
+    let mut bytes = MAGIC.to_vec();
+    bytes.extend(postcard::to_stdvec(header).map_err(|e| io(&path, e))?);
+    bytes.extend(postcard::to_stdvec(state).map_err(|e| io(&path, e))?);
+    let mut f = std::fs::File::create(&tmp).map_err(|e| io(&tmp, e))?;
+    // tests stretch the write to kill a process inside it
+    let stall_ms: u64 = std::env::var("FBAGG_TEST_CHECKPOINT_STALL_MS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let half = if stall_ms > 0 { bytes.len() / 2 } else { 0 };
+    f.write_all(&bytes[..half]).map_err(|e| io(&tmp, e))?;
+    if stall_ms > 0 {
+        f.flush().map_err(|e| io(&tmp, e))?;
+        std::thread::sleep(std::time::Duration::from_millis(stall_ms));
+    }
+    f.write_all(&bytes[half..]).map_err(|e| io(&tmp, e))?;
+    f.sync_all().map_err(|e| io(&tmp, e))?;
+    drop(f);
+    std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
+    if let Ok(d) = std::fs::File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(path)
+}
+
+/// Reads `process`'s checkpoint header of the boundary folder `boundary`
+/// (checking its format and that it belongs to the scene `scene_hash`),
+/// and the bytes of the state after it.
+fn read_parts(
+    boundary: &Path,
+    process: Process,
+    scene_hash: u64,
+) -> Result<(Header, Vec<u8>, PathBuf), CheckpointError> {
+    let path = boundary.join(file_name(process));
+    let bytes = crate::read_input_file(&path).map_err(|e| io(&path, e))?;
+    let format = |detail: String| CheckpointError::Format {
+        path: path.clone(),
+        detail,
+    };
+    let body = bytes
+        .strip_prefix(MAGIC.as_slice())
+        .ok_or_else(|| format("no checkpoint magic at the start".into()))?;
+    // the header's first field is the format: read it alone first, so a
+    // newer layout is named as such rather than failing to decode
+    let (version, _) =
+        postcard::take_from_bytes::<u32>(body).map_err(|e| format(e.to_string()))?;
+    if version != FORMAT {
+        return Err(format(format!(
+            "format {version}, this version reads {FORMAT}"
+        )));
+    }
+    let (header, rest) =
+        postcard::take_from_bytes::<Header>(body).map_err(|e| format(e.to_string()))?;
+    if header.scene_hash != scene_hash {
+        return Err(CheckpointError::Mismatch {
+            path,
+            detail: "written for another scene than the run folder's scene.toml (was it edited?); put the scene back, or start the run again".into(),
+        });
+    }
+    Ok((header, rest.to_vec(), path))
+}
+
+/// Reads `process`'s checkpoint header alone (see [`read`]).
+pub fn read_header(
+    boundary: &Path,
+    process: Process,
+    scene_hash: u64,
+) -> Result<Header, CheckpointError> {
+    read_parts(boundary, process, scene_hash).map(|(h, _, _)| h)
+}
+
+/// Reads `process`'s checkpoint of the boundary folder `boundary`, checking
+/// its format and that it belongs to the scene `scene_hash`.
+pub fn read<T: DeserializeOwned>(
+    boundary: &Path,
+    process: Process,
+    scene_hash: u64,
+) -> Result<Checkpoint<T>, CheckpointError> {
+    let (header, rest, path) = read_parts(boundary, process, scene_hash)?;
+    let state = postcard::from_bytes(&rest).map_err(|e| CheckpointError::Format {
+        path,
+        detail: e.to_string(),
+    })?;
+    Ok(Checkpoint { header, state })
+}
+
+/// The complete boundaries under `checkpoints`, oldest first.
+pub fn complete(checkpoints: &Path) -> Vec<(u32, PathBuf)> {
+    let Ok(entries) = std::fs::read_dir(checkpoints) else {
+        return Vec::new();
+    };
+    let mut found: Vec<(u32, PathBuf)> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter_map(|p| boundary_of(&p).map(|w| (w, p)))
+        .filter(|(_, p)| Process::ALL.iter().all(|&q| p.join(file_name(q)).is_file()))
+        .collect();
+    found.sort();
+    found
+}
+
+/// The boundary to resume from: `path` itself when it is a complete
+/// boundary folder (`…/checkpoints/w000012`), else the latest complete one
+/// in `path` (a checkpoints folder) or in `path/checkpoints` (a run folder).
+pub fn resolve(path: &Path) -> Result<(u32, PathBuf), CheckpointError> {
+    if let Some(w) = boundary_of(path) {
+        return if Process::ALL
+            .iter()
+            .all(|&q| path.join(file_name(q)).is_file())
+        {
+            Ok((w, path.to_owned()))
+        } else {
+            Err(CheckpointError::NoComplete {
+                dir: path.to_owned(),
+            })
+        };
+    }
+    let dir = if path.join(DIR_NAME).is_dir() {
+        path.join(DIR_NAME)
+    } else {
+        path.to_owned()
+    };
+    complete(&dir)
+        .pop()
+        .ok_or(CheckpointError::NoComplete { dir })
+}
+
+/// Removes the boundaries older than the [`KEEP`] newest complete ones
+/// (complete or not: an older incomplete one can never complete). Boundaries
+/// after the newest complete one are being written and stay.
+pub fn prune(checkpoints: &Path) {
+    let done = complete(checkpoints);
+    let Some((oldest_kept, _)) = done.iter().rev().nth(KEEP - 1) else {
+        return;
+    };
+    let Ok(entries) = std::fs::read_dir(checkpoints) else {
+        return;
+    };
+    for p in entries.filter_map(|e| e.ok()).map(|e| e.path()) {
+        if boundary_of(&p).is_some_and(|w| w < *oldest_kept) {
+            let _ = std::fs::remove_dir_all(&p);
+        }
+    }
+}
+
+/// A process's checkpoints: where they go (none without `--checkpoints`
+/// or `--resume`) and, when resuming, the one it starts from.
+pub struct Checkpointer<T> {
+    dir: Option<PathBuf>,
+    process: Process,
+    scene_hash: u64,
+    /// The checkpoint resumed from (taken by the process as it starts).
+    pub resumed: Option<Checkpoint<T>>,
+    /// Its boundary's folder name (`w000012`), for messages.
+    pub resumed_from: Option<String>,
+}
+
+impl<T: Serialize + DeserializeOwned> Checkpointer<T> {
+    /// From the `--checkpoints DIR` and `--resume PATH` options (see
+    /// [`resolve`]); resuming without `--checkpoints` goes on writing into
+    /// the folder resumed from.
+    pub fn open(
+        process: Process,
+        checkpoints: Option<PathBuf>,
+        resume: Option<PathBuf>,
+        scene_text: &str,
+    ) -> Result<Self, CheckpointError> {
+        let scene_hash = scene_hash(scene_text);
+        let mut me = Checkpointer {
+            dir: checkpoints,
+            process,
+            scene_hash,
+            resumed: None,
+            resumed_from: None,
+        };
+        if let Some(path) = resume {
+            let (_, boundary) = resolve(&path)?;
+            me.resumed = Some(read(&boundary, process, scene_hash)?);
+            me.resumed_from = boundary.file_name().map(|n| n.to_string_lossy().into_owned());
+            if me.dir.is_none() {
+                me.dir = boundary.parent().map(Path::to_owned);
+            }
+        }
+        Ok(me)
+    }
+
+    /// Whether checkpoints are written at all.
+    pub fn enabled(&self) -> bool {
+        self.dir.is_some()
+    }
+
+    /// Messages published on `topic` before the boundary resumed from
+    /// (0 when not resuming).
+    pub fn resumed_published(&self, topic: &str) -> u64 {
+        self.resumed.as_ref().map_or(0, |c| c.published_on(topic))
+    }
+
+    /// Writes the checkpoint of boundary `windows_done`. A failure (a full
+    /// disk) is said on stderr and the run goes on: a resume would start
+    /// from an earlier boundary. Returns whether it was written.
+    pub fn write<S: Serialize + ?Sized>(
+        &self,
+        windows_done: u32,
+        t_s: f64,
+        published: Vec<TopicCount>,
+        state: &S,
+    ) -> bool {
+        let Some(dir) = &self.dir else { return false };
+        let header = Header {
+            format: FORMAT,
+            process: self.process.name().to_owned(),
+            scene_hash: self.scene_hash,
+            windows_done,
+            t_s,
+            published,
+        };
+        match write(dir, self.process, &header, state) {
+            Ok(_) => true,
+            Err(e) => {
+                eprintln!(
+                    "{}: checkpoint after {windows_done} windows not written, the run goes on: {e}",
+                    self.process.name()
+                );
+                false
+            }
+        }
+    }
+
+    /// The checkpoints folder, if any.
+    pub fn dir(&self) -> Option<&Path> {
+        self.dir.as_deref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(windows_done: u32) -> Header {
+        Header {
+            format: FORMAT,
+            process: "micro-dpm".into(),
+            scene_hash: 7,
+            windows_done,
+            t_s: 1.5,
+            published: vec![TopicCount {
+                topic: "/micro/stats".into(),
+                count: 3,
+            }],
+        }
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("fbagg-ckpt-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    /// A state comes back bit for bit; another scene's or format's is refused.
+    #[test]
+    fn a_checkpoint_reads_back_exactly_and_only_for_its_scene() {
+        let d = scratch("roundtrip");
+        let state = vec![0.1, f64::MIN_POSITIVE, -0.0, 1e300];
+        write(&d, Process::Micro, &header(3), &state).unwrap();
+        let back: Checkpoint<Vec<f64>> = read(&boundary_dir(&d, 3), Process::Micro, 7).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&back.state), bits(&state));
+        assert_eq!(back.published_on("/micro/stats"), 3);
+        let other = read::<Vec<f64>>(&boundary_dir(&d, 3), Process::Micro, 8).unwrap_err();
+        assert!(other.to_string().contains("another scene"), "{other}");
+        let mut newer = header(4);
+        newer.format = FORMAT + 1;
+        write(&d, Process::Micro, &newer, &state).unwrap();
+        let e = read::<Vec<f64>>(&boundary_dir(&d, 4), Process::Micro, 7).unwrap_err();
+        assert!(e.to_string().contains("format 2"), "{e}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// Only boundaries with all three files count; a temporary (a write
+    /// cut short) does not; pruning keeps the newest complete ones and
+    /// everything after them.
+    #[test]
+    fn completeness_and_pruning() {
+        let d = scratch("prune");
+        for w in [2, 4, 6, 8] {
+            for p in Process::ALL {
+                write(&d, p, &header(w), &vec![w as f64]).unwrap();
+            }
+        }
+        // boundary 10: the coupler's file is only a temporary
+        for p in [Process::Micro, Process::Macro] {
+            write(&d, p, &header(10), &Vec::<f64>::new()).unwrap();
+        }
+        std::fs::write(boundary_dir(&d, 10).join("coupler.ckpt.tmp"), b"half").unwrap();
+        assert_eq!(resolve(&d).unwrap().0, 8);
+        assert!(resolve(&boundary_dir(&d, 10)).is_err());
+        assert_eq!(resolve(&boundary_dir(&d, 4)).unwrap().0, 4);
+        prune(&d);
+        let left: Vec<u32> = std::fs::read_dir(&d)
+            .unwrap()
+            .filter_map(|e| boundary_of(&e.unwrap().path()))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        assert_eq!(left, vec![6, 8, 10]);
+        assert!(matches!(
+            resolve(&scratch("empty")),
+            Err(CheckpointError::NoComplete { .. })
+        ));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
