@@ -28,7 +28,7 @@ use crate::rate_fit::{Choice, choose, fit_all};
 use crate::tally::Tally;
 
 /// The online estimator: feed it windows in order.
-#[derive(Debug, Clone)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct Feeder {
     v0_m3: f64,
     aggregation_from_s: f64,
@@ -39,7 +39,7 @@ pub struct Feeder {
     windows: Vec<WindowTally>,
 }
 
-#[derive(Debug, Clone)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 struct WindowTally {
     t0_s: f64,
     t1_s: f64,

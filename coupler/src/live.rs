@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use schemas::bus::{Bus, Publisher, RawSubscriber, Sent, decode};
+use schemas::checkpoint::Checkpointer;
 use schemas::lifecycle::LifecyclePublisher;
 use schemas::messages::{ClassCount, Lifecycle, LifecycleEvent, RunDescription, TopicCount};
 use schemas::recording::{FileSink, RecordSink, RecordedMessage};
@@ -29,6 +30,8 @@ const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 
 pub struct LiveArgs {
     pub scene: SceneSource,
+    /// `--resume DIR`: go on with the killed run in DIR (its scene.toml is `scene`).
+    pub resume: Option<PathBuf>,
     /// `--out`; `None`: a fresh folder under `runs/`, linked as `runs/latest`.
     pub out_dir: Option<PathBuf>,
     /// Replace an existing `run.mcap` in `out_dir`.
@@ -61,13 +64,20 @@ fn sibling_binary(name: &str) -> Result<PathBuf> {
 /// coupler would die with the coupler, and the survivors' last words with
 /// it); what it says on its lifecycle channel goes into the recording's
 /// foxglove.Log.
-fn spawn(process: Process, scene: &SceneSource, run_id: &str, scene_path: &Path) -> Result<Peer> {
+fn spawn(
+    process: Process,
+    scene: &SceneSource,
+    run_id: &str,
+    scene_path: &Path,
+    checkpoint_args: &[std::ffi::OsString],
+) -> Result<Peer> {
     let bin = sibling_binary(process.name())?;
     let child = Command::new(&bin)
         .arg("run")
         .arg(scene_path)
         .arg("--run-id")
         .arg(run_id)
+        .args(checkpoint_args)
         .env("FBAGG_CHILD", "1")
         .stdin(Stdio::null())
         .spawn()
@@ -235,6 +245,94 @@ struct RunState {
     pending_stats: std::collections::VecDeque<Sent>,
     /// Since when an exited peer's messages have been seen missing.
     short_since: Option<Instant>,
+    /// The checkpoint boundary (windows done) waiting for its last PSD
+    /// snapshot; no further window is fitted meanwhile.
+    ckpt_wait: Option<u32>,
+    /// What each peer's `started` must say: "" for a fresh run, "resumed
+    /// from checkpoint wNNNNNN" for a resumed one.
+    expect_started: String,
+}
+
+/// What the coupler's checkpoint holds: the estimators and the run's
+/// counters at a boundary (where every window before it has been fitted,
+/// sent and answered, and nothing after it has been fitted).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct CouplerState {
+    feeder: Feeder,
+    run: Option<RunDescription>,
+    micro_counts_by_window: BTreeMap<u32, Vec<ClassCount>>,
+    windows_seen: u32,
+    psd_seen: u32,
+    kernel_sent: u32,
+    sim_time_s: f64,
+    versions: BTreeMap<String, String>,
+    recorder_t_ns: u64,
+    acks_t_ns: u64,
+}
+
+impl CouplerState {
+    fn of(state: &RunState, feeder: &Feeder, rec: &Recorder, acks: &Acks) -> Self {
+        CouplerState {
+            feeder: feeder.clone(),
+            run: state.run.clone(),
+            micro_counts_by_window: state.micro_counts_by_window.clone(),
+            windows_seen: state.windows_seen,
+            psd_seen: state.psd_seen,
+            kernel_sent: state.kernel_sent,
+            sim_time_s: state.sim_time_s,
+            versions: state.versions.clone(),
+            recorder_t_ns: rec.t_ns,
+            acks_t_ns: acks.t_ns,
+        }
+    }
+
+    /// Puts the checkpoint's state back.
+    fn restore(
+        self,
+        state: &mut RunState,
+        feeder: &mut Feeder,
+        rec: &mut Recorder,
+        acks: &mut Acks,
+    ) {
+        *feeder = self.feeder;
+        state.run = self.run;
+        state.micro_counts_by_window = self.micro_counts_by_window;
+        state.windows_seen = self.windows_seen;
+        state.psd_seen = self.psd_seen;
+        state.kernel_sent = self.kernel_sent;
+        state.sim_time_s = self.sim_time_s;
+        state.versions.extend(self.versions);
+        rec.t_ns = self.recorder_t_ns;
+        acks.t_ns = self.acks_t_ns;
+    }
+}
+
+/// Writes the coupler's checkpoint of boundary `windows_done`, once
+/// everything recorded so far is in the file.
+fn write_checkpoint(
+    ck: &Checkpointer<CouplerState>,
+    windows_done: u32,
+    state: &RunState,
+    feeder: &Feeder,
+    rec: &mut Recorder,
+    acks: &Acks,
+) -> Result<()> {
+    rec.sink.flush()?;
+    let published = CHANNELS
+        .iter()
+        .filter(|c| c.publisher == Process::Coupler)
+        .map(|c| TopicCount {
+            topic: c.topic.into(),
+            count: rec.counts.get(c.topic).copied().unwrap_or(0),
+        })
+        .collect();
+    let s = CouplerState::of(state, feeder, rec, acks);
+    if ck.write(windows_done, state.sim_time_s, published, &s)
+        && let Some(dir) = ck.dir()
+    {
+        schemas::checkpoint::prune(dir);
+    }
+    Ok(())
 }
 
 /// How long an exited peer's missing messages must stay missing before
@@ -323,16 +421,41 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     // the run id first (a second run with it fails here), then the folder:
     // nothing is written before both are known good
     let bus = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
-    let out = crate::out_dir::OutDir::prepare(
-        args.out_dir.as_deref(),
-        args.force,
-        &args.scene.scene.scene.name,
-    )?;
-    let mcap_path = out.path.join("run.mcap");
+    let (out, resume) = match &args.resume {
+        Some(dir) => {
+            let out = crate::out_dir::OutDir::existing(dir)?;
+            let r = crate::resume::prepare(&out.path, &args.scene.text)?;
+            (out, Some(r))
+        }
+        None => (
+            crate::out_dir::OutDir::prepare(
+                args.out_dir.as_deref(),
+                args.force,
+                &args.scene.scene.scene.name,
+            )?,
+            None,
+        ),
+    };
+    let segment = resume.as_ref().map_or(0, |r| r.segment);
+    let mcap_path = schemas::recording::segment_path(&out.path, segment);
     // the children read the same scene text, so write it where they can
     let scene_path = out.path.join("scene.toml");
-    std::fs::write(&scene_path, &args.scene.text)
-        .with_context(|| format!("writing {}", scene_path.display()))?;
+    if resume.is_none() {
+        std::fs::write(&scene_path, &args.scene.text)
+            .with_context(|| format!("writing {}", scene_path.display()))?;
+    }
+    if let Some(r) = &resume
+        && !args.quiet
+    {
+        eprintln!(
+            "coupler: resuming {} from checkpoint {} (t = {} s, {} windows done); recording into {}",
+            out.path.display(),
+            r.name,
+            r.coupler.t_s,
+            r.coupler.windows_done,
+            mcap_path.display()
+        );
+    }
 
     let mut rec = Recorder::new(Box::new(FileSink::create(&mcap_path)?));
     let scene = &args.scene.scene;
@@ -343,6 +466,10 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     run_meta.insert("scene".into(), args.scene.text.clone());
     run_meta.insert("seed".into(), scene.scene.seed.to_string());
     run_meta.insert("coupler_version".into(), env!("CARGO_PKG_VERSION").into());
+    run_meta.insert("segment".into(), segment.to_string());
+    if let Some(r) = &resume {
+        run_meta.insert("resumed_from".into(), r.name.clone());
+    }
     rec.sink.metadata("run", run_meta)?;
     rec.sink.attachment(
         "scene.toml",
@@ -350,7 +477,9 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         args.scene.text.clone().into_bytes(),
     )?;
 
-    let result = run_loop(&args, &bus, &scene_path, &mut rec, &stop);
+    let checkpoints = (args.scene.scene.time.checkpoint_every_s > 0.0 || resume.is_some())
+        .then(|| out.path.join(schemas::checkpoint::DIR_NAME));
+    let result = run_loop(&args, &bus, &scene_path, &mut rec, &stop, checkpoints, resume);
 
     let (code, state) = match result {
         Ok((code, state)) => (Ok(code), Some(state)),
@@ -409,8 +538,25 @@ fn run_loop(
     scene_path: &Path,
     rec: &mut Recorder,
     stop: &Arc<AtomicBool>,
+    checkpoints: Option<PathBuf>,
+    resume: Option<crate::resume::Resume>,
 ) -> Result<(ExitCode, RunState)> {
     let scene = &args.scene.scene;
+    let ck: Checkpointer<CouplerState> = Checkpointer::open(
+        Process::Coupler,
+        checkpoints.clone(),
+        None,
+        &args.scene.text,
+    )?;
+    // the peers write their checkpoints beside the coupler's, and resume
+    // from the same boundary
+    let mut checkpoint_args: Vec<std::ffi::OsString> = Vec::new();
+    if let Some(dir) = &checkpoints {
+        checkpoint_args.extend(["--checkpoints".into(), dir.clone().into_os_string()]);
+    }
+    if let Some(r) = &resume {
+        checkpoint_args.extend(["--resume".into(), r.boundary.clone().into_os_string()]);
+    }
     let subs: Vec<RawSubscriber> = CHANNELS
         .iter()
         .filter(|c| c.publisher != Process::Coupler)
@@ -423,12 +569,24 @@ fn run_loop(
     let mut peers = Vec::new();
     if !args.attach {
         for p in [Process::Macro, Process::Micro] {
-            peers.push(spawn(p, &args.scene, &args.run_id, scene_path)?);
+            peers.push(spawn(
+                p,
+                &args.scene,
+                &args.run_id,
+                scene_path,
+                &checkpoint_args,
+            )?);
         }
     } else if !args.quiet {
+        let extra: Vec<String> = checkpoint_args
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect();
         eprintln!(
-            "coupler: waiting for micro-dpm and macro-pbe with --run-id {} (see README: three terminals)",
-            args.run_id
+            "coupler: waiting for micro-dpm and macro-pbe, each started as `<it> run {} --run-id {} {}` (see README: three terminals)",
+            scene_path.display(),
+            args.run_id,
+            extra.join(" ")
         );
     }
     let mut acks = Acks::default();
@@ -467,9 +625,6 @@ fn run_loop(
         drain_into(&subs, rec, &mut acks, &mut life)?;
         return Err(e.into());
     }
-    let sent = life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
-    rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
-
     let mut feeder = Feeder::with_options(
         scene.v0_m3(),
         scene.time.aggregation_from_s,
@@ -481,6 +636,36 @@ fn run_loop(
     state
         .versions
         .insert("coupler".into(), env!("CARGO_PKG_VERSION").into());
+    // a resumed run: the estimators and counters of the checkpoint, every
+    // channel's sequence going on from the cut
+    let resumed = resume.is_some();
+    if let Some(r) = resume {
+        for (topic, &n) in &r.cut {
+            if let Some(c) = schemas::topics::channel(topic) {
+                rec.counts.insert(c.topic, n);
+                rec.next_sequence.insert(c.topic, n);
+            }
+        }
+        let at = |t: &str| r.cut.get(t).copied().unwrap_or(0);
+        kernel_pub.resume_at(at(KERNEL.name));
+        comparison_pub.resume_at(at(COMPARISON.name));
+        life.resume_at(at(COUPLER_LIFECYCLE.name));
+        state.expect_started = format!("resumed from checkpoint {}", r.name);
+        r.coupler
+            .state
+            .restore(&mut state, &mut feeder, rec, &mut acks);
+    }
+    let sent = life.send(
+        LifecycleEvent::Started,
+        state.sim_time_s,
+        &state.expect_started,
+        vec![],
+    )?;
+    rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
+    // the boundary before the first window: written once the run's
+    // description is in (the micro side's warm-up checkpoints need it)
+    let mut first_boundary_written =
+        resumed || !(ck.enabled() && !scene.warm_up_checkpoints_s().is_empty());
     let progress = progress_bar(args.quiet, scene.time.end_s);
     let windows = scene.windows();
     let mut coupler_finished = false;
@@ -523,7 +708,18 @@ fn run_loop(
                 handle(topic, &sent, &mut state, &mut out, scene.v0_m3(), feeding)?;
             }
         }
-        if let Some(sent) = state.pending_stats.pop_front() {
+        if !first_boundary_written && state.run.is_some() && state.windows_seen == 0 {
+            write_checkpoint(&ck, 0, &state, out.feeder, out.rec, &acks)?;
+            first_boundary_written = true;
+        }
+        // at a checkpoint boundary the next window waits for the last
+        // snapshot before it (see `ckpt_wait`)
+        if !feeding {
+            state.ckpt_wait = None;
+        }
+        if state.ckpt_wait.is_none()
+            && let Some(sent) = state.pending_stats.pop_front()
+        {
             worked = true;
             handle(
                 STATS.name,
@@ -533,9 +729,19 @@ fn run_loop(
                 scene.v0_m3(),
                 feeding,
             )?;
+            let k = state.windows_seen.saturating_sub(1);
+            if feeding && ck.enabled() && scene.checkpoint_after_window(k) {
+                state.ckpt_wait = Some(k + 1);
+            }
         }
         if interrupted_at.is_none() && failed_at.is_none() {
             worked |= send_kernel_updates(&mut state, &mut kernel_pub, rec)?;
+        }
+        if let Some(n) = state.ckpt_wait
+            && state.psd_seen >= n
+        {
+            write_checkpoint(&ck, n, &state, &feeder, rec, &acks)?;
+            state.ckpt_wait = None;
         }
         acks.attach(&subs, &mut life, rec)?;
         acks.send(&mut life, rec)?;
@@ -987,6 +1193,24 @@ fn handle(
             LifecycleEvent::Finished => state.macro_finished = Some(l),
             LifecycleEvent::Failed if state.failure.is_none() => {
                 state.failure = Some(format!("{} failed: {}", l.process, l.reason));
+            }
+            LifecycleEvent::Started
+                if l.reason != state.expect_started && state.failure.is_none() =>
+            {
+                let said = if l.reason.is_empty() {
+                    "started afresh".to_owned()
+                } else {
+                    l.reason.clone()
+                };
+                let want = if state.expect_started.is_empty() {
+                    "a fresh run (start it without --resume)".to_owned()
+                } else {
+                    format!("{} (start it with --resume on that boundary)", state.expect_started)
+                };
+                state.failure = Some(format!(
+                    "{} {said}, but this run is {want}",
+                    l.process
+                ));
             }
             // the micro side's sim time within a long window, for the bar
             LifecycleEvent::Heartbeat if topic == MICRO_LIFECYCLE.name => {

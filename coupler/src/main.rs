@@ -12,6 +12,7 @@ mod live;
 mod out_dir;
 mod play;
 mod report;
+mod resume;
 mod table;
 
 #[derive(Parser)]
@@ -44,6 +45,10 @@ enum Command {
         /// Connect to micro-dpm and macro-pbe started by hand with the same --run-id.
         #[arg(long)]
         attach: bool,
+        /// Go on with the killed or interrupted run in DIR from its last
+        /// complete checkpoint, with the scene DIR holds (no SCENE, --out or --force).
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "force"])]
+        resume: Option<PathBuf>,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -197,9 +202,22 @@ fn run() -> Result<ExitCode> {
             force,
             run_id,
             attach,
+            resume,
             quiet,
         } => {
-            let scene = SceneSource::load(scene.as_deref())?;
+            let scene = match &resume {
+                Some(dir) => {
+                    let path = dir.join("scene.toml");
+                    if !path.is_file() {
+                        anyhow::bail!(
+                            "--resume {}: no scene.toml there; give the folder of a run that `coupler live` wrote",
+                            dir.display()
+                        );
+                    }
+                    SceneSource::load(Some(&path))?
+                }
+                None => SceneSource::load(scene.as_deref())?,
+            };
             let run_id = match run_id {
                 Some(id) => id,
                 None if attach => anyhow::bail!(
@@ -215,6 +233,7 @@ fn run() -> Result<ExitCode> {
             return live::live(
                 live::LiveArgs {
                     scene,
+                    resume,
                     out_dir: out,
                     force,
                     run_id,

@@ -29,6 +29,22 @@ impl OutDir {
         }
     }
 
+    /// The folder of a run being resumed: it must hold a recording; it is
+    /// locked like a new one.
+    pub fn existing(dir: &Path) -> Result<Self> {
+        if !dir.join("run.mcap").is_file() {
+            bail!(
+                "--resume {}: no run.mcap there; give the folder of a run that `coupler live` wrote",
+                dir.display()
+            );
+        }
+        let lock = lock(dir)?;
+        Ok(OutDir {
+            path: dir.to_owned(),
+            _lock: lock,
+        })
+    }
+
     fn given(dir: &Path, force: bool) -> Result<Self> {
         let mcap = dir.join("run.mcap");
         if dir.exists() && !dir.is_dir() {
@@ -43,6 +59,25 @@ impl OutDir {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating the output folder {}", dir.display()))?;
         let lock = lock(dir)?;
+        if force {
+            // what --force replaces: the old run's later segments and its
+            // checkpoints (a resume must never mix two runs)
+            for seg in schemas::recording::segments(dir).iter().skip(1) {
+                std::fs::remove_file(seg)
+                    .with_context(|| format!("removing {}", seg.display()))?;
+            }
+            let ckpt = dir.join(schemas::checkpoint::DIR_NAME);
+            if ckpt.exists() {
+                std::fs::remove_dir_all(&ckpt)
+                    .with_context(|| format!("removing {}", ckpt.display()))?;
+            }
+        } else if dir.join(schemas::checkpoint::DIR_NAME).exists() {
+            bail!(
+                "{} holds checkpoints of another run; `coupler live --resume {}` goes on with it, or give --force to replace it",
+                dir.display(),
+                dir.display()
+            );
+        }
         Ok(OutDir {
             path: dir.to_owned(),
             _lock: lock,

@@ -19,7 +19,7 @@ pub struct RateFit {
     pub parameters: usize,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Choice {
     /// The study's rule [T6.2].
     SmallestError,

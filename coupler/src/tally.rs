@@ -6,7 +6,7 @@ use schemas::exposure::Exposures;
 use schemas::messages::StatsWindow;
 
 /// Per unordered class pair (i ≤ j), summed over windows.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 pub struct PairTally {
     pub collisions: u64,
     pub aggregations: u64,
@@ -19,7 +19,7 @@ pub struct PairTally {
 }
 
 /// The coupler's memory of the micro side's windows.
-#[derive(Debug, Clone, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Default)]
 pub struct Tally {
     pub pairs: BTreeMap<(u32, u32), PairTally>,
     pub windows: u32,
