@@ -665,7 +665,7 @@ fn run_loop(
     // the boundary before the first window: written once the run's
     // description is in (the micro side's warm-up checkpoints need it)
     let mut first_boundary_written =
-        resumed || !(ck.enabled() && !scene.warm_up_checkpoints_s().is_empty());
+        resumed || !ck.enabled() || scene.warm_up_checkpoints_s().is_empty();
     let progress = progress_bar(args.quiet, scene.time.end_s);
     let windows = scene.windows();
     let mut coupler_finished = false;

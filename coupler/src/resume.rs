@@ -44,6 +44,7 @@ fn is_data(topic: &str) -> bool {
 
 /// Finds the boundary to resume from and cuts the recording there.
 pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
+    refuse_finished(dir)?;
     let checkpoints = dir.join(checkpoint::DIR_NAME);
     let hash = checkpoint::scene_hash(scene_text);
     let boundaries = checkpoint::complete(&checkpoints);
@@ -88,6 +89,29 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
         checkpoints.display(),
         refusals.join("; ")
     )
+}
+
+/// A run whose coupler said `finished` has nothing left to do.
+fn refuse_finished(dir: &Path) -> Result<()> {
+    let Some(last) = segments(dir).pop() else {
+        return Ok(());
+    };
+    // an unfinished segment (the usual case: killed) cannot hold the end
+    let Ok(rec) = Recording::open(&last) else {
+        return Ok(());
+    };
+    let finished = rec
+        .messages(schemas::topics::COUPLER_LIFECYCLE)?
+        .iter()
+        .any(|(_, l)| l.event == schemas::messages::LifecycleEvent::Finished);
+    if finished {
+        bail!(
+            "{}: this run finished; there is nothing to resume (its recording is {})",
+            dir.display(),
+            dir.display()
+        );
+    }
+    Ok(())
 }
 
 /// Messages per channel in finished segments.
@@ -182,7 +206,7 @@ fn cut_recording(dir: &Path, cut: &BTreeMap<String, u64>) -> Result<usize> {
         .to_string_lossy()
         .into_owned();
     let kept_as = (1..)
-        .map(|n| aside.join(format!("{}.{n}.mcap", name.trim_end_matches(".mcap"))))
+        .map(|n| aside.join(format!("{}.attempt{n}.mcap", name.trim_end_matches(".mcap"))))
         .find(|p| !p.exists())
         .expect("a free name");
     std::fs::rename(&last, &kept_as)

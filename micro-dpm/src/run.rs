@@ -296,9 +296,13 @@ fn run(
             }
             result = sim.warm_up_checked(t, &mut check);
             if result.is_ok() {
-                publish_snapshots(&mut sim, &mut particles_pub)?;
+                // the checkpoint first, holding the snapshots not yet
+                // sent: everything it counts as published went out an
+                // interval ago, so the recording has it whenever the run
+                // dies (a resumed run sends the held ones)
                 let c = published(&life.borrow(), &run_pub, &stats_pub, &particles_pub);
                 ckpt.write(0, sim.time_s(), c, &sim);
+                publish_snapshots(&mut sim, &mut particles_pub)?;
             }
         }
         if result.is_ok() && scene.time.statistics_from_s > 0.0 {

@@ -1,0 +1,262 @@
+//! A run killed outright (SIGKILL to its whole process group: no chance to
+//! clean up) and resumed with `coupler live --resume DIR` records exactly
+//! what an uninterrupted run records, message by message, except the
+//! wall-clock fields; a checkpoint cut short while being written is never
+//! used; the readers take the split recording as one.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use common::{bin, live, run_ok, scratch};
+use schemas::reader::Recording;
+
+/// `src` with `time.checkpoint_every_s = every`, written into `dir`.
+fn with_checkpoints(src: &Path, every: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(src).unwrap();
+    assert!(text.contains("\n[time]\n"), "{}", src.display());
+    let text = text.replacen(
+        "\n[time]\n",
+        &format!("\n[time]\ncheckpoint_every_s = {every}\n"),
+        1,
+    );
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Boundaries in `run/checkpoints`: (complete ones, ones with a
+/// temporary file), by windows done.
+fn boundaries(run: &Path) -> (Vec<u32>, Vec<u32>) {
+    let (mut done, mut writing) = (Vec::new(), Vec::new());
+    let Ok(entries) = std::fs::read_dir(run.join("checkpoints")) else {
+        return (done, writing);
+    };
+    for e in entries.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(w) = name.strip_prefix('w').and_then(|d| d.parse().ok()) else {
+            continue;
+        };
+        let files: Vec<String> = std::fs::read_dir(e.path())
+            .map(|r| {
+                r.filter_map(|f| f.ok())
+                    .map(|f| f.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        if ["micro.ckpt", "macro.ckpt", "coupler.ckpt"]
+            .iter()
+            .all(|f| files.iter().any(|g| g == f))
+        {
+            done.push(w);
+        }
+        if files.iter().any(|f| f.ends_with(".tmp")) {
+            writing.push(w);
+        }
+    }
+    done.sort();
+    writing.sort();
+    (done, writing)
+}
+
+fn spawn_in_group(mut cmd: Command) -> Child {
+    use std::os::unix::process::CommandExt;
+    cmd.process_group(0).spawn().unwrap()
+}
+
+/// SIGKILL to the whole process group of `child`: coupler and peers die at once.
+fn kill_group(child: &mut Child) {
+    // SAFETY: kill(2) on the process group the test created.
+    unsafe {
+        libc::kill(-(child.id() as libc::pid_t), libc::SIGKILL);
+    }
+    let _ = child.wait();
+    // the peers are not our children: give them a moment to be gone
+    std::thread::sleep(Duration::from_millis(200));
+}
+
+/// Polls `what` every 2 ms for up to 120 s.
+fn wait_for(what: &str, mut ok: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ok() {
+        assert!(start.elapsed() < Duration::from_secs(120), "{what}: never");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// A pseudo-random fraction in [0, 1) from the clock, printed so that a
+/// failure can be told apart from its moment.
+fn random_fraction(what: &str) -> f64 {
+    let ns = schemas::wall_clock_ns();
+    let x = (ns.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11) as f64 / (1u64 << 53) as f64;
+    eprintln!("{what}: random fraction {x:.4}");
+    x
+}
+
+fn resume(run: &Path, run_id: &str) -> Command {
+    let mut c = Command::new(bin("coupler"));
+    c.arg("live")
+        .arg("--resume")
+        .arg(run)
+        .arg("--run-id")
+        .arg(run_id)
+        .arg("--quiet");
+    c
+}
+
+/// Drops the fields that differ between any two runs of one scene:
+/// wall-clock times and the run id.
+fn strip(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            m.retain(|k, _| !matches!(k.as_str(), "wall_s" | "wall_time_ns" | "run_id"));
+            m.values_mut().for_each(strip);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+        _ => {}
+    }
+}
+
+/// Every data channel of `a` and `b` carries the same messages: same
+/// sequence numbers, sim times and content but for wall-clock fields.
+/// (Lifecycle and log channels tell each attempt's story and differ.)
+fn assert_same_data(a: &Recording, b: &Recording) {
+    for c in &schemas::topics::CHANNELS {
+        if c.topic.ends_with("/lifecycle") || c.topic == schemas::topics::LOG.name {
+            continue;
+        }
+        let of = |r: &Recording| -> Vec<(u64, u64, serde_json::Value)> {
+            r.entries
+                .iter()
+                .filter(|e| e.topic == c.topic)
+                .map(|e| {
+                    let mut v: serde_json::Value = serde_json::from_slice(&e.json).unwrap();
+                    strip(&mut v);
+                    (e.header.sequence, e.header.log_time_ns, v)
+                })
+                .collect()
+        };
+        let (x, y) = (of(a), of(b));
+        assert_eq!(x.len(), y.len(), "{}: message counts", c.topic);
+        for (p, q) in x.iter().zip(&y) {
+            assert!(p == q, "{}: message {} differs", c.topic, p.0);
+        }
+    }
+}
+
+/// Runs `scene` once through, and once killed `kills` times at random
+/// moments after a checkpoint and resumed each time; the two recordings
+/// must agree. Returns the resumed run's folder.
+fn kill_and_resume(name: &str, scene: &Path, kills: usize) -> PathBuf {
+    let dir = scratch(name);
+    let scene = with_checkpoints(scene, checkpoint_every(scene), &dir);
+    let whole = dir.join("whole");
+    let started = Instant::now();
+    live(&scene, &whole, &format!("{name}-whole"));
+    let wall = started.elapsed();
+    let cut = dir.join("cut");
+    let mut child = spawn_in_group(common::live_command(&scene, &cut, &format!("{name}-cut")));
+    for attempt in 0..kills {
+        let seen = boundaries(&cut).0.last().copied();
+        wait_for("a new complete checkpoint", || {
+            boundaries(&cut).0.last().copied() > seen
+        });
+        let delay = wall.mul_f64(0.3 * random_fraction(name));
+        std::thread::sleep(delay);
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{name}: the run ended before the kill (attempt {attempt})"
+        );
+        kill_group(&mut child);
+        child = spawn_in_group(resume(&cut, &format!("{name}-r{attempt}")));
+    }
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{name}: the last resume failed: {status}");
+    let a = Recording::open(&whole).unwrap();
+    let b = Recording::open(&cut).unwrap();
+    assert_eq!(
+        schemas::recording::segments(&cut).len(),
+        kills + 1,
+        "{name}: one segment per resume"
+    );
+    assert_same_data(&a, &b);
+    common::assert_gapless(&b, name);
+    cut
+}
+
+fn checkpoint_every(scene: &Path) -> f64 {
+    if scene.to_string_lossy().contains("mini") {
+        0.1
+    } else {
+        1.0
+    }
+}
+
+/// The well-mixed scene, killed twice (so three segments) and resumed.
+#[test]
+fn a_killed_well_mixed_run_resumes_identically() {
+    let cut = kill_and_resume(
+        "resume-well-mixed",
+        &common::repo().join("scenes/well-mixed.toml"),
+        2,
+    );
+    common::assert_replays_bit_for_bit(&cut);
+    // what the dead attempts had recorded is kept
+    assert!(cut.join("interrupted").read_dir().unwrap().count() >= 2);
+}
+
+/// The mini bed (particles, gas, snapshots, warm-up), killed once.
+#[test]
+fn a_killed_bed_run_resumes_identically() {
+    let cut = kill_and_resume(
+        "resume-bed",
+        &common::repo().join("scenes/pseudo3d-mini.toml"),
+        1,
+    );
+    common::assert_replays_bit_for_bit(&cut);
+    common::assert_report_renders(&cut, &cut.join("report"));
+}
+
+/// Killed while a checkpoint is being written (each write stretched to
+/// 1.5 s): that boundary is incomplete and never used; the resume takes
+/// the one before and still ends identically.
+#[test]
+fn a_checkpoint_cut_short_is_never_used() {
+    let name = "resume-torn";
+    let dir = scratch(name);
+    let scene = with_checkpoints(&common::repo().join("scenes/well-mixed.toml"), 1.0, &dir);
+    let whole = dir.join("whole");
+    live(&scene, &whole, &format!("{name}-whole"));
+    let cut = dir.join("cut");
+    let mut cmd = common::live_command(&scene, &cut, &format!("{name}-cut"));
+    cmd.env("FBAGG_TEST_CHECKPOINT_STALL_MS", "1500");
+    let mut child = spawn_in_group(cmd);
+    let mut torn = 0;
+    wait_for("a write in progress after a complete checkpoint", || {
+        let (done, writing) = boundaries(&cut);
+        match (done.last(), writing.iter().max()) {
+            (Some(d), Some(&w)) if w > *d => {
+                torn = w;
+                true
+            }
+            _ => false,
+        }
+    });
+    kill_group(&mut child);
+    let (done, _) = boundaries(&cut);
+    assert!(!done.contains(&torn), "w{torn} completed after all");
+    let last = *done.last().unwrap();
+    run_ok(&mut resume(&cut, &format!("{name}-r")));
+    let a = Recording::open(&whole).unwrap();
+    let b = Recording::open(&cut).unwrap();
+    let resumed_from = b
+        .metadata
+        .get("run")
+        .and_then(|m| m.get("resumed_from"))
+        .cloned()
+        .unwrap_or_default();
+    assert_eq!(resumed_from, format!("w{last:06}"), "the torn w{torn} must not be used");
+    assert_same_data(&a, &b);
+}
