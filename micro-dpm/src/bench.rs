@@ -47,6 +47,8 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     }
     let wall_s = t0.elapsed().as_secs_f64();
     bar.finish_and_clear();
+    let (checkpoint_bytes, checkpoint_write_s) = checkpoint_cost(&bed)?;
+    let checkpoint_share = checkpoint_write_s / (wall_s / sim_s) * 100.0;
     let phases = bed.phase_times();
     let other_s = (wall_s - phases.total_s()).max(0.0);
     let collisions = bed.spheres.collisions;
@@ -74,7 +76,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     };
     if json {
         println!(
-            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
+            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"checkpoint_bytes\": {checkpoint_bytes}, \"checkpoint_write_s\": {checkpoint_write_s:.4}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
             particle_steps / wall_s,
             collisions as f64 / wall_s,
             bed.spheres.wall_collisions,
@@ -113,6 +115,11 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
             );
         }
         println!(
+            "checkpoint           {:.2} MB written in {:.1} ms: {checkpoint_share:.3} % of the wall time of a simulated second (time.checkpoint_every_s = 1)",
+            checkpoint_bytes as f64 / 1e6,
+            checkpoint_write_s * 1e3
+        );
+        println!(
             "pressure solve       {:.1} iterations per step",
             bed.gas.total_iterations as f64 / steps.max(1) as f64
         );
@@ -135,6 +142,32 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The size of the bed's checkpoint and the time to write it (serialise,
+/// write, sync, rename), the median of five writes into a scratch folder.
+fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64)> {
+    let dir = std::env::temp_dir().join(format!("fbagg-bench-ckpt-{}", std::process::id()));
+    let header = schemas::checkpoint::Header {
+        format: schemas::checkpoint::FORMAT,
+        process: "micro-dpm".into(),
+        scene_hash: 0,
+        windows_done: 1,
+        t_s: bed.time_s(),
+        published: Vec::new(),
+    };
+    let mut times = Vec::new();
+    let mut bytes = 0;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let path =
+            schemas::checkpoint::write(&dir, schemas::topics::Process::Micro, &header, bed)?;
+        times.push(t.elapsed().as_secs_f64());
+        bytes = std::fs::metadata(&path)?.len();
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    times.sort_by(f64::total_cmp);
+    Ok((bytes, times[2]))
 }
 
 fn rayon_threads() -> usize {
