@@ -113,6 +113,8 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
         window_s: args.window_s,
         resume: false,
         jobs: 1,
+        rows_only: false,
+        checkpoints: false,
     };
     eprintln!(
         "coupler accuracy: reference run to {} s",

@@ -124,13 +124,25 @@ enum Command {
         /// Window length, s (default: each scene's own).
         #[arg(long)]
         window: Option<f64>,
-        /// Keep the rows already in DIR/eta-table.csv and run only the other scenes.
+        /// Keep the rows already in DIR/eta-table.csv, go on with a scene
+        /// from its checkpoint (DIR/checkpoints/<scene>.ckpt), run the rest.
         #[arg(long)]
         resume: bool,
         /// Scenes run at once (each also uses the thread pool for its
         /// parallel passes).
         #[arg(long, default_value_t = 1)]
         jobs: usize,
+        /// Write a job array instead of running: one task per scene (a
+        /// Slurm array script DIR/jobs.sbatch, or GNU parallel commands
+        /// DIR/jobs.txt); then `--merge DIR`.
+        #[arg(long, value_name = "KIND")]
+        emit_jobs: Option<table::jobs::JobKind>,
+        /// A job array's task: write each scene's row to DIR/rows/ only.
+        #[arg(long)]
+        rows_only: bool,
+        /// Join the rows of a job array in DIR into DIR/eta-table.csv and draw the figures.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scenes", "emit_jobs", "rows_only"])]
+        merge: Option<PathBuf>,
     },
     /// Speed against accuracy of the micro side: a long reference run of a
     /// bed scene, then its variants (scene keys changed), each timed and
@@ -279,15 +291,27 @@ fn run() -> Result<ExitCode> {
             window,
             resume,
             jobs,
-        } => table::table(table::TableArgs {
-            scenes,
-            out,
-            statistics_from_s: statistics_from,
-            end_s: end,
-            window_s: window,
-            resume,
-            jobs,
-        })?,
+            emit_jobs,
+            rows_only,
+            merge,
+        } => {
+            let args = table::TableArgs {
+                scenes,
+                out,
+                statistics_from_s: statistics_from,
+                end_s: end,
+                window_s: window,
+                resume,
+                jobs,
+                rows_only,
+                checkpoints: true,
+            };
+            match (merge, emit_jobs) {
+                (Some(dir), _) => table::jobs::merge(&dir)?,
+                (None, Some(kind)) => table::jobs::emit(&args, kind)?,
+                (None, None) => table::table(args)?,
+            }
+        }
         Command::Accuracy {
             scene,
             out,

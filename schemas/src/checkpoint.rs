@@ -139,11 +139,26 @@ pub fn write<T: Serialize + ?Sized>(
     header: &Header,
     state: &T,
 ) -> Result<PathBuf, CheckpointError> {
-    use std::io::Write;
     let dir = boundary_dir(checkpoints, header.windows_done);
     std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
     let path = dir.join(file_name(process));
-    let tmp = dir.join(format!("{}.tmp", file_name(process)));
+    write_file(&path, header, state)?;
+    Ok(path)
+}
+
+/// Writes `header` and `state` to `path` (whose folder exists): under the
+/// temporary name `path.tmp`, synced, then renamed over `path`.
+pub fn write_file<T: Serialize + ?Sized>(
+    path: &Path,
+    header: &Header,
+    state: &T,
+) -> Result<(), CheckpointError> {
+    use std::io::Write;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let path = path.to_owned();
     let mut bytes = MAGIC.to_vec();
     bytes.extend(postcard::to_stdvec(header).map_err(|e| io(&path, e))?);
     bytes.extend(postcard::to_stdvec(state).map_err(|e| io(&path, e))?);
@@ -163,10 +178,10 @@ pub fn write<T: Serialize + ?Sized>(
     f.sync_all().map_err(|e| io(&tmp, e))?;
     drop(f);
     std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
-    if let Ok(d) = std::fs::File::open(&dir) {
+    if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
     }
-    Ok(path)
+    Ok(())
 }
 
 /// Reads `process`'s checkpoint header of the boundary folder `boundary`
@@ -177,7 +192,14 @@ fn read_parts(
     process: Process,
     scene_hash: u64,
 ) -> Result<(Header, Vec<u8>, PathBuf), CheckpointError> {
-    let path = boundary.join(file_name(process));
+    read_file_parts(&boundary.join(file_name(process)), scene_hash)
+}
+
+fn read_file_parts(
+    path: &Path,
+    scene_hash: u64,
+) -> Result<(Header, Vec<u8>, PathBuf), CheckpointError> {
+    let path = path.to_owned();
     let bytes = crate::read_input_file(&path).map_err(|e| io(&path, e))?;
     let format = |detail: String| CheckpointError::Format {
         path: path.clone(),
@@ -222,7 +244,15 @@ pub fn read<T: DeserializeOwned>(
     process: Process,
     scene_hash: u64,
 ) -> Result<Checkpoint<T>, CheckpointError> {
-    let (header, rest, path) = read_parts(boundary, process, scene_hash)?;
+    read_file(&boundary.join(file_name(process)), scene_hash)
+}
+
+/// [`read`] of the file `path` (one written by [`write_file`]).
+pub fn read_file<T: DeserializeOwned>(
+    path: &Path,
+    scene_hash: u64,
+) -> Result<Checkpoint<T>, CheckpointError> {
+    let (header, rest, path) = read_file_parts(path, scene_hash)?;
     let state = postcard::from_bytes(&rest).map_err(|e| CheckpointError::Format {
         path,
         detail: e.to_string(),

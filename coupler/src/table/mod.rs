@@ -21,6 +21,11 @@ use micro_dpm::Micro;
 use plotters::prelude::*;
 use schemas::scene::{MicroModel, SceneSource};
 
+pub mod jobs;
+mod scene_checkpoint;
+
+use scene_checkpoint::SceneCheckpoint;
+
 /// What the command was asked.
 pub struct TableArgs {
     pub scenes: Vec<PathBuf>,
@@ -31,6 +36,29 @@ pub struct TableArgs {
     pub resume: bool,
     /// Scenes run at once.
     pub jobs: usize,
+    /// A task of a job array: write each scene's row to `out/rows/` and
+    /// nothing else (`--merge` joins them).
+    pub rows_only: bool,
+    /// Checkpoint each scene (`DIR/checkpoints/<scene>.ckpt`).
+    pub checkpoints: bool,
+}
+
+impl TableArgs {
+    /// The options that change a row, as a command line would give them.
+    pub fn time_options(&self) -> Vec<String> {
+        let mut o = Vec::new();
+        for (flag, v) in [
+            ("--statistics-from", self.statistics_from_s),
+            ("--end", self.end_s),
+            ("--window", self.window_s),
+        ] {
+            if let Some(v) = v {
+                o.push(flag.to_owned());
+                o.push(v.to_string());
+            }
+        }
+        o
+    }
 }
 
 /// One scene's row.
@@ -174,21 +202,66 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
         );
     }
     let started = Instant::now();
-    let mut micro = Micro::from_scene(&scene).context("setting up the micro side")?;
-    micro
-        .warm_up(scene.time.statistics_from_s)
-        .context("warming up")?;
-    let mut feeder = Feeder::new(scene.v0_m3(), scene.time.aggregation_from_s);
-    let (mut update, mut height_sum) = (None, 0.0);
+    // a killed table goes on from the scene's last checkpoint
+    let ckpt = args
+        .checkpoints
+        .then(|| SceneCheckpoint::new(&args.out, source, args));
+    let resumed = match &ckpt {
+        Some(c) if args.resume => c.read()?,
+        _ => None,
+    };
+    let mut s = match resumed {
+        Some(s) => {
+            eprintln!(
+                "    {}: resuming from its checkpoint at t = {} s",
+                scene.scene.name,
+                s.micro.time_s()
+            );
+            s
+        }
+        None => scene_checkpoint::SceneState {
+            micro: Micro::from_scene(&scene).context("setting up the micro side")?,
+            feeder: Feeder::new(scene.v0_m3(), scene.time.aggregation_from_s),
+            update: None,
+            height_sum: 0.0,
+            windows_done: 0,
+            wall_s: 0.0,
+        },
+    };
+    let wall_before = s.wall_s;
+    let wall = || wall_before + started.elapsed().as_secs_f64();
+    if s.windows_done == 0 {
+        for t in scene.warm_up_checkpoints_s() {
+            if s.micro.time_s() < t {
+                s.micro.warm_up(t).context("warming up")?;
+                s.wall_s = wall();
+                if let Some(c) = &ckpt {
+                    c.write(&s);
+                }
+            }
+        }
+        s.micro
+            .warm_up(scene.time.statistics_from_s)
+            .context("warming up")?;
+    }
     let windows = scene.windows();
-    for k in 0..windows {
-        let w = micro
+    for k in s.windows_done..windows {
+        let w = s
+            .micro
             .run_window(k, scene.window_start_s(k + 1), false)
             .with_context(|| format!("window {k}"))?;
-        height_sum += w.mean_bed_height_m;
-        update = Some(feeder.window(&w).0);
+        s.height_sum += w.mean_bed_height_m;
+        s.update = Some(s.feeder.window(&w).0);
+        s.windows_done = k + 1;
+        if scene.checkpoint_after_window(k) {
+            s.wall_s = wall();
+            if let Some(c) = &ckpt {
+                c.write(&s);
+            }
+        }
     }
-    let u = update.context("the scene has no statistics window")?;
+    let height_sum = s.height_sum;
+    let u = s.update.clone().context("the scene has no statistics window")?;
     let counts = &scene.particles.initial_counts;
     Ok(Row {
         scene: scene.scene.name.clone(),
@@ -212,8 +285,19 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
         eta_ls_per_s: u.eta_ls_per_s,
         eta_ls_rel_err: u.eta_ls_rel_err,
         mean_bed_height_m: height_sum / windows.max(1) as f64,
-        wall_s: started.elapsed().as_secs_f64(),
+        wall_s: wall(),
     })
+}
+
+/// Runs one scene (resuming from its checkpoint with `--resume`), writes
+/// its row where the table's rows go, and removes its checkpoint.
+fn measure_and_forget(source: &SceneSource, args: &TableArgs) -> Result<Row> {
+    let row = measure(source, args)?;
+    if args.rows_only {
+        jobs::write_row(&args.out, &row)?;
+    }
+    SceneCheckpoint::new(&args.out, source, args).remove();
+    Ok(row)
 }
 
 fn read_rows(path: &Path) -> Result<Vec<Row>> {
@@ -251,6 +335,9 @@ pub fn table(args: TableArgs) -> Result<()> {
         .collect::<Result<_>>()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    if args.rows_only {
+        return jobs::run_tasks(&sources, &args);
+    }
     let csv = args.out.join("eta-table.csv");
     let mut rows = if args.resume && csv.exists() {
         read_rows(&csv)?
@@ -292,7 +379,8 @@ pub fn table(args: TableArgs) -> Result<()> {
                         break;
                     }
                     eprintln!("[{}/{}] {} ...", k + 1, todo.len(), todo[k].display_name());
-                    let row = measure(todo[k], args).with_context(|| todo[k].display_name());
+                    let row = measure_and_forget(todo[k], args)
+                        .with_context(|| todo[k].display_name());
                     if row.is_err() {
                         failed.store(true, std::sync::atomic::Ordering::SeqCst);
                     }
@@ -337,6 +425,13 @@ pub fn table(args: TableArgs) -> Result<()> {
     if let Some(e) = first_error {
         return Err(e);
     }
+    finish(&args.out, &sources, rows)
+}
+
+/// The finished table (DIR/eta-table.csv, rows in the scenes' order) and
+/// its figures.
+pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result<()> {
+    let csv = out.join("eta-table.csv");
     // the finished table in the order the scenes were given
     let order: Vec<&str> = sources
         .iter()
@@ -381,9 +476,9 @@ pub fn table(args: TableArgs) -> Result<()> {
             _ => plotted.push(r.clone()),
         }
     }
-    let svg = args.out.join("eta-vs-classes.svg");
+    let svg = out.join("eta-vs-classes.svg");
     plot_vs_classes(&plotted, &beds, &svg)?;
-    let svg2 = args.out.join("eta-vs-volume.svg");
+    let svg2 = out.join("eta-vs-volume.svg");
     plot_vs_volume(&plotted, &svg2)?;
     println!("{}", csv.display());
     println!("{}", svg.display());

@@ -1,0 +1,203 @@
+//! `coupler table` as a job array: `--emit-jobs slurm|parallel` writes one
+//! task per scene (a Slurm array script, or a GNU parallel command list),
+//! each task (`--rows-only`) writes its scene's row to `DIR/rows/` and
+//! checkpoints as it goes, so a killed or requeued task goes on where it
+//! was; `--merge DIR` joins the rows into the table and draws the figures.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use schemas::scene::SceneSource;
+
+use super::{HEADER, Row, TableArgs};
+
+/// The scheduler a job list is written for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum JobKind {
+    /// A Slurm job-array script, `DIR/jobs.sbatch`.
+    Slurm,
+    /// A GNU parallel command list, `DIR/jobs.txt`.
+    Parallel,
+}
+
+/// The scene list of an emitted job array, in the table's order.
+const SCENES: &str = "scenes.txt";
+
+fn rows_dir(out: &Path) -> PathBuf {
+    out.join("rows")
+}
+
+/// A word for a POSIX shell, quoted.
+fn quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+fn absolute(p: &Path) -> Result<PathBuf> {
+    std::path::absolute(p).with_context(|| format!("resolving {}", p.display()))
+}
+
+/// Writes the job list for the table's scenes into `args.out`.
+pub fn emit(args: &TableArgs, kind: JobKind) -> Result<()> {
+    if args.scenes.is_empty() {
+        bail!("--emit-jobs: no scene files given");
+    }
+    // every scene read now: a typo fails here, not on the cluster
+    for p in &args.scenes {
+        SceneSource::load(Some(p))?;
+    }
+    let out = absolute(&args.out)?;
+    std::fs::create_dir_all(out.join("logs"))
+        .with_context(|| format!("creating {}", out.join("logs").display()))?;
+    let scenes: Vec<PathBuf> = args
+        .scenes
+        .iter()
+        .map(|p| absolute(p))
+        .collect::<Result<_>>()?;
+    let list: String = scenes
+        .iter()
+        .map(|p| format!("{}\n", p.display()))
+        .collect();
+    std::fs::write(out.join(SCENES), list)
+        .with_context(|| format!("writing {}", out.join(SCENES).display()))?;
+    let me = std::env::current_exe().context("locating the coupler binary")?;
+    let mut task: Vec<String> = vec![
+        quote(&me.to_string_lossy()),
+        "table".into(),
+        "--rows-only".into(),
+        "--resume".into(),
+        "--out".into(),
+        quote(&out.to_string_lossy()),
+    ];
+    task.extend(args.time_options());
+    let task = task.join(" ");
+    let path = match kind {
+        JobKind::Parallel => {
+            let text: String = scenes
+                .iter()
+                .map(|s| format!("{task} {}\n", quote(&s.to_string_lossy())))
+                .collect();
+            let path = out.join("jobs.txt");
+            std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+            path
+        }
+        JobKind::Slurm => {
+            let array: String = scenes
+                .iter()
+                .map(|s| format!("  {}\n", quote(&s.to_string_lossy())))
+                .collect();
+            let text = format!(
+                "#!/bin/bash
+# `coupler table` as a Slurm job array: one scene per task, each writing
+# its row to {rows} and checkpointing as it goes.
+#   sbatch {script}
+# A task that was killed (time limit, preemption) goes on from its scene's
+# last checkpoint when submitted again (or requeued):
+#   sbatch --array=<its indices> {script}
+# When every task is done:
+#   coupler table --merge {out}
+#SBATCH --job-name=fbagg-table
+#SBATCH --array=0-{last}
+#SBATCH --cpus-per-task=2
+#SBATCH --output={out}/logs/task-%a.log
+#SBATCH --requeue
+set -euo pipefail
+scenes=(
+{array})
+exec {task} \"${{scenes[$SLURM_ARRAY_TASK_ID]}}\"
+",
+                rows = rows_dir(&out).display(),
+                script = out.join("jobs.sbatch").display(),
+                out = out.display(),
+                last = scenes.len() - 1,
+            );
+            let path = out.join("jobs.sbatch");
+            std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+            path
+        }
+    };
+    println!("{}", path.display());
+    eprintln!(
+        "coupler table: {} tasks; {}, then `coupler table --merge {}`",
+        scenes.len(),
+        match kind {
+            JobKind::Parallel => format!("run them with `parallel --jobs 2 < {}`", path.display()),
+            JobKind::Slurm => format!("submit with `sbatch {}`", path.display()),
+        },
+        out.display()
+    );
+    Ok(())
+}
+
+/// A task: each scene whose row is not in `DIR/rows/` yet, one after another.
+pub fn run_tasks(sources: &[SceneSource], args: &TableArgs) -> Result<()> {
+    for s in sources {
+        let row_file = row_path(&args.out, &s.scene.scene.name);
+        if row_file.is_file() {
+            eprintln!(
+                "coupler table: {} is done ({})",
+                s.display_name(),
+                row_file.display()
+            );
+            continue;
+        }
+        let row = super::measure_and_forget(s, args).with_context(|| s.display_name())?;
+        eprintln!("coupler table: {}: η = {} 1/s", row.scene, row.eta_ml_per_s);
+    }
+    Ok(())
+}
+
+fn row_path(out: &Path, scene: &str) -> PathBuf {
+    rows_dir(out).join(format!("{scene}.csv"))
+}
+
+/// Writes one scene's row to `DIR/rows/<scene>.csv` (header and row,
+/// under a temporary name, then renamed).
+pub fn write_row(out: &Path, row: &Row) -> Result<()> {
+    let dir = rows_dir(out);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let path = row_path(out, &row.scene);
+    let tmp = path.with_extension("csv.tmp");
+    std::fs::write(&tmp, format!("{HEADER}\n{}\n", row.csv()))
+        .and_then(|()| std::fs::rename(&tmp, &path))
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// `coupler table --merge DIR`: the rows of an emitted job array, joined.
+pub fn merge(out: &Path) -> Result<()> {
+    let list = out.join(SCENES);
+    let text = std::fs::read_to_string(&list).with_context(|| {
+        format!(
+            "reading {} (written by `coupler table --emit-jobs`; is {} the --out of that command?)",
+            list.display(),
+            out.display()
+        )
+    })?;
+    let sources: Vec<SceneSource> = text
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| SceneSource::load(Some(Path::new(l))).map_err(anyhow::Error::from))
+        .collect::<Result<_>>()?;
+    let mut rows = Vec::new();
+    let mut missing = Vec::new();
+    for (k, s) in sources.iter().enumerate() {
+        let path = row_path(out, &s.scene.scene.name);
+        if !path.is_file() {
+            missing.push(k.to_string());
+            continue;
+        }
+        let mut r = super::read_rows(&path)?;
+        if r.len() != 1 {
+            bail!("{}: {} rows, expected one", path.display(), r.len());
+        }
+        rows.push(r.remove(0));
+    }
+    if !missing.is_empty() {
+        bail!(
+            "{} of {} tasks have no row yet (array indices {}): run them again (they resume from their checkpoints), then merge",
+            missing.len(),
+            sources.len(),
+            missing.join(",")
+        );
+    }
+    super::finish(out, &sources, rows)
+}

@@ -1,0 +1,146 @@
+//! `coupler table` as a job array and across kills: the GNU parallel
+//! command list and the Slurm array script (each task run as the scheduler
+//! would), merged, give the table `coupler table` gives; a table killed
+//! outright inside a scene resumes from the scene's checkpoint to the same
+//! row.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{bin, repo, run_ok, scratch};
+
+/// The well-mixed scene over 12 windows, and a copy with another seed.
+fn scenes(dir: &Path) -> Vec<PathBuf> {
+    let base = std::fs::read_to_string(repo().join("scenes/well-mixed.toml")).unwrap();
+    let other = base
+        .replacen("seed = 1\n", "seed = 2\n", 1)
+        .replacen("name = \"well-mixed\"", "name = \"well-mixed-b\"", 1);
+    assert_ne!(base, other);
+    let b = dir.join("well-mixed-b.toml");
+    std::fs::write(&b, other).unwrap();
+    vec![repo().join("scenes/well-mixed.toml"), b]
+}
+
+const TIMES: [&str; 2] = ["--end", "12"];
+
+fn table(scenes: &[PathBuf], out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(bin("coupler"));
+    c.arg("table")
+        .args(scenes)
+        .args(TIMES)
+        .args(extra)
+        .arg("--out")
+        .arg(out);
+    c
+}
+
+/// The table without its wall-time column (the one that may differ).
+fn without_wall(csv: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let wall = text
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == "wall_s")
+        .unwrap();
+    text.lines()
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(k, _)| *k != wall)
+                .map(|(_, f)| f)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect()
+}
+
+/// `--emit-jobs parallel` run by GNU parallel, and `--emit-jobs slurm`
+/// run task by task with `SLURM_ARRAY_TASK_ID` as Slurm sets it, each
+/// merged, equal `coupler table`'s own table row for row.
+#[test]
+fn job_arrays_merge_to_the_same_table() {
+    let dir = scratch("table-arrays");
+    let scenes = scenes(&dir);
+    let whole = dir.join("whole");
+    run_ok(&mut table(&scenes, &whole, &[]));
+    let want = without_wall(&whole.join("eta-table.csv"));
+    assert_eq!(want.len(), 3, "{want:?}");
+
+    let par = dir.join("parallel");
+    run_ok(&mut table(&scenes, &par, &["--emit-jobs", "parallel"]));
+    let jobs = std::fs::File::open(par.join("jobs.txt")).unwrap();
+    let ran = Command::new("parallel")
+        .args(["--will-cite", "--jobs", "2"])
+        .stdin(jobs)
+        .output()
+        .expect("GNU parallel is needed (Debian: apt-get install parallel; .ci/run installs it)");
+    assert!(ran.status.success(), "{}", String::from_utf8_lossy(&ran.stderr));
+    run_ok(Command::new(bin("coupler")).args(["table", "--merge"]).arg(&par));
+    assert_eq!(without_wall(&par.join("eta-table.csv")), want);
+
+    let slurm = dir.join("slurm");
+    run_ok(&mut table(&scenes, &slurm, &["--emit-jobs", "slurm"]));
+    let script = slurm.join("jobs.sbatch");
+    let text = std::fs::read_to_string(&script).unwrap();
+    assert!(text.contains("#SBATCH --array=0-1"), "{text}");
+    // merging before every task is done names the missing ones
+    let early = Command::new(bin("coupler"))
+        .args(["table", "--merge"])
+        .arg(&slurm)
+        .output()
+        .unwrap();
+    assert!(!early.status.success());
+    assert!(
+        String::from_utf8_lossy(&early.stderr).contains("array indices 0,1"),
+        "{}",
+        String::from_utf8_lossy(&early.stderr)
+    );
+    for task in ["0", "1"] {
+        run_ok(
+            Command::new("bash")
+                .arg(&script)
+                .env("SLURM_ARRAY_TASK_ID", task),
+        );
+    }
+    run_ok(Command::new(bin("coupler")).args(["table", "--merge"]).arg(&slurm));
+    assert_eq!(without_wall(&slurm.join("eta-table.csv")), want);
+}
+
+/// A table killed (SIGKILL) inside a scene goes on with `--resume` from
+/// the scene's checkpoint, not from its start, to the row an uninterrupted
+/// table gives.
+#[test]
+fn a_killed_table_resumes_inside_its_scene() {
+    use std::os::unix::process::CommandExt;
+    let dir = scratch("table-kill");
+    let scene = vec![repo().join("scenes/well-mixed.toml")];
+    let whole = dir.join("whole");
+    run_ok(&mut table(&scene, &whole, &[]));
+    let cut = dir.join("cut");
+    let mut child = table(&scene, &cut, &[]).process_group(0).spawn().unwrap();
+    let ckpt = cut.join("checkpoints/well-mixed.ckpt");
+    let start = Instant::now();
+    while !ckpt.is_file() {
+        assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
+        assert!(child.try_wait().unwrap().is_none(), "ended before a checkpoint");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // SAFETY: kill(2) on the process group the test created.
+    unsafe {
+        libc::kill(-(child.id() as libc::pid_t), libc::SIGKILL);
+    }
+    let _ = child.wait();
+    assert!(ckpt.is_file());
+    let out = run_ok(&mut table(&scene, &cut, &["--resume"]));
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(said.contains("resuming from its checkpoint"), "{said}");
+    assert_eq!(
+        without_wall(&cut.join("eta-table.csv")),
+        without_wall(&whole.join("eta-table.csv"))
+    );
+    assert!(!ckpt.exists(), "a finished scene's checkpoint is removed");
+}
