@@ -9,9 +9,23 @@ use schemas::reader::Recording;
 /// Prints channels, counts, the sim-time range, the scene and the versions.
 pub fn info(path: &Path) -> Result<()> {
     let rec = Recording::open(path)?;
-    let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    // a run's folder: the size of its segments, and how many
+    let files = if path.is_dir() {
+        schemas::recording::segments(path)
+    } else {
+        vec![path.to_owned()]
+    };
+    let size: u64 = files
+        .iter()
+        .map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0))
+        .sum();
+    let segments = if files.len() > 1 {
+        format!(" in {} segments", files.len())
+    } else {
+        String::new()
+    };
     println!(
-        "{}: {:.3} MB, {} messages",
+        "{}: {:.3} MB, {} messages{segments}",
         path.display(),
         size as f64 / 1e6,
         rec.entries.len()
@@ -79,6 +93,43 @@ pub fn recover(input: &Path, output: &Path) -> Result<()> {
         r.attachments,
         r.lost_bytes
     );
+    Ok(())
+}
+
+/// A run's folder: each segment into `output` (a new folder), finished
+/// ones copied, unfinished ones recovered; the scene beside them. The
+/// input is not changed.
+pub fn recover_folder(input: &Path, output: &Path) -> Result<()> {
+    use anyhow::Context;
+    let files = schemas::recording::segments(input);
+    if files.is_empty() {
+        anyhow::bail!(
+            "{}: a folder without run.mcap: give a recording file, or a run's folder as `coupler live` writes it",
+            input.display()
+        );
+    }
+    if output.exists() {
+        anyhow::bail!(
+            "{} exists: a recording is never overwritten; give another --out",
+            output.display()
+        );
+    }
+    std::fs::create_dir_all(output).with_context(|| format!("creating {}", output.display()))?;
+    for (index, f) in files.iter().enumerate() {
+        let to = schemas::recording::segment_path(output, index);
+        if Recording::open(f).is_ok() {
+            std::fs::copy(f, &to)
+                .with_context(|| format!("copying {} to {}", f.display(), to.display()))?;
+            println!("{} → {}: finished, copied", f.display(), to.display());
+        } else {
+            recover(f, &to)?;
+        }
+    }
+    let scene = input.join("scene.toml");
+    if scene.is_file() {
+        std::fs::copy(&scene, output.join("scene.toml"))
+            .with_context(|| format!("copying {}", scene.display()))?;
+    }
     Ok(())
 }
 

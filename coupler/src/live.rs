@@ -39,6 +39,65 @@ pub struct LiveArgs {
     pub run_id: String,
     pub attach: bool,
     pub quiet: bool,
+    /// `--split-size`, `--split-duration`.
+    pub split: Split,
+}
+
+/// When the recording goes on in a new segment, as rosbag2 splits a bag:
+/// after `max_bytes` of messages (their JSON, uncompressed) or
+/// `max_duration_ns` of sim time in the current one.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Split {
+    pub max_bytes: Option<u64>,
+    pub max_duration_ns: Option<u64>,
+}
+
+/// A recording split into segments: where the next one goes and what
+/// each begins with.
+struct Segments {
+    split: Split,
+    dir: PathBuf,
+    /// The segment being written.
+    index: usize,
+    run_meta: BTreeMap<String, String>,
+    scene_text: String,
+    /// Message bytes in the segment, and its first message's sim time.
+    bytes: u64,
+    start_ns: Option<u64>,
+}
+
+impl Segments {
+    /// Whether `json_len` bytes at `log_time_ns` go into a new segment.
+    fn full(&self, json_len: usize, log_time_ns: u64) -> bool {
+        if self.bytes == 0 {
+            return false;
+        }
+        self.split
+            .max_bytes
+            .is_some_and(|m| self.bytes + json_len as u64 > m)
+            || match (self.split.max_duration_ns, self.start_ns) {
+                (Some(d), Some(t0)) => log_time_ns >= t0.saturating_add(d),
+                _ => false,
+            }
+    }
+
+    /// Opens the segment `index` and writes its metadata and attachment.
+    fn open(&mut self, index: usize) -> Result<Box<dyn RecordSink>> {
+        self.index = index;
+        self.bytes = 0;
+        self.start_ns = None;
+        let path = schemas::recording::segment_path(&self.dir, index);
+        let mut sink: Box<dyn RecordSink> = Box::new(FileSink::create(&path)?);
+        let mut meta = self.run_meta.clone();
+        meta.insert("segment".into(), index.to_string());
+        sink.metadata("run", meta)?;
+        sink.attachment(
+            "scene.toml",
+            "application/toml",
+            self.scene_text.clone().into_bytes(),
+        )?;
+        Ok(sink)
+    }
 }
 
 /// A child process of the run.
@@ -111,11 +170,14 @@ struct Recorder {
     next_sequence: BTreeMap<&'static str, u64>,
     /// Sequence gaps seen (messages lost on the way): each a sentence.
     gaps: Vec<String>,
+    /// How the recording is split, when it is.
+    segments: Option<Segments>,
 }
 
 impl Recorder {
     fn new(sink: Box<dyn RecordSink>) -> Self {
         Recorder {
+            segments: None,
             sink,
             counts: BTreeMap::new(),
             t_ns: 0,
@@ -164,8 +226,17 @@ impl Recorder {
         channel: &'static schemas::topics::ChannelInfo,
         sent: &Sent,
     ) -> Result<()> {
-        self.sink
-            .message(RecordedMessage::from_sent(channel, sent)?)?;
+        let msg = RecordedMessage::from_sent(channel, sent)?;
+        if let Some(seg) = self.segments.as_mut() {
+            if seg.full(msg.json.len(), msg.header.log_time_ns) {
+                self.sink.finish()?;
+                let next = seg.index + 1;
+                self.sink = seg.open(next)?;
+            }
+            seg.bytes += msg.json.len() as u64;
+            seg.start_ns.get_or_insert(msg.header.log_time_ns);
+        }
+        self.sink.message(msg)?;
         *self.counts.entry(channel.topic).or_default() += 1;
         // a message lost on the bus shows as a jump in the sequence: say so
         // at once, in the recording too, and fail the run at its end
@@ -457,7 +528,6 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         );
     }
 
-    let mut rec = Recorder::new(Box::new(FileSink::create(&mcap_path)?));
     let scene = &args.scene.scene;
     let mut run_meta = BTreeMap::new();
     run_meta.insert("run_id".into(), args.run_id.clone());
@@ -466,20 +536,34 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     run_meta.insert("scene".into(), args.scene.text.clone());
     run_meta.insert("seed".into(), scene.scene.seed.to_string());
     run_meta.insert("coupler_version".into(), env!("CARGO_PKG_VERSION").into());
-    run_meta.insert("segment".into(), segment.to_string());
     if let Some(r) = &resume {
         run_meta.insert("resumed_from".into(), r.name.clone());
     }
-    rec.sink.metadata("run", run_meta)?;
-    rec.sink.attachment(
-        "scene.toml",
-        "application/toml",
-        args.scene.text.clone().into_bytes(),
-    )?;
+    let mut segments = Segments {
+        split: args.split,
+        dir: out.path.clone(),
+        index: segment,
+        run_meta,
+        scene_text: args.scene.text.clone(),
+        bytes: 0,
+        start_ns: None,
+    };
+    let mut rec = Recorder::new(segments.open(segment)?);
+    if args.split.max_bytes.is_some() || args.split.max_duration_ns.is_some() {
+        rec.segments = Some(segments);
+    }
 
     let checkpoints = (args.scene.scene.time.checkpoint_every_s > 0.0 || resume.is_some())
         .then(|| out.path.join(schemas::checkpoint::DIR_NAME));
-    let result = run_loop(&args, &bus, &scene_path, &mut rec, &stop, checkpoints, resume);
+    let result = run_loop(
+        &args,
+        &bus,
+        &scene_path,
+        &mut rec,
+        &stop,
+        checkpoints,
+        resume,
+    );
 
     let (code, state) = match result {
         Ok((code, state)) => (Ok(code), Some(state)),
@@ -527,7 +611,15 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     rec.sink.metadata("summary", summary)?;
     rec.sink.finish()?;
     if !args.quiet {
-        eprintln!("coupler: recording finished: {}", mcap_path.display());
+        let last = rec.segments.as_ref().map_or(segment, |s| s.index);
+        if last == 0 {
+            eprintln!("coupler: recording finished: {}", mcap_path.display());
+        } else {
+            eprintln!(
+                "coupler: recording finished: {} (segments run.mcap to run.{last}.mcap: give the folder to the readers)",
+                out.path.display()
+            );
+        }
     }
     code
 }
@@ -1205,12 +1297,12 @@ fn handle(
                 let want = if state.expect_started.is_empty() {
                     "a fresh run (start it without --resume)".to_owned()
                 } else {
-                    format!("{} (start it with --resume on that boundary)", state.expect_started)
+                    format!(
+                        "{} (start it with --resume on that boundary)",
+                        state.expect_started
+                    )
                 };
-                state.failure = Some(format!(
-                    "{} {said}, but this run is {want}",
-                    l.process
-                ));
+                state.failure = Some(format!("{} {said}, but this run is {want}", l.process));
             }
             // the micro side's sim time within a long window, for the bar
             LifecycleEvent::Heartbeat if topic == MICRO_LIFECYCLE.name => {

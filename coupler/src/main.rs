@@ -49,6 +49,13 @@ enum Command {
         /// complete checkpoint, with the scene DIR holds (no SCENE, --out or --force).
         #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "force"])]
         resume: Option<PathBuf>,
+        /// Go on in a new segment (run.1.mcap, …) after this many MB of
+        /// messages (uncompressed) in the current one.
+        #[arg(long, value_name = "MB")]
+        split_size: Option<f64>,
+        /// Go on in a new segment after this much simulated time, s.
+        #[arg(long, value_name = "S")]
+        split_duration: Option<f64>,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -66,10 +73,12 @@ enum Command {
     },
     /// Channels, message counts, time range, scene and versions of a recording.
     Info { recording: PathBuf },
-    /// Rewrite what survives of a recording whose writer was killed as a finished file.
+    /// Rewrite what survives of a recording whose writer was killed as a
+    /// finished file (a run's folder: every segment, into a new folder).
     Recover {
         recording: PathBuf,
-        /// The finished copy (default: RECORDING with `.recovered.mcap`).
+        /// The finished copy (default: RECORDING with `.recovered.mcap`;
+        /// for a folder, DIR-recovered).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -215,8 +224,22 @@ fn run() -> Result<ExitCode> {
             run_id,
             attach,
             resume,
+            split_size,
+            split_duration,
             quiet,
         } => {
+            let positive = |flag: &str, v: Option<f64>| match v {
+                Some(x) if !(x.is_finite() && x > 0.0) => {
+                    anyhow::bail!("{flag} {x}: must be a number > 0")
+                }
+                _ => Ok(()),
+            };
+            positive("--split-size", split_size)?;
+            positive("--split-duration", split_duration)?;
+            let split = live::Split {
+                max_bytes: split_size.map(|mb| (mb * 1e6) as u64),
+                max_duration_ns: split_duration.map(schemas::sim_time_ns),
+            };
             let scene = match &resume {
                 Some(dir) => {
                     let path = dir.join("scene.toml");
@@ -251,6 +274,7 @@ fn run() -> Result<ExitCode> {
                     run_id,
                     attach,
                     quiet,
+                    split,
                 },
                 stop,
             );
@@ -344,6 +368,14 @@ fn run() -> Result<ExitCode> {
         }
         Command::Compare { a, b, out } => report::compare(&a, &b, &out)?,
         Command::Info { recording } => info::info(&recording)?,
+        Command::Recover { recording, out } if recording.is_dir() => {
+            let out = out.unwrap_or_else(|| {
+                let mut name = recording.as_os_str().to_owned();
+                name.push("-recovered");
+                PathBuf::from(name)
+            });
+            info::recover_folder(&recording, &out)?;
+        }
         Command::Recover { recording, out } => {
             let out = out.unwrap_or_else(|| recording.with_extension("recovered.mcap"));
             info::recover(&recording, &out)?;

@@ -63,8 +63,7 @@ impl OutDir {
             // what --force replaces: the old run's later segments and its
             // checkpoints (a resume must never mix two runs)
             for seg in schemas::recording::segments(dir).iter().skip(1) {
-                std::fs::remove_file(seg)
-                    .with_context(|| format!("removing {}", seg.display()))?;
+                std::fs::remove_file(seg).with_context(|| format!("removing {}", seg.display()))?;
             }
             let ckpt = dir.join(schemas::checkpoint::DIR_NAME);
             if ckpt.exists() {

@@ -57,7 +57,8 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let coupler: Checkpoint<CouplerState> = checkpoint::read(&boundary, Process::Coupler, hash)?;
+        let coupler: Checkpoint<CouplerState> =
+            checkpoint::read(&boundary, Process::Coupler, hash)?;
         let mut cut = BTreeMap::new();
         for h in [
             checkpoint::read_header(&boundary, Process::Micro, hash)?,
@@ -114,60 +115,59 @@ fn refuse_finished(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Messages per channel in finished segments.
-fn count(files: &[PathBuf]) -> Result<BTreeMap<String, u64>> {
-    let mut n = BTreeMap::new();
-    for f in files {
-        for e in Recording::open(f)?.entries {
-            *n.entry(e.topic).or_default() += 1;
+/// A segment as it can be read: a finished one directly, an unfinished
+/// one (its writer killed) through what survives of it. Also whether it
+/// was unfinished.
+fn read_segment(dir: &Path, path: &Path) -> Result<(Recording, bool)> {
+    match Recording::open(path) {
+        Ok(r) => Ok((r, false)),
+        Err(_) => {
+            let salvaged = dir.join(".resume-salvaged.mcap");
+            schemas::reader::recover(path, &salvaged)?;
+            let r = Recording::open(&salvaged);
+            let _ = std::fs::remove_file(&salvaged);
+            Ok((r?, true))
         }
     }
-    Ok(n)
 }
 
-/// Rewrites the last segment with the messages before `cut` (keeping the
-/// original in `interrupted/`); returns the index of the next segment.
-/// Refuses (changing nothing) when a data channel's messages before the
-/// cut are not all there.
+/// Rewrites every segment that holds messages from at or after `cut`, or
+/// is unfinished, with the messages before it (the originals kept in
+/// `interrupted/`); returns the index of the next segment. Refuses
+/// (changing nothing) when a data channel's messages before the cut are
+/// not all there, without gaps.
 fn cut_recording(dir: &Path, cut: &BTreeMap<String, u64>) -> Result<usize> {
     finish_interrupted_cut(dir)?;
     let files = segments(dir);
-    let Some(last) = files.last().cloned() else {
+    if files.is_empty() {
         bail!("{} holds no run.mcap", dir.display());
-    };
-    let index = files.len() - 1;
-    let before = count(&files[..index])?;
-    // what survives of the last segment, as a finished file to read
-    let salvaged = dir.join(".resume-salvaged.mcap");
-    schemas::reader::recover(&last, &salvaged)?;
-    let rec = Recording::open(&salvaged);
-    let _ = std::fs::remove_file(&salvaged);
-    let rec = rec?;
-    let mut kept: Vec<RecordedMessage> = Vec::new();
-    let mut next: BTreeMap<String, u64> = before.clone();
-    for e in rec.entries {
-        let limit = cut.get(&e.topic).copied().unwrap_or(0);
-        if e.header.sequence >= limit {
-            continue;
+    }
+    let before_cut = |topic: &str, sequence: u64| sequence < cut.get(topic).copied().unwrap_or(0);
+    let mut parts = Vec::new();
+    let mut next: BTreeMap<String, u64> = BTreeMap::new();
+    for f in &files {
+        let (rec, unfinished) = read_segment(dir, f)?;
+        let past = rec
+            .entries
+            .iter()
+            .any(|e| !before_cut(&e.topic, e.header.sequence));
+        for e in rec
+            .entries
+            .iter()
+            .filter(|e| before_cut(&e.topic, e.header.sequence))
+        {
+            let at = next.entry(e.topic.clone()).or_default();
+            if is_data(&e.topic) && e.header.sequence != *at {
+                bail!(
+                    "{} on {} is followed by sequence {} (the recording has a gap before the checkpoint)",
+                    at.saturating_sub(1),
+                    e.topic,
+                    e.header.sequence
+                );
+            }
+            *at = e.header.sequence + 1;
         }
-        let Some(channel) = schemas::topics::channel(&e.topic) else {
-            continue;
-        };
-        let at = next.entry(e.topic.clone()).or_default();
-        if is_data(&e.topic) && e.header.sequence != *at {
-            bail!(
-                "{} on {} is followed by sequence {} (the recording has a gap before the checkpoint)",
-                at.saturating_sub(1),
-                e.topic,
-                e.header.sequence
-            );
-        }
-        *at = e.header.sequence + 1;
-        kept.push(RecordedMessage {
-            topic: channel.topic,
-            header: e.header,
-            json: e.json,
-        });
+        parts.push((f.clone(), rec, unfinished || past));
     }
     for c in CHANNELS.iter().filter(|c| is_data(c.topic)) {
         let want = cut.get(c.topic).copied().unwrap_or(0);
@@ -179,8 +179,24 @@ fn cut_recording(dir: &Path, cut: &BTreeMap<String, u64>) -> Result<usize> {
             );
         }
     }
-    // the cut segment under a temporary name, then the original moved
-    // aside and the cut one put in its place
+    for (index, (path, rec, rewrite)) in parts.into_iter().enumerate() {
+        if rewrite {
+            rewrite_segment(dir, index, &path, rec, &before_cut)?;
+        }
+    }
+    Ok(files.len())
+}
+
+/// Segment `index` (at `path`, read as `rec`) rewritten with the messages
+/// `keep` says, under a temporary name; then the original moved to
+/// `interrupted/` and the copy put in its place.
+fn rewrite_segment(
+    dir: &Path,
+    index: usize,
+    path: &Path,
+    rec: Recording,
+    keep: &dyn Fn(&str, u64) -> bool,
+) -> Result<()> {
     let tmp = dir.join(format!(".resume-cut.{index}.mcap"));
     let mut out = McapFile::create(&tmp)?;
     for (name, entries) in rec.metadata {
@@ -194,38 +210,59 @@ fn cut_recording(dir: &Path, cut: &BTreeMap<String, u64>) -> Result<usize> {
         };
         out.attachment(&name, media, data)?;
     }
-    for m in kept {
-        out.message(m)?;
+    for e in rec.entries {
+        let Some(channel) = schemas::topics::channel(&e.topic) else {
+            continue;
+        };
+        if keep(&e.topic, e.header.sequence) {
+            out.message(RecordedMessage {
+                topic: channel.topic,
+                header: e.header,
+                json: e.json,
+            })?;
+        }
     }
     out.finish()?;
     let aside = dir.join("interrupted");
     std::fs::create_dir_all(&aside).with_context(|| format!("creating {}", aside.display()))?;
-    let name = last
+    let name = path
         .file_name()
-        .ok_or_else(|| anyhow!("{}: no file name", last.display()))?
+        .ok_or_else(|| anyhow!("{}: no file name", path.display()))?
         .to_string_lossy()
         .into_owned();
     let kept_as = (1..)
-        .map(|n| aside.join(format!("{}.attempt{n}.mcap", name.trim_end_matches(".mcap"))))
+        .map(|n| {
+            aside.join(format!(
+                "{}.attempt{n}.mcap",
+                name.trim_end_matches(".mcap")
+            ))
+        })
         .find(|p| !p.exists())
         .expect("a free name");
-    std::fs::rename(&last, &kept_as)
-        .with_context(|| format!("moving {} to {}", last.display(), kept_as.display()))?;
-    std::fs::rename(&tmp, &last)
-        .with_context(|| format!("moving {} to {}", tmp.display(), last.display()))?;
-    Ok(index + 1)
+    std::fs::rename(path, &kept_as)
+        .with_context(|| format!("moving {} to {}", path.display(), kept_as.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("moving {} to {}", tmp.display(), path.display()))?;
+    Ok(())
 }
 
 /// A resume killed between moving a segment aside and putting its cut
 /// copy in place left the copy under its temporary name: put it in place
 /// (a copy beside its still present original is unfinished work: removed).
 fn finish_interrupted_cut(dir: &Path) -> Result<()> {
-    let n = segments(dir).len();
-    for index in [n, n.saturating_sub(1)] {
-        let tmp = dir.join(format!(".resume-cut.{index}.mcap"));
-        if !tmp.exists() {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for tmp in entries.filter_map(|e| e.ok()).map(|e| e.path()) {
+        let Some(index) = tmp
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix(".resume-cut."))
+            .and_then(|n| n.strip_suffix(".mcap"))
+            .and_then(|n| n.parse::<usize>().ok())
+        else {
             continue;
-        }
+        };
         let target = segment_path(dir, index);
         if target.exists() {
             std::fs::remove_file(&tmp).with_context(|| format!("removing {}", tmp.display()))?;

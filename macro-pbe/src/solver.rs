@@ -41,7 +41,9 @@ pub enum SolveError {
         value: f64,
         what: &'static str,
     },
-    #[error("a checkpoint holds {numbers} numbers for a grid of {cells} cells (and the lost volume)")]
+    #[error(
+        "a checkpoint holds {numbers} numbers for a grid of {cells} cells (and the lost volume)"
+    )]
     BadCheckpoint { numbers: usize, cells: usize },
     #[error(
         "at t = {t_s} s, {percent:.3} % of the volume has left the grid past cell {cells} (limit {limit_percent} %): \

@@ -160,8 +160,7 @@ fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64)> {
     let mut bytes = 0;
     for _ in 0..5 {
         let t = Instant::now();
-        let path =
-            schemas::checkpoint::write(&dir, schemas::topics::Process::Micro, &header, bed)?;
+        let path = schemas::checkpoint::write(&dir, schemas::topics::Process::Micro, &header, bed)?;
         times.push(t.elapsed().as_secs_f64());
         bytes = std::fs::metadata(&path)?.len();
     }

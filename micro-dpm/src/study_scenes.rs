@@ -178,7 +178,10 @@ method = \"exact-discrete\"
         walls = if r.walls == "particle" {
             String::new()
         } else {
-            format!("\n# walls: {} (the study's §3.1), not the particle parameters\nwall = \"{}\"", r.walls, r.walls)
+            format!(
+                "\n# walls: {} (the study's §3.1), not the particle parameters\nwall = \"{}\"",
+                r.walls, r.walls
+            )
         },
         remedies = if r.remedies {
             "# the TC model keeps dense, dissipative regions from an inelastic collapse;
@@ -271,12 +274,24 @@ pub fn scene_files() -> Vec<(String, String)> {
     // the study's §3.1 walls (elastic, specular), and the scene without the
     // collapse remedies, each against the base scene
     for (suffix, walls, remedies, what) in [
-        ("elastic-walls", "elastic", true, "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)"),
-        ("no-remedies", "particle", false, "without the TC model and freezing (neither is in the study)"),
+        (
+            "elastic-walls",
+            "elastic",
+            true,
+            "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)",
+        ),
+        (
+            "no-remedies",
+            "particle",
+            false,
+            "without the TC model and freezing (neither is in the study)",
+        ),
     ] {
         runs.push(Run {
             name: format!("pseudo3d-n15000-i10-equal-number-{suffix}"),
-            comment: format!("Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, {what}."),
+            comment: format!(
+                "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, {what}."
+            ),
             counts: base.clone(),
             criterion: Some("equal-number"),
             statistics_from_s: 5.0,

@@ -210,8 +210,7 @@ fn read_file_parts(
         .ok_or_else(|| format("no checkpoint magic at the start".into()))?;
     // the header's first field is the format: read it alone first, so a
     // newer layout is named as such rather than failing to decode
-    let (version, _) =
-        postcard::take_from_bytes::<u32>(body).map_err(|e| format(e.to_string()))?;
+    let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(|e| format(e.to_string()))?;
     if version != FORMAT {
         return Err(format(format!(
             "format {version}, this version reads {FORMAT}"
@@ -352,7 +351,9 @@ impl<T: Serialize + DeserializeOwned> Checkpointer<T> {
         if let Some(path) = resume {
             let (_, boundary) = resolve(&path)?;
             me.resumed = Some(read(&boundary, process, scene_hash)?);
-            me.resumed_from = boundary.file_name().map(|n| n.to_string_lossy().into_owned());
+            me.resumed_from = boundary
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned());
             if me.dir.is_none() {
                 me.dir = boundary.parent().map(Path::to_owned);
             }

@@ -270,7 +270,10 @@ impl FileSink {
                             return Ok(());
                         }
                         Command::Flush(reply) => {
-                            let r = result.as_ref().map_err(Clone::clone).and_then(|()| file.flush());
+                            let r = result
+                                .as_ref()
+                                .map_err(Clone::clone)
+                                .and_then(|()| file.flush());
                             let _ = reply.send(r);
                         }
                         _ if result.is_err() => {}

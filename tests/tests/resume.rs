@@ -95,14 +95,15 @@ fn random_fraction(what: &str) -> f64 {
     x
 }
 
-fn resume(run: &Path, run_id: &str) -> Command {
+fn resume(run: &Path, run_id: &str, extra: &[&str]) -> Command {
     let mut c = Command::new(bin("coupler"));
     c.arg("live")
         .arg("--resume")
         .arg(run)
         .arg("--run-id")
         .arg(run_id)
-        .arg("--quiet");
+        .arg("--quiet")
+        .args(extra);
     c
 }
 
@@ -147,9 +148,10 @@ fn assert_same_data(a: &Recording, b: &Recording) {
 }
 
 /// Runs `scene` once through, and once killed `kills` times at random
-/// moments after a checkpoint and resumed each time; the two recordings
-/// must agree. Returns the resumed run's folder.
-fn kill_and_resume(name: &str, scene: &Path, kills: usize) -> PathBuf {
+/// moments after a checkpoint and resumed each time (with `extra`, e.g. a
+/// split of the recording); the two recordings must agree. Returns the
+/// folders of the whole run and of the resumed one.
+fn kill_and_resume(name: &str, scene: &Path, kills: usize, extra: &[&str]) -> (PathBuf, PathBuf) {
     let dir = scratch(name);
     let scene = with_checkpoints(scene, checkpoint_every(scene), &dir);
     let whole = dir.join("whole");
@@ -157,7 +159,9 @@ fn kill_and_resume(name: &str, scene: &Path, kills: usize) -> PathBuf {
     live(&scene, &whole, &format!("{name}-whole"));
     let wall = started.elapsed();
     let cut = dir.join("cut");
-    let mut child = spawn_in_group(common::live_command(&scene, &cut, &format!("{name}-cut")));
+    let mut first = common::live_command(&scene, &cut, &format!("{name}-cut"));
+    first.args(extra);
+    let mut child = spawn_in_group(first);
     for attempt in 0..kills {
         let seen = boundaries(&cut).0.last().copied();
         wait_for("a new complete checkpoint", || {
@@ -170,20 +174,22 @@ fn kill_and_resume(name: &str, scene: &Path, kills: usize) -> PathBuf {
             "{name}: the run ended before the kill (attempt {attempt})"
         );
         kill_group(&mut child);
-        child = spawn_in_group(resume(&cut, &format!("{name}-r{attempt}")));
+        child = spawn_in_group(resume(&cut, &format!("{name}-r{attempt}"), extra));
     }
     let status = child.wait().unwrap();
     assert!(status.success(), "{name}: the last resume failed: {status}");
     let a = Recording::open(&whole).unwrap();
     let b = Recording::open(&cut).unwrap();
-    assert_eq!(
-        schemas::recording::segments(&cut).len(),
-        kills + 1,
-        "{name}: one segment per resume"
-    );
+    if extra.is_empty() {
+        assert_eq!(
+            schemas::recording::segments(&cut).len(),
+            kills + 1,
+            "{name}: one segment per resume"
+        );
+    }
     assert_same_data(&a, &b);
     common::assert_gapless(&b, name);
-    cut
+    (whole, cut)
 }
 
 fn checkpoint_every(scene: &Path) -> f64 {
@@ -197,26 +203,58 @@ fn checkpoint_every(scene: &Path) -> f64 {
 /// The well-mixed scene, killed twice (so three segments) and resumed.
 #[test]
 fn a_killed_well_mixed_run_resumes_identically() {
-    let cut = kill_and_resume(
+    let (_, cut) = kill_and_resume(
         "resume-well-mixed",
         &common::repo().join("scenes/well-mixed.toml"),
         2,
+        &[],
     );
     common::assert_replays_bit_for_bit(&cut);
     // what the dead attempts had recorded is kept
     assert!(cut.join("interrupted").read_dir().unwrap().count() >= 2);
 }
 
-/// The mini bed (particles, gas, snapshots, warm-up), killed once.
+/// The mini bed (particles, gas, snapshots, warm-up), its recording split
+/// every 0.1 s of sim time, killed once: the readers take the segments as
+/// one recording and say what they say of the same run unsplit.
 #[test]
-fn a_killed_bed_run_resumes_identically() {
-    let cut = kill_and_resume(
+fn a_killed_split_bed_run_resumes_identically() {
+    let (whole, cut) = kill_and_resume(
         "resume-bed",
         &common::repo().join("scenes/pseudo3d-mini.toml"),
         1,
+        &["--split-duration", "0.1"],
     );
+    assert!(schemas::recording::segments(&cut).len() >= 5);
     common::assert_replays_bit_for_bit(&cut);
     common::assert_report_renders(&cut, &cut.join("report"));
+    // info: the same channels and counts (lifecycle and log aside)
+    let info = |dir: &Path| -> Vec<String> {
+        let out = run_ok(Command::new(bin("coupler")).arg("info").arg(dir));
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .skip(1)
+            .filter(|l| l.starts_with('/') && !l.contains("lifecycle") && !l.contains("/log"))
+            .map(String::from)
+            .collect()
+    };
+    let lines = info(&whole);
+    assert!(lines.len() >= 6, "{lines:?}");
+    assert_eq!(info(&cut), lines);
+    // compare: no difference, window by window
+    let out = run_ok(
+        Command::new(bin("coupler"))
+            .arg("compare")
+            .arg(&whole)
+            .arg(&cut)
+            .arg("--out")
+            .arg(cut.join("compare")),
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("largest relative difference over 4 snapshots: mu0 0.000e0, mu2 0.000e0"),
+        "{text}"
+    );
 }
 
 /// Killed while a checkpoint is being written (each write stretched to
@@ -248,7 +286,7 @@ fn a_checkpoint_cut_short_is_never_used() {
     let (done, _) = boundaries(&cut);
     assert!(!done.contains(&torn), "w{torn} completed after all");
     let last = *done.last().unwrap();
-    run_ok(&mut resume(&cut, &format!("{name}-r")));
+    run_ok(&mut resume(&cut, &format!("{name}-r"), &[]));
     let a = Recording::open(&whole).unwrap();
     let b = Recording::open(&cut).unwrap();
     let resumed_from = b
@@ -257,6 +295,56 @@ fn a_checkpoint_cut_short_is_never_used() {
         .and_then(|m| m.get("resumed_from"))
         .cloned()
         .unwrap_or_default();
-    assert_eq!(resumed_from, format!("w{last:06}"), "the torn w{torn} must not be used");
+    assert_eq!(
+        resumed_from,
+        format!("w{last:06}"),
+        "the torn w{torn} must not be used"
+    );
     assert_same_data(&a, &b);
+}
+
+/// `coupler recover DIR` on a split run killed outright: a new folder with
+/// every segment finished, gapless, each message the uninterrupted run's.
+#[test]
+fn a_killed_split_run_recovers_as_a_folder() {
+    let name = "recover-folder";
+    let dir = scratch(name);
+    let scene = with_checkpoints(&common::repo().join("scenes/well-mixed.toml"), 1.0, &dir);
+    let whole = dir.join("whole");
+    live(&scene, &whole, &format!("{name}-whole"));
+    let cut = dir.join("cut");
+    let mut cmd = common::live_command(&scene, &cut, &format!("{name}-cut"));
+    cmd.args(["--split-duration", "5"]);
+    let mut child = spawn_in_group(cmd);
+    wait_for("a second segment", || {
+        schemas::recording::segments(&cut).len() >= 2
+    });
+    kill_group(&mut child);
+    let out = dir.join("recovered");
+    run_ok(
+        Command::new(bin("coupler"))
+            .arg("recover")
+            .arg(&cut)
+            .arg("--out")
+            .arg(&out),
+    );
+    let a = Recording::open(&whole).unwrap();
+    let b = Recording::open(&out).unwrap();
+    common::assert_gapless(&b, name);
+    let stats = |r: &Recording| -> Vec<Vec<u8>> {
+        r.entries
+            .iter()
+            .filter(|e| e.topic == schemas::topics::KERNEL.name)
+            .map(|e| e.json.clone())
+            .collect()
+    };
+    let (x, y) = (stats(&a), stats(&b));
+    assert!(!y.is_empty() && y.len() <= x.len());
+    assert_eq!(
+        &x[..y.len()],
+        &y[..],
+        "the recovered kernel updates are the whole run's"
+    );
+    // the folder it was given is left as it was
+    assert!(Recording::open(&schemas::recording::segments(&cut).pop().unwrap()).is_err());
 }

@@ -14,9 +14,11 @@ use common::{bin, repo, run_ok, scratch};
 /// The well-mixed scene over 12 windows, and a copy with another seed.
 fn scenes(dir: &Path) -> Vec<PathBuf> {
     let base = std::fs::read_to_string(repo().join("scenes/well-mixed.toml")).unwrap();
-    let other = base
-        .replacen("seed = 1\n", "seed = 2\n", 1)
-        .replacen("name = \"well-mixed\"", "name = \"well-mixed-b\"", 1);
+    let other = base.replacen("seed = 1\n", "seed = 2\n", 1).replacen(
+        "name = \"well-mixed\"",
+        "name = \"well-mixed-b\"",
+        1,
+    );
     assert_ne!(base, other);
     let b = dir.join("well-mixed-b.toml");
     std::fs::write(&b, other).unwrap();
@@ -78,8 +80,16 @@ fn job_arrays_merge_to_the_same_table() {
         .stdin(jobs)
         .output()
         .expect("GNU parallel is needed (Debian: apt-get install parallel; .ci/run installs it)");
-    assert!(ran.status.success(), "{}", String::from_utf8_lossy(&ran.stderr));
-    run_ok(Command::new(bin("coupler")).args(["table", "--merge"]).arg(&par));
+    assert!(
+        ran.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ran.stderr)
+    );
+    run_ok(
+        Command::new(bin("coupler"))
+            .args(["table", "--merge"])
+            .arg(&par),
+    );
     assert_eq!(without_wall(&par.join("eta-table.csv")), want);
 
     let slurm = dir.join("slurm");
@@ -106,7 +116,11 @@ fn job_arrays_merge_to_the_same_table() {
                 .env("SLURM_ARRAY_TASK_ID", task),
         );
     }
-    run_ok(Command::new(bin("coupler")).args(["table", "--merge"]).arg(&slurm));
+    run_ok(
+        Command::new(bin("coupler"))
+            .args(["table", "--merge"])
+            .arg(&slurm),
+    );
     assert_eq!(without_wall(&slurm.join("eta-table.csv")), want);
 }
 
@@ -126,7 +140,10 @@ fn a_killed_table_resumes_inside_its_scene() {
     let start = Instant::now();
     while !ckpt.is_file() {
         assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
-        assert!(child.try_wait().unwrap().is_none(), "ended before a checkpoint");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "ended before a checkpoint"
+        );
         std::thread::sleep(Duration::from_millis(1));
     }
     // SAFETY: kill(2) on the process group the test created.

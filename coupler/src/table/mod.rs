@@ -261,7 +261,10 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
         }
     }
     let height_sum = s.height_sum;
-    let u = s.update.clone().context("the scene has no statistics window")?;
+    let u = s
+        .update
+        .clone()
+        .context("the scene has no statistics window")?;
     let counts = &scene.particles.initial_counts;
     Ok(Row {
         scene: scene.scene.name.clone(),
@@ -379,8 +382,8 @@ pub fn table(args: TableArgs) -> Result<()> {
                         break;
                     }
                     eprintln!("[{}/{}] {} ...", k + 1, todo.len(), todo[k].display_name());
-                    let row = measure_and_forget(todo[k], args)
-                        .with_context(|| todo[k].display_name());
+                    let row =
+                        measure_and_forget(todo[k], args).with_context(|| todo[k].display_name());
                     if row.is_err() {
                         failed.store(true, std::sync::atomic::Ordering::SeqCst);
                     }

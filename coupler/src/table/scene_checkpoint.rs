@@ -41,9 +41,7 @@ impl SceneCheckpoint {
         let name = &source.scene.scene.name;
         let key = format!("{}\n{:?}", source.text, args.time_options());
         SceneCheckpoint {
-            path: out
-                .join(checkpoint::DIR_NAME)
-                .join(format!("{name}.ckpt")),
+            path: out.join(checkpoint::DIR_NAME).join(format!("{name}.ckpt")),
             hash: checkpoint::scene_hash(&key),
         }
     }
