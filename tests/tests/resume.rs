@@ -147,18 +147,24 @@ fn assert_same_data(a: &Recording, b: &Recording) {
     }
 }
 
+/// The scene in a scratch folder with checkpoints `every` s apart, run
+/// once through into `whole`: (scene, whole, the folder for the cut run).
+fn whole_run(name: &str, scene: &Path, every: f64) -> (PathBuf, PathBuf, PathBuf) {
+    let dir = scratch(name);
+    let scene = with_checkpoints(scene, every, &dir);
+    let whole = dir.join("whole");
+    live(&scene, &whole, &format!("{name}-whole"));
+    (scene, whole, dir.join("cut"))
+}
+
 /// Runs `scene` once through, and once killed `kills` times at random
 /// moments after a checkpoint and resumed each time (with `extra`, e.g. a
 /// split of the recording); the two recordings must agree. Returns the
 /// folders of the whole run and of the resumed one.
 fn kill_and_resume(name: &str, scene: &Path, kills: usize, extra: &[&str]) -> (PathBuf, PathBuf) {
-    let dir = scratch(name);
-    let scene = with_checkpoints(scene, checkpoint_every(scene), &dir);
-    let whole = dir.join("whole");
     let started = Instant::now();
-    live(&scene, &whole, &format!("{name}-whole"));
+    let (scene, whole, cut) = whole_run(name, scene, checkpoint_every(scene));
     let wall = started.elapsed();
-    let cut = dir.join("cut");
     let mut first = common::live_command(&scene, &cut, &format!("{name}-cut"));
     first.args(extra);
     let mut child = spawn_in_group(first);
@@ -263,11 +269,7 @@ fn a_killed_split_bed_run_resumes_identically() {
 #[test]
 fn a_checkpoint_cut_short_is_never_used() {
     let name = "resume-torn";
-    let dir = scratch(name);
-    let scene = with_checkpoints(&common::repo().join("scenes/well-mixed.toml"), 1.0, &dir);
-    let whole = dir.join("whole");
-    live(&scene, &whole, &format!("{name}-whole"));
-    let cut = dir.join("cut");
+    let (scene, whole, cut) = whole_run(name, &common::repo().join("scenes/well-mixed.toml"), 1.0);
     let mut cmd = common::live_command(&scene, &cut, &format!("{name}-cut"));
     cmd.env("FBAGG_TEST_CHECKPOINT_STALL_MS", "1500");
     let mut child = spawn_in_group(cmd);
@@ -308,11 +310,7 @@ fn a_checkpoint_cut_short_is_never_used() {
 #[test]
 fn a_killed_split_run_recovers_as_a_folder() {
     let name = "recover-folder";
-    let dir = scratch(name);
-    let scene = with_checkpoints(&common::repo().join("scenes/well-mixed.toml"), 1.0, &dir);
-    let whole = dir.join("whole");
-    live(&scene, &whole, &format!("{name}-whole"));
-    let cut = dir.join("cut");
+    let (scene, whole, cut) = whole_run(name, &common::repo().join("scenes/well-mixed.toml"), 1.0);
     let mut cmd = common::live_command(&scene, &cut, &format!("{name}-cut"));
     cmd.args(["--split-duration", "5"]);
     let mut child = spawn_in_group(cmd);
@@ -320,7 +318,7 @@ fn a_killed_split_run_recovers_as_a_folder() {
         schemas::recording::segments(&cut).len() >= 2
     });
     kill_group(&mut child);
-    let out = dir.join("recovered");
+    let out = cut.with_file_name("recovered");
     run_ok(
         Command::new(bin("coupler"))
             .arg("recover")
