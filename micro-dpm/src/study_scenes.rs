@@ -1,4 +1,4 @@
-//! The study's scenes as TOML files [MODEL.md §4]: in the pseudo-3D bed
+//! The study's scenes as TOML files (docs/model.md §4): in the pseudo-3D bed
 //! every (N0, classes, criterion) start of `scenes/data/initial_psd.csv`,
 //! the shifted-volume series, the log-normal start and the aggregation
 //! runs; in the 3D bed the N0 = 15000 equal-number and equal-volume starts
@@ -10,7 +10,7 @@
 /// `shared/spec/scenes/initial_psd.csv`).
 pub const INITIAL_PSD_CSV: &str = include_str!("../../scenes/data/initial_psd.csv");
 
-/// The four criteria: N_i ∝ i^(−k/3), k = 0..3 [MODEL.md §4].
+/// The four criteria: N_i ∝ i^(−k/3), k = 0..3 (docs/model.md §4).
 pub const CRITERIA: [&str; 4] = [
     "equal-number",
     "equal-length",
@@ -81,10 +81,17 @@ const BEETSTRA: &str = "beetstra";
 enum Geometry {
     /// 10 × 1 × 30 cm, gas in 2D on 20 × 60 cells of 5 mm, d0 = 1 mm.
     Pseudo3d,
-    /// 10 × 10 × 30 cm, gas in 3D on 15 × 15 × 45 cells of 6.7 mm (the
-    /// study gives no grid: cells of ~3.7 smallest diameters, so that
-    /// the largest class-15 sphere fills at most 16 % of one), d0 = 1.8 mm.
+    /// The study's §5.4 bed: 10 × 5 × 60 cm (width × depth × height), gas
+    /// in 3D on 10 × 5 × 60 cells of 1 cm (the study gives no grid: cells
+    /// of 4 smallest diameters, so that the largest class-15 sphere fills
+    /// at most 13 % of one), d0 = 2.5 mm: the diameter the solids volumes
+    /// of the study's 3D table fit (3.68e-4 m³ for N0 = 15000, I = 5,
+    /// equal number); its §5.4 says 1 mm, which fits no volume there.
     Bed3d,
+    /// The parameter appendix's 3D bed, a variant: 10 × 10 × 30 cm, gas on
+    /// 15 × 15 × 45 cells of 6.7 mm, d0 = 1.8 mm (its volumes do not match
+    /// the 3D table).
+    Bed3dAppendix,
 }
 
 impl Geometry {
@@ -97,6 +104,11 @@ impl Geometry {
                 "width_m = 0.10\nheight_m = 0.30\ndepth_m = 0.01\ncells_x = 20\ncells_z = 60",
             ),
             Geometry::Bed3d => (
+                "bed3d",
+                "2.5e-3",
+                "width_m = 0.10\nheight_m = 0.60\ndepth_m = 0.05\ncells_x = 10\ncells_y = 5\ncells_z = 60",
+            ),
+            Geometry::Bed3dAppendix => (
                 "bed3d",
                 "1.8e-3",
                 "width_m = 0.10\nheight_m = 0.30\ndepth_m = 0.10\ncells_x = 15\ncells_y = 15\ncells_z = 45",
@@ -349,14 +361,16 @@ pub fn scene_files() -> Vec<(String, String)> {
     for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
         runs.push(aggregation_run(Geometry::Pseudo3d, criterion, k));
     }
-    // the 3D bed: N0 = 15000, equal number and equal volume, the three
-    // class counts, and the two aggregation runs
-    for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
+    // the 3D bed (§5.4): N0 = 15000, the four criteria, the three class
+    // counts; the aggregation runs with equal number and equal volume; the
+    // appendix bed as a variant
+    for (k, criterion) in CRITERIA.iter().copied().enumerate() {
+        let k = k as u32;
         for classes in [5, 10, 15] {
             runs.push(Run {
                 name: format!("bed3d-n15000-i{classes}-{criterion}"),
                 comment: format!(
-                    "Collision statistics, 3D bed (gas in 3D): N0 = 15000, {classes} classes, {} (criterion {}).",
+                    "Collision statistics, 3D bed (the study's §5.4 bed, gas in 3D): N0 = 15000, {classes} classes, {} (criterion {}).",
                     criterion.replace('-', " "),
                     k + 1
                 ),
@@ -373,28 +387,45 @@ pub fn scene_files() -> Vec<(String, String)> {
                 remedies: true,
             });
         }
-        runs.push(aggregation_run(Geometry::Bed3d, criterion, k));
+        if matches!(criterion, "equal-number" | "equal-volume") {
+            runs.push(aggregation_run(Geometry::Bed3d, criterion, k));
+        }
     }
+    runs.push(Run {
+        name: "bed3d-appendix-n15000-i10-equal-number".into(),
+        comment: "Collision statistics, the parameter appendix's 3D bed (10 × 10 × 30 cm, d0 = 1.8 mm; a variant: its volumes do not match the study's 3D table): N0 = 15000, 10 classes, equal number.".into(),
+        counts: criterion_counts(15000, 10, 0),
+        criterion: Some("equal-number"),
+        statistics_from_s: 5.0,
+        aggregation_from_s: 15.0,
+        end_s: 15.0,
+        aggregation_probability: 0.0,
+        contact: TEXT_CONTACT,
+        bed: Geometry::Bed3dAppendix,
+        drag: BEETSTRA,
+        walls: "particle",
+        remedies: true,
+    });
     runs.iter()
         .map(|r| (format!("{}.toml", r.name), render(r)))
         .collect()
 }
 
 /// An aggregation run of N0 = 15000 in 10 classes: random coalescence with
-/// p = 0.001 from 3 s to 30 s [MODEL.md §2.5].
+/// p = 0.001 from 3 s to 30 s (docs/model.md §2.5).
 fn aggregation_run(bed: Geometry, criterion: &'static str, k: u32) -> Run<'static> {
     let (prefix, label, note) = match bed {
         Geometry::Pseudo3d => ("pseudo3d", "", ""),
-        Geometry::Bed3d => (
+        Geometry::Bed3d | Geometry::Bed3dAppendix => (
             "bed3d",
-            ", 3D bed (gas in 3D)",
+            ", 3D bed (the study's §5.4 bed, gas in 3D)",
             " (the study ends one 3D run at 22 s)",
         ),
     };
     Run {
         name: format!("{prefix}-aggregation-n15000-i10-{criterion}"),
         comment: format!(
-            "Aggregation run{label}: N0 = 15000, 10 classes, {}; random coalescence with p = 0.001 from 3 s to 30 s{note} [MODEL.md §2.5].",
+            "Aggregation run{label}: N0 = 15000, 10 classes, {}; random coalescence with p = 0.001 from 3 s to 30 s{note} (docs/model.md §2.5).",
             criterion.replace('-', " ")
         ),
         counts: criterion_counts(15000, 10, k),
