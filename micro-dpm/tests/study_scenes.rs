@@ -52,7 +52,12 @@ fn the_3d_bed_is_the_studys_section_5_4_bed() {
         .map(|(k, &n)| n as f64 * (k + 1) as f64 * s.v0_m3())
         .sum();
     assert!((solids / 3.68e-4 - 1.0).abs() < 1e-3, "{solids:e} m³");
-    for criterion in ["equal-number", "equal-length", "equal-surface", "equal-volume"] {
+    for criterion in [
+        "equal-number",
+        "equal-length",
+        "equal-surface",
+        "equal-volume",
+    ] {
         for classes in [5, 10, 15] {
             let s = scene(&format!("bed3d-n15000-i{classes}-{criterion}"));
             assert_eq!(s.particles.initial_counts.iter().sum::<u64>(), 15000);

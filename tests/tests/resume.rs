@@ -346,3 +346,50 @@ fn a_killed_split_run_recovers_as_a_folder() {
     // the folder it was given is left as it was
     assert!(Recording::open(&schemas::recording::segments(&cut).pop().unwrap()).is_err());
 }
+
+/// Three terminals: the peers started by hand with `--checkpoints`, all
+/// three killed, then resumed by hand (`coupler live --attach --resume`,
+/// each peer `--resume` on the run's folder): the same recording.
+#[test]
+fn a_run_started_by_hand_resumes_by_hand() {
+    use std::os::unix::process::CommandExt;
+    let name = "resume-by-hand";
+    let (scene, whole, cut) = whole_run(name, &common::repo().join("scenes/well-mixed.toml"), 1.0);
+    std::fs::create_dir_all(&cut).unwrap();
+    let ckpt = cut.join("checkpoints");
+    let peer = |bin_name: &str, run_id: &str, resume: bool| {
+        let mut c = Command::new(bin(bin_name));
+        c.arg("run").arg(&scene).arg("--run-id").arg(run_id);
+        if resume {
+            c.arg("--resume").arg(&cut);
+        } else {
+            c.arg("--checkpoints").arg(&ckpt);
+        }
+        c.process_group(0).spawn().unwrap()
+    };
+    let id = format!("{name}-1");
+    let mut all = vec![
+        peer("macro-pbe", &id, false),
+        peer("micro-dpm", &id, false),
+        {
+            let mut c = common::live_command(&scene, &cut, &id);
+            c.arg("--attach");
+            spawn_in_group(c)
+        },
+    ];
+    wait_for("a complete checkpoint", || !boundaries(&cut).0.is_empty());
+    for p in &mut all {
+        kill_group(p);
+    }
+    let id = format!("{name}-2");
+    let mut coupler = spawn_in_group(resume(&cut, &id, &["--attach"]));
+    let mut peers = [peer("macro-pbe", &id, true), peer("micro-dpm", &id, true)];
+    let (status, _) = common::wait_within(&mut coupler, Duration::from_secs(120), name);
+    for p in &mut peers {
+        let _ = p.wait();
+    }
+    assert!(status.success(), "the resumed coupler failed: {status}");
+    let a = Recording::open(&whole).unwrap();
+    let b = Recording::open(&cut).unwrap();
+    assert_same_data(&a, &b);
+}
