@@ -30,6 +30,7 @@ pub struct SceneState {
 
 /// Where a scene's checkpoint goes, and what it must match.
 pub struct SceneCheckpoint {
+    scene: String,
     path: PathBuf,
     /// The scene's text and the table's time options: a checkpoint of
     /// other times is another run.
@@ -41,6 +42,7 @@ impl SceneCheckpoint {
         let name = &source.scene.scene.name;
         let key = format!("{}\n{:?}", source.text, args.time_options());
         SceneCheckpoint {
+            scene: name.clone(),
             path: out.join(checkpoint::DIR_NAME).join(format!("{name}.ckpt")),
             hash: checkpoint::scene_hash(&key),
         }
@@ -79,11 +81,19 @@ impl SceneCheckpoint {
             .map_or(Ok(()), std::fs::create_dir_all)
             .map_err(anyhow::Error::from)
             .and_then(|()| Ok(checkpoint::write_file(&self.path, &header, s)?));
-        if let Err(e) = written {
-            eprintln!(
+        match written {
+            // a long scene says where it is at each checkpoint
+            Ok(()) => eprintln!(
+                "    {}: t = {:.2} s, {} windows done ({:.0} s of wall time so far; checkpoint written)",
+                self.scene,
+                s.micro.time_s(),
+                s.windows_done,
+                s.wall_s
+            ),
+            Err(e) => eprintln!(
                 "coupler table: checkpoint {} not written, the run goes on: {e}",
                 self.path.display()
-            );
+            ),
         }
     }
 
