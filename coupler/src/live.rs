@@ -322,6 +322,8 @@ struct RunState {
     /// What each peer's `started` must say: "" for a fresh run, "resumed
     /// from checkpoint wNNNNNN" for a resumed one.
     expect_started: String,
+    /// The last window's estimates, η and K0 with their intervals.
+    last_estimates: Option<String>,
 }
 
 /// What the coupler's checkpoint holds: the estimators and the run's
@@ -535,7 +537,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     run_meta.insert("scene_file".into(), args.scene.display_name());
     run_meta.insert("scene".into(), args.scene.text.clone());
     run_meta.insert("seed".into(), scene.scene.seed.to_string());
-    run_meta.insert("coupler_version".into(), env!("CARGO_PKG_VERSION").into());
+    run_meta.insert("coupler_version".into(), schemas::VERSION.into());
     if let Some(r) = &resume {
         run_meta.insert("resumed_from".into(), r.name.clone());
     }
@@ -606,6 +608,13 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             eprintln!(
                 "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
             );
+            if let Some(e) = &s.last_estimates {
+                eprintln!("coupler: at the end: {e}");
+            }
+            let dir = out.path.display();
+            eprintln!(
+                "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with docs/foxglove/layout.json"
+            );
         }
     }
     rec.sink.metadata("summary", summary)?;
@@ -654,7 +663,7 @@ fn run_loop(
         .filter(|c| c.publisher != Process::Coupler)
         .map(|c| bus.raw_subscriber(c))
         .collect::<Result<_, _>>()?;
-    let mut life = LifecyclePublisher::new(bus, env!("CARGO_PKG_VERSION"))?;
+    let mut life = LifecyclePublisher::new(bus, schemas::VERSION)?;
     let mut kernel_pub = bus.publisher(KERNEL)?;
     let mut comparison_pub = bus.publisher(COMPARISON)?;
 
@@ -727,7 +736,7 @@ fn run_loop(
     let mut state = RunState::default();
     state
         .versions
-        .insert("coupler".into(), env!("CARGO_PKG_VERSION").into());
+        .insert("coupler".into(), schemas::VERSION.into());
     // a resumed run: the estimators and counters of the checkpoint, every
     // channel's sequence going on from the cut
     let resumed = resume.is_some();
@@ -1204,6 +1213,10 @@ fn reap(peers: &mut [Peer]) {
     }
 }
 
+/// The run's progress line: it fits 80 columns (see the test).
+const PROGRESS: &str =
+    "{bar:20} sim {pos}/{len} ms, {elapsed_precise} elapsed, ~{eta_precise} left";
+
 fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(
         Some((end_s * 1000.0) as u64),
@@ -1214,10 +1227,7 @@ fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
         },
     );
     bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:30} sim {msg} {pos}/{len} ms  elapsed {elapsed}  eta {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(PROGRESS).unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar
 }
@@ -1255,6 +1265,18 @@ fn handle(
             &schemas::foxglove::collision_grid(&w, sent.header.log_time_ns),
         )?;
         let (update, _) = feeder.window(&w);
+        state.last_estimates = Some(format!(
+            "η = {:.4} 1/s (95 % [{:.4}, {:.4}]; least squares {:.4}), K0 = {:.4e} (95 % [{:.4e}, {:.4e}]) over {} collisions and {} aggregations",
+            update.eta_per_s,
+            update.eta_ci95.lo,
+            update.eta_ci95.hi,
+            update.eta_ls_per_s,
+            update.k0.at(update.t1_s),
+            update.k0_ci95.lo,
+            update.k0_ci95.hi,
+            update.collisions,
+            update.aggregations
+        ));
         if feeding {
             state
                 .pending_kernel
@@ -1343,6 +1365,17 @@ mod tests {
             },
             postcard: schemas::bus::encode(&w).unwrap(),
         }
+    }
+
+    /// The line at its widest (a 30 s run past 10 hours) fits 80 columns.
+    #[test]
+    fn the_progress_line_fits_80_columns() {
+        let line = PROGRESS
+            .replace("{bar:20}", &"#".repeat(20))
+            .replace("{pos}/{len}", "29999/30000")
+            .replace("{elapsed_precise}", "10:59:59")
+            .replace("{eta_precise}", "99:59:59");
+        assert!(line.chars().count() <= 80, "{line}");
     }
 
     /// A jump in a channel's sequence numbers is reported (and logged in

@@ -18,7 +18,7 @@ mod table;
 #[derive(Parser)]
 #[command(
     name = "coupler",
-    version,
+    version = schemas::VERSION,
     about = "Fits η and K0 online, feeds the PBE, records every message to MCAP"
 )]
 struct Cli {
@@ -62,10 +62,12 @@ enum Command {
     },
     /// Write an HTML report with SVG figures of a recording.
     Report {
+        /// A recording, or a run's folder (its segments as one recording).
         recording: PathBuf,
-        /// Output directory (index.html and the figures).
-        #[arg(long, default_value = "runs/report")]
-        out: PathBuf,
+        /// Output directory (index.html and the figures) [default: `report`
+        /// inside a run's folder, or beside a recording file].
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Also show the class-number distributions at these times, s
         /// (comma separated; the nearest window ends).
         #[arg(long, value_delimiter = ',')]
@@ -360,6 +362,16 @@ fn run() -> Result<ExitCode> {
             classes,
         } => bench::bench_estimators(repeats, json, classes)?,
         Command::Report { recording, out, at } => {
+            let out = out.unwrap_or_else(|| {
+                if recording.is_dir() {
+                    recording.join("report")
+                } else {
+                    recording
+                        .parent()
+                        .unwrap_or(std::path::Path::new("."))
+                        .join("report")
+                }
+            });
             report::report(&recording, &out, &at)?;
             eprintln!(
                 "coupler: report written to {}",

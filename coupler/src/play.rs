@@ -187,7 +187,7 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let mut run_pub = micro.publisher(RUN)?;
     let _run_echo = coupler.subscriber(RUN)?; // the coupler's seat on /micro/run
     let mut kernel_pub = coupler.publisher(KERNEL)?;
-    let mut life = LifecyclePublisher::new(&coupler, env!("CARGO_PKG_VERSION"))?;
+    let mut life = LifecyclePublisher::new(&coupler, schemas::VERSION)?;
     let _life_echo = micro.subscriber(COUPLER_LIFECYCLE)?; // the micro side's seat
     let psd_sub = coupler.subscriber(PSD)?;
     let macro_life = coupler.subscriber(MACRO_LIFECYCLE)?;

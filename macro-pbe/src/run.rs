@@ -23,7 +23,7 @@ use schemas::scene::{GridChoice, IntegratorChoice, MacroSpec, PbeMethod};
 #[derive(Parser)]
 #[command(
     name = "macro-pbe",
-    version,
+    version = schemas::VERSION,
     about = "Macro side: population balance for aggregation with the fed kernel"
 )]
 struct Cli {
@@ -213,7 +213,7 @@ fn live(
     let run_sub = bus.subscriber(RUN)?;
     let kernel_sub = bus.subscriber(KERNEL)?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
-    let mut life = LifecyclePublisher::new(&bus, env!("CARGO_PKG_VERSION"))?;
+    let mut life = LifecyclePublisher::new(&bus, schemas::VERSION)?;
     let mut psd_pub = bus.publisher(PSD)?;
     // one deadline for both waits
     let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;

@@ -22,7 +22,7 @@ use micro_dpm::bed::BedError;
 #[derive(Parser)]
 #[command(
     name = "micro-dpm",
-    version,
+    version = schemas::VERSION,
     about = "Micro side: simulates particles and publishes collision statistics"
 )]
 struct Cli {
@@ -153,7 +153,7 @@ fn run(
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
     let life = Rc::new(RefCell::new(LifecyclePublisher::new(
         &bus,
-        env!("CARGO_PKG_VERSION"),
+        schemas::VERSION,
     )?));
     let mut run_pub = bus.publisher(RUN)?;
     let mut stats_pub = bus.publisher(STATS)?;

@@ -28,6 +28,15 @@ pub mod scene;
 pub mod signals;
 pub mod topics;
 
+/// The version and the build's git commit, e.g. `0.1.0 (commit 3d84c22a1b2c)`:
+/// what every `--version` prints and every recording's `run` metadata names.
+pub const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("FBAGG_COMMIT"),
+    ")"
+);
+
 /// Wall clock in nanoseconds since the Unix epoch.
 pub fn wall_clock_ns() -> u64 {
     std::time::SystemTime::now()
