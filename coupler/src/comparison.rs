@@ -1,4 +1,4 @@
-//! Macro versus micro class numbers at the end of a window [MODEL.md §3].
+//! Macro versus micro class numbers at the end of a window [docs/model.md §3].
 
 use schemas::messages::{ClassCount, Comparison, PsdSnapshot};
 

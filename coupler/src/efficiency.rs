@@ -1,4 +1,4 @@
-//! The aggregation efficiency K0 [T2.7, MODEL.md §2.5]: observed
+//! The aggregation efficiency K0 [T2.7, docs/model.md §2.5]: observed
 //! aggregations over the collisions the fitted kernel predicts while
 //! aggregation was on. For random coalescence it estimates p (less refusals).
 //!

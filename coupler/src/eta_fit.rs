@@ -3,7 +3,7 @@
 //!
 //! Two estimators over the pairs (i, j) with K_ij = V0 (i^⅓ + j^⅓)³:
 //! * the study's least squares [T5.6]: with the measured collision frequency
-//!   K'_ij = N_ij / Σ_w (E_ij,w / V_bed,w) [MODEL.md §2.4],
+//!   K'_ij = N_ij / Σ_w (E_ij,w / V_bed,w) [docs/model.md §2.4],
 //!   η = Σ K'_ij K_ij / Σ K_ij², relative error ‖K' − ηK‖₂ / ‖K'‖₂ [T5.7].
 //!   The sum runs over the pairs the study fits: those with enough exposure
 //!   to measure K' at all, here an expected count (under the ML η) of at

@@ -1,4 +1,4 @@
-//! The study's fits of the aggregation rate over time [T6.2, MODEL.md §2.5]:
+//! The study's fits of the aggregation rate over time [T6.2, docs/model.md §2.5]:
 //! successful aggregations per rate window (1 s) fitted by least squares with
 //! a straight line c0 + c1 t, a quadratic c0 + c1 t + c2 t², and an
 //! exponential c0 e^(c1 t), each with its relative error ‖y − f‖₂ / ‖y‖₂.

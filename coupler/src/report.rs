@@ -546,7 +546,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
     let figures: [(&str, &str, (u32, u32), Figure); 6] = [
         (
             "collision-surface.svg",
-            "Collision frequency per class pair: measured (exposure-corrected counts, [MODEL.md §2.4]) beside the fitted shear kernel. Grey: no exposure.",
+            "Collision frequency per class pair: measured (exposure-corrected counts, [docs/model.md §2.4]) beside the fitted shear kernel. Grey: no exposure.",
             (1000, 450),
             collision_surface,
         ),

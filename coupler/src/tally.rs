@@ -12,7 +12,7 @@ pub struct PairTally {
     pub aggregations: u64,
     pub refusals: u64,
     /// Σ_windows E_ij / V_bed, in s/m³: the collisions expected per unit
-    /// kernel (m³/s) [MODEL.md §2.4].
+    /// kernel (m³/s) [docs/model.md §2.4].
     pub exposure_per_volume: f64,
     /// The same over windows in which aggregation was on.
     pub active_exposure_per_volume: f64,

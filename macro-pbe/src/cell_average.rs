@@ -1,4 +1,4 @@
-//! The cell average technique's birth term [T6.14–T6.22, MODEL.md §1.1].
+//! The cell average technique's birth term [T6.14–T6.22, docs/model.md §1.1].
 //!
 //! Step 1 (in [`crate::scheme::Scheme::eval`]) sums, per cell i, the birth
 //! count B_i and birth volume V_i of the pairs whose newborn falls in the
@@ -10,7 +10,7 @@
 //! λ_i^±(v) = (v − x_{i±1}) / (x_i − x_{i±1})
 //! ```
 //!
-//! (MODEL.md's fix of the study's formula: x, not v̄, in the denominator).
+//! (a fix of the study's formula, docs/model.md §1.1: x, not v̄, in the denominator).
 //! v̄_i ≥ x_i shares with x_{i+1}, v̄_i < x_i with x_{i−1}; at v̄_i = x_i
 //! both give everything to x_i, which is H(0) = 1/2 applied to both terms.
 //! The last cell's upper neighbour lies off the grid (the next pivot the grid

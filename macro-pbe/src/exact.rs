@@ -1,4 +1,4 @@
-//! Analytic solutions to test and bench against [MODEL.md §1.2]. Numbers
+//! Analytic solutions to test and bench against [docs/model.md §1.2]. Numbers
 //! are per unit volume (V_bed = 1); τ = β0 N0 t.
 
 /// Constant kernel β0, discrete, monodisperse start N_1(0) = N0:

@@ -1,4 +1,4 @@
-//! The fixed pivot technique (Kumar & Ramakrishna 1996) [MODEL.md §1.1]:
+//! The fixed pivot technique (Kumar & Ramakrishna 1996) [docs/model.md §1.1]:
 //! a newborn of volume v with x_a ≤ v < x_{a+1} goes to x_a with fraction
 //! (x_{a+1} − v)/(x_{a+1} − x_a) and to x_{a+1} with the rest, which keeps
 //! number and volume. A newborn past the last pivot leaves the grid.

@@ -1,4 +1,4 @@
-//! Volume grids [MODEL.md §1.1]: cells [x_{i−½}, x_{i+½}) with pivots x_i.
+//! Volume grids [docs/model.md §1.1]: cells [x_{i−½}, x_{i+½}) with pivots x_i.
 //!
 //! * uniform: pivots k·V0 (k = 1..I), edges (k ± ½)·V0: the micro side's
 //!   integer classes exactly;
@@ -93,7 +93,7 @@ impl Grid {
 
     /// Puts the micro side's integer classes on this grid keeping number and
     /// volume: a class of volume v between pivots x_i ≤ v ≤ x_{i+1} is split
-    /// in the fractions that keep both (the same lever rule as [MODEL.md §1.1]
+    /// in the fractions that keep both (the same lever rule as [docs/model.md §1.1]
     /// step 2); on a uniform grid every class lands on its pivot.
     pub fn transfer(&self, classes: &[ClassCount]) -> Result<Vec<f64>, GridError> {
         let mut n = vec![0.0; self.cells()];

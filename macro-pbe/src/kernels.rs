@@ -1,10 +1,10 @@
-//! Collision frequency kernels K(x, y) = c · shape(x, y) [MODEL.md §1 table],
+//! Collision frequency kernels K(x, y) = c · shape(x, y) [docs/model.md §1],
 //! x, y particle volumes in m³, c the kernel's coefficient (β0, β1, β2,
 //! 2kT/3μ, η, ...) so that K is in m³/s.
 //!
 //! The aggregation kernel is K(t, x, y) = K0(t) · K(x, y) [T2.7]; the solver
 //! works with particle numbers in the bed, so its rate constant is
-//! β_ij(t) = K0(t) · K(x_i, x_j) / V_bed, in 1/s [MODEL.md §1, units].
+//! β_ij(t) = K0(t) · K(x_i, x_j) / V_bed, in 1/s [docs/model.md §1].
 
 use serde::Deserialize;
 
@@ -22,7 +22,7 @@ pub enum Shape {
     /// (x^⅓ + y^⅓)³ [T2.11, T4.4] (coefficient η).
     Shear,
     /// (x^⅓ + y^⅓)² sqrt(1/x² + 1/y²), the equipartition of kinetic energy
-    /// kernel as MODEL.md gives [T2.12]. (Hounslow's kinetic-theory form has
+    /// kernel as the study gives it [T2.12]. (Hounslow's kinetic-theory form has
     /// sqrt(1/x + 1/y), from the reduced mass; this follows the spec.)
     Eke,
     /// (x^⅔ + y^⅔)(1/x + 1/y) [T2.18].

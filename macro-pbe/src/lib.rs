@@ -2,7 +2,7 @@
 //! kernel the coupler fits. The numerical core is a pure library (no I/O);
 //! the bus loop, `replay` and `bench` are in the binary (`src/run.rs`).
 //!
-//! * [`kernels`]: the collision kernels of MODEL.md's table.
+//! * [`kernels`]: the collision kernels (docs/model.md §1).
 //! * [`grid`]: uniform and geometric grids, and the transfer of integer
 //!   classes onto them.
 //! * [`scheme`]: the pair tables and the right-hand side of the three methods;

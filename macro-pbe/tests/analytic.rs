@@ -1,4 +1,4 @@
-//! The solver against the exact results of MODEL.md §1.2, and where methods fail.
+//! The solver against the exact results of docs/model.md §1.2, and where methods fail.
 
 use macro_pbe::exact;
 use macro_pbe::grid::Grid;

@@ -1,4 +1,4 @@
-//! The fluidized beds [MODEL.md §2, §4]: spheres in 3D between front and
+//! The fluidized beds [docs/model.md §2, §4]: spheres in 3D between front and
 //! back walls, gas in 2D (the pseudo-3D bed) or 3D (the 3D bed), one flow
 //! step at a time [T3.30–T3.31]:
 //!

@@ -1,6 +1,6 @@
 //! The hard-sphere collision model: binary, instantaneous collisions closed
 //! by three parameters, normal restitution e, friction μ_f and tangential
-//! restitution β0 [T3.15–T3.29, MODEL.md §2.3].
+//! restitution β0 [T3.15–T3.29, docs/model.md §2.3].
 //!
 //! For spheres a and b, n = (x_a − x_b)/|x_a − x_b| points from b to a, and
 //! the relative velocity at the contact point is

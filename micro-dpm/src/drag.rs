@@ -1,5 +1,5 @@
 //! Gas–particle drag: the inter-phase momentum transfer coefficient β
-//! [MODEL.md §2.1, T3.3–T3.6].
+//! [docs/model.md §2.1, T3.3–T3.6].
 //!
 //! The drag force on a particle α of volume V_α is V_α β/(1−ε) (u − v_α)
 //! [T3.1]. Both closures are written here as the force per unit slip
@@ -24,7 +24,7 @@ pub fn reynolds(g: &GasProps, eps: f64, slip_m_s: f64, d_m: f64) -> f64 {
 ///
 /// Ergun's inertial term is 1.75 (1−ε) ρ_g |u − v|/d (Ergun 1952 in the
 /// form of Gidaspow 1994 and Kuipers et al. 1992), i.e. 1.75 (1−ε) Re/ε
-/// with MODEL.md's Re = ε ρ_g |u − v| d/μ. MODEL.md writes 1.75 (1−ε) Re:
+/// with the study's Re = ε ρ_g |u − v| d/μ. The study writes 1.75 (1−ε) Re:
 /// with its ε in Re that term is ε times Ergun's, and the packed bed's
 /// pressure drop ΔP/L = β u/ε loses Ergun's ε³ in its inertial part
 /// (at ε = 0.43, U = 0.66 m/s: 27 % below Ergun's equation, and the
@@ -64,7 +64,7 @@ pub fn beetstra_f(eps: f64, re: f64) -> f64 {
 }
 
 /// Beetstra's polydisperse factor F_i/F for y_i = d_i/⟨d⟩ [T3.5]. Note that
-/// it is 1 + 0.064 ε (not 1) for a monodisperse bed, as printed in MODEL.md.
+/// it is 1 + 0.064 ε (not 1) for a monodisperse bed, as the study prints it.
 pub fn beetstra_poly_factor(eps: f64, y: f64) -> f64 {
     eps * y + (1.0 - eps) * y * y + 0.064 * eps * y * y * y
 }

@@ -1,4 +1,4 @@
-//! Event-driven hard spheres [MODEL.md §2.3.1]: a priority queue of
+//! Event-driven hard spheres [docs/model.md §2.3]: a priority queue of
 //! predicted events, a cell list, lazy particle motion and collision
 //! counters that make stale events detectable (Lubachevsky 1991).
 //!

@@ -1,8 +1,8 @@
 //! The gas phase of the beds: volume-averaged continuity and momentum on a
 //! staggered grid, one pressure-correction (projection) per flow step
-//! [MODEL.md §2.2, T3.7–T3.9]. The pseudo-3D bed resolves the gas in 2D
+//! [docs/model.md §2.1, T3.7–T3.9]. The pseudo-3D bed resolves the gas in 2D
 //! (one cell across the depth, ny = 1: no v, no y derivatives); the 3D bed
-//! in 3D (ny > 1, no slip on the front and back walls too) [MODEL.md §4].
+//! in 3D (ny > 1, no slip on the front and back walls too) [docs/model.md §4].
 //!
 //! Constant density. The pressure drop over these beds is ~10³ Pa against
 //! 1 atm, so the ideal-gas density varies by ΔP/p ≈ 1 % over the bed; drag

@@ -1,5 +1,5 @@
 //! Hard spheres in a walled box, moved through one flow step by processing
-//! their collisions in time order [MODEL.md §2.3, §2.3.1, §2.5].
+//! their collisions in time order [docs/model.md §2.3, §2.5].
 //!
 //! Each flow step starts with every particle at the step's start time
 //! (velocities already kicked by the step's forces); particles then move on

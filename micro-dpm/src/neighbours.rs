@@ -1,4 +1,4 @@
-//! Verlet neighbour lists in a walled box [MODEL.md §2.3.1]: every pair of
+//! Verlet neighbour lists in a walled box [docs/model.md §2.3]: every pair of
 //! live spheres closer than R_a + R_b + skin, found through a cell list
 //! whose cells are the largest diameter plus the skin wide. Both the
 //! hard-sphere and the soft-sphere steps use it; the hard spheres also

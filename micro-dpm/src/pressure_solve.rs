@@ -2,7 +2,7 @@
 //! matrix on the nx × ny × nz cell grid, five-point when ny = 1 (the
 //! pseudo-3D bed's 2D gas) and seven-point in 3D, solved by conjugate
 //! gradients with an incomplete-Cholesky preconditioner (ICCG, the
-//! study's solver [MODEL.md §2.2]), in its modified form MIC(0): on the
+//! study's solver [docs/model.md §2.1]), in its modified form MIC(0): on the
 //! beds' grids it needs 24–26 iterations per step where IC(0) needed
 //! 43–46.
 //!

@@ -1,5 +1,5 @@
 //! The shear-box scene: the geometry of Smoluchowski's shear kernel
-//! [MODEL.md §1 table, shear]. No gas, no gravity: particles ride straight
+//! [docs/model.md §1, shear kernel]. No gas, no gravity: particles ride straight
 //! lines on a prescribed linear shear u_x = Γ z and pass through each other;
 //! a contact onset (the centres coming within R_i + R_j) counts as a
 //! collision but changes nothing. The box is periodic in x and y and

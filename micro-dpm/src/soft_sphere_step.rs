@@ -1,6 +1,6 @@
 //! Soft spheres: a linear spring–dashpot contact with Coulomb friction,
 //! the alternative to hard spheres that holds in dense, enduring contacts
-//! [MODEL.md §2.3: the parameter table's spring constant].
+//! [docs/model.md §2.3: the parameter table's spring constant].
 //!
 //! For spheres a and b with n from b to a, overlap
 //! δ = R_a + R_b − |x_a − x_b| > 0 and the contact velocity

@@ -6,8 +6,8 @@
 //! `micro-dpm scenes --out scenes` writes them; a test checks that the
 //! committed files are what this module makes.
 
-/// The study's table of initial class numbers (a copy of
-/// `shared/spec/scenes/initial_psd.csv`).
+/// The study's table of initial class numbers (its columns: `n0`, `classes`,
+/// `criterion` 1–4, `counts` class 1 first, `note` where the study's row is off).
 pub const INITIAL_PSD_CSV: &str = include_str!("../../scenes/data/initial_psd.csv");
 
 /// The four criteria: N_i ∝ i^(−k/3), k = 0..3 (docs/model.md §4).

@@ -1,10 +1,10 @@
 //! The well-mixed scene: an exact sample of the Marcus–Lushnikov process
-//! [MODEL.md §1, "Stochastic counterpart"] with the shear kernel.
+//! [docs/model.md §1, the well-mixed scene] with the shear kernel.
 //!
 //! N particles of volumes k·V0 in a box of volume V. Each unordered pair of
 //! particles collides at rate η V0 (a^⅓ + b^⅓)³ / V (a, b their classes)
 //! [T2.11, T4.4]; a collision merges the pair with probability p once
-//! aggregation has started [MODEL.md §2.5] (a well-mixed box always has room,
+//! aggregation has started [docs/model.md §2.5] (a well-mixed box always has room,
 //! so there are no refusals).
 //!
 //! Sampling is exact by thinning (Gillespie with a majorant): since

@@ -1,6 +1,6 @@
 //! Minimum fluidization: for a monodisperse bed, the inflow velocity at
 //! which the pressure drop levels off at the bed's weight lies within 15 %
-//! of the Ergun-based minimum fluidization velocity [MODEL.md §2.1].
+//! of the Ergun-based minimum fluidization velocity [docs/model.md §2.1].
 //! `cargo test -p micro-dpm umf` selects this.
 //!
 //! The bed (tests/data/umf.toml) settles at a low inflow, then the inflow
