@@ -3,31 +3,21 @@
 //! publishes them as statistics windows.
 //!
 //! * [`well_mixed`]: the well-mixed scene, an exact Marcus–Lushnikov sample
-//!   (no geometry, no gas).
-//! * [`fenwick`]: weighted class sampling in O(log K).
-//! * [`collision`]: the hard-sphere three-parameter collision model [T3.15–T3.29].
+//!   (no geometry, no gas), with its class sampler.
+//! * [`bed`]: the fluidized beds (pseudo-3D and 3D): flow step, collisions,
+//!   gas, drag, neighbour lists.
+//! * [`collision`]: the hard-sphere three-parameter collision model [T3.15–T3.29],
+//!   shared by the beds and the theory boxes.
+//! * [`theory`]: the shear box and the granular gas against exact theory.
+//! * [`study_scenes`]: the study's scene files.
 //!
-//! The bus loop is in the binary (`src/run.rs`); this library does no I/O.
+//! The commands (the bus loop among them) are in the binary
+//! (`src/commands/`); this library does no I/O.
 
 pub mod bed;
 pub mod collision;
-pub mod coupling;
-pub mod drag;
-pub mod event_driven;
-pub mod fenwick;
-pub mod gas;
-pub mod hard_sphere_step;
-pub mod kinetic_theory;
-pub mod neighbours;
-pub mod phase_times;
-pub mod placement;
-pub mod pressure_solve;
-pub mod progress;
-pub mod shear_box;
-pub mod snapshot_image;
-pub mod soft_sphere_step;
 pub mod study_scenes;
-pub mod theory_checks;
+pub mod theory;
 pub mod well_mixed;
 
 use schemas::messages::{BedGeometry, ClassCount, StatsWindow};

@@ -1,12 +1,9 @@
 use std::process::ExitCode;
 
-mod bench;
-mod run;
-mod snapshot;
-mod theory;
+mod commands;
 
 fn main() -> ExitCode {
-    match run::main() {
+    match commands::run::main() {
         Ok(code) => code,
         Err(e) => {
             eprintln!("micro-dpm: {e:#}");

@@ -3,9 +3,9 @@
 //! time step) stop the run with a message that names where.
 //! `cargo test -p micro-dpm --test bed` selects these.
 
+use micro_dpm::bed::hard_sphere_step::{Body, HardSpheres, Outcome};
 use micro_dpm::bed::{Bed, BedError, BedParams};
 use micro_dpm::collision::{Contact, Vec3};
-use micro_dpm::hard_sphere_step::{Body, HardSpheres, Outcome};
 use schemas::scene::Scene;
 
 fn mini(edit: impl Fn(String) -> String) -> Bed {

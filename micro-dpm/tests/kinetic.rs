@@ -5,7 +5,7 @@
 //! solids fractions. `cargo test -p micro-dpm kinetic` selects these;
 //! `micro-dpm theory kinetic` runs them at any size.
 
-use micro_dpm::theory_checks::granular_gas;
+use micro_dpm::theory::theory_checks::granular_gas;
 
 fn check(phi: f64, side: usize, seed: u64) {
     let (pairs, run) = granular_gas(phi, side, seed, 300_000).unwrap();

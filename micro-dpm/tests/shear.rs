@@ -4,7 +4,7 @@
 //! `cargo test -p micro-dpm shear` selects this; `micro-dpm theory shear`
 //! runs it at any size.
 
-use micro_dpm::theory_checks::shear_box;
+use micro_dpm::theory::theory_checks::shear_box;
 
 #[test]
 fn shear_box_collision_rates_match_smoluchowski() {

@@ -4,9 +4,9 @@
 //! contact, hard spheres in a dense settled packing.
 //! `cargo test -p micro-dpm soft` selects these.
 
+use micro_dpm::bed::hard_sphere_step::{Body, HardSpheres};
+use micro_dpm::bed::soft_sphere_step::{SoftContact, SoftSpheres};
 use micro_dpm::collision::{Contact, Vec3};
-use micro_dpm::hard_sphere_step::{Body, HardSpheres};
-use micro_dpm::soft_sphere_step::{SoftContact, SoftSpheres};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use schemas::bed_spec::{contact_time_s, damping_ratio};
@@ -390,7 +390,10 @@ fn soft_contact_onset_merges_keep_mass_volume_and_momentum() {
             .unwrap();
     }
     assert_eq!(log.len(), 1, "{log:?}");
-    assert_eq!(log[0].outcome, micro_dpm::hard_sphere_step::Outcome::Merged);
+    assert_eq!(
+        log[0].outcome,
+        micro_dpm::bed::hard_sphere_step::Outcome::Merged
+    );
     assert_eq!((log[0].class_a, log[0].class_b), (1, 2));
     assert_eq!(s.alive_count(), 1);
     let i = s.alive.iter().position(|&a| a).unwrap();

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Result, bail};
 use clap::Subcommand;
-use micro_dpm::theory_checks::{PairCheck, granular_gas, shear_box};
+use micro_dpm::theory::theory_checks::{PairCheck, granular_gas, shear_box};
 
 #[derive(Subcommand)]
 pub enum Check {

@@ -17,7 +17,7 @@
 //! loses exactly the momentum the particles gain (but for weights on the
 //! side walls, where u = 0 is imposed).
 
-use crate::gas::GasGrid;
+use crate::bed::gas::GasGrid;
 
 /// Lowest porosity the drag closures are evaluated at.
 pub const EPS_FLOOR: f64 = 0.25;

@@ -4,10 +4,10 @@
 //!
 //! 1. forces from the gas of the step's start: gravity, drag V β/(1−ε)
 //!    (u − v) and −V ∇p [T3.1]; an explicit kick of every velocity;
-//! 2. the step's collisions in time order ([`crate::hard_sphere_step`]),
+//! 2. the step's collisions in time order ([`crate::bed::hard_sphere_step`]),
 //!    merging with probability p where there is room [T6.1];
 //! 3. the porosity of the moved particles, then the gas step
-//!    ([`crate::gas`]) with the drag implicit in the gas velocity.
+//!    ([`crate::bed::gas`]) with the drag implicit in the gas velocity.
 //!
 //! Statistics windows count collisions and merges per class pair, the mean
 //! particle height over the window's steps (bed volume [T4]) and the mean
@@ -24,13 +24,13 @@ use schemas::scene::{ContactModel, DragChoice, Scene};
 
 use crate::collision::{Contact, Vec3};
 
-use crate::coupling::{self, EPS_FLOOR};
-use crate::drag::{GasProps, drag_per_slip};
-use crate::gas::{Gas, GasError, GasGrid};
-use crate::hard_sphere_step::{Body, Collapse, CollisionRecord, HardSpheres, Outcome};
-use crate::phase_times::PhaseTimes;
-use crate::placement::{PlacementError, place};
-use crate::soft_sphere_step::{SoftBlowUp, SoftContact, SoftSpheres};
+use crate::bed::coupling::{self, EPS_FLOOR};
+use crate::bed::drag::{GasProps, drag_per_slip};
+use crate::bed::gas::{Gas, GasError, GasGrid};
+use crate::bed::hard_sphere_step::{Body, Collapse, CollisionRecord, HardSpheres, Outcome};
+use crate::bed::phase_times::PhaseTimes;
+use crate::bed::placement::{PlacementError, place};
+use crate::bed::soft_sphere_step::{SoftBlowUp, SoftContact, SoftSpheres};
 
 /// Why a bed run stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -15,9 +15,9 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
 use crate::collision::{Contact, Vec3};
-use crate::event_driven::PeriodicBox;
-use crate::kinetic_theory::{Species, collision_rate};
-use crate::shear_box::{ShearBox, Tracer};
+use crate::theory::event_driven::PeriodicBox;
+use crate::theory::kinetic_theory::{Species, collision_rate};
+use crate::theory::shear_box::{ShearBox, Tracer};
 
 /// One class pair: what was counted against what theory says.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -40,9 +40,9 @@
 
 use rayon::prelude::*;
 
+use crate::bed::hard_sphere_step::{CollisionRecord, HardSpheres, Outcome};
+use crate::bed::neighbours::{self, NeighbourList};
 use crate::collision::Vec3;
-use crate::hard_sphere_step::{CollisionRecord, HardSpheres, Outcome};
-use crate::neighbours::{self, NeighbourList};
 use schemas::scene::ContactSpec;
 
 /// Particles from which a substep's forces are computed in parallel (the

@@ -60,7 +60,7 @@ enum Command {
         #[arg(long, default_value_t = 4.0)]
         px_per_mm: f64,
     },
-    /// Write the study's pseudo-3D scene files into DIR.
+    /// Write the study's scene files (pseudo-3D and 3D beds, and their variants) into DIR.
     Scenes {
         #[arg(long, default_value = "scenes")]
         out: PathBuf,
@@ -69,7 +69,7 @@ enum Command {
     /// (Smoluchowski's shear kernel) or the granular gas (kinetic theory).
     Theory {
         #[command(subcommand)]
-        check: crate::theory::Check,
+        check: crate::commands::theory::Check,
     },
     /// Simulate a bed scene without the bus and print speed figures.
     Bench {
@@ -106,7 +106,7 @@ pub fn main() -> Result<ExitCode> {
             out,
             px_per_mm,
         } => {
-            for path in crate::snapshot::snapshot(&scene, &at, &out, px_per_mm)? {
+            for path in crate::commands::snapshot::snapshot(&scene, &at, &out, px_per_mm)? {
                 println!("{}", path.display());
             }
             Ok(ExitCode::SUCCESS)
@@ -126,8 +126,10 @@ pub fn main() -> Result<ExitCode> {
             scene,
             sim_time,
             json,
-        } => crate::bench::bench(&scene, sim_time, json).map(|()| ExitCode::SUCCESS),
-        Command::Theory { check } => crate::theory::theory(check).map(|()| ExitCode::SUCCESS),
+        } => crate::commands::bench::bench(&scene, sim_time, json).map(|()| ExitCode::SUCCESS),
+        Command::Theory { check } => {
+            crate::commands::theory::theory(check).map(|()| ExitCode::SUCCESS)
+        }
     }
 }
 
@@ -205,7 +207,7 @@ fn run(
     use std::io::IsTerminal;
     let by_hand = std::env::var_os("FBAGG_CHILD").is_none() && std::io::stderr().is_terminal();
     let bar = sim.bed_mut().map(|bed| {
-        let (bar, mut draw) = micro_dpm::progress::bar(scene.time.end_s, !by_hand);
+        let (bar, mut draw) = micro_dpm::bed::progress::bar(scene.time.end_s, !by_hand);
         let life = life.clone();
         let mut last = std::time::Instant::now();
         bed.on_progress = Some(Box::new(move |p| {

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use micro_dpm::bed::snapshot_image::front_view;
 use micro_dpm::bed::{Bed, BedParams};
-use micro_dpm::snapshot_image::front_view;
 use schemas::scene::SceneSource;
 
 pub fn snapshot(scene: &Path, at: &[f64], out: &Path, px_per_mm: f64) -> Result<Vec<PathBuf>> {
@@ -26,7 +26,7 @@ pub fn snapshot(scene: &Path, at: &[f64], out: &Path, px_per_mm: f64) -> Result<
     let mut times = at.to_vec();
     times.sort_by(f64::total_cmp);
     let mut bed = Bed::new(params).context("setting up the bed")?;
-    let (bar, hook) = micro_dpm::progress::bar(*times.last().unwrap_or(&0.0), false);
+    let (bar, hook) = micro_dpm::bed::progress::bar(*times.last().unwrap_or(&0.0), false);
     bed.on_progress = Some(hook);
     let mut written = Vec::new();
     for t in times {
@@ -44,7 +44,7 @@ pub fn snapshot(scene: &Path, at: &[f64], out: &Path, px_per_mm: f64) -> Result<
     Ok(written)
 }
 
-fn write_png(path: &Path, img: &micro_dpm::snapshot_image::Image) -> Result<()> {
+fn write_png(path: &Path, img: &micro_dpm::bed::snapshot_image::Image) -> Result<()> {
     let file = std::io::BufWriter::new(std::fs::File::create(path)?);
     let mut enc = png::Encoder::new(file, img.width, img.height);
     enc.set_color(png::ColorType::Rgb);

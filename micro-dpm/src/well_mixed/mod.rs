@@ -16,6 +16,8 @@
 //! probability (a^⅓ + b^⅓)³ / (4 (a + b)) ≥ 1/4. Each candidate costs
 //! O(log M) through two Fenwick trees.
 
+pub mod fenwick;
+
 use std::collections::HashMap;
 use std::time::Instant;
 
@@ -23,7 +25,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
 
-use crate::fenwick::Fenwick;
+use crate::well_mixed::fenwick::Fenwick;
 
 /// Events between two asks of a run's stop check (~1 ms of sampling).
 pub const CHECK_EVERY: u64 = 1 << 14;

@@ -37,9 +37,9 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use crate::bed::neighbours::{CellGrid, NeighbourList, largest_live_radius};
+use crate::bed::phase_times::PhaseTimes;
 use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
-use crate::neighbours::{CellGrid, NeighbourList, largest_live_radius};
-use crate::phase_times::PhaseTimes;
 
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 struct Event {
@@ -276,7 +276,7 @@ impl HardSpheres {
             .max(0.3 * d_min)
             .max(6.0 * v_max_dt);
         let list =
-            crate::neighbours::build(&self.x, &self.radius, &self.alive, self.size, self.skin);
+            crate::bed::neighbours::build(&self.x, &self.radius, &self.alive, self.size, self.skin);
         (self.nbr_start, self.nbr) = (list.start, list.nbr);
         self.x_built = self.x.clone();
         self.grown.clear();

@@ -26,12 +26,12 @@
 //!
 //! The drag source S = B u − C is implicit in the gas velocity (B and C
 //! are the particles' V β/(1−ε) and V β/(1−ε) v summed onto each face with
-//! the area weights of [`crate::coupling`], per unit volume): with β ~ 10³
+//! the area weights of [`crate::bed::coupling`], per unit volume): with β ~ 10³
 //! kg/(m³ s) in the dense bed an explicit drag would limit δt to ~1e-4 s.
 //! Convection is first-order upwind (the study: second order); the
-//! pressure system is solved by ICCG ([`crate::pressure_solve`]).
+//! pressure system is solved by ICCG ([`crate::bed::pressure_solve`]).
 
-use crate::pressure_solve::PressureMatrix;
+use crate::bed::pressure_solve::PressureMatrix;
 
 /// The staggered grid. Cells are numbered c = (k ny + j) nx + i.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
@@ -897,7 +897,7 @@ mod tests {
     /// drag changes by less than that (ρ enters only through Re).
     #[test]
     fn the_ideal_gas_density_change_over_a_bed_moves_the_drag_below_one_and_a_half_percent() {
-        use crate::drag::{GasProps, drag_per_slip};
+        use crate::bed::drag::{GasProps, drag_per_slip};
         use schemas::scene::DragChoice;
         let p_atm = 101_325.0;
         let rho_top = p_atm * 28.8e-3 / (8.314 * 298.0);

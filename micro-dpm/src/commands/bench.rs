@@ -18,7 +18,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let sim_s = sim_time_s.unwrap_or(source.scene.time.end_s);
     let started = Instant::now();
     let mut bed = Bed::new(params).context("setting up the bed")?;
-    let (bar, hook) = micro_dpm::progress::bar(sim_s, json);
+    let (bar, hook) = micro_dpm::bed::progress::bar(sim_s, json);
     bed.on_progress = Some(hook);
     let setup_s = started.elapsed().as_secs_f64();
     let particles = bed.particles();

@@ -1,0 +1,6 @@
+//! micro-dpm's commands; the science is in the library.
+
+pub mod bench;
+pub mod run;
+pub mod snapshot;
+pub mod theory;
