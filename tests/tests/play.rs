@@ -85,6 +85,32 @@ fn play_drives_a_live_macro_pbe_to_the_recorded_snapshots() {
     );
     assert!(text.contains("answered 6 snapshots (6 compared"), "{text}");
 
+    // a recording split in segments plays from its folder as one
+    let split = dir.join("split");
+    common::run_ok(
+        common::live_command(
+            &repo().join("scenes/quickstart.toml"),
+            &split,
+            &format!("e2e-rec-split-{pid}"),
+        )
+        .args(["--split-duration", "2"]),
+    );
+    assert!(schemas::recording::segments(&split).len() >= 3);
+    let (out, _) = play_into_macro(
+        &split,
+        &split.join("scene.toml"),
+        &format!("e2e-play-split-{pid}"),
+        &["--rate", "100", "--expect-identical"],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success()
+            && text.contains("answered 12 snapshots (12 compared")
+            && text.contains("max_abs_diff = 0e0"),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
     // a rate of 0 is refused with the option named
     let out = Command::new(bin("coupler"))
         .arg("play")
