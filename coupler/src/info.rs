@@ -115,8 +115,24 @@ pub fn recover_folder(input: &Path, output: &Path) -> Result<()> {
         );
     }
     std::fs::create_dir_all(output).with_context(|| format!("creating {}", output.display()))?;
+    // segments a killed writer had only just opened (nothing after them
+    // but more of the same) hold nothing
+    let written = files.len()
+        - files
+            .iter()
+            .skip(1)
+            .rev()
+            .take_while(|f| schemas::reader::never_written(f))
+            .count();
     for (index, f) in files.iter().enumerate() {
         let to = schemas::recording::segment_path(output, index);
+        if index >= written {
+            println!(
+                "{}: empty (its writer was killed as it opened it): left out",
+                f.display()
+            );
+            continue;
+        }
         if Recording::open(f).is_ok() {
             std::fs::copy(f, &to)
                 .with_context(|| format!("copying {} to {}", f.display(), to.display()))?;

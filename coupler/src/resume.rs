@@ -138,7 +138,16 @@ fn read_segment(dir: &Path, path: &Path) -> Result<(Recording, bool)> {
 /// not all there, without gaps.
 fn cut_recording(dir: &Path, cut: &BTreeMap<String, u64>) -> Result<usize> {
     finish_interrupted_cut(dir)?;
-    let files = segments(dir);
+    let mut files = segments(dir);
+    // segments the dead run had only just opened hold nothing: aside
+    while files.len() > 1
+        && files
+            .last()
+            .is_some_and(|f| schemas::reader::never_written(f))
+    {
+        let last = files.pop().expect("checked");
+        move_aside(dir, &last)?;
+    }
     if files.is_empty() {
         bail!("{} holds no run.mcap", dir.display());
     }
@@ -223,6 +232,15 @@ fn rewrite_segment(
         }
     }
     out.finish()?;
+    move_aside(dir, path)?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("moving {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
+
+/// Moves a segment of a dead run to `interrupted/` (kept, never read as
+/// part of the recording).
+fn move_aside(dir: &Path, path: &Path) -> Result<()> {
     let aside = dir.join("interrupted");
     std::fs::create_dir_all(&aside).with_context(|| format!("creating {}", aside.display()))?;
     let name = path
@@ -240,10 +258,7 @@ fn rewrite_segment(
         .find(|p| !p.exists())
         .expect("a free name");
     std::fs::rename(path, &kept_as)
-        .with_context(|| format!("moving {} to {}", path.display(), kept_as.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("moving {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+        .with_context(|| format!("moving {} to {}", path.display(), kept_as.display()))
 }
 
 /// A resume killed between moving a segment aside and putting its cut

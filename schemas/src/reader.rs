@@ -368,6 +368,26 @@ pub fn salvage(bytes: &[u8]) -> Result<(Vec<u8>, usize), String> {
     Ok((out, skipped))
 }
 
+/// Whether `path` holds nothing its writer got to write: shorter than the
+/// MCAP magic, or not starting with it while all zero or empty. A writer
+/// killed as it opened a segment leaves such a file (its header was still
+/// in the write buffer).
+pub fn never_written(path: &Path) -> bool {
+    use std::io::Read;
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let mut head = Vec::new();
+    if f.by_ref()
+        .take(MAGIC.len() as u64)
+        .read_to_end(&mut head)
+        .is_err()
+    {
+        return false;
+    }
+    head.len() < MAGIC.len() && MAGIC.starts_with(&head) || head.iter().all(|&b| b == 0)
+}
+
 /// What [`recover`] kept.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Recovered {

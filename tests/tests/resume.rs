@@ -318,6 +318,9 @@ fn a_killed_split_run_recovers_as_a_folder() {
         schemas::recording::segments(&cut).len() >= 2
     });
     kill_group(&mut child);
+    // and as if killed the moment it opened one more segment: an empty file
+    let n = schemas::recording::segments(&cut).len();
+    std::fs::write(schemas::recording::segment_path(&cut, n), b"").unwrap();
     let out = cut.with_file_name("recovered");
     run_ok(
         Command::new(bin("coupler"))
@@ -343,8 +346,20 @@ fn a_killed_split_run_recovers_as_a_folder() {
         &y[..],
         "the recovered kernel updates are the whole run's"
     );
+    assert_eq!(
+        schemas::recording::segments(&out).len(),
+        n,
+        "the empty one left out"
+    );
     // the folder it was given is left as it was
-    assert!(Recording::open(&schemas::recording::segments(&cut).pop().unwrap()).is_err());
+    assert_eq!(schemas::recording::segments(&cut).len(), n + 1);
+    // and it resumes: the empty segment is set aside, the rest cut
+    run_ok(&mut resume(
+        &cut,
+        &format!("{name}-r"),
+        &["--split-duration", "5"],
+    ));
+    assert_same_data(&a, &Recording::open(&cut).unwrap());
 }
 
 /// Three terminals: the peers started by hand with `--checkpoints`, all
