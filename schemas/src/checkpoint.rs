@@ -366,12 +366,6 @@ impl<T: Serialize + DeserializeOwned> Checkpointer<T> {
         self.dir.is_some()
     }
 
-    /// Messages published on `topic` before the boundary resumed from
-    /// (0 when not resuming).
-    pub fn resumed_published(&self, topic: &str) -> u64 {
-        self.resumed.as_ref().map_or(0, |c| c.published_on(topic))
-    }
-
     /// Writes the checkpoint of boundary `windows_done`. A failure (a full
     /// disk) is said on stderr and the run goes on: a resume would start
     /// from an earlier boundary. Returns whether it was written.

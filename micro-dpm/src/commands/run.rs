@@ -141,16 +141,15 @@ fn run(
 ) -> Result<ExitCode> {
     let scene = &source.scene;
     // a resumed run starts from the checkpoint's micro model
-    let resumed = ckpt.resumed.take();
-    let resumed_published = resumed.as_ref().map(|r| r.header.published.clone());
-    let (mut sim, windows_done) = match resumed {
-        Some(r) => (r.state, r.header.windows_done),
+    let (mut sim, resumed) = match ckpt.resumed.take() {
+        Some(r) => (r.state, Some(r.header)),
         None => (
             Micro::from_scene(scene)
                 .with_context(|| format!("setting up {}", source.display_name()))?,
-            0,
+            None,
         ),
     };
+    let windows_done = resumed.as_ref().map_or(0, |h| h.windows_done);
     let bus = Bus::new(Process::Micro, run_id, stop.clone())?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
     let life = Rc::new(RefCell::new(LifecyclePublisher::new(
@@ -174,13 +173,8 @@ fn run(
     stats_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     // a resumed run's channels go on where the checkpoint left them
     let started_from = ckpt.resumed_from.clone();
-    if let Some(published) = &resumed_published {
-        let at = |topic: &str| {
-            published
-                .iter()
-                .find(|c| c.topic == topic)
-                .map_or(0, |c| c.count)
-        };
+    if let Some(h) = &resumed {
+        let at = |topic: &str| h.published_on(topic);
         run_pub.resume_at(at(RUN.name));
         stats_pub.resume_at(at(STATS.name));
         if let Some((p, g)) = particles_pub.as_mut() {
@@ -236,7 +230,7 @@ fn run(
         window_s: scene.time.window_s,
         windows: scene.windows(),
     };
-    if resumed_published.is_none() {
+    if resumed.is_none() {
         run_pub.send(0, &description)?;
     }
 
