@@ -94,7 +94,7 @@ fn a_merge_keeps_mass_volume_and_momentum() {
     let k = if s.alive[0] { 0 } else { 1 };
     assert_eq!(s.class[k], 3);
     assert!((s.mass[k] - (ma + mb)).abs() < 1e-18);
-    assert!((s.radius[k].powi(3) - (ra.powi(3) + rb.powi(3))).abs() < 1e-15 * ra.powi(3));
+    assert!((s.kin[k].radius.powi(3) - (ra.powi(3) + rb.powi(3))).abs() < 1e-15 * ra.powi(3));
     assert!((s.momentum() - p0).norm() < 1e-15 * p0.norm());
 }
 
@@ -228,7 +228,10 @@ fn a_bed_run_is_a_pure_function_of_its_seed() {
     let run = |seed: &str| {
         let mut bed = mini(|t| t.replace("seed = 20261212", seed));
         let w = bed.run_window(0, 0.03, true).unwrap();
-        (bed.spheres.x.clone(), w.pairs)
+        (
+            bed.spheres.kin.iter().map(|k| k.x).collect::<Vec<_>>(),
+            w.pairs,
+        )
     };
     let (xa, pa) = run("seed = 20261212");
     // and on any number of threads
@@ -340,6 +343,6 @@ fn fast_spheres_that_outrun_the_list_collide_as_with_a_fresh_list() {
     );
     assert!(log_fresh.len() > 50, "{} collisions", log_fresh.len());
     assert_eq!(log_searched, log_fresh);
-    assert_eq!(searched.x, fresh.x);
+    assert_eq!(searched.kin, fresh.kin);
     assert!(searched.smallest_gap() > -1e-12);
 }

@@ -45,8 +45,8 @@ fn total_angular_momentum(s: &HardSpheres) -> Vec3 {
     (0..s.len())
         .filter(|&i| s.alive[i])
         .map(|i| {
-            s.x[i].cross(&(s.v[i] * s.mass[i]))
-                + s.omega[i] * (0.4 * s.mass[i] * s.radius[i] * s.radius[i])
+            s.kin[i].x.cross(&(s.kin[i].v * s.mass[i]))
+                + s.omega[i] * (0.4 * s.mass[i] * s.kin[i].radius * s.kin[i].radius)
         })
         .sum()
 }
@@ -78,7 +78,7 @@ fn head_on(e: f64, substep_s: f64) -> (f64, f64, u64) {
         k.step(&mut s, 1e-4, &[Vec3::zeros(); 2], |_, _| false, &mut log)
             .unwrap();
     }
-    let e_measured = (s.v[1].x - s.v[0].x) / (2.0 * u);
+    let e_measured = (s.kin[1].v.x - s.kin[0].v.x) / (2.0 * u);
     (
         (e_measured),
         (s.momentum() - p0).norm() / (mass(D) * u),
@@ -137,8 +137,8 @@ fn soft_oblique_contacts_keep_angular_momentum_and_lose_energy() {
     let energy = |s: &HardSpheres| -> f64 {
         (0..2)
             .map(|i| {
-                0.5 * s.mass[i] * s.v[i].norm_squared()
-                    + 0.2 * s.mass[i] * s.radius[i].powi(2) * s.omega[i].norm_squared()
+                0.5 * s.mass[i] * s.kin[i].v.norm_squared()
+                    + 0.2 * s.mass[i] * s.kin[i].radius.powi(2) * s.omega[i].norm_squared()
             })
             .sum()
     };
@@ -184,7 +184,7 @@ fn soft_wall_bounce_returns_the_restitution() {
         k.step(&mut s, 1e-4, &[Vec3::zeros(); 2], |_, _| false, &mut log)
             .unwrap();
     }
-    let e = s.v[0].z / 0.3;
+    let e = s.kin[0].v.z / 0.3;
     assert!((e - 0.9).abs() < 0.005, "wall restitution {e}");
     assert_eq!(s.wall_collisions, 1);
     // the wall took the whole momentum change
@@ -244,7 +244,7 @@ fn soft_and_hard_spheres_count_the_same_collision_rate_in_a_dilute_gas() {
     let tc = contact_time_s(K, mass(D) / 2.0);
     let mut k = SoftSpheres::new(soft(1.0, 0.0), tc / 25.0, &s);
     let ke0: f64 = (0..n)
-        .map(|i| 0.5 * s.mass[i] * s.v[i].norm_squared())
+        .map(|i| 0.5 * s.mass[i] * s.kin[i].v.norm_squared())
         .sum();
     for step in 0..steps {
         if step == 100 {
@@ -255,7 +255,7 @@ fn soft_and_hard_spheres_count_the_same_collision_rate_in_a_dilute_gas() {
         log.clear();
     }
     let ke1: f64 = (0..n)
-        .map(|i| 0.5 * s.mass[i] * s.v[i].norm_squared())
+        .map(|i| 0.5 * s.mass[i] * s.kin[i].v.norm_squared())
         .sum();
     let ratio = s.collisions as f64 / hard.collisions as f64;
     eprintln!(
@@ -303,8 +303,8 @@ fn soft_spheres_settle_where_hard_spheres_collapse() {
     let mut log = Vec::new();
     let mut collapsed = None;
     for step in 0..2000 {
-        for v in &mut hard.v {
-            v.z -= g * dt;
+        for k in &mut hard.kin {
+            k.v.z -= g * dt;
         }
         if let Err(c) = hard.step(dt, |_, _| false, &mut log) {
             collapsed = Some((step, c));
@@ -342,7 +342,7 @@ fn soft_spheres_settle_where_hard_spheres_collapse() {
         .collect();
     let walls: f64 = per_wall.iter().sum();
     let dp = s.momentum() - p0;
-    let v_max = s.v.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let v_max = s.kin.iter().map(|k| k.v.norm()).fold(0.0, f64::max);
     eprintln!(
         "soft spheres over the last {t:.3} s: walls carry {walls:.5e} N (floor {:.5e}), weight {weight:.5e} N, Δp_z/t {:.1e} N, fastest {v_max:.1e} m/s",
         per_wall[4],
@@ -381,7 +381,7 @@ fn soft_contact_onset_merges_keep_mass_volume_and_momentum() {
     bodies[1].class = 2;
     let mut s = boxed(&bodies, size);
     let (m0, p0) = (s.mass[0] + s.mass[1], s.momentum());
-    let v0: f64 = s.radius.iter().map(|r| r.powi(3)).sum();
+    let v0: f64 = s.kin.iter().map(|k| k.radius.powi(3)).sum();
     let tc = contact_time_s(K, mass(D) / 2.0);
     let mut k = SoftSpheres::new(soft(0.9, 0.3), tc / 25.0, &s);
     let mut log = Vec::new();
@@ -399,7 +399,7 @@ fn soft_contact_onset_merges_keep_mass_volume_and_momentum() {
     let i = s.alive.iter().position(|&a| a).unwrap();
     assert_eq!(s.class[i], 3);
     assert!((s.mass[i] / m0 - 1.0).abs() < 1e-15);
-    assert!((s.radius[i].powi(3) / v0 - 1.0).abs() < 1e-14);
+    assert!((s.kin[i].radius.powi(3) / v0 - 1.0).abs() < 1e-14);
     assert!((s.momentum() - p0).norm() < 1e-15 * p0.norm().max(m0));
     assert!(s.smallest_gap() > 0.0);
 }

@@ -32,7 +32,7 @@ fn hold(bed: &mut Bed, u: f64, settle: u64, steps: u64) -> (f64, f64) {
         bed.flow_step(false).unwrap();
         dp += bed.gas.bottom_pressure();
         let s = &bed.spheres;
-        z += (0..s.len()).map(|i| s.x[i].z).sum::<f64>() / s.len() as f64;
+        z += (0..s.len()).map(|i| s.kin[i].x.z).sum::<f64>() / s.len() as f64;
     }
     let height = 2.0 * z / steps as f64;
     let size = bed.params.size;

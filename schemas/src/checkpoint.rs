@@ -32,8 +32,9 @@ use crate::messages::TopicCount;
 use crate::topics::Process;
 
 /// Raised when a state's layout changes: a checkpoint of another format is
-/// refused, not misread.
-pub const FORMAT: u32 = 1;
+/// refused, not misread. 2: the bed keeps position, velocity, local time
+/// and radius together per particle.
+pub const FORMAT: u32 = 2;
 const MAGIC: &[u8; 8] = b"FBAGGCK\0";
 /// The folder of a run's checkpoints, inside the run's folder.
 pub const DIR_NAME: &str = "checkpoints";

@@ -330,7 +330,7 @@ impl Bed {
     fn porosities(grid: &GasGrid, s: &HardSpheres, rho_p: f64) -> [Vec<f64>; 4] {
         let particles: Vec<[f64; 4]> = (0..s.len())
             .filter(|&i| s.alive[i])
-            .map(|i| [s.x[i].x, s.x[i].y, s.x[i].z, s.mass[i] / rho_p])
+            .map(|i| [s.kin[i].x.x, s.kin[i].x.y, s.kin[i].x.z, s.mass[i] / rho_p])
             .collect();
         coupling::porosities(grid, &particles)
     }
@@ -385,11 +385,11 @@ impl Bed {
         (0..s.len())
             .filter(|&i| s.alive[i])
             .map(|i| ParticlePoint {
-                x: s.x[i].x as f32,
-                y: s.x[i].y as f32,
-                z: s.x[i].z as f32,
+                x: s.kin[i].x.x as f32,
+                y: s.kin[i].x.y as f32,
+                z: s.kin[i].x.z as f32,
                 class: s.class[i] as f32,
-                diameter: (2.0 * s.radius[i]) as f32,
+                diameter: (2.0 * s.kin[i].radius) as f32,
             })
             .collect()
     }
@@ -431,9 +431,9 @@ impl Bed {
             let mut m = vec![0.0; g.cells()];
             let mut md = vec![0.0; g.cells()];
             for i in (0..s.len()).filter(|&i| s.alive[i]) {
-                let st = g.centre_stencil::<N>(s.x[i].x, s.x[i].y, s.x[i].z);
+                let st = g.centre_stencil::<N>(s.kin[i].x.x, s.kin[i].x.y, s.kin[i].x.z);
                 st.deposit(&mut m, s.mass[i]);
-                st.deposit(&mut md, s.mass[i] / (2.0 * s.radius[i]));
+                st.deposit(&mut md, s.mass[i] / (2.0 * s.kin[i].radius));
             }
             m.iter()
                 .zip(&md)
@@ -443,13 +443,7 @@ impl Bed {
             Vec::new()
         };
         let vc = g.cell_volume();
-        let r_min = s
-            .radius
-            .iter()
-            .zip(&s.alive)
-            .filter(|(_, a)| **a)
-            .map(|(r, _)| *r)
-            .fold(f64::INFINITY, f64::min);
+        let r_min = s.smallest_live_radius();
         let rho_p = self.params.density_kg_m3;
         // per chunk of particles, in parallel: the gas at each particle,
         // its kick, and the drag's reaction spread onto the faces
@@ -469,7 +463,7 @@ impl Bed {
                 if !s.alive[i] || chunk.error.is_some() {
                     return;
                 }
-                let [x, y, z] = [s.x[i].x, s.x[i].y, s.x[i].z];
+                let [x, y, z] = [s.kin[i].x.x, s.kin[i].x.y, s.kin[i].x.z];
                 let coupling::Stencils {
                     centre: sc,
                     u: su,
@@ -482,14 +476,14 @@ impl Bed {
                     sw.sample(&gas.w),
                 );
                 let eps = sc.sample(&gas.eps).clamp(EPS_FLOOR, 1.0);
-                let d = 2.0 * s.radius[i];
+                let d = 2.0 * s.kin[i].radius;
                 let md = if mean_d.is_empty() {
                     d
                 } else {
                     let v = sc.sample(&mean_d);
                     if v > 0.0 { v } else { d }
                 };
-                let slip = ug - s.v[i];
+                let slip = ug - s.kin[i].v;
                 let kappa = drag_per_slip(params.drag, &params.gas, eps, slip.norm(), d, md);
                 let volume = s.mass[i] / rho_p;
                 let grad = Vec3::new(
@@ -499,7 +493,7 @@ impl Bed {
                 );
                 let gravity = -params.gravity_m_s2 * s.mass[i];
                 let force = slip * kappa - grad * volume + Vec3::new(0.0, 0.0, gravity);
-                let v_new = s.v[i] + force * (dt / s.mass[i]);
+                let v_new = s.kin[i].v + force * (dt / s.mass[i]);
                 if !v_new.iter().all(|c| c.is_finite()) {
                     chunk.error = Some(BedError::NonFinite { step, particle: i });
                     return;
@@ -541,9 +535,9 @@ impl Bed {
             for (i, v_new) in chunk.v_new {
                 if self.soft.is_some() {
                     // soft spheres take the kick spread over the step's substeps
-                    self.kick_dv[i] = v_new - self.spheres.v[i];
+                    self.kick_dv[i] = v_new - self.spheres.kin[i].v;
                 } else {
-                    self.spheres.v[i] = v_new;
+                    self.spheres.kin[i].v = v_new;
                 }
             }
         }
@@ -611,7 +605,7 @@ impl Bed {
         let s = &self.spheres;
         let (mut zsum, mut n) = (0.0, 0usize);
         for i in (0..s.len()).filter(|&i| s.alive[i]) {
-            zsum += s.x[i].z;
+            zsum += s.kin[i].x.z;
             n += 1;
         }
         self.sums.steps += 1;

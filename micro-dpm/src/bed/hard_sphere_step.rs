@@ -38,6 +38,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::bed::neighbours::{CellGrid, NeighbourList, largest_live_radius};
+use crate::bed::particle::Kin;
 use crate::bed::phase_times::PhaseTimes;
 use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
 
@@ -148,14 +149,12 @@ pub struct HardSpheres {
     /// Particles frozen so far.
     pub freezes: u64,
     pub max_collisions_per_step: u32,
-    pub x: Vec<Vec3>,
-    pub v: Vec<Vec3>,
+    /// Position, velocity, local time and radius, one cache line each.
+    pub kin: Vec<Kin>,
     pub omega: Vec<Vec3>,
-    pub radius: Vec<f64>,
     pub mass: Vec<f64>,
     pub class: Vec<u32>,
     pub alive: Vec<bool>,
-    t_local: Vec<f64>,
     counter: Vec<u32>,
     hits: Vec<u32>,
     touched: Vec<u32>,
@@ -214,14 +213,19 @@ impl HardSpheres {
             frozen: vec![false; n],
             freezes: 0,
             max_collisions_per_step,
-            x: bodies.iter().map(|b| b.x).collect(),
-            v: bodies.iter().map(|b| b.v).collect(),
+            kin: bodies
+                .iter()
+                .map(|b| Kin {
+                    x: b.x,
+                    t: 0.0,
+                    v: b.v,
+                    radius: b.radius,
+                })
+                .collect(),
             omega: vec![Vec3::zeros(); n],
-            radius: bodies.iter().map(|b| b.radius).collect(),
             mass: bodies.iter().map(|b| b.mass).collect(),
             class: bodies.iter().map(|b| b.class).collect(),
             alive: vec![true; n],
-            t_local: vec![0.0; n],
             counter: vec![0; n],
             hits: vec![0; n],
             touched: Vec::new(),
@@ -247,11 +251,21 @@ impl HardSpheres {
     }
 
     pub fn len(&self) -> usize {
-        self.x.len()
+        self.kin.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
+        self.kin.is_empty()
+    }
+
+    /// The smallest radius of the live spheres, m (infinite if none).
+    pub fn smallest_live_radius(&self) -> f64 {
+        self.kin
+            .iter()
+            .zip(&self.alive)
+            .filter(|(_, a)| **a)
+            .map(|(k, _)| k.radius)
+            .fold(f64::INFINITY, f64::min)
     }
 
     pub fn alive_count(&self) -> usize {
@@ -261,24 +275,16 @@ impl HardSpheres {
     /// Rebuilds the Verlet list with a skin fit for speeds up to `v_max`
     /// over a flow step `dt`.
     fn build(&mut self, v_max_dt: f64) {
-        let d_min = 2.0
-            * self
-                .radius
-                .iter()
-                .zip(&self.alive)
-                .filter(|(_, a)| **a)
-                .map(|(r, _)| *r)
-                .fold(f64::INFINITY, f64::min);
+        let d_min = 2.0 * self.smallest_live_radius();
         // wide enough that a fresh list stays valid for a few steps at the
         // fastest speed (the validity test needs 4 v dt < skin)
         self.skin = (20.0 * v_max_dt)
             .min(d_min)
             .max(0.3 * d_min)
             .max(6.0 * v_max_dt);
-        let list =
-            crate::bed::neighbours::build(&self.x, &self.radius, &self.alive, self.size, self.skin);
+        let list = crate::bed::neighbours::build(&self.kin, &self.alive, self.size, self.skin);
         (self.nbr_start, self.nbr) = (list.start, list.nbr);
-        self.x_built = self.x.clone();
+        self.x_built = self.kin.iter().map(|k| k.x).collect();
         self.grown.clear();
         self.builds += 1;
     }
@@ -291,8 +297,8 @@ impl HardSpheres {
             .into_par_iter()
             .map(|i| {
                 if self.alive[i] {
-                    let vi = self.v[i].norm();
-                    ((self.x[i] - self.x_built[i]).norm() + 2.0 * vi * dt, vi)
+                    let vi = self.kin[i].v.norm();
+                    ((self.kin[i].x - self.x_built[i]).norm() + 2.0 * vi * dt, vi)
                 } else {
                     (0.0, 0.0)
                 }
@@ -332,19 +338,21 @@ impl HardSpheres {
             self.extra = NeighbourList::from_entries(self.len(), std::iter::empty());
             return;
         }
-        let r_max = largest_live_radius(&self.radius, &self.alive);
+        let r_max = largest_live_radius(&self.kin, &self.alive);
         let grid = CellGrid::new(
-            &self.x,
+            &self.kin,
             &self.alive,
             self.size,
             2.0 * r_max + 4.0 * v_max * dt,
         );
         let mut pairs: Vec<(usize, u32)> = Vec::new();
         for j in (0..self.len()).filter(|&j| self.outrun[j] && self.alive[j]) {
-            let vj = self.v[j].norm();
-            grid.for_each_near(&self.x[j], |k| {
-                let reach = self.radius[j] + self.radius[k] + 2.0 * (vj + self.v[k].norm()) * dt;
-                if k != j && (self.x[j] - self.x[k]).norm_squared() < reach * reach {
+            let vj = self.kin[j].v.norm();
+            grid.for_each_near(&self.kin[j].x, |k| {
+                let reach = self.kin[j].radius
+                    + self.kin[k].radius
+                    + 2.0 * (vj + self.kin[k].v.norm()) * dt;
+                if k != j && (self.kin[j].x - self.kin[k].x).norm_squared() < reach * reach {
                     pairs.push((j, k as u32));
                     if !self.outrun[k] {
                         pairs.push((k, j as u32));
@@ -360,7 +368,7 @@ impl HardSpheres {
     fn typical_speed(&self) -> f64 {
         let mut speeds: Vec<f64> = (0..self.len())
             .filter(|&i| self.alive[i])
-            .map(|i| self.v[i].norm())
+            .map(|i| self.kin[i].v.norm())
             .collect();
         if speeds.is_empty() {
             return 0.0;
@@ -370,12 +378,12 @@ impl HardSpheres {
     }
 
     fn position(&self, i: usize, t: f64) -> Vec3 {
-        self.x[i] + self.v[i] * (t - self.t_local[i])
+        self.kin[i].x + self.kin[i].v * (t - self.kin[i].t)
     }
 
     fn advance(&mut self, i: usize, t: f64) {
-        self.x[i] = self.position(i, t);
-        self.t_local[i] = t;
+        self.kin[i].x = self.position(i, t);
+        self.kin[i].t = t;
     }
 
     /// The time (from `now`) at which `a` (positioned at `now`) and j
@@ -383,12 +391,12 @@ impl HardSpheres {
     #[inline]
     fn time_to(&self, a: &Mover, j: usize, now: f64, horizon: f64) -> Option<f64> {
         let dx = a.x - self.position(j, now);
-        let dv = a.v - self.v[j];
+        let dv = a.v - self.kin[j].v;
         let b = dx.dot(&dv);
         if b >= 0.0 {
             return None;
         }
-        let sigma = a.radius + self.radius[j];
+        let sigma = a.radius + self.kin[j].radius;
         let c = dx.norm_squared() - sigma * sigma;
         // the root is ≥ c / (−2b): most listed pairs are out of reach
         // within the step, and need no square root
@@ -415,10 +423,10 @@ impl HardSpheres {
     /// times exactly).
     fn wall_time(&self, i: usize, now: f64, horizon: f64) -> Option<(f64, u32)> {
         let p = self.position(i, now);
-        let r = self.radius[i];
+        let r = self.kin[i].radius;
         let mut best: Option<(f64, u32)> = None;
         for a in 0..3 {
-            let u = self.v[i][a];
+            let u = self.kin[i].v[a];
             let (gap, side) = if u < 0.0 {
                 (p[a] - r, 0)
             } else if u > 0.0 {
@@ -454,8 +462,8 @@ impl HardSpheres {
         let mut best: Option<(f64, u32)> = None;
         let mover = Mover {
             x: self.position(i, now),
-            v: self.v[i],
-            radius: self.radius[i],
+            v: self.kin[i].v,
+            radius: self.kin[i].radius,
         };
         // a partner is looked at only as far as the best time so far
         let mut consider = |j: usize| {
@@ -534,9 +542,9 @@ impl HardSpheres {
                 .collect();
         }
         let mover = |i: usize| Mover {
-            x: self.x[i],
-            v: self.v[i],
-            radius: self.radius[i],
+            x: self.kin[i].x,
+            v: self.kin[i].v,
+            radius: self.kin[i].radius,
         };
         let meets: Vec<Vec<(f64, u32, u32)>> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
@@ -600,11 +608,11 @@ impl HardSpheres {
 
     fn sphere(&self, i: usize) -> Sphere {
         Sphere {
-            x: self.x[i],
-            v: self.v[i],
+            x: self.kin[i].x,
+            v: self.kin[i].v,
             omega: self.omega[i],
             mass: self.mass[i],
-            radius: self.radius[i],
+            radius: self.kin[i].radius,
         }
     }
 
@@ -635,7 +643,7 @@ impl HardSpheres {
             k == i
                 || k == j
                 || !self.alive[k]
-                || (self.position(k, now) - centre).norm() >= radius + self.radius[k]
+                || (self.position(k, now) - centre).norm() >= radius + self.kin[k].radius
         })
     }
 
@@ -647,21 +655,21 @@ impl HardSpheres {
         self.advance(i, now);
         self.advance(j, now);
         let m = self.mass[i] + self.mass[j];
-        let centre = (self.x[i] * self.mass[i] + self.x[j] * self.mass[j]) / m;
-        let radius = (self.radius[i].powi(3) + self.radius[j].powi(3)).cbrt();
+        let centre = (self.kin[i].x * self.mass[i] + self.kin[j].x * self.mass[j]) / m;
+        let radius = (self.kin[i].radius.powi(3) + self.kin[j].radius.powi(3)).cbrt();
         if !self.room_for(i, j, now, &centre, radius) {
             return false;
         }
-        let spin = self.omega[i] * (0.4 * self.mass[i] * self.radius[i].powi(2))
-            + self.omega[j] * (0.4 * self.mass[j] * self.radius[j].powi(2));
-        self.v[i] = (self.v[i] * self.mass[i] + self.v[j] * self.mass[j]) / m;
+        let spin = self.omega[i] * (0.4 * self.mass[i] * self.kin[i].radius.powi(2))
+            + self.omega[j] * (0.4 * self.mass[j] * self.kin[j].radius.powi(2));
+        self.kin[i].v = (self.kin[i].v * self.mass[i] + self.kin[j].v * self.mass[j]) / m;
         self.omega[i] = spin / (0.4 * m * radius * radius);
-        self.x[i] = centre;
+        self.kin[i].x = centre;
         self.mass[i] = m;
-        self.radius[i] = radius;
+        self.kin[i].radius = radius;
         self.class[i] += self.class[j];
         self.alive[j] = false;
-        self.v[j] = Vec3::zeros();
+        self.kin[j].v = Vec3::zeros();
         self.omega[j] = Vec3::zeros();
         true
     }
@@ -705,7 +713,7 @@ impl HardSpheres {
                 }
                 let impulse = collide_wall(&contact, &mut a, &n);
                 self.wall_impulse[code as usize] += impulse;
-                (self.v[i], self.omega[i]) = (a.v, a.omega);
+                (self.kin[i].v, self.omega[i]) = (a.v, a.omega);
                 self.counter[i] = self.counter[i].wrapping_add(1);
                 self.wall_collisions += 1;
                 self.count_hit(i)?;
@@ -756,7 +764,8 @@ impl HardSpheres {
                 }
                 (true, true) => {}
             }
-            (self.v[i], self.omega[i], self.v[j], self.omega[j]) = (a.v, a.omega, b.v, b.omega);
+            (self.kin[i].v, self.omega[i], self.kin[j].v, self.omega[j]) =
+                (a.v, a.omega, b.v, b.omega);
             self.counter[i] = self.counter[i].wrapping_add(1);
             self.counter[j] = self.counter[j].wrapping_add(1);
             log.push(CollisionRecord {
@@ -774,7 +783,7 @@ impl HardSpheres {
             if self.alive[i] {
                 self.advance(i, dt);
             }
-            self.t_local[i] = 0.0;
+            self.kin[i].t = 0.0;
         }
         for &i in &self.touched {
             self.hits[i as usize] = 0;
@@ -798,12 +807,12 @@ impl HardSpheres {
         if self.freeze_after > 0 && self.hits[i] > self.freeze_after && !self.frozen[i] {
             self.frozen[i] = true;
             self.freezes += 1;
-            self.v[i] = Vec3::zeros();
+            self.kin[i].v = Vec3::zeros();
             self.omega[i] = Vec3::zeros();
             self.counter[i] = self.counter[i].wrapping_add(1);
         }
         if self.hits[i] > self.max_collisions_per_step {
-            let p = self.x[i];
+            let p = self.kin[i].x;
             let collisions = self.hits[i];
             // leave the box consistent: everyone at the collision time's positions
             for &k in &self.touched {
@@ -832,13 +841,13 @@ impl HardSpheres {
                 continue;
             }
             for a in 0..3 {
-                g = g.min(self.x[i][a] - self.radius[i]);
-                g = g.min(self.size[a] - self.radius[i] - self.x[i][a]);
+                g = g.min(self.kin[i].x[a] - self.kin[i].radius);
+                g = g.min(self.size[a] - self.kin[i].radius - self.kin[i].x[a]);
             }
             for j in i + 1..self.len() {
                 if self.alive[j] {
-                    let d = (self.x[i] - self.x[j]).norm();
-                    g = g.min(d - self.radius[i] - self.radius[j]);
+                    let d = (self.kin[i].x - self.kin[j].x).norm();
+                    g = g.min(d - self.kin[i].radius - self.kin[j].radius);
                 }
             }
         }
@@ -849,7 +858,7 @@ impl HardSpheres {
     pub fn momentum(&self) -> Vec3 {
         (0..self.len())
             .filter(|&i| self.alive[i])
-            .map(|i| self.v[i] * self.mass[i])
+            .map(|i| self.kin[i].v * self.mass[i])
             .sum()
     }
 }

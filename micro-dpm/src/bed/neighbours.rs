@@ -5,6 +5,7 @@
 //! search the cells directly for the few fast particles that outrun their
 //! lists.
 
+use crate::bed::particle::Kin;
 use crate::collision::Vec3;
 
 /// A neighbour list in CSR form, both directions: the neighbours of i are
@@ -47,12 +48,11 @@ fn bucket(
 }
 
 /// The largest radius of the live spheres, m (0 if none).
-pub fn largest_live_radius(radius: &[f64], alive: &[bool]) -> f64 {
-    radius
-        .iter()
+pub fn largest_live_radius(kin: &[Kin], alive: &[bool]) -> f64 {
+    kin.iter()
         .zip(alive)
         .filter(|(_, a)| **a)
-        .map(|(r, _)| *r)
+        .map(|(k, _)| k.radius)
         .fold(0.0, f64::max)
 }
 
@@ -66,7 +66,7 @@ pub struct CellGrid {
 }
 
 impl CellGrid {
-    pub fn new(x: &[Vec3], alive: &[bool], size: Vec3, width: f64) -> Self {
+    pub fn new(kin: &[Kin], alive: &[bool], size: Vec3, width: f64) -> Self {
         let dims = [0, 1, 2].map(|a| ((size[a] / width).floor() as usize).max(1));
         let mut grid = CellGrid {
             size,
@@ -74,9 +74,9 @@ impl CellGrid {
             cell_start: Vec::new(),
             order: Vec::new(),
         };
-        let cells: Vec<(usize, u32)> = (0..x.len())
+        let cells: Vec<(usize, u32)> = (0..kin.len())
             .filter(|&i| alive[i])
-            .map(|i| (grid.flat(grid.cell_of(&x[i])), i as u32))
+            .map(|i| (grid.flat(grid.cell_of(&kin[i].x)), i as u32))
             .collect();
         (grid.cell_start, grid.order) = bucket(dims[0] * dims[1] * dims[2], cells.into_iter());
         grid
@@ -121,16 +121,16 @@ const CELLS_PER_TASK: usize = 64;
 /// and the 13 neighbour cells ahead of it, so every candidate is read once
 /// and from memory in cell order; in parallel over fixed blocks of cells.
 /// The lists are then filled in both directions, in pair order.
-pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) -> NeighbourList {
+pub fn build(kin: &[Kin], alive: &[bool], size: Vec3, skin: f64) -> NeighbourList {
     use rayon::prelude::*;
-    let r_max = largest_live_radius(radius, alive);
-    let grid = CellGrid::new(x, alive, size, 2.0 * r_max + skin);
+    let r_max = largest_live_radius(kin, alive);
+    let grid = CellGrid::new(kin, alive, size, 2.0 * r_max + skin);
     // position and radius in cell order
     let sorted: Vec<[f64; 4]> = grid
         .order
         .iter()
         .map(|&i| {
-            let (p, r) = (x[i as usize], radius[i as usize]);
+            let (p, r) = (kin[i as usize].x, kin[i as usize].radius);
             [p.x, p.y, p.z, r + 0.5 * skin]
         })
         .collect();
@@ -197,7 +197,7 @@ pub fn build(x: &[Vec3], radius: &[f64], alive: &[bool], size: Vec3, skin: f64) 
         .iter()
         .flatten()
         .flat_map(|&(i, j)| [(i as usize, j), (j as usize, i)]);
-    NeighbourList::from_entries(x.len(), both)
+    NeighbourList::from_entries(kin.len(), both)
 }
 
 #[cfg(test)]
@@ -225,7 +225,15 @@ mod tests {
             .collect();
         let alive: Vec<bool> = (0..n).map(|k| k % 7 != 0).collect();
         let skin = 3e-4;
-        let list = build(&x, &radius, &alive, size, skin);
+        let kin: Vec<Kin> = (0..n)
+            .map(|i| Kin {
+                x: x[i],
+                t: 0.0,
+                v: Vec3::zeros(),
+                radius: radius[i],
+            })
+            .collect();
+        let list = build(&kin, &alive, size, skin);
         for i in 0..n {
             let mut got: Vec<u32> = list.nbr[list.start[i]..list.start[i + 1]].to_vec();
             got.sort();

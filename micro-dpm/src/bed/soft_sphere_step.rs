@@ -178,15 +178,9 @@ impl SoftSpheres {
 
     /// Rebuilds the list, keeping the springs of the pairs still listed.
     fn build(&mut self, s: &HardSpheres) {
-        let d_min = 2.0
-            * s.radius
-                .iter()
-                .zip(&s.alive)
-                .filter(|(_, a)| **a)
-                .map(|(r, _)| *r)
-                .fold(f64::INFINITY, f64::min);
+        let d_min = 2.0 * s.smallest_live_radius();
         self.skin = 0.2 * d_min;
-        let list = neighbours::build(&s.x, &s.radius, &s.alive, s.size, self.skin);
+        let list = neighbours::build(&s.kin, &s.alive, s.size, self.skin);
         let mut slots = vec![Slot::default(); list.nbr.len()];
         if !self.list.nbr.is_empty() {
             for i in 0..s.len() {
@@ -204,7 +198,7 @@ impl SoftSpheres {
         }
         self.list = list;
         self.slots = slots;
-        self.x_built = s.x.clone();
+        self.x_built = s.kin.iter().map(|k| k.x).collect();
         self.rebuild = false;
         self.builds += 1;
     }
@@ -237,8 +231,8 @@ impl SoftSpheres {
             if self.rebuild || sub % CHECK_EVERY == 0 {
                 let (mut moved, mut v_max) = (0.0f64, 0.0f64);
                 for i in (0..s.len()).filter(|&i| s.alive[i]) {
-                    moved = moved.max((s.x[i] - self.x_built[i]).norm_squared());
-                    v_max = v_max.max(s.v[i].norm_squared());
+                    moved = moved.max((s.kin[i].x - self.x_built[i]).norm_squared());
+                    v_max = v_max.max(s.kin[i].v.norm_squared());
                 }
                 let reach = moved.sqrt() + 2.0 * v_max.sqrt() * h * CHECK_EVERY as f64;
                 if self.rebuild || 2.0 * reach >= self.skin {
@@ -265,10 +259,11 @@ impl SoftSpheres {
                         substep_s: h,
                     });
                 }
-                let inertia = 0.4 * s.mass[i] * s.radius[i] * s.radius[i];
-                s.v[i] += side.force * (h / s.mass[i]) + kick[i] / subs as f64;
+                let inertia = 0.4 * s.mass[i] * s.kin[i].radius * s.kin[i].radius;
+                let k = &mut s.kin[i];
+                k.v += side.force * (h / s.mass[i]) + kick[i] / subs as f64;
                 s.omega[i] += side.torque * (h / inertia);
-                s.x[i] += s.v[i] * h;
+                k.x += k.v * h;
                 if side.wall_onsets > 0
                     || side
                         .wall_force
@@ -277,7 +272,7 @@ impl SoftSpheres {
                 {
                     for (axis, f) in side.wall_force.iter().enumerate() {
                         // the wall on this axis is the one the particle is nearer
-                        let upper = s.x[i][axis] > 0.5 * s.size[axis];
+                        let upper = s.kin[i].x[axis] > 0.5 * s.size[axis];
                         s.wall_impulse[2 * axis + upper as usize] += f * h;
                     }
                     s.wall_collisions += side.wall_onsets as u64;
@@ -384,14 +379,14 @@ fn contact_side(
     if !s.alive[i] {
         return;
     }
-    let (xi, ri, mi) = (s.x[i], s.radius[i], s.mass[i]);
+    let (xi, ri, mi) = (s.kin[i].x, s.kin[i].radius, s.mass[i]);
     for (slot, &j) in slots
         .iter_mut()
         .zip(&list.nbr[list.start[i]..list.start[i + 1]])
     {
         let j = j as usize;
-        let d = xi - s.x[j];
-        let sigma = ri + s.radius[j];
+        let d = xi - s.kin[j].x;
+        let sigma = ri + s.kin[j].radius;
         let dist2 = d.norm_squared();
         if dist2 >= sigma * sigma || !s.alive[j] {
             if slot.touching {
@@ -411,8 +406,9 @@ fn contact_side(
         // to the distance, so the contact's torques keep the angular
         // momentum exactly
         let delta = sigma - dist;
-        let (arm_i, arm_j) = (ri - 0.5 * delta, s.radius[j] - 0.5 * delta);
-        let v_ab = (s.v[i] - s.v[j]) - (s.omega[i] * arm_i + s.omega[j] * arm_j).cross(&nrm);
+        let (arm_i, arm_j) = (ri - 0.5 * delta, s.kin[j].radius - 0.5 * delta);
+        let v_ab =
+            (s.kin[i].v - s.kin[j].v) - (s.omega[i] * arm_i + s.omega[j] * arm_j).cross(&nrm);
         let m_ab = mi * s.mass[j] / (mi + s.mass[j]);
         let (f_n, f_t) = contact.force(&nrm, delta, &v_ab, m_ab, &mut slot.xi, h);
         side.force += f_n + f_t;
@@ -438,7 +434,7 @@ fn contact_side(
             side.wall_onsets += 1;
         }
         // the contact point is on the wall, `gap` from the centre
-        let v_ab = s.v[i] - (s.omega[i] * gap).cross(&nrm);
+        let v_ab = s.kin[i].v - (s.omega[i] * gap).cross(&nrm);
         let (f_n, f_t) = contact.force(&nrm, ri - gap, &v_ab, mi, &mut slot.xi, h);
         side.force += f_n + f_t;
         side.torque -= nrm.cross(&f_t) * gap;
