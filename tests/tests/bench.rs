@@ -67,6 +67,13 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
         (per * 1e-6 * (pairs + walls) - events).abs() < 6e-4,
         "{one}"
     );
+    // every collision pops its own event, and the stale ones are extra
+    let popped = num(&one, "events_popped");
+    assert!(
+        popped >= pairs + walls && popped < 4.0 * (pairs + walls),
+        "{one}"
+    );
+    assert!(num(&one, "neighbours_per_particle") > 1.0, "{one}");
     // the same run with two threads: every count the same
     let two = bench(2);
     assert_eq!(num(&two, "threads"), 2.0);
@@ -74,6 +81,8 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
         "collisions",
         "wall_collisions",
         "list_builds",
+        "events_popped",
+        "neighbours_per_particle",
         "pressure_drop_pa",
         "wall_support_pa",
     ] {

@@ -258,6 +258,11 @@ impl HardSpheres {
         self.kin.is_empty()
     }
 
+    /// Listed neighbours per live particle in the current Verlet list.
+    pub fn neighbours_per_particle(&self) -> f64 {
+        self.nbr.len() as f64 / self.alive_count().max(1) as f64
+    }
+
     /// The smallest radius of the live spheres, m (infinite if none).
     pub fn smallest_live_radius(&self) -> f64 {
         self.kin

@@ -76,11 +76,13 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     };
     if json {
         println!(
-            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"checkpoint_bytes\": {checkpoint_bytes}, \"checkpoint_write_s\": {checkpoint_write_s:.4}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
+            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"checkpoint_bytes\": {checkpoint_bytes}, \"checkpoint_write_s\": {checkpoint_write_s:.4}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
             particle_steps / wall_s,
             collisions as f64 / wall_s,
             bed.spheres.wall_collisions,
             bed.spheres.builds,
+            bed.spheres.events,
+            bed.spheres.neighbours_per_particle(),
             phases
                 .rows()
                 .iter()
@@ -109,6 +111,11 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
             .collect();
         println!("wall time by phase   {}", split.join(", "));
         if events_us_per_collision > 0.0 {
+            println!(
+                "events               {:.2} popped per collision (stale ones included), {:.1} listed neighbours per particle at the end",
+                bed.spheres.events as f64 / all_collisions as f64,
+                bed.spheres.neighbours_per_particle()
+            );
             println!(
                 "serial floor         events {events_us_per_collision:.2} µs per collision, one at a time: {:.1} s of wall per simulated s at any thread count",
                 phases.events_s / sim_s
