@@ -53,6 +53,8 @@ struct Event {
 }
 
 const WALL: u32 = u32::MAX - 8;
+/// No partner (above the wall codes).
+const NO_PARTNER: u32 = u32::MAX;
 
 /// The list is rebuilt when more than one live particle in this many has
 /// outrun it.
@@ -382,6 +384,7 @@ impl HardSpheres {
         *speeds.select_nth_unstable_by(k, f64::total_cmp).1
     }
 
+    #[inline(always)]
     fn position(&self, i: usize, t: f64) -> Vec3 {
         self.kin[i].x + self.kin[i].v * (t - self.kin[i].t)
     }
@@ -393,7 +396,7 @@ impl HardSpheres {
 
     /// The time (from `now`) at which `a` (positioned at `now`) and j
     /// touch, if they approach and touch within `horizon`.
-    #[inline]
+    #[inline(always)]
     fn time_to(&self, a: &Mover, j: usize, now: f64, horizon: f64) -> Option<f64> {
         let dx = a.x - self.position(j, now);
         let dv = a.v - self.kin[j].v;
@@ -464,55 +467,59 @@ impl HardSpheres {
     /// i's earliest event before `end`, if any (pure: the step's first pass
     /// runs it for all particles in parallel).
     fn next_event(&self, i: usize, now: f64, end: f64) -> Option<Event> {
-        let mut best: Option<(f64, u32)> = None;
+        // the best time so far and its partner (NO_PARTNER: none yet, and
+        // the time is the step's end)
+        let mut best = (end, NO_PARTNER);
         let mover = Mover {
             x: self.position(i, now),
             v: self.kin[i].v,
             radius: self.kin[i].radius,
         };
-        // a partner is looked at only as far as the best time so far
-        let mut consider = |j: usize| {
-            let horizon = best.map_or(end, |b| b.0) - now;
-            if let Some(tau) = self.time_to(&mover, j, now, horizon)
-                && now + tau <= end
-                && best.is_none_or(|b| now + tau < b.0)
-            {
-                best = Some((now + tau, j as u32));
-            }
-        };
         if self.grown.contains(&(i as u32)) {
             for j in 0..self.len() {
                 if j != i && self.alive[j] {
-                    consider(j);
+                    self.consider(&mover, j, now, end, &mut best);
                 }
             }
         } else {
             if !self.outrun[i] {
                 for &j in &self.nbr[self.nbr_start[i]..self.nbr_start[i + 1]] {
                     if self.alive[j as usize] {
-                        consider(j as usize);
+                        self.consider(&mover, j as usize, now, end, &mut best);
                     }
                 }
             }
             for &j in &self.extra.nbr[self.extra.start[i]..self.extra.start[i + 1]] {
                 if self.alive[j as usize] {
-                    consider(j as usize);
+                    self.consider(&mover, j as usize, now, end, &mut best);
                 }
             }
             for &j in &self.grown {
                 let j = j as usize;
                 if j != i && self.alive[j] {
-                    consider(j);
+                    self.consider(&mover, j, now, end, &mut best);
                 }
             }
         }
-        if let Some((tau, wall)) = self.wall_time(i, now, best.map_or(end, |b| b.0) - now)
+        if let Some((tau, wall)) = self.wall_time(i, now, best.0 - now)
             && now + tau <= end
-            && best.is_none_or(|b| now + tau < b.0)
+            && (best.1 == NO_PARTNER || now + tau < best.0)
         {
-            best = Some((now + tau, wall));
+            best = (now + tau, wall);
         }
-        best.map(|(t, j)| self.event(i, t, j))
+        (best.1 != NO_PARTNER).then(|| self.event(i, best.0, best.1))
+    }
+
+    /// Offers partner j to `best` (time, partner) of the mover `a`: a
+    /// partner is looked at only as far as the best time so far.
+    #[inline(always)]
+    fn consider(&self, a: &Mover, j: usize, now: f64, end: f64, best: &mut (f64, u32)) {
+        if let Some(tau) = self.time_to(a, j, now, best.0 - now) {
+            let t = now + tau;
+            if t <= end && (best.1 == NO_PARTNER || t < best.0) {
+                *best = (t, j as u32);
+            }
+        }
     }
 
     /// i's event at time `t` with partner (or wall code) `j`, stamped with
