@@ -249,9 +249,9 @@ impl PbeSolver {
 
     /// Integrates to `t1_s` with `rate`; returns the step statistics.
     ///
-    /// A uniform grid grows when it is too short: an interval that carries
-    /// more than [`GROW_AT_LOST_FRACTION`] of the volume past the last cell
-    /// is redone from its start on a grid with twice the cells (at most
+    /// A grid grows when it is too short: an interval that carries more
+    /// than [`GROW_AT_LOST_FRACTION`] of the volume past the last cell is
+    /// redone from its start on a longer grid (twice the cells, at most
     /// what [`PbeSolver::growth_room`] allows; pivots and edges of the old
     /// cells are unchanged, the new ones start empty), so a run is not
     /// lost to a grid sized at its start. What no grid holds (gelation)
@@ -283,23 +283,27 @@ impl PbeSolver {
         }
     }
 
-    /// The most cells a uniform grid may grow to: no particle is larger
-    /// than all of them merged (Σ k N_k, the volume in units of V0, when
-    /// the numbers are particle counts), nor the solver's limit. Geometric
-    /// grids do not grow: 60 cells of ratio 1.25 (the default) already
-    /// span 6·10⁵ V0, and a method that drops volume at the grid's end by
-    /// design (fixed pivot) would grow one without end.
+    /// The most cells a grid may grow to: enough that its last pivot
+    /// holds a particle of all the volume merged (Σ k N_k in units of V0,
+    /// when the numbers are particle counts; no particle is larger), and
+    /// no more than the solver's limit. On a geometric grid of ratio r
+    /// that is ⌈log_r Σ k N_k⌉ + 1 cells, so a method that drops volume at
+    /// the grid's end (fixed pivot) grows it only that far.
     fn growth_room(&self) -> usize {
-        if self.config.grid != GridChoice::Uniform {
-            return 0;
-        }
         let units: f64 = self
             .numbers()
             .iter()
             .enumerate()
-            .map(|(k, n)| (k + 1) as f64 * n)
+            .map(|(k, n)| match self.config.grid {
+                GridChoice::Uniform => (k + 1) as f64 * n,
+                GridChoice::Geometric => self.scheme.grid.pivots[k] / self.scheme.grid.v0_m3 * n,
+            })
             .sum();
-        (units.ceil() as usize).min(MAX_CELLS)
+        let cells = match self.config.grid {
+            GridChoice::Uniform => units.ceil(),
+            GridChoice::Geometric => (units.max(1.0).ln() / self.config.ratio.ln()).ceil() + 1.0,
+        };
+        (cells.max(0.0) as usize).min(MAX_CELLS)
     }
 
     /// The grid extended to `cells` cells, the state carried over exactly
@@ -580,6 +584,52 @@ mod tests {
             );
         }
         assert!((short.mu0 - long.mu0).abs() < 1e-6 * long.mu0);
+    }
+
+    /// A geometric grid too short for the run (12 cells of ratio 1.3 span
+    /// ~18 V0; the run reaches past ~100 V0) grows for both methods, ends
+    /// where a run on a long grid ends, keeps the volume it would have
+    /// kept, and stops growing where the grid holds all the volume merged.
+    #[test]
+    fn a_short_geometric_grid_grows_and_matches_a_long_one() {
+        let init = [ClassCount {
+            class: 1,
+            count: 2000,
+        }];
+        for method in [Method::CellAverage, Method::FixedPivot] {
+            let run = |cells: usize| {
+                let mut s = PbeSolver::new(
+                    config(method, GridChoice::Geometric, cells),
+                    Shape::Shear,
+                    1e-9,
+                    0.0,
+                    &init,
+                )
+                .unwrap();
+                let mut last = None;
+                for k in 0..6u32 {
+                    let t = f64::from(k);
+                    last = Some(s.advance(&update(k, t, t + 1.0, 0.02)).unwrap());
+                }
+                (last.unwrap(), s.growth_room())
+            };
+            let ((short, room), (long, _)) = (run(12), run(40));
+            assert!(
+                short.solver.method.contains("x24"),
+                "{}",
+                short.solver.method
+            );
+            // 2000 V0 in all: ln 2000 / ln 1.3 = 28.97, so 30 cells at most
+            assert_eq!(room, 30);
+            for (k, (a, b)) in short.numbers.iter().zip(&long.numbers).enumerate() {
+                assert!(
+                    (a - b).abs() < 1e-5 * b.max(1.0),
+                    "{method:?} cell {k}: grown {a} against long {b}"
+                );
+            }
+            assert!((short.mu1_m3 - long.mu1_m3).abs() < 1e-6 * long.mu1_m3);
+            assert!(short.volume_lost_m3 < 6.0 * GROW_AT_LOST_FRACTION * short.mu1_m3);
+        }
     }
 
     #[test]

@@ -290,8 +290,9 @@ pub struct MacroSpec {
     pub method: PbeMethod,
     #[serde(default = "uniform")]
     pub grid: GridChoice,
-    /// Number of cells; 0 picks 4 × the largest initial class (at least 64)
-    /// on a uniform grid, 60 on a geometric one.
+    /// Number of cells at the start; 0 picks 4 × the largest initial class
+    /// (at least 64) on a uniform grid, 60 on a geometric one. Either grid
+    /// grows when the run needs more (docs/model.md §1.1).
     #[serde(default)]
     pub cells: u32,
     /// Ratio of neighbouring pivots of a geometric grid.
