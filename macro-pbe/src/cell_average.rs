@@ -15,6 +15,11 @@
 //! both give everything to x_i, which is H(0) = 1/2 applied to both terms.
 //! The last cell's upper neighbour lies off the grid (the next pivot the grid
 //! would have): what goes there leaves the grid, and its volume is returned.
+//!
+//! A cell whose net birth count is not positive (small negative numbers
+//! the integrator makes) still carries a birth volume: its count and volume
+//! go to x_i and x_{i+1} by the same lever rule written without v̄, so that
+//! number and volume are kept whatever their signs.
 
 use crate::grid::{Grid, GridKind};
 
@@ -31,6 +36,19 @@ pub(crate) fn distribute(grid: &Grid, births: &[f64], volumes: &[f64], dy: &mut 
     for i in 0..n {
         let b = births[i];
         if b <= 0.0 {
+            let v = volumes[i];
+            if b == 0.0 && v == 0.0 {
+                continue;
+            }
+            // count b and volume v on x_i and `up`: n_i x_i + n_up up = v
+            let up = if i + 1 < n { x[i + 1] } else { beyond };
+            let to_i = (v - b * up) / (x[i] - up);
+            dy[i] += to_i;
+            if i + 1 < n {
+                dy[i + 1] += b - to_i;
+            } else {
+                lost += (b - to_i) * up;
+            }
             continue;
         }
         let vbar = volumes[i] / b;
@@ -53,4 +71,50 @@ pub(crate) fn distribute(grid: &Grid, births: &[f64], volumes: &[f64], dy: &mut 
         }
     }
     lost
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::grid::Grid;
+    use crate::kernels::Shape;
+    use crate::scheme::{Method, Scheme};
+
+    /// With some cell numbers slightly negative (as an integrator leaves
+    /// them), the birth term still returns every volume the deaths remove:
+    /// Σ ẏ_i x_i plus the volume leaving the grid is zero to round-off of
+    /// the gross volume flux.
+    #[test]
+    fn the_volume_balance_holds_with_negative_cell_numbers() {
+        for grid in [
+            Grid::geometric(30, 2f64.sqrt(), 1e-9).unwrap(),
+            Grid::uniform(40, 1e-9).unwrap(),
+        ] {
+            let n = grid.cells();
+            let scheme = Scheme::new(Method::CellAverage, grid.clone(), Shape::Shear).unwrap();
+            // a start, one cell of it slightly negative: the newborns of
+            // that cell with the others land where no positive pair does
+            let y: Vec<f64> = (0..n)
+                .map(|i| match i {
+                    0 | 2 => 1e3,
+                    1 => -1e-3,
+                    _ => 0.0,
+                })
+                .chain([0.0])
+                .collect();
+            let mut dy = vec![0.0; n + 1];
+            let mut work = vec![0.0; 2 * n];
+            scheme.eval(1.0, &y, &mut dy, &mut work);
+            let net: f64 = (0..n).map(|i| dy[i] * grid.pivots[i]).sum::<f64>() + dy[n] * grid.v0_m3;
+            // the gross flux: what the deaths alone remove
+            let mut deaths = vec![0.0; n + 1];
+            let only_deaths: Vec<f64> = y.iter().map(|v| v.abs()).collect();
+            scheme.eval(1.0, &only_deaths, &mut deaths, &mut work);
+            let gross: f64 = (0..n).map(|i| (deaths[i] * grid.pivots[i]).abs()).sum();
+            assert!(
+                net.abs() < 1e-13 * gross,
+                "{:?}: net volume rate {net:e} against {gross:e}",
+                grid.kind
+            );
+        }
+    }
 }
