@@ -1,6 +1,6 @@
 //! `coupler bench-recorder`: how many messages per second the recorder takes.
 
-use std::path::Path;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
@@ -44,7 +44,13 @@ fn window(k: u32) -> StatsWindow {
     }
 }
 
-pub fn bench_recorder(messages: u32, path: &Path) -> Result<()> {
+/// Writes `messages` stats windows through the file sink into `out` (or a
+/// temporary file, removed at the end) and prints the rate as JSON.
+pub fn bench_recorder(messages: u32, out: Option<PathBuf>) -> Result<()> {
+    let keep = out.is_some();
+    let path = &out.unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("fbagg-bench-recorder-{}.mcap", std::process::id()))
+    });
     let channel = STATS.channel();
     let sent: Vec<Sent> = (0..messages)
         .map(|k| Sent {
@@ -73,6 +79,9 @@ pub fn bench_recorder(messages: u32, path: &Path) -> Result<()> {
         json_bytes as f64 / 1e6,
         size as f64 / 1e6
     );
+    if !keep {
+        std::fs::remove_file(path)?;
+    }
     Ok(())
 }
 

@@ -74,10 +74,14 @@ enum Command {
         at: Vec<f64>,
     },
     /// Channels, message counts, time range, scene and versions of a recording.
-    Info { recording: PathBuf },
+    Info {
+        /// A recording, or a run's folder (its segments as one recording).
+        recording: PathBuf,
+    },
     /// Rewrite what survives of a recording whose writer was killed as a
     /// finished file (a run's folder: every segment, into a new folder).
     Recover {
+        /// The killed run's recording, or its folder (every segment).
         recording: PathBuf,
         /// The finished copy (default: RECORDING with `.recovered.mcap`;
         /// for a folder, DIR-recovered).
@@ -86,7 +90,9 @@ enum Command {
     },
     /// Print the differences of two recordings (say, a live run and its replay).
     Compare {
+        /// The first recording (or run folder).
         a: PathBuf,
+        /// The second recording (or run folder), compared with the first.
         b: PathBuf,
         /// Output directory of the plot (compare.svg).
         #[arg(long, default_value = "runs/compare")]
@@ -95,6 +101,7 @@ enum Command {
     /// Publish a recording back onto the bus (as its micro side and coupler)
     /// for an unchanged `macro-pbe run` to consume as if live.
     Play {
+        /// A recording, or a run's folder (its segments in order).
         recording: PathBuf,
         /// Run id the macro side is started with.
         #[arg(long)]
@@ -124,6 +131,7 @@ enum Command {
     Table {
         /// Scene files, e.g. scenes/pseudo3d-n5000-*.toml.
         scenes: Vec<PathBuf>,
+        /// Output folder (eta-table.csv, the figures, checkpoints/).
         #[arg(long, default_value = "runs/table")]
         out: PathBuf,
         /// Statistics start, s (default: each scene's own; the study: 5).
@@ -159,7 +167,9 @@ enum Command {
     /// bed scene, then its variants (scene keys changed), each timed and
     /// its η compared with the reference; DIR/accuracy.json and accuracy.svg.
     Accuracy {
+        /// The bed scene file (TOML) whose variants are timed.
         scene: PathBuf,
+        /// Output folder (accuracy.json, accuracy.svg).
         #[arg(long, default_value = "runs/accuracy")]
         out: PathBuf,
         /// End of the reference run, s.
@@ -196,10 +206,12 @@ enum Command {
     },
     /// Measure the recorder: messages per second through the MCAP file sink.
     BenchRecorder {
+        /// Stats windows to write.
         #[arg(long, default_value_t = 20000)]
         messages: u32,
-        #[arg(long, default_value = "/tmp/fbagg-bench-recorder.mcap")]
-        out: PathBuf,
+        /// Keep the file written here [default: a temporary file, removed].
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -355,7 +367,7 @@ fn run() -> Result<ExitCode> {
             end_s: end,
             variants,
         })?,
-        Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, &out)?,
+        Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, out)?,
         Command::BenchEstimators {
             repeats,
             json,
@@ -394,4 +406,17 @@ fn run() -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod cli_tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    #[test]
+    fn every_argument_and_subcommand_has_a_description() {
+        Cli::command().debug_assert();
+        let missing = schemas::cli::undocumented(&Cli::command());
+        assert!(missing.is_empty(), "without help text: {missing:#?}");
+    }
 }

@@ -37,6 +37,8 @@ enum Command {
     Run {
         /// Scene file (TOML); the embedded quickstart when omitted.
         scene: Option<PathBuf>,
+        /// Run id (service-name prefix) of the coupler to join: the one
+        /// `coupler live --manual` or `coupler play` prints.
         #[arg(long)]
         run_id: String,
         /// Write checkpoints into DIR (`time.checkpoint_every_s` apart).
@@ -70,8 +72,10 @@ enum Command {
         /// Another integrator: tsit45, bdf or auto.
         #[arg(long, value_parser = parse_integrator)]
         integrator: Option<IntegratorChoice>,
+        /// Another relative tolerance of the integrator (the scene's `macro.rtol` otherwise).
         #[arg(long, allow_negative_numbers = true)]
         rtol: Option<f64>,
+        /// Another absolute tolerance of the integrator (the scene's `macro.atol` otherwise).
         #[arg(long, allow_negative_numbers = true)]
         atol: Option<f64>,
     },
@@ -491,4 +495,17 @@ fn replay(
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod cli_tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    #[test]
+    fn every_argument_and_subcommand_has_a_description() {
+        Cli::command().debug_assert();
+        let missing = schemas::cli::undocumented(&Cli::command());
+        assert!(missing.is_empty(), "without help text: {missing:#?}");
+    }
 }

@@ -16,6 +16,7 @@ pub mod bed_spec;
 pub mod bus;
 pub mod chart;
 pub mod checkpoint;
+pub mod cli;
 pub mod criteria;
 pub mod exposure;
 pub mod foxglove;

@@ -11,7 +11,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let source = SceneSource::load(Some(scene))?;
     let Some(params) = BedParams::from_scene(&source.scene) else {
         bail!(
-            "{}: `micro-dpm bench` needs a bed scene (scene.model = \"pseudo3d-bed\")",
+            "{}: `micro-dpm bench` needs a bed scene (scene.model = \"pseudo3d-bed\" or \"bed3d\")",
             source.display_name()
         );
     };

@@ -50,10 +50,12 @@ enum Command {
     },
     /// Run a bed scene and write PNG front views of the bed at the given times.
     Snapshot {
+        /// A bed scene file (TOML): pseudo-3D or 3D.
         scene: PathBuf,
         /// Times, s, comma separated (e.g. 0,3,6,9,12,15).
         #[arg(long, value_delimiter = ',', required = true)]
         at: Vec<f64>,
+        /// Output folder of the PNG files.
         #[arg(long, default_value = "runs/snapshots")]
         out: PathBuf,
         /// Image resolution, pixels per millimetre.
@@ -62,6 +64,7 @@ enum Command {
     },
     /// Write the study's scene files (pseudo-3D and 3D beds, and their variants) into DIR.
     Scenes {
+        /// Output folder of the scene files.
         #[arg(long, default_value = "scenes")]
         out: PathBuf,
     },
@@ -73,6 +76,7 @@ enum Command {
     },
     /// Simulate a bed scene without the bus and print speed figures.
     Bench {
+        /// A bed scene file (TOML): pseudo-3D or 3D.
         scene: PathBuf,
         /// Simulated time, s (the scene's end when omitted).
         #[arg(long)]
@@ -473,4 +477,17 @@ fn halt_now(
         }
     }
     None
+}
+
+#[cfg(test)]
+mod cli_tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    #[test]
+    fn every_argument_and_subcommand_has_a_description() {
+        Cli::command().debug_assert();
+        let missing = schemas::cli::undocumented(&Cli::command());
+        assert!(missing.is_empty(), "without help text: {missing:#?}");
+    }
 }

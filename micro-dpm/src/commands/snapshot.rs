@@ -12,7 +12,7 @@ pub fn snapshot(scene: &Path, at: &[f64], out: &Path, px_per_mm: f64) -> Result<
     let source = SceneSource::load(Some(scene))?;
     let Some(params) = BedParams::from_scene(&source.scene) else {
         bail!(
-            "{}: `micro-dpm snapshot` needs a bed scene (scene.model = \"pseudo3d-bed\")",
+            "{}: `micro-dpm snapshot` needs a bed scene (scene.model = \"pseudo3d-bed\" or \"bed3d\")",
             source.display_name()
         );
     };

@@ -20,6 +20,7 @@ pub enum Check {
         /// Counted time, s.
         #[arg(long, default_value_t = 1.0)]
         time: f64,
+        /// Seed of the starting positions and velocities.
         #[arg(long, default_value_t = 5)]
         seed: u64,
         /// One JSON object per pair instead of the table.
@@ -38,8 +39,10 @@ pub enum Check {
         /// Collisions to count at each fraction.
         #[arg(long, default_value_t = 300_000)]
         collisions: u64,
+        /// Seed of the starting velocities.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// One JSON object per pair instead of the table.
         #[arg(long)]
         json: bool,
     },
