@@ -598,7 +598,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             html,
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}</td></tr>\
-<tr><th>K0 fed (last window)</th><td>{:?} {:?}, 95 % [{:.3e}, {:.3e}]</td></tr>\
+<tr><th>K0 fed (last window)</th><td>{} ({:?}), 95 % [{:.3e}, {:.3e}]</td></tr>\
 <tr><th>collisions, aggregations</th><td>{}, {}</td></tr></table>",
             k.eta_per_s,
             k.eta_ci95.lo,
@@ -607,8 +607,8 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             k.eta_batch_ci95.hi,
             k.eta_ls_per_s,
             k.eta_ls_rel_err,
+            k.k0,
             k.k0.kind,
-            k.k0.coefficients,
             k.k0_ci95.lo,
             k.k0_ci95.hi,
             k.collisions,

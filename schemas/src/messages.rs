@@ -127,6 +127,27 @@ pub struct K0Model {
     pub coefficients: [f64; 3],
 }
 
+/// As a formula in t (s): `1.011e-3`, `1.0e-3 + 2.0e-5 t`,
+/// `1.0e-3 + 2.0e-5 t + 3.0e-7 t²`, `1.0e-3 exp(-2.0e-2 t)`.
+impl std::fmt::Display for K0Model {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let [c0, c1, c2] = self.coefficients;
+        let term = |c: f64| {
+            if c < 0.0 {
+                format!(" − {:.3e}", -c)
+            } else {
+                format!(" + {c:.3e}")
+            }
+        };
+        match self.kind {
+            K0Kind::Constant => write!(f, "{c0:.4e}"),
+            K0Kind::Linear => write!(f, "{c0:.4e}{} t", term(c1)),
+            K0Kind::Quadratic => write!(f, "{c0:.4e}{} t{} t²", term(c1), term(c2)),
+            K0Kind::Exponential => write!(f, "{c0:.4e} exp({c1:.3e} t)"),
+        }
+    }
+}
+
 impl K0Model {
     pub const ZERO: K0Model = K0Model::constant(0.0);
 
@@ -348,4 +369,27 @@ pub struct Lifecycle {
     pub reason: String,
     /// Messages published before this one, per channel (on `finished`).
     pub published: Vec<TopicCount>,
+}
+
+#[cfg(test)]
+mod k0_display_tests {
+    use super::*;
+
+    #[test]
+    fn k0_prints_as_a_formula() {
+        assert_eq!(
+            K0Model::constant(0.001011171948192371).to_string(),
+            "1.0112e-3"
+        );
+        let lin = K0Model {
+            kind: K0Kind::Linear,
+            coefficients: [1e-3, -2e-5, 0.0],
+        };
+        assert_eq!(lin.to_string(), "1.0000e-3 − 2.000e-5 t");
+        let exp = K0Model {
+            kind: K0Kind::Exponential,
+            coefficients: [1e-3, -0.02, 0.0],
+        };
+        assert_eq!(exp.to_string(), "1.0000e-3 exp(-2.000e-2 t)");
+    }
 }
