@@ -21,6 +21,9 @@ struct Data {
     kernels: Vec<KernelUpdate>,
     psd: Vec<PsdSnapshot>,
     summary: std::collections::BTreeMap<String, String>,
+    /// What the well-mixed scene sets (the truth its measurements are
+    /// held against), from the recording's scene attachment.
+    truth: Option<schemas::scene::WellMixed>,
     /// Times at which the distributions figure also shows micro and macro, s.
     at: Vec<f64>,
 }
@@ -39,6 +42,12 @@ fn load(path: &Path) -> Result<Data> {
         kernels: rec.payloads(KERNEL)?,
         psd: rec.payloads(PSD)?,
         summary: rec.metadata.get("summary").cloned().unwrap_or_default(),
+        truth: rec
+            .attachments
+            .get("scene.toml")
+            .and_then(|b| std::str::from_utf8(b).ok())
+            .and_then(|text| schemas::scene::Scene::from_toml("scene.toml", text).ok())
+            .and_then(|scene| scene.well_mixed),
         at: Vec::new(),
     })
 }
@@ -599,7 +608,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{} ({:?}), 95 % [{:.3e}, {:.3e}]</td></tr>\
-<tr><th>collisions, aggregations</th><td>{}, {}</td></tr></table>",
+<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}</table>",
             k.eta_per_s,
             k.eta_ci95.lo,
             k.eta_ci95.hi,
@@ -612,7 +621,12 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             k.k0_ci95.lo,
             k.k0_ci95.hi,
             k.collisions,
-            k.aggregations
+            k.aggregations,
+            d.truth.as_ref().map_or(String::new(), |t| format!(
+                "<tr><th>set by the scene ([well_mixed])</th><td>η = {} 1/s (eta_true_per_s), \
+                 K0 = p = {} (success_probability)</td></tr>",
+                t.eta_true_per_s, t.success_probability
+            ))
         );
     }
     for (file, caption, size, draw) in figures {

@@ -96,6 +96,16 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
 
     // the report renders: a page and six figures with real content
     common::assert_report_renders(&mcap, &dir.join("report"));
+    // beside what was measured, what the scene set
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    let truth = scene.well_mixed.as_ref().unwrap();
+    assert!(
+        html.contains(&format!(
+            "η = {} 1/s (eta_true_per_s), K0 = p = {} (success_probability)",
+            truth.eta_true_per_s, truth.success_probability
+        )),
+        "the report does not show the scene's η and p"
+    );
     // --at adds the distributions at chosen times (the nearest window ends)
     let t_mid = stats[stats.len() / 2].t1_s;
     run(Command::new(bin("coupler"))
