@@ -56,7 +56,8 @@ enum Command {
         /// Go on in a new segment after this much simulated time, s.
         #[arg(long, value_name = "S")]
         split_duration: Option<f64>,
-        /// No progress bar.
+        /// Print nothing but errors: no progress bar, no closing summary
+        /// (η, K0, the recording's path, what to run next).
         #[arg(long, short)]
         quiet: bool,
     },

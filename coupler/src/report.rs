@@ -52,6 +52,25 @@ fn load(path: &Path) -> Result<Data> {
     })
 }
 
+/// The merge attempts refused for lack of room, when there were any: why a
+/// bed's K0 (merges per collision) lies below its scene's p.
+fn refusals_row(d: &Data) -> String {
+    let (mut merged, mut refused) = (0u64, 0u64);
+    for p in d.stats.iter().flat_map(|w| &w.pairs) {
+        merged += p.aggregations;
+        refused += p.refusals;
+    }
+    if refused == 0 {
+        return String::new();
+    }
+    format!(
+        "<tr><th>merge attempts refused for lack of room</th><td>{refused} of {} ({:.1} %): \
+         K0 counts the merges per collision, so it lies below the merge probability by this share</td></tr>",
+        merged + refused,
+        100.0 * refused as f64 / (merged + refused) as f64
+    )
+}
+
 pub(crate) fn font() -> Result<()> {
     let bytes = schemas::chart::font_bytes().map_err(anyhow::Error::msg)?;
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
@@ -608,7 +627,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{} ({:?}), 95 % [{:.3e}, {:.3e}]</td></tr>\
-<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}</table>",
+<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}</table>",
             k.eta_per_s,
             k.eta_ci95.lo,
             k.eta_ci95.hi,
@@ -622,6 +641,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             k.k0_ci95.hi,
             k.collisions,
             k.aggregations,
+            refusals_row(&d),
             d.truth.as_ref().map_or(String::new(), |t| format!(
                 "<tr><th>set by the scene ([well_mixed])</th><td>η = {} 1/s (eta_true_per_s), \
                  K0 = p = {} (success_probability)</td></tr>",

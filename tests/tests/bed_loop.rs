@@ -120,6 +120,21 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
 
     // the report renders for a bed recording: a page and its figures
     common::assert_report_renders(&mcap, &dir.join("report"));
+    // and says how many merge attempts found no room
+    let (merged, refused) = stats
+        .iter()
+        .flat_map(|w| &w.pairs)
+        .fold((0, 0), |(m, r), p| (m + p.aggregations, r + p.refusals));
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    // (in this dense bed most attempts find a neighbour in the way)
+    assert!(refused > merged, "{refused} refused, {merged} merged");
+    assert!(
+        html.contains(&format!(
+            "refused for lack of room</th><td>{refused} of {}",
+            merged + refused
+        )),
+        "the report does not show the {refused} refusals"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
