@@ -497,15 +497,4 @@ fn replay(
     Ok(ExitCode::SUCCESS)
 }
 
-#[cfg(test)]
-mod cli_tests {
-    use super::Cli;
-    use clap::CommandFactory;
-
-    #[test]
-    fn every_argument_and_subcommand_has_a_description() {
-        Cli::command().debug_assert();
-        let missing = schemas::cli::undocumented(&Cli::command());
-        assert!(missing.is_empty(), "without help text: {missing:#?}");
-    }
-}
+schemas::every_argument_has_help!(Cli);

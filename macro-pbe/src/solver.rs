@@ -531,6 +531,18 @@ mod tests {
         }
     }
 
+    /// Six 1 s windows of the shear kernel (η = 0.02 1/s, V0 = 1e-9 m³)
+    /// from `init`: the last snapshot and the room the grid had left to grow.
+    fn six_windows(config: SolverConfig, init: &[ClassCount]) -> (PsdSnapshot, usize) {
+        let mut s = PbeSolver::new(config, Shape::Shear, 1e-9, 0.0, init).unwrap();
+        let mut last = None;
+        for k in 0..6u32 {
+            let t = f64::from(k);
+            last = Some(s.advance(&update(k, t, t + 1.0, 0.02)).unwrap());
+        }
+        (last.unwrap(), s.growth_room())
+    }
+
     /// A uniform grid far too short for the run (8 cells where the run
     /// reaches past class 30) grows, and ends where a run on a long grid
     /// from the start ends: the same numbers to the integrator's
@@ -541,21 +553,12 @@ mod tests {
             class: 1,
             count: 2000,
         }];
-        let run = |cells: usize| {
-            let mut s = PbeSolver::new(
+        let run = |cells| {
+            six_windows(
                 config(Method::ExactDiscrete, GridChoice::Uniform, cells),
-                Shape::Shear,
-                1e-9,
-                0.0,
                 &init,
             )
-            .unwrap();
-            let mut last = None;
-            for k in 0..6u32 {
-                let t = f64::from(k);
-                last = Some(s.advance(&update(k, t, t + 1.0, 0.02)).unwrap());
-            }
-            last.unwrap()
+            .0
         };
         let (short, long) = (run(8), run(256));
         assert!(
@@ -597,22 +600,7 @@ mod tests {
             count: 2000,
         }];
         for method in [Method::CellAverage, Method::FixedPivot] {
-            let run = |cells: usize| {
-                let mut s = PbeSolver::new(
-                    config(method, GridChoice::Geometric, cells),
-                    Shape::Shear,
-                    1e-9,
-                    0.0,
-                    &init,
-                )
-                .unwrap();
-                let mut last = None;
-                for k in 0..6u32 {
-                    let t = f64::from(k);
-                    last = Some(s.advance(&update(k, t, t + 1.0, 0.02)).unwrap());
-                }
-                (last.unwrap(), s.growth_room())
-            };
+            let run = |cells| six_windows(config(method, GridChoice::Geometric, cells), &init);
             let ((short, room), (long, _)) = (run(12), run(40));
             assert!(
                 short.solver.method.contains("x24"),

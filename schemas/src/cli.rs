@@ -33,3 +33,22 @@ fn walk(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
         walk(sub, &format!("{path} {}", sub.get_name()), out);
     }
 }
+
+/// A test, in the binary crate that names its `clap::Parser` here, that
+/// every argument and subcommand it takes has a help text:
+/// `schemas::every_argument_has_help!(Cli);` beside `struct Cli`.
+#[macro_export]
+macro_rules! every_argument_has_help {
+    ($cli:ident) => {
+        #[cfg(test)]
+        mod cli_help {
+            #[test]
+            fn every_argument_and_subcommand_has_a_description() {
+                use clap::CommandFactory;
+                super::$cli::command().debug_assert();
+                let missing = $crate::cli::undocumented(&super::$cli::command());
+                assert!(missing.is_empty(), "without help text: {missing:#?}");
+            }
+        }
+    };
+}

@@ -479,15 +479,4 @@ fn halt_now(
     None
 }
 
-#[cfg(test)]
-mod cli_tests {
-    use super::Cli;
-    use clap::CommandFactory;
-
-    #[test]
-    fn every_argument_and_subcommand_has_a_description() {
-        Cli::command().debug_assert();
-        let missing = schemas::cli::undocumented(&Cli::command());
-        assert!(missing.is_empty(), "without help text: {missing:#?}");
-    }
-}
+schemas::every_argument_has_help!(Cli);
