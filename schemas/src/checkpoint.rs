@@ -444,7 +444,13 @@ mod tests {
         newer.format = FORMAT + 1;
         write(&d, Process::Micro, &newer, &state).unwrap();
         let e = read::<Vec<f64>>(&boundary_dir(&d, 4), Process::Micro, 7).unwrap_err();
-        assert!(e.to_string().contains("format 2"), "{e}");
+        assert!(
+            e.to_string().contains(&format!(
+                "format {}, this version reads {FORMAT}",
+                FORMAT + 1
+            )),
+            "{e}"
+        );
         std::fs::remove_dir_all(&d).unwrap();
     }
 
