@@ -43,10 +43,8 @@ fn load(path: &Path) -> Result<Data> {
         psd: rec.payloads(PSD)?,
         summary: rec.metadata.get("summary").cloned().unwrap_or_default(),
         truth: rec
-            .attachments
-            .get("scene.toml")
-            .and_then(|b| std::str::from_utf8(b).ok())
-            .and_then(|text| schemas::scene::Scene::from_toml("scene.toml", text).ok())
+            .scene()
+            .and_then(Result::ok)
             .and_then(|scene| scene.well_mixed),
         at: Vec::new(),
     })

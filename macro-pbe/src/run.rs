@@ -398,18 +398,12 @@ fn replay(
     overrides: impl Fn(&mut MacroSpec),
 ) -> Result<ExitCode> {
     let rec = Recording::open(path)?;
-    let scene_text = rec.attachments.get("scene.toml").with_context(|| {
+    let scene = rec.scene().with_context(|| {
         format!(
             "{}: no scene.toml attachment; was it written by `coupler live`?",
             path.display()
         )
-    })?;
-    let scene_text =
-        std::str::from_utf8(scene_text).context("the scene attachment is not UTF-8")?;
-    let scene = Scene::from_toml(
-        &format!("{} (attached scene.toml)", path.display()),
-        scene_text,
-    )?;
+    })??;
     let run = rec
         .messages(RUN)?
         .into_iter()

@@ -50,6 +50,20 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// The scene the run was started with: the `scene.toml` attachment
+    /// `coupler live` writes, read and checked (`None`: no such attachment).
+    pub fn scene(&self) -> Option<Result<crate::scene::Scene, crate::scene::SceneError>> {
+        let label = format!("{} (attached scene.toml)", self.path.display());
+        let bytes = self.attachments.get("scene.toml")?;
+        Some(match std::str::from_utf8(bytes) {
+            Ok(text) => crate::scene::Scene::from_toml(&label, text),
+            Err(_) => Err(crate::scene::SceneError {
+                file: label,
+                message: "the scene attachment is not UTF-8".into(),
+            }),
+        })
+    }
+
     /// A recording file, or a run's folder: its segments (`run.mcap`,
     /// `run.1.mcap`, …, see [`crate::recording::segments`]) read as one
     /// recording, messages in order, metadata of later segments over

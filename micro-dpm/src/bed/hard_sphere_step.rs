@@ -386,7 +386,7 @@ impl HardSpheres {
 
     #[inline(always)]
     fn position(&self, i: usize, t: f64) -> Vec3 {
-        self.kin[i].x + self.kin[i].v * (t - self.kin[i].t)
+        self.kin[i].at(t)
     }
 
     fn advance(&mut self, i: usize, t: f64) {

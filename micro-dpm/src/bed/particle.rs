@@ -17,7 +17,7 @@ pub struct Kin {
 
 impl Kin {
     /// Where the sphere is at time `t` of the step (straight-line motion).
-    #[inline]
+    #[inline(always)]
     pub fn at(&self, t: f64) -> Vec3 {
         self.x + self.v * (t - self.t)
     }
