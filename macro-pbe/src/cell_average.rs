@@ -18,14 +18,37 @@
 //!
 //! A cell whose net birth count is not positive (small negative numbers
 //! the integrator makes) still carries a birth volume: its count and volume
-//! go to x_i and x_{i+1} by the same lever rule written without v̄, so that
-//! number and volume are kept whatever their signs.
+//! go to x_i and x_{i+1} by the same lever rule, so that number and volume
+//! are kept whatever their signs.
+//!
+//! Written without v̄, each rule is linear in the cell's (B_i, V_i): with
+//! partner pivot x_p, x_i receives (V_i − B_i x_p)/(x_i − x_p) and x_p the
+//! rest of B_i. Only the choice of partner depends on the state (v̄_i
+//! against x_i), so the birth term's exact derivative applies the same rule,
+//! with the partners the state chose, to the derivatives of B and V
+//! ([`distribute_linearised`], for the integrator's Jacobian).
 
 use crate::grid::{Grid, GridKind};
 
 /// Adds the cell-average birth term to `dy`; returns the volume rate (m³/s)
 /// carried off the grid.
 pub(crate) fn distribute(grid: &Grid, births: &[f64], volumes: &[f64], dy: &mut [f64]) -> f64 {
+    distribute_linearised(grid, births, volumes, births, volumes, dy)
+}
+
+/// Distributes the counts `births` and volumes `volumes` with the partner
+/// pivots that `base_births` and `base_volumes` choose, adding to `dy`;
+/// returns the volume rate carried off the grid. With the base equal to
+/// the counts this is the birth term; with the counts' derivatives it is
+/// the birth term's derivative.
+pub(crate) fn distribute_linearised(
+    grid: &Grid,
+    base_births: &[f64],
+    base_volumes: &[f64],
+    births: &[f64],
+    volumes: &[f64],
+    dy: &mut [f64],
+) -> f64 {
     let x = &grid.pivots;
     let n = x.len();
     let beyond = match grid.kind {
@@ -34,13 +57,13 @@ pub(crate) fn distribute(grid: &Grid, births: &[f64], volumes: &[f64], dy: &mut 
     };
     let mut lost = 0.0;
     for i in 0..n {
-        let b = births[i];
-        if b <= 0.0 {
-            let v = volumes[i];
-            if b == 0.0 && v == 0.0 {
-                continue;
-            }
-            // count b and volume v on x_i and `up`: n_i x_i + n_up up = v
+        let (b, v) = (births[i], volumes[i]);
+        if b == 0.0 && v == 0.0 {
+            continue;
+        }
+        // v̄ ≥ x_i (or no positive count): share with the pivot above
+        let (bb, bv) = (base_births[i], base_volumes[i]);
+        if bb <= 0.0 || bv >= bb * x[i] {
             let up = if i + 1 < n { x[i + 1] } else { beyond };
             let to_i = (v - b * up) / (x[i] - up);
             dy[i] += to_i;
@@ -49,25 +72,14 @@ pub(crate) fn distribute(grid: &Grid, births: &[f64], volumes: &[f64], dy: &mut 
             } else {
                 lost += (b - to_i) * up;
             }
-            continue;
-        }
-        let vbar = volumes[i] / b;
-        if vbar >= x[i] {
-            let up = if i + 1 < n { x[i + 1] } else { beyond };
-            let to_i = (vbar - up) / (x[i] - up);
-            dy[i] += b * to_i;
-            if i + 1 < n {
-                dy[i + 1] += b * (1.0 - to_i);
-            } else {
-                lost += b * (1.0 - to_i) * up;
-            }
         } else if i > 0 {
-            let to_i = (vbar - x[i - 1]) / (x[i] - x[i - 1]);
-            dy[i] += b * to_i;
-            dy[i - 1] += b * (1.0 - to_i);
+            let down = x[i - 1];
+            let to_i = (v - b * down) / (x[i] - down);
+            dy[i] += to_i;
+            dy[i - 1] += b - to_i;
         } else {
             // below the first pivot: cannot happen (newborns are ≥ 2 x_1)
-            dy[0] += b * vbar / x[0];
+            dy[0] += v / x[0];
         }
     }
     lost

@@ -7,9 +7,11 @@
 //! requested time. ode_solvers (first used here) has Dopri5 but no implicit
 //! method, and its 0.6.2 dense output returned a wrong end point.
 //!
-//! The Jacobian-vector product is a forward difference of the right-hand
-//! side (the cell-average redistribution is not smooth in the state, so an
-//! exact Jacobian buys little; Newton converges with this one).
+//! The Jacobian-vector product is exact ([`Scheme::jvp`]): the right-hand
+//! side is quadratic in the cell numbers (cell average's placement
+//! piecewise linear), so J·v costs one pass over the pair table (two for
+//! cell average), where a forward difference cost two right-hand sides and
+//! lost half the digits. `rhs_evals` counts passes over the pair table.
 
 use std::cell::{Cell, RefCell};
 
@@ -34,13 +36,17 @@ pub struct Tolerances {
 }
 
 /// What one interval cost.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Steps {
     /// The integrator actually used.
     pub integrator: Integrator,
     pub steps: u64,
     pub rejected: u64,
     pub rhs_evals: u64,
+    /// Where the integration stopped before t1 because the volume off the
+    /// grid reached the [`integrate`] call's `stop_lost_v0` (the state is
+    /// then the solution at that time).
+    pub stopped_at_s: Option<f64>,
 }
 
 /// The stiffness measure Δt · max_i d_i over the *occupied* cells
@@ -64,8 +70,14 @@ pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64, atol: f64) -> 
         .fold(0.0, f64::max)
 }
 
-/// Integrates y' = f(t, y) of `scheme` with β = scale(t) · shape from t0 to t1,
+/// Integrates y' = f(t, y) of `scheme` with β = scale(t) · shape over `span` (t0..t1),
 /// overwriting `y`.
+///
+/// With `stop_lost_v0`, the integration stops where the volume carried
+/// off the grid (the state's last component, in V0) reaches that value: a
+/// root of the integrator (diffsol's event location), so the stop time
+/// is found to the integrator's tolerance however long the interval, and
+/// `y` is the solution there ([`Steps::stopped_at_s`]).
 ///
 /// Auto starts with BDF when the interval is stiff at its start, else with
 /// Tsit45; stiffness can also appear within the interval (a method that
@@ -76,14 +88,16 @@ pub fn integrate(
     scheme: &Scheme,
     scale: &dyn Fn(f64) -> f64,
     y: &mut [f64],
-    t0: f64,
-    t1: f64,
+    span: std::ops::Range<f64>,
     tol: Tolerances,
     integrator: Integrator,
+    stop_lost_v0: Option<f64>,
 ) -> Result<Steps, String> {
+    let (t0, t1) = (span.start, span.end);
     let y0 = y.to_vec();
+    let stop = stop_lost_v0.unwrap_or(f64::INFINITY);
     let go = |which: Integrator, max_steps: usize, y: &mut [f64]| {
-        run(scheme, scale, &y0, y, t0, t1, tol, which, max_steps)
+        run(scheme, scale, &y0, y, t0, t1, tol, which, max_steps, stop)
     };
     match integrator {
         Integrator::Auto => {
@@ -122,35 +136,25 @@ fn run(
     tol: Tolerances,
     chosen: Integrator,
     max_steps: usize,
+    stop_lost_v0: f64,
 ) -> Result<Steps, Failure> {
     let n = scheme.state_len();
-    let work = RefCell::new((vec![0.0; 2 * scheme.cells()], vec![0.0; n], vec![0.0; n]));
+    // changes sign where the volume off the grid reaches the limit
+    let root = |x: &[f64], _p: &[f64], _t: f64, out: &mut [f64]| {
+        out[0] = stop_lost_v0 - x[n - 1];
+    };
+    let work = RefCell::new((
+        vec![0.0; 2 * scheme.cells()],
+        vec![0.0; scheme.jvp_work_len()],
+    ));
     let evals = Cell::new(0u64);
     let f = |x: &[f64], _p: &[f64], t: f64, out: &mut [f64]| {
         evals.set(evals.get() + 1);
-        let mut w = work.borrow_mut();
-        scheme.eval(scale(t), x, out, &mut w.0);
+        scheme.eval(scale(t), x, out, &mut work.borrow_mut().0);
     };
     let jvp = |x: &[f64], _p: &[f64], t: f64, v: &[f64], out: &mut [f64]| {
-        evals.set(evals.get() + 2);
-        let mut w = work.borrow_mut();
-        let (ca, shifted, base) = &mut *w;
-        let vnorm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
-        if vnorm == 0.0 {
-            out.fill(0.0);
-            return;
-        }
-        let xnorm = x.iter().map(|a| a * a).sum::<f64>().sqrt();
-        let eps = f64::EPSILON.sqrt() * (1.0 + xnorm) / vnorm;
-        for i in 0..x.len() {
-            shifted[i] = x[i] + eps * v[i];
-        }
-        let s = scale(t);
-        scheme.eval(s, x, base, ca);
-        scheme.eval(s, shifted, out, ca);
-        for i in 0..out.len() {
-            out[i] = (out[i] - base[i]) / eps;
-        }
+        evals.set(evals.get() + scheme.jvp_passes());
+        scheme.jvp(scale(t), x, v, out, &mut work.borrow_mut().1);
     };
     let fail = |e: String, out_of_steps: bool| Failure(e, out_of_steps, evals.get());
     let mut problem = OdeBuilder::<NalgebraMat<f64>>::new()
@@ -158,6 +162,7 @@ fn run(
         .rtol(tol.rtol)
         .atol([tol.atol])
         .rhs_implicit(f, jvp)
+        .root(root, 1)
         .init(
             |_p: &[f64], _t: f64, out: &mut [f64]| out.copy_from_slice(y0),
             n,
@@ -165,20 +170,18 @@ fn run(
         .build()
         .map_err(|e| fail(e.to_string(), false))?;
     problem.ode_options.max_number_timesteps = max_steps;
-    let stats = match chosen {
+    let (stats, stopped_at_s) = match chosen {
         Integrator::Tsit45 => {
             let mut s = problem.tsit45().map_err(|e| fail(e.to_string(), false))?;
-            run_to(&mut s, t1, max_steps).map_err(|(e, out)| fail(e, out))?;
-            y.copy_from_slice(&s.state().y.clone_as_vec());
-            s.get_statistics().clone()
+            let stopped = run_to(&mut s, t1, max_steps, y).map_err(|(e, out)| fail(e, out))?;
+            (s.get_statistics().clone(), stopped)
         }
         _ => {
             let mut s = problem
                 .bdf::<NalgebraLU<f64>>()
                 .map_err(|e| fail(e.to_string(), false))?;
-            run_to(&mut s, t1, max_steps).map_err(|(e, out)| fail(e, out))?;
-            y.copy_from_slice(&s.state().y.clone_as_vec());
-            s.get_statistics().clone()
+            let stopped = run_to(&mut s, t1, max_steps, y).map_err(|(e, out)| fail(e, out))?;
+            (s.get_statistics().clone(), stopped)
         }
     };
     Ok(Steps {
@@ -186,6 +189,7 @@ fn run(
         steps: stats.number_of_steps as u64,
         rejected: stats.number_of_error_test_failures as u64,
         rhs_evals: evals.get(),
+        stopped_at_s,
     })
 }
 
@@ -209,9 +213,17 @@ fn interrupted() -> bool {
         .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
 }
 
-fn run_to<'a, Eqn, S>(s: &mut S, t1: f64, max_steps: usize) -> Result<(), (String, bool)>
+/// Steps `s` to `t1` (or to its root) and writes the state there into
+/// `y`; returns the root's time if it stopped there.
+fn run_to<'a, Eqn, S>(
+    s: &mut S,
+    t1: f64,
+    max_steps: usize,
+    y: &mut [f64],
+) -> Result<Option<f64>, (String, bool)>
 where
     Eqn: diffsol::OdeEquations<T = f64> + 'a,
+    Eqn::V: Vector<T = f64>,
     S: OdeSolverMethod<'a, Eqn>,
 {
     s.set_stop_time(t1).map_err(|e| (e.to_string(), false))?;
@@ -220,7 +232,17 @@ where
             return Err((format!("{INTERRUPTED} at t = {}", s.state().t), false));
         }
         match s.step() {
-            Ok(OdeSolverStopReason::TstopReached) => return Ok(()),
+            Ok(OdeSolverStopReason::TstopReached) => {
+                y.copy_from_slice(&s.state().y.clone_as_vec());
+                return Ok(None);
+            }
+            Ok(OdeSolverStopReason::RootFound(t_root, _)) => {
+                let at = s
+                    .interpolate(t_root)
+                    .map_err(|e| (format!("{e} at t = {t_root}"), false))?;
+                y.copy_from_slice(&at.clone_as_vec());
+                return Ok(Some(t_root));
+            }
             Ok(_) => {}
             Err(e) => {
                 let steps = s.get_statistics().number_of_steps;

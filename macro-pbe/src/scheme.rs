@@ -112,26 +112,109 @@ impl Scheme {
         if scale == 0.0 {
             return;
         }
-        let inv_v0 = 1.0 / self.grid.v0_m3;
+        let (births, volumes) = work[..2 * n].split_at_mut(n);
+        let mut lost = self.sweep(
+            |j| Some(scale * y[j]).filter(|&a| a != 0.0),
+            |a, k, w| a * w * y[k],
+            dy,
+            births,
+            volumes,
+        );
+        if self.method == Method::CellAverage {
+            lost += crate::cell_average::distribute(&self.grid, births, volumes, dy);
+        }
+        dy[n] = lost * (1.0 / self.grid.v0_m3);
+    }
+
+    /// Entries of `work` that [`Scheme::jvp`] needs.
+    pub fn jvp_work_len(&self) -> usize {
+        5 * self.cells() + 1
+    }
+
+    /// Passes over the pair table one [`Scheme::jvp`] makes (cell average
+    /// needs the state's own births to choose each cell's partners).
+    pub fn jvp_passes(&self) -> u64 {
+        if self.method == Method::CellAverage {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// The exact Jacobian-vector product J(y)·v of [`Scheme::eval`]: each
+    /// pair's rate scale · w N_j N_k is bilinear, so its derivative along v
+    /// is scale · w (N_j v_k + v_j N_k), placed as the rate is; cell
+    /// average's placement is linear in each cell's birth count and volume
+    /// once the state has chosen the partner pivots
+    /// ([`crate::cell_average::distribute_linearised`]). `work` must have
+    /// [`Scheme::jvp_work_len`] entries.
+    pub fn jvp(&self, scale: f64, y: &[f64], v: &[f64], out: &mut [f64], work: &mut [f64]) {
+        let n = self.cells();
+        out.fill(0.0);
+        if scale == 0.0 {
+            return;
+        }
+        let (base, rest) = work.split_at_mut(2 * n);
+        let (births, volumes) = base.split_at_mut(n);
+        let (delta, scratch) = rest.split_at_mut(2 * n);
+        let (dbirths, dvolumes) = delta.split_at_mut(n);
+        let mut lost = self.sweep(
+            |j| {
+                let (a, b) = (scale * y[j], scale * v[j]);
+                (a != 0.0 || b != 0.0).then_some((a, b))
+            },
+            |(a, b), k, w| w * (a * v[k] + b * y[k]),
+            out,
+            dbirths,
+            dvolumes,
+        );
+        if self.method == Method::CellAverage {
+            self.sweep(
+                |j| Some(scale * y[j]).filter(|&a| a != 0.0),
+                |a, k, w| a * w * y[k],
+                &mut scratch[..n + 1],
+                births,
+                volumes,
+            );
+            lost += crate::cell_average::distribute_linearised(
+                &self.grid, births, volumes, dbirths, dvolumes, out,
+            );
+        }
+        out[n] = lost * (1.0 / self.grid.v0_m3);
+    }
+
+    /// One pass over the pair table: each pair's rate `rate(row(j), k, w_jk)`
+    /// is a death in j and in k and a birth placed by the method (CA's
+    /// births summed into `births` and `volumes`, placed by the caller).
+    /// Returns the volume rate leaving the grid, m³/s. Rows whose `row` is
+    /// `None` (empty cells, most of a grid early on) are skipped; the table
+    /// is row-major (j, then k ≥ j), so row j's deaths accumulate in a
+    /// register.
+    #[inline(always)]
+    fn sweep<R: Copy>(
+        &self,
+        row: impl Fn(usize) -> Option<R>,
+        rate: impl Fn(R, usize, f64) -> f64,
+        dy: &mut [f64],
+        births: &mut [f64],
+        volumes: &mut [f64],
+    ) -> f64 {
+        let n = self.cells();
         let mut lost = 0.0;
-        // The table is row-major (j, then k ≥ j): row j's deaths accumulate
-        // in a register, and empty rows (most of a grid early on) are skipped.
-        let (births, volumes) = work.split_at_mut(n);
         if self.method == Method::CellAverage {
             births.fill(0.0);
             volumes.fill(0.0);
         }
         let mut p = 0;
         for j in 0..n {
-            let row = n - j;
-            let yj = scale * y[j];
-            if yj == 0.0 {
-                p += row;
+            let len = n - j;
+            let Some(a) = row(j) else {
+                p += len;
                 continue;
-            }
+            };
             let mut dj = 0.0;
             for k in j..n {
-                let r = yj * self.w[p] * y[k];
+                let r = rate(a, k, self.w[p]);
                 dj += r;
                 dy[k] -= r;
                 let d = self.dest[p];
@@ -151,9 +234,79 @@ impl Scheme {
             }
             dy[j] -= dj;
         }
-        if self.method == Method::CellAverage {
-            lost += crate::cell_average::distribute(&self.grid, births, volumes, dy);
+        lost
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The right-hand side is quadratic in the state (cell average's
+    /// placement piecewise linear, its pieces fixed by the state), so a
+    /// central difference f(y + h v) − f(y − h v) = 2h J(y) v holds to
+    /// round-off: the Jacobian-vector product must equal it to 1e-9 of
+    /// the products' size, for every method, with states that hold
+    /// negative numbers.
+    #[test]
+    fn the_jacobian_vector_product_is_exact() {
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (method, grid) in [
+            (Method::ExactDiscrete, Grid::uniform(30, 1e-9).unwrap()),
+            (
+                Method::FixedPivot,
+                Grid::geometric(25, 2f64.sqrt(), 1e-9).unwrap(),
+            ),
+            (
+                Method::CellAverage,
+                Grid::geometric(25, 2f64.sqrt(), 1e-9).unwrap(),
+            ),
+            (Method::CellAverage, Grid::uniform(30, 1e-9).unwrap()),
+        ] {
+            let n = grid.cells();
+            let scheme = Scheme::new(method, grid, Shape::Shear).unwrap();
+            for trial in 0..5 {
+                let y: Vec<f64> = (0..=n)
+                    .map(|i| {
+                        if i == n {
+                            0.0
+                        } else {
+                            1e3 * rnd() - if trial > 2 { 50.0 } else { 0.0 }
+                        }
+                    })
+                    .collect();
+                let v: Vec<f64> = (0..=n).map(|_| rnd() - 0.5).collect();
+                let mut jv = vec![0.0; n + 1];
+                let mut work = vec![0.0; scheme.jvp_work_len()];
+                scheme.jvp(1e-3, &y, &v, &mut jv, &mut work);
+                // exact for a quadratic whatever h: a large one keeps
+                // the difference clear of cancellation
+                let h = 0.1;
+                let mut at = |sign: f64| {
+                    let z: Vec<f64> = y.iter().zip(&v).map(|(a, b)| a + sign * h * b).collect();
+                    let mut f = vec![0.0; n + 1];
+                    scheme.eval(1e-3, &z, &mut f, &mut work);
+                    f
+                };
+                let (plus, minus) = (at(1.0), at(-1.0));
+                // the cells' numbers, and the lost volume (in V0) apart
+                let size = jv[..n].iter().map(|a| a.abs()).fold(0.0, f64::max);
+                for i in 0..=n {
+                    let fd = (plus[i] - minus[i]) / (2.0 * h);
+                    let scale = if i < n { size } else { jv[n].abs() };
+                    assert!(
+                        (fd - jv[i]).abs() <= 1e-9 * scale,
+                        "{method:?} trial {trial} component {i}: J·v {} against central difference {fd}",
+                        jv[i]
+                    );
+                }
+            }
         }
-        dy[n] = lost * inv_v0;
     }
 }

@@ -142,6 +142,13 @@ pub struct SolverState {
     pub initial_volume_m3: f64,
 }
 
+/// One integration over an interval: its statistics, and where it
+/// stopped early (the volume off the grid reached the limit given).
+struct IntervalRun {
+    stats: SolverStats,
+    stopped_at_s: Option<f64>,
+}
+
 /// The macro solver's state.
 pub struct PbeSolver {
     config: SolverConfig,
@@ -263,23 +270,42 @@ impl PbeSolver {
         let saved = self.y.clone();
         let mut wasted = 0u64;
         loop {
-            let lost_before = self.y[self.scheme.cells()];
-            let mut stats = self.integrate_interval(t1_s, rate)?;
-            let newly_lost = (self.y[self.scheme.cells()] - lost_before) * self.scheme.grid.v0_m3
-                / self.initial_volume_m3;
             let cells = self.scheme.cells();
             let room = self.growth_room();
-            if newly_lost > GROW_AT_LOST_FRACTION && room > cells {
-                wasted += stats.rhs_evals;
-                self.y = saved.clone();
-                self.grow((2 * cells).min(room))?;
-                continue;
+            // the thresholds in the state's unit (V0) for the integrator's
+            // event: where the run fails, and where a grid that can grow does
+            let per_v0 = self.initial_volume_m3 / self.scheme.grid.v0_m3;
+            let fail_at = self.config.max_lost_volume_fraction * per_v0;
+            let grow_at = self.y[cells] + GROW_AT_LOST_FRACTION * per_v0;
+            let can_grow = room > cells;
+            let stop = if can_grow {
+                fail_at.min(grow_at)
+            } else {
+                fail_at
+            };
+            let mut stats = self.integrate_interval(t1_s, rate, stop)?;
+            if let Some(t_stop) = stats.stopped_at_s {
+                if can_grow {
+                    wasted += stats.stats.rhs_evals;
+                    self.y = saved.clone();
+                    self.grow((2 * cells).min(room))?;
+                    continue;
+                }
+                // the limit is crossed at t_stop: stop there, whatever
+                // the interval's length
+                self.t_s = t_stop;
+                return Err(SolveError::VolumeLost {
+                    t_s: t_stop,
+                    percent: 100.0 * self.volume_lost_m3() / self.initial_volume_m3,
+                    cells,
+                    limit_percent: 100.0 * self.config.max_lost_volume_fraction,
+                });
             }
-            stats.rhs_evals += wasted;
+            stats.stats.rhs_evals += wasted;
             self.t_s = t1_s;
             self.check_state()?;
-            stats.wall_s = started.elapsed().as_secs_f64();
-            return Ok(stats);
+            stats.stats.wall_s = started.elapsed().as_secs_f64();
+            return Ok(stats.stats);
         }
     }
 
@@ -320,15 +346,25 @@ impl PbeSolver {
         Ok(())
     }
 
-    /// One integration over [t, t1) on the current grid, without the checks.
-    fn integrate_interval(&mut self, t1_s: f64, rate: Rate) -> Result<SolverStats, SolveError> {
+    /// One integration over [t, t1) on the current grid, without the
+    /// checks; it stops early where the volume off the grid reaches
+    /// `stop_lost_v0` (in V0).
+    fn integrate_interval(
+        &mut self,
+        t1_s: f64,
+        rate: Rate,
+        stop_lost_v0: f64,
+    ) -> Result<IntervalRun, SolveError> {
         let t0 = self.t_s;
-        let mut stats = SolverStats {
-            method: format!("{}/{}", self.config.label(), self.config.integrator.name()),
-            steps: 0,
-            rejected_steps: 0,
-            rhs_evals: 0,
-            wall_s: 0.0,
+        let mut out = IntervalRun {
+            stats: SolverStats {
+                method: format!("{}/{}", self.config.label(), self.config.integrator.name()),
+                steps: 0,
+                rejected_steps: 0,
+                rhs_evals: 0,
+                wall_s: 0.0,
+            },
+            stopped_at_s: None,
         };
         if rate.scale(t0) != 0.0 || rate.scale(t1_s) != 0.0 {
             let scale = |t: f64| rate.scale(t);
@@ -336,22 +372,23 @@ impl PbeSolver {
                 &self.scheme,
                 &scale,
                 &mut self.y,
-                t0,
-                t1_s,
+                t0..t1_s,
                 self.config.tol,
                 self.config.integrator,
+                Some(stop_lost_v0),
             )
             .map_err(|detail| SolveError::Integration {
                 t0_s: t0,
                 t1_s,
                 detail,
             })?;
-            stats.method = format!("{}/{}", self.config.label(), steps.integrator.name());
-            stats.steps = steps.steps;
-            stats.rejected_steps = steps.rejected;
-            stats.rhs_evals = steps.rhs_evals;
+            out.stats.method = format!("{}/{}", self.config.label(), steps.integrator.name());
+            out.stats.steps = steps.steps;
+            out.stats.rejected_steps = steps.rejected;
+            out.stats.rhs_evals = steps.rhs_evals;
+            out.stopped_at_s = steps.stopped_at_s;
         }
-        Ok(stats)
+        Ok(out)
     }
 
     /// Integrates over a kernel update's interval [t0, t1) with the shear

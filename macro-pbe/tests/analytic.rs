@@ -166,33 +166,92 @@ fn product_kernel_moments_before_gelation() {
 }
 
 /// Past the gel time a finite grid cannot keep μ1: every method must stop
-/// with the volume-lost error instead of returning numbers.
+/// with the volume-lost error instead of returning numbers, near t_g, and
+/// cheaply, on a grid of 56 cells and on one of 80 (√2 ratio: the last
+/// pivot 2^39.5 V0, whose cells' loss rates are ~10^9 1/s). On the 80-cell
+/// grid, with a forward-difference Jacobian, cell average's BDF ran out of
+/// 200 000 steps (1.9 million right-hand sides, blaming the explicit
+/// method) and fixed pivot's failed Newton at 0.88 t_g after 19 million;
+/// with the exact Jacobian both stop at the limit within ~12 000.
 #[test]
 fn past_the_gel_time_every_method_says_so() {
+    for cells in [56, 80] {
+        for method in [Method::CellAverage, Method::FixedPivot] {
+            let (mut s, rate, m) = product_solver(method, cells);
+            let tg = 1.0 / m[2];
+            let (mut t, mut rhs) = (0.0, 0);
+            let err = loop {
+                t += 0.1 * tg;
+                match s.advance_to(t, rate) {
+                    Ok(stats) if t < 5.0 * tg => rhs += stats.rhs_evals,
+                    Ok(_) => panic!("{method:?}: no failure reported by 5 t_g"),
+                    Err(e) => break e,
+                }
+            };
+            let SolveError::VolumeLost { t_s, .. } = err else {
+                panic!("{method:?} on {cells} cells: {err}");
+            };
+            assert!(
+                t_s > 0.9 * tg && t_s < 1.1 * tg,
+                "{method:?} on {cells} cells: stopped at {} t_g: {err}",
+                t_s / tg
+            );
+            assert!(
+                rhs < 50_000,
+                "{method:?} on {cells} cells: {rhs} right-hand sides"
+            );
+            eprintln!(
+                "{method:?} on {cells} cells: stopped at {:.4} t_g after {rhs} right-hand sides",
+                t_s / tg
+            );
+        }
+    }
+}
+
+/// The gelation stop does not depend on how often the solver is fed:
+/// with windows of 0.5 t_g or of 0.01 t_g, each method stops where the
+/// lost volume crosses the limit (0.1 %), at the same time to 1e-4 t_g,
+/// and reports the limit, not what a long window carried past it. (Checked
+/// only at each window's end, the long windows stopped FP at 1.0 t_g with
+/// 2.9 % gone and CA at 1.5 t_g with 23 % gone; the short ones CA at
+/// 1.01 t_g with 0.30 %. Now: FP at 0.9253 t_g, CA at 1.0045 t_g.)
+#[test]
+fn the_gelation_stop_is_where_the_limit_is_crossed_whatever_the_window() {
     for method in [Method::CellAverage, Method::FixedPivot] {
-        let (mut s, rate, m) = product_solver(method, 56);
-        let tg = 1.0 / m[2];
-        let mut t = 0.0;
-        let err = loop {
-            t += 0.1 * tg;
-            match s.advance_to(t, rate) {
-                Ok(_) if t < 5.0 * tg => continue,
-                Ok(_) => panic!("{method:?}: no failure reported by 5 t_g"),
-                Err(e) => break e,
+        let stop = |window_tg: f64| {
+            let (mut s, rate, m) = product_solver(method, 56);
+            let tg = 1.0 / m[2];
+            let mut t = 0.0;
+            loop {
+                t += window_tg * tg;
+                match s.advance_to(t, rate) {
+                    Ok(_) if t < 5.0 * tg => continue,
+                    Ok(_) => panic!("{method:?}: no failure reported by 5 t_g"),
+                    Err(SolveError::VolumeLost {
+                        t_s,
+                        percent,
+                        limit_percent,
+                        ..
+                    }) => break (t_s / tg, percent, limit_percent),
+                    Err(e) => panic!("{method:?}: {e}"),
+                }
             }
         };
+        let (long, short) = (stop(0.5), stop(0.01));
+        eprintln!("{method:?}: windows of 0.5 t_g stop at {long:?}, of 0.01 t_g at {short:?}");
         assert!(
-            matches!(
-                err,
-                SolveError::VolumeLost { .. } | SolveError::Integration { .. }
-            ),
-            "{method:?}: {err}"
+            (long.0 - short.0).abs() < 1e-4,
+            "{method:?}: stops at {} and {} t_g",
+            long.0,
+            short.0
         );
-        assert!(
-            t > 0.9 * tg,
-            "{method:?}: failed at t = {t} before t_g = {tg}: {err}"
-        );
-        eprintln!("{method:?}: stopped at t = {t:.3} (t_g = {tg:.3}): {err}");
+        for (t, percent, limit) in [long, short] {
+            assert!(t > 0.9 && t < 1.1, "{method:?}: stop at {t} t_g");
+            assert!(
+                (percent - limit).abs() < 1e-3 * limit,
+                "{method:?}: {percent} % lost at the stop, limit {limit} %"
+            );
+        }
     }
 }
 
