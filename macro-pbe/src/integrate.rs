@@ -81,9 +81,13 @@ pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64, atol: f64) -> 
 ///
 /// Auto starts with BDF when the interval is stiff at its start, else with
 /// Tsit45; stiffness can also appear within the interval (a method that
-/// spreads newborns into the grid's far, fast cells, as fixed pivot does), so
-/// a Tsit45 run that needs more than [`AUTO_SWITCH`] steps is abandoned and
-/// the interval is redone with BDF (the wasted work is counted).
+/// spreads newborns into the grid's far, fast cells, as fixed pivot does),
+/// so after 30, 300, 3000, … steps Tsit45's step h is held against the
+/// Jacobian's spectral radius ρ ([`spectral_radius`]): h ρ above
+/// [`STABILITY_BOUND`] means the step is held by stability, not accuracy,
+/// and the interval is redone with BDF (the wasted work is counted). A
+/// run that needs many small steps for accuracy alone (a tight tolerance)
+/// stays explicit.
 pub fn integrate(
     scheme: &Scheme,
     scale: &dyn Fn(f64) -> f64,
@@ -96,36 +100,64 @@ pub fn integrate(
     let (t0, t1) = (span.start, span.end);
     let y0 = y.to_vec();
     let stop = stop_lost_v0.unwrap_or(f64::INFINITY);
-    let go = |which: Integrator, max_steps: usize, y: &mut [f64]| {
-        run(scheme, scale, &y0, y, t0, t1, tol, which, max_steps, stop)
+    let go = |which: Integrator, auto: bool, y: &mut [f64]| {
+        run(scheme, scale, &y0, y, t0, t1, tol, which, auto, stop)
     };
     match integrator {
         Integrator::Auto => {
             let s = scale(t0).abs().max(scale(t1).abs());
             if stiffness(scheme, s, y, t1 - t0, tol.atol) > STIFF {
-                return go(Integrator::Bdf, MAX_STEPS, y).map_err(|e| e.0);
+                return go(Integrator::Bdf, false, y).map_err(|e| e.0);
             }
-            match go(Integrator::Tsit45, AUTO_SWITCH, y) {
+            match go(Integrator::Tsit45, true, y) {
                 Ok(steps) => Ok(steps),
                 Err(Failure(_, true, wasted)) => {
-                    let mut steps = go(Integrator::Bdf, MAX_STEPS, y).map_err(|e| e.0)?;
+                    let mut steps = go(Integrator::Bdf, false, y).map_err(|e| e.0)?;
                     steps.rhs_evals += wasted;
                     Ok(steps)
                 }
                 Err(e) => Err(e.0),
             }
         }
-        chosen => go(chosen, MAX_STEPS, y).map_err(|e| e.0),
+        chosen => go(chosen, false, y).map_err(|e| e.0),
     }
 }
 
-/// Auto gives up on Tsit45 for an interval after this many steps.
-pub const AUTO_SWITCH: usize = 300;
+/// Auto's explicit step is held by stability when h ρ exceeds this: Tsit45's
+/// stability region reaches |hλ| ≈ 3.3 on the negative real axis, and an
+/// accuracy-limited step sits well inside it.
+pub const STABILITY_BOUND: f64 = 2.0;
+
+/// The spectral radius of the Jacobian at `y` (β = scale · shape), by 15
+/// power iterations with the exact J·v from a fixed start: the rate of
+/// the fastest mode an explicit step must resolve. Returns it with the
+/// passes over the pair table spent.
+pub fn spectral_radius(scheme: &Scheme, scale: f64, y: &[f64]) -> (f64, u64) {
+    const ITERATIONS: u64 = 15;
+    let n = y.len();
+    let mut v: Vec<f64> = (0..n).map(|i| 1.0 + 0.5 * (i as f64).sin()).collect();
+    let mut w = vec![0.0; n];
+    let mut work = vec![0.0; scheme.jvp_work_len()];
+    let mut rho = 0.0;
+    for _ in 0..ITERATIONS {
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            break;
+        }
+        v.iter_mut().for_each(|a| *a /= norm);
+        scheme.jvp(scale, y, &v, &mut w, &mut work);
+        rho = w.iter().map(|a| a * a).sum::<f64>().sqrt();
+        std::mem::swap(&mut v, &mut w);
+    }
+    (rho, ITERATIONS * scheme.jvp_passes())
+}
 
 /// Why a run failed, whether it ran out of steps, and the RHS evaluations spent.
 struct Failure(String, bool, u64);
 
 #[allow(clippy::too_many_arguments)]
+/// One integration with the integrator `chosen`; `auto` watches an
+/// explicit run for stiffness.
 fn run(
     scheme: &Scheme,
     scale: &dyn Fn(f64) -> f64,
@@ -135,9 +167,10 @@ fn run(
     t1: f64,
     tol: Tolerances,
     chosen: Integrator,
-    max_steps: usize,
+    auto: bool,
     stop_lost_v0: f64,
 ) -> Result<Steps, Failure> {
+    let max_steps = MAX_STEPS;
     let n = scheme.state_len();
     // changes sign where the volume off the grid reaches the limit
     let root = |x: &[f64], _p: &[f64], _t: f64, out: &mut [f64]| {
@@ -156,6 +189,13 @@ fn run(
         evals.set(evals.get() + scheme.jvp_passes());
         scheme.jvp(scale(t), x, v, out, &mut work.borrow_mut().1);
     };
+    // auto's explicit run: whether its step h at (t, y) is held by stability
+    let held_by_stability = |y: &[f64], t: f64, h: f64| {
+        let (rho, passes) = spectral_radius(scheme, scale(t), y);
+        evals.set(evals.get() + passes);
+        h.abs() * rho > STABILITY_BOUND
+    };
+    let check: Option<&StiffTest> = auto.then_some(&held_by_stability);
     let fail = |e: String, out_of_steps: bool| Failure(e, out_of_steps, evals.get());
     let mut problem = OdeBuilder::<NalgebraMat<f64>>::new()
         .t0(t0)
@@ -173,14 +213,16 @@ fn run(
     let (stats, stopped_at_s) = match chosen {
         Integrator::Tsit45 => {
             let mut s = problem.tsit45().map_err(|e| fail(e.to_string(), false))?;
-            let stopped = run_to(&mut s, t1, max_steps, y).map_err(|(e, out)| fail(e, out))?;
+            let stopped =
+                run_to(&mut s, t1, max_steps, y, check).map_err(|(e, out)| fail(e, out))?;
             (s.get_statistics().clone(), stopped)
         }
         _ => {
             let mut s = problem
                 .bdf::<NalgebraLU<f64>>()
                 .map_err(|e| fail(e.to_string(), false))?;
-            let stopped = run_to(&mut s, t1, max_steps, y).map_err(|(e, out)| fail(e, out))?;
+            let stopped =
+                run_to(&mut s, t1, max_steps, y, check).map_err(|(e, out)| fail(e, out))?;
             (s.get_statistics().clone(), stopped)
         }
     };
@@ -213,13 +255,19 @@ fn interrupted() -> bool {
         .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
 }
 
+/// Whether an explicit step h at (y, t) is held by stability: (y, t, h).
+type StiffTest<'a> = dyn Fn(&[f64], f64, f64) -> bool + 'a;
+
 /// Steps `s` to `t1` (or to its root) and writes the state there into
-/// `y`; returns the root's time if it stopped there.
+/// `y`; returns the root's time if it stopped there. With `stiff`, after
+/// 30, 300, 3000, … steps the run gives up (as if out of steps) when
+/// `stiff(y, t, h)` says its step is held by stability.
 fn run_to<'a, Eqn, S>(
     s: &mut S,
     t1: f64,
     max_steps: usize,
     y: &mut [f64],
+    stiff: Option<&StiffTest>,
 ) -> Result<Option<f64>, (String, bool)>
 where
     Eqn: diffsol::OdeEquations<T = f64> + 'a,
@@ -227,9 +275,21 @@ where
     S: OdeSolverMethod<'a, Eqn>,
 {
     s.set_stop_time(t1).map_err(|e| (e.to_string(), false))?;
+    let mut next_check = 30;
     loop {
         if interrupted() {
             return Err((format!("{INTERRUPTED} at t = {}", s.state().t), false));
+        }
+        if let Some(stiff) = stiff {
+            let steps = s.get_statistics().number_of_steps;
+            if steps >= next_check {
+                next_check *= 10;
+                let state = s.state();
+                if stiff(&state.y.clone_as_vec(), state.t, state.h) {
+                    let msg = format!("stiff at t = {} after {steps} explicit steps", state.t);
+                    return Err((msg, true));
+                }
+            }
         }
         match s.step() {
             Ok(OdeSolverStopReason::TstopReached) => {

@@ -306,3 +306,76 @@ fn stiffness_explicit_crawls_implicit_does_not_and_auto_chooses_bdf() {
     let (mild, _) = run(Integrator::Auto, 1e-6);
     assert!(mild.method.ends_with("/tsit45"), "{}", mild.method);
 }
+
+/// `auto` chooses by stiffness, not by step count: a non-stiff run that
+/// needs many steps for accuracy alone (constant kernel, exact discrete,
+/// rtol 1e-13) stays explicit and costs about what Tsit45 alone costs
+/// (with a 300-step rule it went to BDF: 51.5 s against 2.4 s), and fixed
+/// pivot on the sum kernel, stiff from the grid's far cells, goes to BDF
+/// early (with that rule: 2368 right-hand sides, 392 for BDF alone).
+#[test]
+fn auto_chooses_by_stiffness_not_by_step_count() {
+    let run = |p: Problem, mut c: SolverConfig, integrator| {
+        c.integrator = integrator;
+        solve(p, c).unwrap()
+    };
+    // constant kernel, 1000 monomers, β0 = 2e-3, to τ = 40
+    let discrete = |integrator| {
+        let mut c = config(Method::ExactDiscrete, GridChoice::Uniform, 400, 1.0, 1e-13);
+        c.tol.atol = 1e-13;
+        c.integrator = integrator;
+        let mut n = vec![0.0; 400];
+        n[0] = 1000.0;
+        let mut s = PbeSolver::from_numbers(c, Shape::Constant, 1.0, 0.0, &n).unwrap();
+        let rate = Rate {
+            k0: K0Model::constant(1.0),
+            coefficient: 2e-3,
+            bed_volume_m3: 1.0,
+        };
+        let stats = s.advance_to(20.0, rate).unwrap();
+        let exact10 = exact::constant_discrete(10, 1000.0, 2e-3, 20.0);
+        assert!(
+            (s.numbers()[9] - exact10).abs() < 1e-9 * exact10,
+            "N_10 {} against {exact10}",
+            s.numbers()[9]
+        );
+        stats
+    };
+    let (explicit, auto) = (discrete(Integrator::Tsit45), discrete(Integrator::Auto));
+    eprintln!(
+        "discrete rtol 1e-13: tsit45 {} steps {} rhs; auto {} {} rhs",
+        explicit.steps, explicit.rhs_evals, auto.method, auto.rhs_evals
+    );
+    assert!(
+        explicit.steps > 300,
+        "the check needs a long explicit run: {} steps",
+        explicit.steps
+    );
+    assert!(auto.method.ends_with("tsit45"), "{}", auto.method);
+    assert!(
+        auto.rhs_evals < explicit.rhs_evals + 100,
+        "{} against {}",
+        auto.rhs_evals,
+        explicit.rhs_evals
+    );
+
+    let p = Problem::SumGolovin;
+    let c = geometric(p, Method::FixedPivot, 2.0);
+    let (implicit, auto) = (
+        run(p, c.clone(), Integrator::Bdf),
+        run(p, c, Integrator::Auto),
+    );
+    eprintln!(
+        "FP sum r = 2: bdf {} rhs; auto {} {} rhs",
+        implicit.rhs_evals, auto.integrator, auto.rhs_evals
+    );
+    assert!(auto.integrator.ends_with("bdf"), "{}", auto.integrator);
+    // what auto may waste: 30 explicit steps (7 stages each, the first
+    // shared) and the 15-pass estimate
+    assert!(
+        auto.rhs_evals < implicit.rhs_evals + 30 * 7 + 15 + 100,
+        "{} against {}",
+        auto.rhs_evals,
+        implicit.rhs_evals
+    );
+}
