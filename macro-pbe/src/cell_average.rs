@@ -28,7 +28,7 @@
 //! with the partners the state chose, to the derivatives of B and V
 //! ([`distribute_linearised`], for the integrator's Jacobian).
 
-use crate::grid::{Grid, GridKind};
+use crate::grid::Grid;
 
 /// Adds the cell-average birth term to `dy`; returns the volume rate (m³/s)
 /// carried off the grid.
@@ -51,10 +51,7 @@ pub(crate) fn distribute_linearised(
 ) -> f64 {
     let x = &grid.pivots;
     let n = x.len();
-    let beyond = match grid.kind {
-        GridKind::Uniform => x[n - 1] + grid.v0_m3,
-        GridKind::Geometric { ratio } => x[n - 1] * ratio,
-    };
+    let beyond = grid.beyond();
     let mut lost = 0.0;
     for i in 0..n {
         let (b, v) = (births[i], volumes[i]);

@@ -86,6 +86,17 @@ impl Grid {
         Some(i - 1)
     }
 
+    /// The pivot the grid would have next (x_I + V0 on a uniform grid,
+    /// r x_I on a geometric one): where the methods' lever rule sends the
+    /// share of a newborn past the last pivot, which leaves the grid.
+    pub fn beyond(&self) -> f64 {
+        let last = *self.pivots.last().unwrap();
+        match self.kind {
+            GridKind::Uniform => last + self.v0_m3,
+            GridKind::Geometric { ratio } => last * ratio,
+        }
+    }
+
     /// Whether pivots are the integer classes k·V0 (so that class sums land on pivots).
     pub fn is_integer_classes(&self) -> bool {
         matches!(self.kind, GridKind::Uniform)

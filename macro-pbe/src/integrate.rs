@@ -319,3 +319,84 @@ where
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+    use crate::kernels::Shape;
+    use crate::scheme::Method;
+
+    /// Monodisperse N0 under the constant kernel β: J's eigenvalues are
+    /// −2βN0 (the monomers) and −βN0 (every other class, swept by the
+    /// monomers). J is not normal, so 15 power iterations give an
+    /// estimate, within 5 % here: the decision needs its order, not its
+    /// digits.
+    #[test]
+    fn the_spectral_radius_is_the_fastest_rate() {
+        let scheme = Scheme::new(
+            Method::ExactDiscrete,
+            Grid::uniform(20, 1.0).unwrap(),
+            Shape::Constant,
+        )
+        .unwrap();
+        let mut y = vec![0.0; 21];
+        y[0] = 500.0;
+        let (rho, passes) = spectral_radius(&scheme, 2e-3, &y);
+        assert!((rho - 2.0 * 2e-3 * 500.0).abs() < 0.05 * rho, "ρ = {rho}");
+        assert_eq!(passes, 15);
+    }
+
+    /// Stiffness the start rule cannot see: K0(t) ∝ t (10 − t), a quadratic
+    /// fit that is zero at both ends of the interval, so the start rule
+    /// (which looks at the rate at the ends) says not stiff, while in the
+    /// middle small particles (V0) are swept up by large ones (2^40 V0,
+    /// Brownian kernel) ~10^4 times faster than anything else happens.
+    /// Auto starts explicit, sees h ρ above the bound at a check and
+    /// finishes with BDF, for less than Tsit45 alone costs (it wastes the
+    /// explicit steps taken before the check that sees the stiffness).
+    #[test]
+    fn auto_leaves_an_explicit_run_held_by_stability() {
+        let scheme = Scheme::new(
+            Method::CellAverage,
+            Grid::geometric(56, 2.0, 1.0).unwrap(),
+            Shape::Brownian,
+        )
+        .unwrap();
+        let mut y0 = vec![0.0; 57];
+        y0[0] = 1e3;
+        y0[40] = 1e3;
+        let tol = Tolerances {
+            rtol: 1e-6,
+            atol: 1e-9,
+        };
+        let scale = |t: f64| 5e-5 * t * (10.0 - t) / 25.0;
+        assert_eq!(scale(0.0).max(scale(10.0)), 0.0);
+        let go = |integrator| {
+            let mut y = y0.clone();
+            let steps =
+                integrate(&scheme, &scale, &mut y, 0.0..10.0, tol, integrator, None).unwrap();
+            (steps, y)
+        };
+        let ((explicit, ye), (auto, ya)) = (go(Integrator::Tsit45), go(Integrator::Auto));
+        eprintln!(
+            "K0 zero at both ends: tsit45 {} steps {} rhs; auto {:?} {} rhs",
+            explicit.steps, explicit.rhs_evals, auto.integrator, auto.rhs_evals
+        );
+        assert_eq!(auto.integrator, Integrator::Bdf);
+        assert!(
+            auto.rhs_evals < explicit.rhs_evals,
+            "{} against {}",
+            auto.rhs_evals,
+            explicit.rhs_evals
+        );
+        for i in [0, 40, 41] {
+            assert!(
+                (ya[i] - ye[i]).abs() < 1e-4 * ye[i].abs().max(1.0),
+                "cell {i}: {} against {}",
+                ya[i],
+                ye[i]
+            );
+        }
+    }
+}

@@ -37,7 +37,7 @@ pub struct Scheme {
     pub(crate) v: Vec<f64>,
     /// Exact / FP: lower pivot of the newborn; CA: its cell. OUT: off the grid.
     pub(crate) dest: Vec<u32>,
-    /// FP: fraction to `dest` (the rest to dest + 1). Exact: 1.
+    /// FP: fraction to `dest` (the rest to dest + 1, off the grid past the last pivot). Exact: 1.
     pub(crate) frac: Vec<f64>,
 }
 
@@ -76,7 +76,7 @@ impl Scheme {
                         let i = j + k + 1;
                         if i < n { (i as u32, 1.0) } else { (OUT, 0.0) }
                     }
-                    Method::FixedPivot => crate::fixed_pivot::split(&x, v),
+                    Method::FixedPivot => crate::fixed_pivot::split(&x, s.grid.beyond(), v),
                     Method::CellAverage => (s.grid.cell_of(v).map_or(OUT, |c| c as u32), 0.0),
                 };
                 s.j.push(j as u32);
@@ -200,6 +200,7 @@ impl Scheme {
         volumes: &mut [f64],
     ) -> f64 {
         let n = self.cells();
+        let beyond = self.grid.beyond();
         let mut lost = 0.0;
         if self.method == Method::CellAverage {
             births.fill(0.0);
@@ -227,7 +228,11 @@ impl Scheme {
                     let f = self.frac[p];
                     dy[d as usize] += r * f;
                     if f < 1.0 {
-                        dy[d as usize + 1] += r * (1.0 - f);
+                        if (d as usize) + 1 < n {
+                            dy[d as usize + 1] += r * (1.0 - f);
+                        } else {
+                            lost += r * (1.0 - f) * beyond;
+                        }
                     }
                 }
                 p += 1;

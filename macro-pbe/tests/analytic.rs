@@ -310,15 +310,9 @@ fn stiffness_explicit_crawls_implicit_does_not_and_auto_chooses_bdf() {
 /// `auto` chooses by stiffness, not by step count: a non-stiff run that
 /// needs many steps for accuracy alone (constant kernel, exact discrete,
 /// rtol 1e-13) stays explicit and costs about what Tsit45 alone costs
-/// (with a 300-step rule it went to BDF: 51.5 s against 2.4 s), and fixed
-/// pivot on the sum kernel, stiff from the grid's far cells, goes to BDF
-/// early (with that rule: 2368 right-hand sides, 392 for BDF alone).
+/// (with a 300-step rule it went to BDF: 51.5 s against 2.4 s).
 #[test]
 fn auto_chooses_by_stiffness_not_by_step_count() {
-    let run = |p: Problem, mut c: SolverConfig, integrator| {
-        c.integrator = integrator;
-        solve(p, c).unwrap()
-    };
     // constant kernel, 1000 monomers, β0 = 2e-3, to τ = 40
     let discrete = |integrator| {
         let mut c = config(Method::ExactDiscrete, GridChoice::Uniform, 400, 1.0, 1e-13);
@@ -358,24 +352,72 @@ fn auto_chooses_by_stiffness_not_by_step_count() {
         auto.rhs_evals,
         explicit.rhs_evals
     );
+}
 
-    let p = Problem::SumGolovin;
-    let c = geometric(p, Method::FixedPivot, 2.0);
-    let (implicit, auto) = (
-        run(p, c.clone(), Integrator::Bdf),
-        run(p, c, Integrator::Auto),
-    );
-    eprintln!(
-        "FP sum r = 2: bdf {} rhs; auto {} {} rhs",
-        implicit.rhs_evals, auto.integrator, auto.rhs_evals
-    );
-    assert!(auto.integrator.ends_with("bdf"), "{}", auto.integrator);
-    // what auto may waste: 30 explicit steps (7 stages each, the first
-    // shared) and the 15-pass estimate
-    assert!(
-        auto.rhs_evals < implicit.rhs_evals + 30 * 7 + 15 + 100,
-        "{} against {}",
-        auto.rhs_evals,
-        implicit.rhs_evals
-    );
+/// Fixed pivot's grid end: a newborn past the last pivot is levered
+/// between it and the pivot the grid would have next (that share leaves,
+/// counted), as cell average does. Dropping it whole left the last cell a
+/// loss rate of ~x_I N with no birth to balance it (1.3e5 1/s on the sum
+/// kernel's r = 2 grid, every other cell ~1), and Tsit45 took 26 630 steps
+/// (172 670 right-hand sides) where cell average takes 25. Now fixed pivot
+/// is as cheap as cell average, its error the same as BDF's, its volume
+/// (on the grid plus off it) kept to round-off.
+#[test]
+fn fixed_pivot_at_the_grid_end_is_not_stiff_and_keeps_volume() {
+    for p in [Problem::SumGolovin, Problem::Shear] {
+        for ratio in [2.0, 2f64.sqrt()] {
+            let mut c = geometric(p, Method::FixedPivot, ratio);
+            c.tol = Tolerances {
+                rtol: 1e-6,
+                atol: 1e-9,
+            };
+            let run = |integrator| {
+                let mut c = c.clone();
+                c.integrator = integrator;
+                let grid = c.grid(p.v0()).unwrap();
+                let start: f64 = p
+                    .initial(&grid)
+                    .iter()
+                    .zip(&grid.pivots)
+                    .map(|(n, x)| n * x)
+                    .sum();
+                let mut s =
+                    PbeSolver::from_numbers(c, p.shape(), p.v0(), 0.0, &p.initial(&grid)).unwrap();
+                let stats = s.advance_to(p.t_end(), p.rate()).unwrap();
+                let kept: f64 = s
+                    .numbers()
+                    .iter()
+                    .zip(&s.grid().pivots)
+                    .map(|(n, x)| n * x)
+                    .sum::<f64>()
+                    + s.volume_lost_m3();
+                assert!(
+                    (kept - start).abs() < 1e-12 * start,
+                    "{} r = {ratio}: volume {kept} against {start}",
+                    p.name()
+                );
+                (stats, s.numbers().to_vec())
+            };
+            let ((explicit, ne), (implicit, ni)) = (run(Integrator::Tsit45), run(Integrator::Bdf));
+            eprintln!(
+                "{} r = {ratio:.3}: tsit45 {} steps {} rhs, bdf {} steps",
+                p.name(),
+                explicit.steps,
+                explicit.rhs_evals,
+                implicit.steps
+            );
+            assert!(
+                explicit.steps < 100,
+                "{} r = {ratio}: {} explicit steps",
+                p.name(),
+                explicit.steps
+            );
+            let diff = relative_l1(&ne, &ni);
+            assert!(
+                diff < 1e-4,
+                "{} r = {ratio}: tsit45 and bdf differ by {diff}",
+                p.name()
+            );
+        }
+    }
 }
