@@ -172,7 +172,7 @@ fn product_kernel_moments_before_gelation() {
 /// grid, with a forward-difference Jacobian, cell average's BDF ran out of
 /// 200 000 steps (1.9 million right-hand sides, blaming the explicit
 /// method) and fixed pivot's failed Newton at 0.88 t_g after 19 million;
-/// with the exact Jacobian both stop at the limit within ~12 000.
+/// with the exact Jacobian both stop at the limit within ~2000.
 #[test]
 fn past_the_gel_time_every_method_says_so() {
     for cells in [56, 80] {
@@ -214,7 +214,7 @@ fn past_the_gel_time_every_method_says_so() {
 /// and reports the limit, not what a long window carried past it. (Checked
 /// only at each window's end, the long windows stopped FP at 1.0 t_g with
 /// 2.9 % gone and CA at 1.5 t_g with 23 % gone; the short ones CA at
-/// 1.01 t_g with 0.30 %. Now: FP at 0.9253 t_g, CA at 1.0045 t_g.)
+/// 1.01 t_g with 0.30 %. Now: FP at 0.9261 t_g, CA at 1.0045 t_g.)
 #[test]
 fn the_gelation_stop_is_where_the_limit_is_crossed_whatever_the_window() {
     for method in [Method::CellAverage, Method::FixedPivot] {
