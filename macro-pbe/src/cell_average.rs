@@ -36,6 +36,17 @@ pub(crate) fn distribute(grid: &Grid, births: &[f64], volumes: &[f64], dy: &mut 
     distribute_linearised(grid, births, volumes, births, volumes, dy)
 }
 
+/// Per-cell numbers and volumes (e.g. the integrals of a continuous
+/// density over each cell) as numbers at the pivots, both kept: each
+/// cell's content goes to the pivots around its mean volume by the same
+/// lever rule as the newborns. What a last cell would send past the last
+/// pivot is dropped (a grid is sized so that this is negligible).
+pub fn onto_pivots(grid: &Grid, numbers: &[f64], volumes: &[f64]) -> Vec<f64> {
+    let mut n = vec![0.0; grid.cells()];
+    distribute(grid, numbers, volumes, &mut n);
+    n
+}
+
 /// Distributes the counts `births` and volumes `volumes` with the partner
 /// pivots that `base_births` and `base_volumes` choose, adding to `dy`;
 /// returns the volume rate carried off the grid. With the base equal to

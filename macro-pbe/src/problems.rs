@@ -2,9 +2,14 @@
 //! ([`crate::exact`]), shared by the tests and `macro-pbe bench`.
 //!
 //! Continuous problems start from the exponential n0(x) = (N0/x0) e^(−x/x0)
-//! with N0 = x0 = 1 (per unit volume, V_bed = 1). Cell numbers are compared
-//! with the exact solution integrated over each cell (the first cell from 0,
-//! so the start loses nothing below the first edge).
+//! with N0 = x0 = 1 (per unit volume, V_bed = 1). A continuous density is
+//! put on a grid with number and volume both kept ([`on_pivots`]): each
+//! cell's ∫n and ∫x n (the first cell from 0, so nothing is lost below the
+//! first edge) go to the pivots around the cell's mean volume by the lever
+//! rule. The start is placed so, and so is the exact solution the numbers
+//! are compared with. (Lumping ∫n at the pivot instead moved μ1(0) by +2.0,
+//! +0.5 and +0.2 % on grids of ratio 2, √2 and ⁴√2, an error of the start
+//! that then dominated the μ0 and μ2 errors reported for the methods.)
 
 use std::time::Instant;
 
@@ -102,11 +107,12 @@ impl Problem {
                 n[0] = 1000.0;
                 n
             }
-            _ => cell_integrals(grid, |x| exact::exponential(x, 1.0, 1.0)),
+            _ => on_pivots(grid, |x| exact::exponential(x, 1.0, 1.0)),
         }
     }
 
-    /// Exact cell numbers at t_end, where there is a closed form.
+    /// Exact numbers at t_end on the grid's pivots ([`on_pivots`]), where
+    /// there is a closed form.
     pub fn exact_cells(self, grid: &Grid) -> Option<Vec<f64>> {
         let t = self.t_end();
         match self {
@@ -115,15 +121,22 @@ impl Problem {
                     .map(|k| exact::constant_discrete(k, 1000.0, 2e-3, t))
                     .collect(),
             ),
-            Problem::ConstantScott => Some(cell_integrals(grid, |x| {
+            Problem::ConstantScott => Some(on_pivots(grid, |x| {
                 exact::constant_scott(x, 1.0, 1.0, 1.0, t)
             })),
-            Problem::SumGolovin => Some(cell_integrals(grid, |x| {
+            Problem::SumGolovin => Some(on_pivots(grid, |x| {
                 exact::sum_golovin(x.max(1e-300), 1.0, 1.0, 1.0, t)
             })),
             Problem::Shear => None,
         }
     }
+}
+
+/// The density `f` on the pivots of `grid`, number and volume kept.
+pub fn on_pivots(grid: &Grid, f: impl Fn(f64) -> f64) -> Vec<f64> {
+    let numbers = cell_integrals(grid, &f);
+    let volumes = cell_integrals(grid, |x| x * f(x));
+    crate::cell_average::onto_pivots(grid, &numbers, &volumes)
 }
 
 /// ∫ f over each cell of `grid` (the first from 0).
@@ -190,20 +203,17 @@ pub fn reference(problem: Problem) -> Result<Outcome, SolveError> {
     solve(problem, config)
 }
 
-/// The reference's numbers on the cells of `grid`: each fine cell's number
-/// is spread uniformly over its volume interval and shared among the coarse
-/// cells it overlaps.
+/// The reference's numbers on the pivots of `grid`: each fine pivot's
+/// number and volume are summed into the coarse cell that holds it and
+/// placed on the coarse pivots as [`on_pivots`] places a density.
 pub fn on_grid(reference: &Outcome, grid: &Grid) -> Vec<f64> {
-    let mut coarse = vec![0.0; grid.cells()];
+    let (mut numbers, mut volumes) = (vec![0.0; grid.cells()], vec![0.0; grid.cells()]);
     let fine = &reference.grid;
-    for (i, &n) in reference.numbers.iter().enumerate() {
-        let (a, b) = (fine.edges[i], fine.edges[i + 1]);
-        for (c, out) in coarse.iter_mut().enumerate() {
-            let (lo, hi) = (a.max(grid.edges[c]), b.min(grid.edges[c + 1]));
-            if hi > lo {
-                *out += n * (hi - lo) / (b - a);
-            }
+    for (&n, &x) in reference.numbers.iter().zip(&fine.pivots) {
+        if let Some(c) = grid.cell_of(x) {
+            numbers[c] += n;
+            volumes[c] += n * x;
         }
     }
-    coarse
+    crate::cell_average::onto_pivots(grid, &numbers, &volumes)
 }

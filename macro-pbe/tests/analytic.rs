@@ -85,11 +85,20 @@ fn cell_average_and_fixed_pivot_converge_on_scott_and_golovin() {
             "{}: CA errors {ca:?} orders {oca:?}; FP errors {fp:?} orders {ofp:?}",
             p.name()
         );
-        // both converge, at an observed order near or above 1 on the finer grids
-        assert!(ca[3] < ca[0] / 4.0 && fp[3] < fp[0] / 4.0, "{}", p.name());
+        // both converge, at an observed order above 1 over the three
+        // halvings of ln r (cell average's error is not monotone from one
+        // grid to the next: it depends on where the cells' mean volumes fall
+        // between pivots; on the constant kernel its orders are 1.05, 2.6,
+        // 0.71), and fixed pivot near 2 on the finer grids
+        let overall = |e: &[f64]| (e[0] / e[3]).log2() / 3.0;
         assert!(
-            *oca.last().unwrap() > 0.8 && *ofp.last().unwrap() > 0.8,
-            "{}: {oca:?} {ofp:?}",
+            overall(&ca) > 1.0 && overall(&fp) > 1.0,
+            "{}: CA {ca:?} FP {fp:?}",
+            p.name()
+        );
+        assert!(
+            *ofp.last().unwrap() > 1.8,
+            "{}: FP orders {ofp:?}",
             p.name()
         );
         // CA at least as accurate as FP on the coarse grids (r = 2, √2)
@@ -419,5 +428,39 @@ fn fixed_pivot_at_the_grid_end_is_not_stiff_and_keeps_volume() {
                 p.name()
             );
         }
+    }
+}
+
+/// The exponential start (N0 = x0 = 1: μ0 = μ1 = 1) on the grids of the
+/// bench keeps its volume to the quadrature's 1e-9: number and volume of
+/// each cell go to the pivots around its mean volume. Lumping each cell's
+/// number at its pivot moved μ1 by +2.0, +0.5 and +0.2 % on ratio 2, √2
+/// and ⁴√2 grids. The number is kept too but for the first cell's, which
+/// reaches down to 0, below the first pivot: there only the volume can
+/// be kept (the number falls short by ∫₀^e (1 − x/x_1) e^(−x) dx over the
+/// first cell [0, e), 4–5e-4 on these grids, whose first pivot is 1e-3).
+#[test]
+fn the_start_on_the_grid_keeps_number_and_volume() {
+    for q in [1.0, 2.0, 4.0] {
+        let p = Problem::ConstantScott;
+        let grid = geometric(p, Method::CellAverage, 2f64.powf(1.0 / q))
+            .grid(p.v0())
+            .unwrap();
+        let n = p.initial(&grid);
+        let mu0: f64 = n.iter().sum();
+        let mu1: f64 = n.iter().zip(&grid.pivots).map(|(a, x)| a * x).sum();
+        let x1 = grid.pivots[0];
+        let e = grid.edges[1];
+        let short = exact::integrate(|x| (1.0 - x / x1) * (-x).exp(), 0.0, e, 64);
+        eprintln!(
+            "r = 2^(1/{q}): μ0 − 1 = {:e}, μ1 − 1 = {:e}, first cell's shortfall {short:e}",
+            mu0 - 1.0,
+            mu1 - 1.0
+        );
+        assert!((mu1 - 1.0).abs() < 1e-9, "r = 2^(1/{q}): μ1 {mu1}");
+        assert!(
+            (mu0 - 1.0 + short).abs() < 1e-9,
+            "r = 2^(1/{q}): μ0 {mu0}, shortfall {short}"
+        );
     }
 }
