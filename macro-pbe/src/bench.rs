@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use macro_pbe::integrate::{Integrator, Tolerances};
 use macro_pbe::kernels::Shape;
-use macro_pbe::problems::{Problem, on_grid, reference, relative_l1, solve};
+use macro_pbe::problems::{Outcome, Problem, on_grid, reference, relative_l1};
 use macro_pbe::scheme::Method;
 use macro_pbe::solver::{PbeSolver, Rate, SolverConfig};
 use plotters::prelude::*;
@@ -14,17 +14,25 @@ use schemas::messages::K0Model;
 use schemas::scene::GridChoice;
 use serde_json::json;
 
+/// One run of the work-precision study, at one of its problem's two times.
 #[derive(Debug, Clone)]
 struct Run {
     kernel: &'static str,
+    /// 0: about 50 % aggregated, 1: about 95 %.
+    time: usize,
+    t: f64,
     method: &'static str,
-    cells: usize,
+    /// The grid's ratio is 2^(1/q).
+    q: u32,
     rtol: f64,
+    /// Relative L1 error of the numbers on the pivots.
     error: f64,
+    /// Median over the repeats of the wall time from the start to `t`.
     wall_s: f64,
-    rhs_evals: u64,
-    steps: u64,
 }
+
+/// Timing repeats per run (the median is reported: the machine is shared).
+const REPEATS: usize = 5;
 
 fn config(method: Method, cells: usize, ratio: f64, rtol: f64) -> SolverConfig {
     SolverConfig {
@@ -41,45 +49,89 @@ fn config(method: Method, cells: usize, ratio: f64, rtol: f64) -> SolverConfig {
     }
 }
 
+fn moments(numbers: &[f64], pivots: &[f64]) -> [f64; 3] {
+    let m = |p: i32| {
+        numbers
+            .iter()
+            .zip(pivots)
+            .map(|(n, x)| n * x.powi(p))
+            .sum::<f64>()
+    };
+    [m(0), m(1), m(2)]
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// What the study compares each run with at one time: the numbers on the
+/// run's grid and the moments.
+struct Truth<'a> {
+    problem: Problem,
+    /// The converged reference's snapshots, one per time, where there is no closed form.
+    reference: Option<&'a [Outcome]>,
+}
+
+impl Truth<'_> {
+    fn numbers(&self, grid: &macro_pbe::grid::Grid, time: usize, t: f64) -> Vec<f64> {
+        match self.reference {
+            Some(r) => on_grid(&r[time], grid),
+            None => self.problem.exact_at(grid, t).expect("a closed form"),
+        }
+    }
+
+    fn moments(&self, time: usize, t: f64) -> [f64; 3] {
+        match self.reference {
+            Some(r) => moments(&r[time].numbers, &r[time].grid.pivots),
+            None => self.problem.exact_moments(t).expect("closed-form moments"),
+        }
+    }
+}
+
 pub fn bench(json_only: bool, out_dir: &Path) -> Result<()> {
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let mut runs = Vec::new();
     for problem in [Problem::ConstantScott, Problem::SumGolovin, Problem::Shear] {
-        let fine = match problem
-            .exact_cells(&config(Method::CellAverage, 2, 2.0, 1e-6).grid(problem.v0())?)
-        {
+        let times = problem.bench_times();
+        let x_max = problem.bench_x_max();
+        let reference = match problem.exact_moments(times[0]) {
             Some(_) => None,
-            None => Some(reference(problem)?),
+            None => Some(reference(problem, &times, x_max)?),
+        };
+        let truth = Truth {
+            problem,
+            reference: reference.as_deref(),
         };
         for method in [Method::CellAverage, Method::FixedPivot] {
-            for q in [1.0, 2.0, 4.0] {
-                let ratio = 2f64.powf(1.0 / q);
-                let cells = problem.cells_for_ratio(ratio);
+            for q in 1..=4u32 {
+                let ratio = 2f64.powf(1.0 / f64::from(q));
+                let cells = problem.cells_to(ratio, x_max);
                 for rtol in [1e-4, 1e-6, 1e-8] {
                     let c = config(method, cells, ratio, rtol);
-                    let out = solve(problem, c.clone())?;
-                    let exact = match (&fine, problem.exact_cells(&out.grid)) {
-                        (_, Some(e)) => e,
-                        (Some(f), None) => on_grid(f, &out.grid),
-                        (None, None) => unreachable!("a problem has a closed form or a reference"),
-                    };
-                    let r = Run {
-                        kernel: problem.name(),
-                        method: method.name(),
-                        cells,
-                        rtol,
-                        error: relative_l1(&out.numbers, &exact),
-                        wall_s: out.wall_s,
-                        rhs_evals: out.rhs_evals,
-                        steps: out.steps,
-                    };
-                    let line = json!({
-                        "kernel": r.kernel, "method": r.method, "cells": r.cells, "rtol": r.rtol,
-                        "error": r.error, "wall_s": r.wall_s, "rhs_evals": r.rhs_evals, "steps": r.steps,
-                        "integrator": out.integrator,
-                    });
-                    println!("{line}");
-                    runs.push(r);
+                    match work_precision(problem, &truth, c, &times) {
+                        Ok(lines) => {
+                            for (time, (line, wall_s, error)) in lines.into_iter().enumerate() {
+                                println!("{line}");
+                                runs.push(Run {
+                                    kernel: problem.name(),
+                                    time,
+                                    t: times[time],
+                                    method: method.name(),
+                                    q,
+                                    rtol,
+                                    error,
+                                    wall_s,
+                                });
+                            }
+                        }
+                        // a method that fails says so, in the output, and the study goes on
+                        Err(e) => println!(
+                            "{}",
+                            json!({"kernel": problem.name(), "method": method.name(), "cells": cells,
+                                   "ratio": ratio, "rtol": rtol, "failed": e.to_string()})
+                        ),
+                    }
                 }
             }
         }
@@ -92,6 +144,65 @@ pub fn bench(json_only: bool, out_dir: &Path) -> Result<()> {
         eprintln!("macro-pbe: chart written to {}", chart.display());
     }
     Ok(())
+}
+
+/// One configuration run through both times, [`REPEATS`] times: per time
+/// its JSON line, median wall time and L1 error.
+fn work_precision(
+    problem: Problem,
+    truth: &Truth,
+    c: SolverConfig,
+    times: &[f64; 2],
+) -> Result<Vec<(serde_json::Value, f64, f64)>> {
+    let grid = c.grid(problem.v0())?;
+    let initial = problem.initial(&grid);
+    let start = moments(&initial, &grid.pivots);
+    let mut walls = [Vec::new(), Vec::new()];
+    let mut snapshots = Vec::new();
+    for repeat in 0..REPEATS {
+        let mut s =
+            PbeSolver::from_numbers(c.clone(), problem.shape(), problem.v0(), 0.0, &initial)?;
+        let started = Instant::now();
+        let (mut rhs, mut steps) = (0, 0);
+        for (i, &t) in times.iter().enumerate() {
+            let stats = s.advance_to(t, problem.rate())?;
+            walls[i].push(started.elapsed().as_secs_f64());
+            rhs += stats.rhs_evals;
+            steps += stats.steps;
+            if repeat == 0 {
+                snapshots.push((
+                    s.numbers().to_vec(),
+                    s.grid().clone(),
+                    s.volume_lost_m3(),
+                    rhs,
+                    steps,
+                    stats.method,
+                ));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (i, (numbers, grid, lost, rhs, steps, integrator)) in snapshots.into_iter().enumerate() {
+        let t = times[i];
+        let error = relative_l1(&numbers, &truth.numbers(&grid, i, t));
+        let m = moments(&numbers, &grid.pivots);
+        let e = truth.moments(i, t);
+        let wall_s = median(walls[i].clone());
+        let aggregated = ["50 %", "95 %"][i];
+        let line = json!({
+            "kernel": problem.name(), "t": t, "aggregated": aggregated,
+            "method": c.method.name(), "ratio": c.ratio, "cells": grid.cells(), "rtol": c.tol.rtol,
+            "error": error,
+            "mu0_rel_err": m[0] / e[0] - 1.0,
+            "mu2_rel_err": m[2] / e[2] - 1.0,
+            "mu1_drift": (m[1] + lost) / start[1] - 1.0,
+            "lost_volume_fraction": lost / start[1],
+            "wall_s": wall_s, "repeats": REPEATS, "rhs_evals": rhs, "steps": steps,
+            "integrator": integrator,
+        });
+        out.push((line, wall_s, error));
+    }
+    Ok(out)
 }
 
 /// 100 geometric cells, shear kernel, the study's aggregation scene: 15000
@@ -167,69 +278,165 @@ fn performance() -> Result<serde_json::Value> {
     }))
 }
 
+/// The decades that hold [lo, hi]: (10^floor(log lo), 10^ceil(log hi)).
+fn decades(lo: f64, hi: f64) -> (f64, f64, usize) {
+    let (a, b) = (
+        lo.log10().floor(),
+        hi.log10().ceil().max(lo.log10().floor() + 1.0),
+    );
+    (10f64.powf(a), 10f64.powf(b), (b - a) as usize + 1)
+}
+
+/// Marker size for a tolerance: larger for tighter.
+fn marker_size(rtol: f64) -> i32 {
+    match rtol {
+        r if r >= 1e-4 => 3,
+        r if r >= 1e-6 => 5,
+        _ => 7,
+    }
+}
+
+/// Binds `$m` to a run's marker at `$at` and evaluates `$body`: the
+/// marker's shape names the grid (r = 2^(1/q): circle, triangle, square,
+/// cross), `$size` the tolerance.
+macro_rules! with_marker {
+    ($q:expr, $at:expr, $size:expr, $color:expr, |$m:ident| $body:expr) => {{
+        let (at, size, color) = ($at, $size, $color);
+        match $q {
+            1 => {
+                let $m = Circle::new(at, size, color.filled());
+                $body
+            }
+            2 => {
+                let $m = TriangleMarker::new(at, size + 1, color.filled());
+                $body
+            }
+            3 => {
+                let $m = EmptyElement::at(at)
+                    + Rectangle::new([(-size, -size), (size, size)], color.stroke_width(1));
+                $body
+            }
+            _ => {
+                let $m = Cross::new(at, size, color.stroke_width(1));
+                $body
+            }
+        }
+    }};
+}
+
 fn draw(runs: &[Run], path: &Path) -> Result<()> {
     let bytes = schemas::chart::font_bytes().map_err(anyhow::Error::msg)?;
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
         .map_err(|_| anyhow::anyhow!("the chart font is not a usable TrueType font"))?;
-    let root = SVGBackend::new(path, (1200, 420)).into_drawing_area();
+    let root = SVGBackend::new(path, (1320, 860)).into_drawing_area();
     root.fill(&WHITE)?;
-    let panels = root.split_evenly((1, 3));
-    for (panel, kernel) in panels.iter().zip(["constant", "sum", "shear"]) {
+    let (plots, legend) = root.split_vertically(800);
+    let panels = plots.split_evenly((2, 3));
+    let methods = [("cell-average", RED), ("fixed-pivot", BLUE)];
+    for (index, panel) in panels.iter().enumerate() {
+        let (time, kernel) = (index / 3, ["constant", "sum", "shear"][index % 3]);
         let sel: Vec<&Run> = runs
             .iter()
-            .filter(|r| r.kernel == kernel && r.error > 0.0)
+            .filter(|r| r.kernel == kernel && r.time == time && r.error > 0.0)
             .collect();
+        let Some(t) = sel.first().map(|r| r.t) else {
+            continue;
+        };
         let (wmin, wmax) = sel.iter().fold((f64::MAX, 0f64), |(a, b), r| {
             (a.min(r.wall_s), b.max(r.wall_s))
         });
         let (emin, emax) = sel.iter().fold((f64::MAX, 0f64), |(a, b), r| {
             (a.min(r.error), b.max(r.error))
         });
+        let (x0, x1, xn) = decades(wmin, wmax);
+        let (y0, y1, yn) = decades(emin, emax);
         let mut chart = ChartBuilder::on(panel)
-            .caption(format!("{kernel} kernel"), ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(55)
-            .build_cartesian_2d(
-                (wmin * 0.8..wmax * 1.25).log_scale(),
-                (emin * 0.8..emax * 1.25).log_scale(),
-            )?;
+            .caption(
+                format!(
+                    "{kernel} kernel, t = {t:.3} ({} aggregated)",
+                    ["50 %", "95 %"][time]
+                ),
+                ("sans-serif", 17),
+            )
+            .margin(12)
+            .x_label_area_size(38)
+            .y_label_area_size(60)
+            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?;
+        let decade = |v: &f64| {
+            let k = v.log10().round();
+            if (v.log10() - k).abs() < 1e-9 {
+                format!("1e{k}")
+            } else {
+                String::new()
+            }
+        };
         chart
             .configure_mesh()
-            .x_desc("wall time (s)")
+            .x_desc("wall time, median of 5 (s)")
             .y_desc("relative L1 error")
-            .x_labels(6)
-            .y_labels(8)
-            .x_label_formatter(&|v| format!("{v:.0e}"))
-            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .x_labels(xn)
+            .y_labels(yn)
+            .x_label_formatter(&decade)
+            .y_label_formatter(&decade)
             .draw()?;
-        for (method, color) in [("cell-average", RED), ("fixed-pivot", BLUE)] {
-            // every run a dot; the line is the method's frontier: the
-            // smallest error reached within each wall time
-            let mut pts: Vec<(f64, f64)> = sel
-                .iter()
-                .filter(|r| r.method == method)
-                .map(|r| (r.wall_s, r.error))
-                .collect();
+        for (method, color) in methods {
+            let mine: Vec<&&Run> = sel.iter().filter(|r| r.method == method).collect();
+            // the frontier: the smallest error reached within each wall
+            // time, drawn as a step line
+            let mut pts: Vec<(f64, f64)> = mine.iter().map(|r| (r.wall_s, r.error)).collect();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut frontier: Vec<(f64, f64)> = Vec::new();
+            let mut steps: Vec<(f64, f64)> = Vec::new();
             for &(w, e) in &pts {
-                if frontier.last().is_none_or(|&(_, best)| e < best) {
-                    frontier.push((w, e));
+                match steps.last() {
+                    None => steps.push((w, e)),
+                    Some(&(_, best)) if e < best => {
+                        steps.push((w, best));
+                        steps.push((w, e));
+                    }
+                    _ => {}
                 }
             }
-            chart
-                .draw_series(LineSeries::new(frontier, color.stroke_width(2)))?
-                .label(method)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))?;
+            if let Some(&(_, best)) = steps.last() {
+                steps.push((x1, best));
+            }
+            chart.draw_series(LineSeries::new(steps, color.mix(0.7).stroke_width(2)))?;
+            for r in &mine {
+                with_marker!(r.q, (r.wall_s, r.error), marker_size(r.rtol), color, |m| {
+                    chart.draw_series(std::iter::once(m))
+                })?;
+            }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
     }
+    // the legend, below the panels and clear of the data
+    let font = ("sans-serif", 15).into_font();
+    let mut x = 70;
+    for (method, color) in methods {
+        legend.draw(&PathElement::new(
+            vec![(x, 30), (x + 30, 30)],
+            color.stroke_width(2),
+        ))?;
+        legend.draw(&Text::new(
+            method.replace('-', " "),
+            (x + 36, 22),
+            font.clone(),
+        ))?;
+        x += 160;
+    }
+    for (q, label) in [
+        (1, "r = 2"),
+        (2, "r = 2^(1/2)"),
+        (3, "r = 2^(1/3)"),
+        (4, "r = 2^(1/4)"),
+    ] {
+        with_marker!(q, (x + 6, 30), 5, BLACK, |m| legend.draw(&m))?;
+        legend.draw(&Text::new(label, (x + 18, 22), font.clone()))?;
+        x += 125;
+    }
+    legend.draw(&Text::new(
+        "size: rtol 1e-4, 1e-6, 1e-8; line: frontier",
+        (x + 10, 22),
+        font.clone(),
+    ))?;
     root.present()?;
     Ok(())
 }

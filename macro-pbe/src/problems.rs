@@ -88,7 +88,7 @@ impl Problem {
 
     /// Number of cells of a geometric grid with ratio `r` reaching x_max.
     pub fn cells_for_ratio(self, r: f64) -> usize {
-        ((self.x_max() / self.v0()).ln() / r.ln()).ceil() as usize + 1
+        self.cells_to(r, self.x_max())
     }
 
     pub fn rate(self) -> Rate {
@@ -114,7 +114,11 @@ impl Problem {
     /// Exact numbers at t_end on the grid's pivots ([`on_pivots`]), where
     /// there is a closed form.
     pub fn exact_cells(self, grid: &Grid) -> Option<Vec<f64>> {
-        let t = self.t_end();
+        self.exact_at(grid, self.t_end())
+    }
+
+    /// Exact numbers at `t` on the grid's pivots, where there is a closed form.
+    pub fn exact_at(self, grid: &Grid, t: f64) -> Option<Vec<f64>> {
         match self {
             Problem::ConstantDiscrete => Some(
                 (1..=grid.cells() as u32)
@@ -129,6 +133,48 @@ impl Problem {
             })),
             Problem::Shear => None,
         }
+    }
+
+    /// The exact moments μ0, μ1, μ2 of the continuous solution at `t`,
+    /// where known: constant kernel (τ = t) μ0 = 2/(τ + 2), μ1 = 1,
+    /// μ2 = τ + 2; sum kernel μ0 = e^(−t), μ1 = 1, μ2 = 2 e^(2t)
+    /// (dμ2/dt = 2 β1 μ1 μ2).
+    pub fn exact_moments(self, t: f64) -> Option<[f64; 3]> {
+        match self {
+            Problem::ConstantScott => Some([2.0 / (t + 2.0), 1.0, t + 2.0]),
+            Problem::SumGolovin => Some([(-t).exp(), 1.0, 2.0 * (2.0 * t).exp()]),
+            Problem::ConstantDiscrete | Problem::Shear => None,
+        }
+    }
+
+    /// The bench's two times: about 50 % and 95 % of the particles
+    /// aggregated (μ0 at 0.5 and 0.05 of μ0(0)): constant kernel t = 2, 38;
+    /// sum kernel ln 2, ln 20; shear 0.219 and 1.409, read off a converged
+    /// run (cell average, r = ⁴√2, rtol 1e-8: μ0 = 0.4991 and 0.0499).
+    pub fn bench_times(self) -> [f64; 2] {
+        match self {
+            Problem::ConstantDiscrete => [0.5, 1.0],
+            Problem::ConstantScott => [2.0, 38.0],
+            Problem::SumGolovin => [2f64.ln(), 20f64.ln()],
+            Problem::Shear => [0.219, 1.409],
+        }
+    }
+
+    /// The largest volume a grid must reach for the solution at the
+    /// bench's later time (the volume beyond it ≲ 1e-12: constant kernel
+    /// e^(−x/20), sum kernel e^(−6.4e-4 x) at t = ln 20).
+    pub fn bench_x_max(self) -> f64 {
+        match self {
+            Problem::ConstantDiscrete => 400.0,
+            Problem::ConstantScott => 1e3,
+            Problem::SumGolovin => 1e5,
+            Problem::Shear => 1e6,
+        }
+    }
+
+    /// Cells of a geometric grid with ratio `r` from v0 to `x_max`.
+    pub fn cells_to(self, r: f64, x_max: f64) -> usize {
+        ((x_max / self.v0()).ln() / r.ln()).ceil() as usize + 1
     }
 }
 
@@ -184,14 +230,14 @@ pub fn solve(problem: Problem, config: SolverConfig) -> Result<Outcome, SolveErr
 }
 
 /// A converged reference for problems without a closed form: a run on a
-/// geometric grid of ratio 2^(1/16) with the cell-average method at
-/// rtol 1e-10 (Tsit45).
-pub fn reference(problem: Problem) -> Result<Outcome, SolveError> {
+/// geometric grid of ratio 2^(1/16) reaching `x_max` with the cell-average
+/// method at rtol 1e-10 (Tsit45), its numbers at each of `times`.
+pub fn reference(problem: Problem, times: &[f64], x_max: f64) -> Result<Vec<Outcome>, SolveError> {
     let ratio = 2f64.powf(1.0 / 16.0);
     let config = SolverConfig {
         method: crate::scheme::Method::CellAverage,
         grid: schemas::scene::GridChoice::Geometric,
-        cells: problem.cells_for_ratio(ratio),
+        cells: problem.cells_to(ratio, x_max),
         ratio,
         integrator: crate::integrate::Integrator::Tsit45,
         tol: crate::integrate::Tolerances {
@@ -200,19 +246,49 @@ pub fn reference(problem: Problem) -> Result<Outcome, SolveError> {
         },
         max_lost_volume_fraction: 1e-3,
     };
-    solve(problem, config)
+    let grid = config.grid(problem.v0())?;
+    let initial = problem.initial(&grid);
+    let started = Instant::now();
+    let mut s = PbeSolver::from_numbers(config, problem.shape(), problem.v0(), 0.0, &initial)?;
+    times
+        .iter()
+        .map(|&t| {
+            let stats = s.advance_to(t, problem.rate())?;
+            Ok(Outcome {
+                wall_s: started.elapsed().as_secs_f64(),
+                numbers: s.numbers().to_vec(),
+                grid: s.grid().clone(),
+                steps: stats.steps,
+                rhs_evals: stats.rhs_evals,
+                integrator: stats.method,
+            })
+        })
+        .collect()
 }
 
-/// The reference's numbers on the pivots of `grid`: each fine pivot's
-/// number and volume are summed into the coarse cell that holds it and
-/// placed on the coarse pivots as [`on_pivots`] places a density.
+/// The reference's numbers on the pivots of `grid`, number and volume
+/// kept: each fine cell's number is spread uniformly over its volume
+/// interval and shared among the coarse cells it overlaps, each share
+/// carrying the volume of its piece of the interval (scaled so that the
+/// shares' volumes add up to the fine cell's n x); the coarse cells'
+/// numbers and volumes are then placed on the pivots as [`on_pivots`]
+/// places a density. (Giving each fine pivot whole to the coarse cell that
+/// holds it moved content across every coarse edge the fine edges do not
+/// meet: 6 % of L1 at the start on a ∛2 grid against the 2^(1/16) reference.)
 pub fn on_grid(reference: &Outcome, grid: &Grid) -> Vec<f64> {
     let (mut numbers, mut volumes) = (vec![0.0; grid.cells()], vec![0.0; grid.cells()]);
     let fine = &reference.grid;
-    for (&n, &x) in reference.numbers.iter().zip(&fine.pivots) {
-        if let Some(c) = grid.cell_of(x) {
-            numbers[c] += n;
-            volumes[c] += n * x;
+    for (i, &n) in reference.numbers.iter().enumerate() {
+        let (a, b) = (if i == 0 { 0.0 } else { fine.edges[i] }, fine.edges[i + 1]);
+        let scale = fine.pivots[i] / (0.5 * (a + b));
+        for c in 0..grid.cells() {
+            let lo_edge = if c == 0 { 0.0 } else { grid.edges[c] };
+            let (lo, hi) = (a.max(lo_edge), b.min(grid.edges[c + 1]));
+            if hi > lo {
+                let share = n * (hi - lo) / (b - a);
+                numbers[c] += share;
+                volumes[c] += share * 0.5 * (lo + hi) * scale;
+            }
         }
     }
     crate::cell_average::onto_pivots(grid, &numbers, &volumes)

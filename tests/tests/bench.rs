@@ -89,3 +89,69 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
         assert_eq!(one[key], two[key], "{key}");
     }
 }
+
+/// `macro-pbe bench`: the work-precision study prints a line per run and
+/// time (3 kernels × 2 methods × 4 grids × 3 tolerances × 2 times), each
+/// with its moments; none fails; volume is kept to round-off (on the grid
+/// plus off it); and on every kernel and time cell average's error falls
+/// from the r = 2 grid to the r = 2^(1/4) one at the tightest tolerance.
+#[test]
+fn the_work_precision_study_reports_every_run_with_its_moments() {
+    let dir = common::scratch("macro-pbe-bench");
+    let out = run(Command::new(bin("macro-pbe"))
+        .args(["bench", "--json", "--out"])
+        .arg(&dir));
+    let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(
+        lines.iter().all(|l| l.get("failed").is_none()),
+        "a run failed"
+    );
+    let runs: Vec<&serde_json::Value> = lines
+        .iter()
+        .filter(|l| l.get("aggregated").is_some())
+        .collect();
+    assert_eq!(runs.len(), 3 * 2 * 4 * 3 * 2);
+    for r in &runs {
+        for key in [
+            "error",
+            "mu0_rel_err",
+            "mu2_rel_err",
+            "mu1_drift",
+            "lost_volume_fraction",
+            "wall_s",
+            "rhs_evals",
+            "steps",
+        ] {
+            assert!(r[key].is_number(), "{key} missing in {r}");
+        }
+        assert!(num(r, "mu1_drift").abs() < 1e-12, "{r}");
+        assert!(num(r, "error") > 0.0 && num(r, "error") < 0.2, "{r}");
+    }
+    for kernel in ["constant", "sum", "shear"] {
+        for aggregated in ["50 %", "95 %"] {
+            let error = |ratio: f64| {
+                let r = runs
+                    .iter()
+                    .find(|r| {
+                        r["kernel"] == kernel
+                            && r["aggregated"] == aggregated
+                            && r["method"] == "cell-average"
+                            && num(r, "rtol") == 1e-8
+                            && (num(r, "ratio") - ratio).abs() < 1e-12
+                    })
+                    .unwrap();
+                num(r, "error")
+            };
+            let (coarse, fine) = (error(2.0), error(2f64.powf(0.25)));
+            assert!(
+                fine < coarse / 3.0,
+                "{kernel} {aggregated}: {coarse} → {fine}"
+            );
+        }
+    }
+    assert!(dir.join("work-precision.svg").exists());
+}
