@@ -138,6 +138,9 @@ pub fn bench(json_only: bool, out_dir: &Path) -> Result<()> {
     }
     let perf = performance()?;
     println!("{perf}");
+    for line in birth_crossover()? {
+        println!("{line}");
+    }
     let chart = out_dir.join("work-precision.svg");
     draw(&runs, &chart)?;
     if !json_only {
@@ -203,6 +206,60 @@ fn work_precision(
         out.push((line, wall_s, error));
     }
     Ok(out)
+}
+
+/// The exact discrete right-hand side on uniform grids of 32 to 4096
+/// cells, shear kernel, by the pair table and by FFT (best of 5, µs per
+/// evaluation), and whether they agree: where the FFT pays
+/// ([`macro_pbe::scheme::FFT_FROM`] is set from it).
+fn birth_crossover() -> Result<Vec<serde_json::Value>> {
+    let mut lines = Vec::new();
+    for n in [32, 64, 128, 256, 512, 1024, 2048, 4096] {
+        let grid = macro_pbe::grid::Grid::uniform(n, 1e-9)?;
+        // a distribution reaching the grid's end, as a long run leaves it
+        let y: Vec<f64> = (0..=n)
+            .map(|k| {
+                if k < n {
+                    1e3 * (-(k as f64) / (n as f64 / 6.0)).exp()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut results = Vec::new();
+        for fft in [false, true] {
+            let s = macro_pbe::scheme::Scheme::with_fft(
+                Method::ExactDiscrete,
+                grid.clone(),
+                Shape::Shear,
+                fft,
+            )?;
+            let (mut dy, mut work) = (vec![0.0; n + 1], vec![0.0; s.jvp_work_len()]);
+            let reps = (4_000_000 / (n * n / 4 + 2000)).max(3);
+            let mut best = f64::INFINITY;
+            for _ in 0..5 {
+                let started = Instant::now();
+                for _ in 0..reps {
+                    s.eval(1e-3, std::hint::black_box(&y), &mut dy, &mut work);
+                }
+                best = best.min(started.elapsed().as_secs_f64() / reps as f64);
+            }
+            results.push((best, dy));
+        }
+        let gross = results[0].1.iter().map(|a| a.abs()).fold(0.0, f64::max);
+        let diff = results[0]
+            .1
+            .iter()
+            .zip(&results[1].1)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        lines.push(json!({
+            "birth_term": "exact discrete, shear kernel, uniform grid", "cells": n,
+            "direct_us": results[0].0 * 1e6, "fft_us": results[1].0 * 1e6,
+            "largest_difference_over_largest_rate": diff / gross,
+        }));
+    }
+    Ok(lines)
 }
 
 /// 100 geometric cells, shear kernel, the study's aggregation scene: 15000

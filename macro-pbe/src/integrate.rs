@@ -54,15 +54,8 @@ pub struct Steps {
 /// cells are left out: their fast modes start at zero and stay there until
 /// something is born into them, so they do not hold an explicit step back.
 pub fn stiffness(scheme: &Scheme, scale: f64, y: &[f64], dt: f64, atol: f64) -> f64 {
-    let n = scheme.cells();
-    let mut d = vec![0.0; n];
-    for p in 0..scheme.pairs() {
-        let (j, k) = (scheme.j[p] as usize, scheme.k[p] as usize);
-        let c = scale * scheme.w[p];
-        d[j] += c * y[k].abs();
-        d[k] += c * y[j].abs();
-    }
-    dt * d
+    dt * scheme
+        .loss_rates(scale, y)
         .into_iter()
         .zip(y)
         .filter(|(_, n)| n.abs() > atol)

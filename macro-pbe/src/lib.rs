@@ -6,7 +6,8 @@
 //! * [`grid`]: uniform and geometric grids, and the transfer of integer
 //!   classes onto them.
 //! * [`scheme`]: the pair tables and the right-hand side of the three methods;
-//!   [`cell_average`] and [`fixed_pivot`] hold their birth terms.
+//!   [`cell_average`] and [`fixed_pivot`] hold their birth terms, and
+//!   [`fast_birth`] the exact discrete one by FFT on long uniform grids.
 //! * [`integrate`]: explicit (Tsit45) and implicit (BDF) integration (diffsol).
 //! * [`solver`]: advances over each kernel update, checks the state.
 //! * [`exact`]: analytic solutions; [`problems`] pairs them with kernels and
@@ -14,6 +15,7 @@
 
 pub mod cell_average;
 pub mod exact;
+pub mod fast_birth;
 pub mod fixed_pivot;
 pub mod grid;
 pub mod integrate;

@@ -39,7 +39,15 @@ pub struct Scheme {
     pub(crate) dest: Vec<u32>,
     /// FP: fraction to `dest` (the rest to dest + 1, off the grid past the last pivot). Exact: 1.
     pub(crate) frac: Vec<f64>,
+    /// Exact discrete with a separable kernel on [`FFT_FROM`] cells or
+    /// more: the right-hand side by FFT, and no pair table.
+    fast: Option<std::sync::Arc<crate::fast_birth::FastBirth>>,
 }
+
+/// From this many cells the exact discrete method with a separable
+/// kernel (constant, sum, product, shear) computes its births by FFT
+/// ([`crate::fast_birth`]): the crossover measured by `macro-pbe bench`.
+pub const FFT_FROM: usize = 128;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
@@ -49,11 +57,27 @@ pub struct NeedsUniformGrid;
 
 impl Scheme {
     pub fn new(method: Method, grid: Grid, shape: Shape) -> Result<Self, NeedsUniformGrid> {
+        let fft = grid.cells() >= FFT_FROM;
+        Self::with_fft(method, grid, shape, fft)
+    }
+
+    /// As [`Scheme::new`], with the FFT right-hand side used whenever it
+    /// applies (`fft`) or never.
+    pub fn with_fft(
+        method: Method,
+        grid: Grid,
+        shape: Shape,
+        fft: bool,
+    ) -> Result<Self, NeedsUniformGrid> {
         if method == Method::ExactDiscrete && !grid.is_integer_classes() {
             return Err(NeedsUniformGrid);
         }
         let n = grid.cells();
-        let pairs = n * (n + 1) / 2;
+        let fast = (fft && method == Method::ExactDiscrete)
+            .then(|| crate::fast_birth::FastBirth::new(shape, n, grid.v0_m3))
+            .flatten()
+            .map(std::sync::Arc::new);
+        let pairs = if fast.is_some() { 0 } else { n * (n + 1) / 2 };
         let mut s = Scheme {
             method,
             shape,
@@ -64,7 +88,11 @@ impl Scheme {
             dest: Vec::with_capacity(pairs),
             frac: Vec::with_capacity(pairs),
             grid,
+            fast,
         };
+        if s.fast.is_some() {
+            return Ok(s);
+        }
         let x = s.grid.pivots.clone();
         for j in 0..n {
             for k in j..n {
@@ -99,9 +127,29 @@ impl Scheme {
         self.cells() + 1
     }
 
-    /// Pairs in the table.
+    /// Pairs in the table (none when the right-hand side is by FFT).
     pub fn pairs(&self) -> usize {
         self.w.len()
+    }
+
+    /// Whether the right-hand side is by FFT ([`crate::fast_birth`]).
+    pub fn is_fft(&self) -> bool {
+        self.fast.is_some()
+    }
+
+    /// d_i = scale Σ_k β(x_i, x_k) |y_k|, each cell's loss-rate coefficient.
+    pub fn loss_rates(&self, scale: f64, y: &[f64]) -> Vec<f64> {
+        if let Some(fast) = &self.fast {
+            return fast.loss_rates(scale, y);
+        }
+        let mut d = vec![0.0; self.cells()];
+        for p in 0..self.pairs() {
+            let (j, k) = (self.j[p] as usize, self.k[p] as usize);
+            let c = scale * self.w[p];
+            d[j] += c * y[k].abs();
+            d[k] += c * y[j].abs();
+        }
+        d
     }
 
     /// dy/dt at state `y` with rate constants β_jk = scale · shape(x_j, x_k).
@@ -111,6 +159,9 @@ impl Scheme {
         dy.fill(0.0);
         if scale == 0.0 {
             return;
+        }
+        if let Some(fast) = &self.fast {
+            return fast.eval(scale, y, dy);
         }
         let (births, volumes) = work[..2 * n].split_at_mut(n);
         let mut lost = self.sweep(
@@ -153,6 +204,9 @@ impl Scheme {
         out.fill(0.0);
         if scale == 0.0 {
             return;
+        }
+        if let Some(fast) = &self.fast {
+            return fast.jvp(scale, y, v, out);
         }
         let (base, rest) = work.split_at_mut(2 * n);
         let (births, volumes) = base.split_at_mut(n);

@@ -44,8 +44,11 @@ fn constant_kernel_discrete_is_exact_to_1e_10() {
         c.tol.atol = 1e-14;
         let out = solve(p, c).unwrap();
         let exact = p.exact_cells(&out.grid).unwrap();
+        // 400 cells: the births are by FFT, whose round-off is absolute,
+        // ~1e-16 of the largest entries (N0 = 1000), so classes far below
+        // N0 (N_30 = 4.7e-7) are held to 1e-10 of themselves plus 1e-13
         let worst = (0..30)
-            .map(|k| (out.numbers[k] - exact[k]).abs() / exact[k])
+            .map(|k| (out.numbers[k] - exact[k]).abs() / (exact[k] + 1e-3))
             .fold(0.0, f64::max);
         let limit = if integrator == Integrator::Bdf {
             1e-8

@@ -94,7 +94,9 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
 /// time (3 kernels × 2 methods × 4 grids × 3 tolerances × 2 times), each
 /// with its moments; none fails; volume is kept to round-off (on the grid
 /// plus off it); and on every kernel and time cell average's error falls
-/// from the r = 2 grid to the r = 2^(1/4) one at the tightest tolerance.
+/// from the r = 2 grid to the r = 2^(1/4) one at the tightest tolerance;
+/// the exact discrete right-hand side by FFT equals the pair table's on
+/// every grid length timed.
 #[test]
 fn the_work_precision_study_reports_every_run_with_its_moments() {
     let dir = common::scratch("macro-pbe-bench");
@@ -152,6 +154,19 @@ fn the_work_precision_study_reports_every_run_with_its_moments() {
                 "{kernel} {aggregated}: {coarse} → {fine}"
             );
         }
+    }
+    // the FFT birth term's crossover lines: the two right-hand sides agree
+    let births: Vec<&serde_json::Value> = lines
+        .iter()
+        .filter(|l| l.get("birth_term").is_some())
+        .collect();
+    assert_eq!(births.len(), 8);
+    for b in births {
+        assert!(
+            num(b, "largest_difference_over_largest_rate") < 1e-12,
+            "{b}"
+        );
+        assert!(num(b, "direct_us") > 0.0 && num(b, "fft_us") > 0.0, "{b}");
     }
     assert!(dir.join("work-precision.svg").exists());
 }
