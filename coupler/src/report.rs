@@ -328,7 +328,7 @@ fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
         }
-        legend(&mut chart)?;
+        legend_at(&mut chart, SeriesLabelPosition::LowerLeft)?;
     }
     Ok(())
 }
@@ -351,8 +351,11 @@ fn distributions(d: &Data, area: &Plot) -> Result<()> {
     };
     let mut times: Vec<f64> = d.at.clone();
     times.push(last_w.t1_s);
-    let picked: Vec<(&StatsWindow, Option<&PsdSnapshot>)> =
+    let mut picked: Vec<(&StatsWindow, Option<&PsdSnapshot>)> =
         times.iter().filter_map(|&t| at_time(d, t)).collect();
+    // a time asked for twice, or the end asked for with --at, is drawn once
+    picked.sort_by_key(|(w, _)| w.window);
+    picked.dedup_by_key(|(w, _)| w.window);
     let max_class = picked
         .iter()
         .flat_map(|(w, _)| w.counts_t1.iter())
@@ -434,14 +437,18 @@ fn distributions(d: &Data, area: &Plot) -> Result<()> {
             chart.draw_series(LineSeries::new(macro_pts, colour.stroke_width(2)))?;
         }
     }
-    legend(&mut chart)?;
+    legend_at(&mut chart, SeriesLabelPosition::LowerLeft)?;
     Ok(())
 }
 
-fn moments(d: &Data, area: &Plot) -> Result<()> {
-    let v0 = d.run.v0_m3;
-    let micro: Vec<(f64, [f64; 3])> = d
-        .stats
+/// The micro side's moments at each window's end, with the variance of
+/// each that its aggregations' Poisson noise gives: every merge of classes
+/// i and j changes μ0 by −1, μ1 by 0 and μ2 by 2 x_i x_j, so, taking each
+/// merge count as Poisson, var(μ_p(t)) = Σ over the merges so far of the
+/// change squared.
+fn micro_moments(stats: &[StatsWindow], v0: f64) -> Vec<(f64, [f64; 3], [f64; 3])> {
+    let mut var = [0.0; 3];
+    stats
         .iter()
         .map(|w| {
             let mut m = [0.0; 3];
@@ -451,17 +458,36 @@ fn moments(d: &Data, area: &Plot) -> Result<()> {
                 m[1] += c.count as f64 * x;
                 m[2] += c.count as f64 * x * x;
             }
-            (w.t1_s, m)
+            for merge in &w.merges {
+                let (xi, xj) = (f64::from(merge.i) * v0, f64::from(merge.j) * v0);
+                var[0] += 1.0;
+                var[2] += (2.0 * xi * xj).powi(2);
+            }
+            (w.t1_s, m, var)
         })
-        .collect();
-    let Some(&(_, m_start)) = micro.first() else {
+        .collect()
+}
+
+fn moments(d: &Data, area: &Plot) -> Result<()> {
+    let micro = micro_moments(&d.stats, d.run.v0_m3);
+    let Some(&(_, m_start, var_start)) = micro.first() else {
         return Ok(());
     };
     let rel = |i: usize, v: f64| v / m_start[i];
+    // the band is of what happened after the first window's end
+    let band =
+        |i: usize, var: &[f64; 3]| 2.0 * (var[i] - var_start[i]).max(0.0).sqrt() / m_start[i];
     let (x0, x1) = range(micro.iter().map(|p| p.0));
     let all = micro
         .iter()
-        .flat_map(|(_, m)| (0..3).map(move |i| m[i] / m_start[i]))
+        .flat_map(|(_, m, var)| {
+            (0..3).flat_map(move |i| {
+                [
+                    m[i] / m_start[i] + band(i, var),
+                    m[i] / m_start[i] - band(i, var),
+                ]
+            })
+        })
         .chain(d.psd.iter().flat_map(|p| {
             [
                 p.mu0 / m_start[0],
@@ -489,17 +515,21 @@ fn moments(d: &Data, area: &Plot) -> Result<()> {
             .draw_series(
                 micro
                     .iter()
-                    .map(|(t, m)| Circle::new((*t, rel(i, m[i])), 3, color.filled())),
+                    .map(|(t, m, _)| Circle::new((*t, rel(i, m[i])), 3, color.filled())),
             )?
-            .label(format!("μ{i} micro (dots), macro (line)"))
+            .label(format!("μ{i} micro (dots, ±2σ Poisson), macro (line)"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        chart.draw_series(micro.iter().map(|(t, m, var)| {
+            let (mid, b) = (rel(i, m[i]), band(i, var));
+            ErrorBar::new_vertical(*t, mid - b, mid, mid + b, color.stroke_width(1), 6)
+        }))?;
         let macro_line = d
             .psd
             .iter()
             .map(|p| (p.t_s, rel(i, [p.mu0, p.mu1_m3, p.mu2_m6][i])));
         chart.draw_series(LineSeries::new(macro_line, color))?;
     }
-    legend(&mut chart)?;
+    legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
     Ok(())
 }
 
@@ -596,7 +626,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
         ),
         (
             "moments.svg",
-            "Moments over time, micro (dots) and macro (lines).",
+            "Moments over time, micro (dots) and macro (lines); the bars are ±2σ of the micro side's aggregation noise since the first window (each merge count taken as Poisson: a merge of classes i, j moves μ0 by −1 and μ2 by 2 x_i x_j).",
             (900, 450),
             moments,
         ),
@@ -872,6 +902,51 @@ fn html_escape(s: &str) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod moment_tests {
+    use schemas::messages::{ClassCount, Merge, StatsWindow};
+
+    /// Two merges (1 + 1 and 1 + 2) in the second window: μ0's variance
+    /// grows by 2, μ2's by (2 · 1 · 1)² + (2 · 1 · 2)² = 20 (in V0⁴), μ1's
+    /// not at all; the moments are the counts'.
+    #[test]
+    fn the_poisson_band_adds_each_merges_change_squared() {
+        let window = |w: u32, counts: &[(u32, u64)], merges: &[(u32, u32)]| StatsWindow {
+            window: w,
+            t0_s: f64::from(w),
+            t1_s: f64::from(w + 1),
+            counts_t0: vec![],
+            merges: merges
+                .iter()
+                .map(|&(i, j)| Merge {
+                    t_s: f64::from(w) + 0.5,
+                    i,
+                    j,
+                })
+                .collect(),
+            pairs: vec![],
+            counts_t1: counts
+                .iter()
+                .map(|&(class, count)| ClassCount { class, count })
+                .collect(),
+            bed_volume_m3: 1.0,
+            mean_bed_height_m: 0.0,
+            pressure_drop_pa: 0.0,
+            events: 0,
+            wall_s: 0.0,
+        };
+        let stats = [
+            window(0, &[(1, 10), (2, 5)], &[]),
+            window(1, &[(1, 7), (2, 5), (3, 1)], &[(1, 1), (1, 2)]),
+        ];
+        let m = super::micro_moments(&stats, 1.0);
+        assert_eq!(m[0].1, [15.0, 20.0, 30.0]);
+        assert_eq!(m[1].1, [13.0, 20.0, 36.0]);
+        assert_eq!(m[0].2, [0.0, 0.0, 0.0]);
+        assert_eq!(m[1].2, [2.0, 0.0, 20.0]);
+    }
 }
 
 #[cfg(test)]
