@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use macro_pbe::integrate::{Integrator, Tolerances};
 use macro_pbe::kernels::Shape;
-use macro_pbe::problems::{Outcome, Problem, on_grid, reference, relative_l1};
+use macro_pbe::problems::{Outcome, Problem, on_grid, reference, relative_l1, solve_at};
 use macro_pbe::scheme::Method;
 use macro_pbe::solver::{PbeSolver, Rate, SolverConfig};
 use plotters::prelude::*;
@@ -158,34 +158,22 @@ fn work_precision(
     times: &[f64; 2],
 ) -> Result<Vec<(serde_json::Value, f64, f64)>> {
     let grid = c.grid(problem.v0())?;
-    let initial = problem.initial(&grid);
-    let start = moments(&initial, &grid.pivots);
+    let start = moments(&problem.initial(&grid), &grid.pivots);
     let mut walls = [Vec::new(), Vec::new()];
     let mut snapshots = Vec::new();
     for repeat in 0..REPEATS {
-        let mut s =
-            PbeSolver::from_numbers(c.clone(), problem.shape(), problem.v0(), 0.0, &initial)?;
-        let started = Instant::now();
-        let (mut rhs, mut steps) = (0, 0);
-        for (i, &t) in times.iter().enumerate() {
-            let stats = s.advance_to(t, problem.rate())?;
-            walls[i].push(started.elapsed().as_secs_f64());
-            rhs += stats.rhs_evals;
-            steps += stats.steps;
-            if repeat == 0 {
-                snapshots.push((
-                    s.numbers().to_vec(),
-                    s.grid().clone(),
-                    s.volume_lost_m3(),
-                    rhs,
-                    steps,
-                    stats.method,
-                ));
-            }
+        let outcomes = solve_at(problem, c.clone(), times)?;
+        for (i, o) in outcomes.iter().enumerate() {
+            walls[i].push(o.wall_s);
+        }
+        if repeat == 0 {
+            snapshots = outcomes;
         }
     }
     let mut out = Vec::new();
-    for (i, (numbers, grid, lost, rhs, steps, integrator)) in snapshots.into_iter().enumerate() {
+    for (i, o) in snapshots.into_iter().enumerate() {
+        let (numbers, grid, lost) = (o.numbers, o.grid, o.volume_lost_m3);
+        let (rhs, steps, integrator) = (o.rhs_evals, o.steps, o.integrator);
         let t = times[i];
         let error = relative_l1(&numbers, &truth.numbers(&grid, i, t));
         let m = moments(&numbers, &grid.pivots);

@@ -210,23 +210,45 @@ pub struct Outcome {
     pub steps: u64,
     pub rhs_evals: u64,
     pub integrator: String,
+    /// Volume carried off the grid so far, m³.
+    pub volume_lost_m3: f64,
 }
 
 /// Solves `problem` with `config` (whose grid is built with v0 = problem.v0()).
 pub fn solve(problem: Problem, config: SolverConfig) -> Result<Outcome, SolveError> {
+    let mut at = solve_at(problem, config, &[problem.t_end()])?;
+    Ok(at.remove(0))
+}
+
+/// Solves `problem` with `config` through each of `times` (ascending),
+/// with its numbers and cost from the start at each.
+pub fn solve_at(
+    problem: Problem,
+    config: SolverConfig,
+    times: &[f64],
+) -> Result<Vec<Outcome>, SolveError> {
     let grid = config.grid(problem.v0())?;
     let initial = problem.initial(&grid);
     let started = Instant::now();
     let mut s = PbeSolver::from_numbers(config, problem.shape(), problem.v0(), 0.0, &initial)?;
-    let stats = s.advance_to(problem.t_end(), problem.rate())?;
-    Ok(Outcome {
-        wall_s: started.elapsed().as_secs_f64(),
-        numbers: s.numbers().to_vec(),
-        grid: s.grid().clone(),
-        steps: stats.steps,
-        rhs_evals: stats.rhs_evals,
-        integrator: stats.method,
-    })
+    let (mut steps, mut rhs_evals) = (0, 0);
+    times
+        .iter()
+        .map(|&t| {
+            let stats = s.advance_to(t, problem.rate())?;
+            steps += stats.steps;
+            rhs_evals += stats.rhs_evals;
+            Ok(Outcome {
+                wall_s: started.elapsed().as_secs_f64(),
+                numbers: s.numbers().to_vec(),
+                grid: s.grid().clone(),
+                steps,
+                rhs_evals,
+                integrator: stats.method,
+                volume_lost_m3: s.volume_lost_m3(),
+            })
+        })
+        .collect()
 }
 
 /// A converged reference for problems without a closed form: a run on a
@@ -246,24 +268,7 @@ pub fn reference(problem: Problem, times: &[f64], x_max: f64) -> Result<Vec<Outc
         },
         max_lost_volume_fraction: 1e-3,
     };
-    let grid = config.grid(problem.v0())?;
-    let initial = problem.initial(&grid);
-    let started = Instant::now();
-    let mut s = PbeSolver::from_numbers(config, problem.shape(), problem.v0(), 0.0, &initial)?;
-    times
-        .iter()
-        .map(|&t| {
-            let stats = s.advance_to(t, problem.rate())?;
-            Ok(Outcome {
-                wall_s: started.elapsed().as_secs_f64(),
-                numbers: s.numbers().to_vec(),
-                grid: s.grid().clone(),
-                steps: stats.steps,
-                rhs_evals: stats.rhs_evals,
-                integrator: stats.method,
-            })
-        })
-        .collect()
+    solve_at(problem, config, times)
 }
 
 /// The reference's numbers on the pivots of `grid`, number and volume
