@@ -108,10 +108,10 @@ impl FastBirth {
             .collect()
     }
 
-    /// The convolution part: `conv` = ½ Σ c [conv(x^a y, x^b z) + conv(x^a z, x^b y)] / 2
-    /// for (y, z) = (N, N) (births) or (N, v) (their derivative along v),
-    /// written into `dy` at the newborns' classes; returns the volume rate
-    /// of the births past the grid (in V0 · rate).
+    /// ¼ Σ c [conv(x^a y, x^b z) + conv(x^a z, x^b y)], the births' form
+    /// symmetric in (y, z): with (N, N) the births, with (N, v) half their
+    /// derivative along v. Added into `dy` at the newborns' classes;
+    /// returns the volume rate of the births past the grid (in V0 · rate).
     fn births(&self, scale: f64, y: &[f64], z: &[f64], dy: &mut [f64]) -> f64 {
         let n = self.cells;
         let last = |s: &[f64]| s.iter().rposition(|&a| a != 0.0);
