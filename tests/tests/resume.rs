@@ -314,12 +314,26 @@ fn a_killed_split_run_recovers_as_a_folder() {
     let mut cmd = common::live_command(&scene, &cut, &format!("{name}-cut"));
     cmd.args(["--split-duration", "5"]);
     let mut child = spawn_in_group(cmd);
-    wait_for("a second segment", || {
-        schemas::recording::segments(&cut).len() >= 2
+    // a segment's file exists before its first bytes reach the disk (the
+    // writer buffers): wait for bytes in the second, so that there is a
+    // second to recover
+    wait_for("a second segment with bytes in it", || {
+        let s = schemas::recording::segments(&cut);
+        s.len() >= 2 && !schemas::reader::never_written(&s[1])
     });
     kill_group(&mut child);
+    // a segment opened after that and killed before its first bytes holds
+    // nothing and is left out, as is the one written below
+    let segments = schemas::recording::segments(&cut);
+    let n = segments.len();
+    let kept = n - segments
+        .iter()
+        .skip(1)
+        .rev()
+        .take_while(|f| schemas::reader::never_written(f))
+        .count();
+    assert!(kept >= 2);
     // and as if killed the moment it opened one more segment: an empty file
-    let n = schemas::recording::segments(&cut).len();
     std::fs::write(schemas::recording::segment_path(&cut, n), b"").unwrap();
     let out = cut.with_file_name("recovered");
     run_ok(
@@ -348,8 +362,8 @@ fn a_killed_split_run_recovers_as_a_folder() {
     );
     assert_eq!(
         schemas::recording::segments(&out).len(),
-        n,
-        "the empty one left out"
+        kept,
+        "the empty ones left out"
     );
     // the folder it was given is left as it was
     assert_eq!(schemas::recording::segments(&cut).len(), n + 1);
