@@ -5,15 +5,9 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use schemas::scene::SceneSource;
 
-mod accuracy;
-mod bench;
-mod info;
-mod live;
-mod out_dir;
-mod play;
-mod report;
-mod resume;
-mod table;
+mod commands;
+
+use commands::{accuracy, bench, info, live, play, report, table};
 
 #[derive(Parser)]
 #[command(
@@ -60,6 +54,17 @@ enum Command {
         /// (η, K0, the recording's path, what to run next).
         #[arg(long, short)]
         quiet: bool,
+        /// How long the micro side runs, over the scene's
+        /// `coupler.micro_policy`: `full` (to the end) or `until-converged`
+        /// (until η and K0 are known within --converged-within; the macro
+        /// side then goes on alone). Written into the run's scene.toml.
+        #[arg(long, value_name = "POLICY", conflicts_with = "resume")]
+        micro_policy: Option<String>,
+        /// The relative half-width every estimate's 95 % interval must be
+        /// within under `until-converged` (0.1: ±10 %), over the scene's
+        /// `coupler.converged_within`.
+        #[arg(long, value_name = "FRACTION", conflicts_with = "resume")]
+        converged_within: Option<f64>,
     },
     /// Write an HTML report with SVG figures of a recording.
     Report {
@@ -242,6 +247,8 @@ fn run() -> Result<ExitCode> {
             split_size,
             split_duration,
             quiet,
+            micro_policy,
+            converged_within,
         } => {
             let positive = |flag: &str, v: Option<f64>| match v {
                 Some(x) if !(x.is_finite() && x > 0.0) => {
@@ -268,6 +275,19 @@ fn run() -> Result<ExitCode> {
                 }
                 None => SceneSource::load(scene.as_deref())?,
             };
+            let mut keys: Vec<(&str, toml_edit::Value)> = Vec::new();
+            if let Some(p) = &micro_policy {
+                if schemas::scene::MicroPolicy::from_name(p).is_none() {
+                    anyhow::bail!("--micro-policy {p}: say `full` or `until-converged`");
+                }
+                keys.push(("micro_policy", p.as_str().into()));
+            }
+            if let Some(w) = converged_within {
+                keys.push(("converged_within", w.into()));
+            }
+            let scene = scene
+                .with_coupler_keys(&keys)
+                .context("setting the command line's [coupler] keys")?;
             let run_id = match run_id {
                 Some(id) => id,
                 None if attach => anyhow::bail!(

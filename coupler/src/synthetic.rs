@@ -6,7 +6,7 @@
 
 use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
 
-use crate::eta_fit::shear_kernel_m3;
+use crate::estimators::eta_fit::shear_kernel_m3;
 
 /// The scale of a window.
 #[derive(Debug, Clone, Copy, PartialEq)]

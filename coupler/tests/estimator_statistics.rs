@@ -2,8 +2,8 @@
 //! η and p, over many seeds. Runs are deterministic (fixed seeds), so these
 //! are not flaky: they either hold for these 1000 samples or not.
 
-use coupler::eta_fit::shear_kernel_m3;
-use coupler::feed::Feeder;
+use coupler::estimators::eta_fit::shear_kernel_m3;
+use coupler::estimators::feed::Feeder;
 use micro_dpm::well_mixed::{WellMixed, WellMixedParams};
 use schemas::messages::StatsWindow;
 
@@ -64,7 +64,7 @@ fn sample(seed: u64) -> Sample {
         s
     };
     let n = est.eta.collisions;
-    let ci = coupler::intervals::poisson_mean(n, 0.05);
+    let ci = coupler::stats::intervals::poisson_mean(n, 0.05);
     let naive = schemas::messages::Interval {
         lo: ci.lo / naive_expected,
         hi: ci.hi / naive_expected,

@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use coupler::intervals::{binomial_proportion, poisson_mean, student_t_two_sided};
+use coupler::stats::intervals::{binomial_proportion, poisson_mean, student_t_two_sided};
 
 struct Row {
     kind: String,

@@ -1,6 +1,6 @@
 //! The aggregation-rate fits [T6.2] on Poisson-noised counts.
 
-use coupler::rate_fit::{Choice, choose, fit_all};
+use coupler::estimators::rate_fit::{Choice, choose, fit_all};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use schemas::messages::{K0Kind, K0Model};

@@ -515,6 +515,7 @@ mod tests {
             k0_feed: schemas::messages::K0Feed::Cumulative,
             rate_fits: vec![],
             rate_fit_chosen: 0,
+            extrapolated: false,
         }
     }
 

@@ -232,6 +232,12 @@ pub struct KernelUpdate {
     pub rate_fit_chosen: u32,
     /// The measured collision surface per class pair (pairs with exposure).
     pub surface: Vec<PairRate>,
+    /// The micro side had stopped (`coupler.micro_policy`): this update is
+    /// the last measured one carried on to a later window, η as it was and
+    /// K0(t) extrapolated; `window`, `t0_s` and `t1_s` are the later
+    /// window's.
+    #[serde(default)]
+    pub extrapolated: bool,
 }
 
 /// Which efficiency the coupler feeds the macro solver.
@@ -347,6 +353,15 @@ pub enum LifecycleEvent {
     /// iceoryx2 0.10 drops samples sent into a full buffer whose
     /// subscriber has not connected yet.
     Attached,
+    /// The coupler's verdict on a window under `coupler.micro_policy =
+    /// "until-converged"`: the estimates are not yet within the tolerance,
+    /// the micro side goes on (`sim_time_s` is the window's end, `reason`
+    /// says what each interval is).
+    MicroContinue,
+    /// The verdict that ends the micro side: every estimate is within the
+    /// tolerance; the micro side finishes at `sim_time_s` (the window's
+    /// end) and the macro side goes on alone.
+    MicroStop,
 }
 
 /// How many messages a process published on one of its channels.

@@ -691,6 +691,7 @@ mod tests {
                 rel_err: 0.25,
             }],
             rate_fit_chosen: 0,
+            extrapolated: true,
             surface: vec![crate::messages::PairRate {
                 i: 1,
                 j: 7,

@@ -51,6 +51,46 @@ pub struct CouplerSpec {
     /// How the aggregation-rate fit is chosen.
     #[serde(default = "aicc")]
     pub rate_fit_choice: crate::messages::RateFitChoice,
+    /// How long the micro side runs [docs/model.md §3.1].
+    #[serde(default)]
+    pub micro_policy: MicroPolicy,
+    /// `until-converged`: the relative half-width every estimate's 95 %
+    /// interval must be within (0.1: ±10 %).
+    #[serde(default = "within")]
+    pub converged_within: f64,
+}
+
+/// How long the micro side runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MicroPolicy {
+    /// To the scene's end.
+    #[default]
+    Full,
+    /// Until η (and K0, when the scene aggregates) are known within
+    /// `converged_within`; the macro side then goes on alone with the last
+    /// η and K0(t) extrapolated.
+    UntilConverged,
+}
+
+impl MicroPolicy {
+    pub fn name(self) -> &'static str {
+        match self {
+            MicroPolicy::Full => "full",
+            MicroPolicy::UntilConverged => "until-converged",
+        }
+    }
+
+    /// The policy named `name` (as the scene spells it), or `None`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [MicroPolicy::Full, MicroPolicy::UntilConverged]
+            .into_iter()
+            .find(|p| p.name() == name)
+    }
+}
+
+fn within() -> f64 {
+    0.1
 }
 
 fn aicc() -> crate::messages::RateFitChoice {
@@ -70,6 +110,8 @@ impl Default for CouplerSpec {
             k0_feed: cumulative(),
             eta_sliding_s: sliding(),
             rate_fit_choice: aicc(),
+            micro_policy: MicroPolicy::Full,
+            converged_within: within(),
         }
     }
 }
@@ -558,6 +600,12 @@ impl Scene {
         }
         self.macro_solver.validate(p.initial_counts.len())?;
         positive("coupler.eta_sliding_s", self.coupler.eta_sliding_s)?;
+        let w = self.coupler.converged_within;
+        if !(w > 0.0 && w < 1.0) {
+            return Err(format!(
+                "`coupler.converged_within` = {w}: the relative half-width wanted of each interval must be between 0 and 1 (0.1 for ±10 %)"
+            ));
+        }
         Ok(())
     }
 
@@ -658,6 +706,42 @@ impl SceneSource {
             .map(|p| p.display().to_string())
             .unwrap_or_else(|| "<embedded quickstart>".into())
     }
+
+    /// The scene with keys of `[coupler]` set from the command line (each
+    /// `(key, value)` a TOML value as text, e.g. `("micro_policy",
+    /// "\"until-converged\"")`), the rest of the text and its comments
+    /// kept: the text written into the run's folder and its recording, so
+    /// that both say what the run did.
+    pub fn with_coupler_keys(self, keys: &[(&str, toml_edit::Value)]) -> Result<Self, SceneError> {
+        if keys.is_empty() {
+            return Ok(self);
+        }
+        let name = self.display_name();
+        let err = |message: String| SceneError {
+            file: name.clone(),
+            message,
+        };
+        let mut doc: toml_edit::DocumentMut = self
+            .text
+            .parse()
+            .map_err(|e| err(format!("not TOML: {e}")))?;
+        if !doc.contains_key("coupler") {
+            doc["coupler"] = toml_edit::table();
+        }
+        let Some(table) = doc["coupler"].as_table_like_mut() else {
+            return Err(err("`coupler` is not a table".into()));
+        };
+        for (key, value) in keys {
+            table.insert(key, toml_edit::Item::Value(value.clone()));
+        }
+        let text = doc.to_string();
+        let scene = Scene::from_toml(&name, &text)?;
+        Ok(SceneSource {
+            path: self.path,
+            text,
+            scene,
+        })
+    }
 }
 
 #[cfg(test)]
@@ -668,6 +752,39 @@ mod tests {
     fn the_quickstart_parses() {
         let s = Scene::from_toml("q", QUICKSTART).unwrap();
         assert!(s.windows() >= 2);
+    }
+
+    /// A key set from the command line replaces the file's, or is added
+    /// with its table; the comments stay.
+    #[test]
+    fn coupler_keys_from_the_command_line_go_into_the_text() {
+        let src = SceneSource::load(None).unwrap();
+        assert_eq!(src.scene.coupler.micro_policy, MicroPolicy::Full);
+        let set = src
+            .with_coupler_keys(&[
+                ("micro_policy", "until-converged".into()),
+                ("converged_within", 0.05.into()),
+            ])
+            .unwrap();
+        assert_eq!(set.scene.coupler.micro_policy, MicroPolicy::UntilConverged);
+        assert_eq!(set.scene.coupler.converged_within, 0.05);
+        let again = Scene::from_toml("t", &set.text).unwrap();
+        assert_eq!(again, set.scene);
+        assert!(set.text.contains('#'), "the comments are kept");
+        let twice = set
+            .with_coupler_keys(&[("converged_within", 0.2.into())])
+            .unwrap();
+        assert_eq!(twice.scene.coupler.converged_within, 0.2);
+        assert_eq!(twice.text.matches("converged_within").count(), 1);
+        let bad = SceneSource::load(None)
+            .unwrap()
+            .with_coupler_keys(&[("micro_policy", "sometimes".into())])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            bad.contains("micro_policy") || bad.contains("sometimes"),
+            "{bad}"
+        );
     }
 
     #[test]

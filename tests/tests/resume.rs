@@ -220,6 +220,34 @@ fn a_killed_well_mixed_run_resumes_identically() {
     assert!(cut.join("interrupted").read_dir().unwrap().count() >= 2);
 }
 
+/// The well-mixed scene under `until-converged` (set in the scene), killed
+/// once and resumed: the same recording, the verdicts and the macro side's
+/// windows after the micro side's stop included.
+#[test]
+fn a_killed_until_converged_run_resumes_identically() {
+    let dir = scratch("resume-policy-scene");
+    let text = std::fs::read_to_string(common::repo().join("scenes/well-mixed.toml")).unwrap()
+        + "\n[coupler]\nmicro_policy = \"until-converged\"\n";
+    let scene = dir.join("well-mixed-until-converged.toml");
+    std::fs::write(&scene, text).unwrap();
+    let (whole, cut) = kill_and_resume("resume-until-converged", &scene, 1, &[]);
+    let stopped = |run: &Path| {
+        let rec = Recording::open(run).unwrap();
+        let stops = rec
+            .payloads(schemas::topics::COUPLER_LIFECYCLE)
+            .unwrap()
+            .into_iter()
+            .filter(|l| l.event == schemas::messages::LifecycleEvent::MicroStop)
+            .count();
+        (stops, rec.payloads(schemas::topics::STATS).unwrap().len())
+    };
+    let (stops, windows) = stopped(&whole);
+    assert_eq!(stops, 1, "the micro side must stop in this scene");
+    assert!(windows < 30);
+    assert_eq!(stopped(&cut), (stops, windows));
+    common::assert_replays_bit_for_bit(&cut);
+}
+
 /// The mini bed (particles, gas, snapshots, warm-up), its recording split
 /// every 0.1 s of sim time, killed once: the readers take the segments as
 /// one recording and say what they say of the same run unsplit.

@@ -271,9 +271,10 @@ fn run(
     // (every CHECK_EVERY events of the well-mixed sampler) inside them:
     // Ctrl-C at once, the coupler's death or failure within PEER_CHECK.
     let halt: RefCell<Option<Halt>> = RefCell::new(None);
+    let verdicts = RefCell::new(Vec::new());
     let mut last_check = std::time::Instant::now();
     let mut check = |_t_s: f64| -> Option<String> {
-        let h = halt_now(&bus, &coupler_life, &stop, &mut last_check)?;
+        let h = halt_now(&bus, &coupler_life, &stop, &mut last_check, &verdicts)?;
         let why = h.reason();
         *halt.borrow_mut() = Some(h);
         Some(why)
@@ -312,6 +313,7 @@ fn run(
             publish_snapshots(&mut sim, &mut particles_pub)?;
         }
     }
+    let until_converged = scene.coupler.micro_policy == schemas::scene::MicroPolicy::UntilConverged;
     let mut k = windows_done;
     while result.is_ok() && k < scene.windows() {
         if let Some(why) = check(sim.time_s()) {
@@ -327,6 +329,21 @@ fn run(
             Ok(window) => {
                 publish_snapshots(&mut sim, &mut particles_pub)?;
                 stats_pub.send(schemas::sim_time_ns(t1), &window)?;
+                // the coupler's verdict before anything else: the checkpoint
+                // after it is of a run that goes on
+                if until_converged {
+                    match await_verdict(t1, &verdicts, &mut check) {
+                        Ok(false) => {}
+                        Ok(true) => break,
+                        Err(why) => {
+                            result = Err(micro_dpm::bed::BedError::Stopped {
+                                t_s: sim.time_s(),
+                                reason: why,
+                            });
+                            break;
+                        }
+                    }
+                }
                 if scene.checkpoint_after_window(k) {
                     let c = published(&life.borrow(), &run_pub, &stats_pub, &particles_pub);
                     ckpt.write(k + 1, sim.time_s(), c, &sim);
@@ -449,14 +466,33 @@ impl Halt {
 
 /// Ctrl-C (a flag: every call), the coupler's node gone (at most every
 /// [`schemas::bus::PEER_CHECK`]) or its `failed` message.
+/// Keeps the coupler's verdicts (window end, whether to stop) as they come.
 fn halt_now(
     bus: &Bus,
     coupler_life: &schemas::bus::Subscriber<schemas::messages::Lifecycle>,
     stop: &AtomicBool,
     last_check: &mut std::time::Instant,
+    verdicts: &RefCell<Vec<(f64, bool)>>,
 ) -> Option<Halt> {
     if stop.load(Ordering::Relaxed) {
         return Some(Halt::Interrupted);
+    }
+    // the coupler's word is read at every call (a verdict is waited for),
+    // its death looked for every PEER_CHECK
+    while let Ok(Some(m)) = coupler_life.try_recv() {
+        match m.message.event {
+            LifecycleEvent::Failed => {
+                return Some(Halt::CouplerFailed(format!(
+                    "the coupler failed: {}",
+                    m.message.reason
+                )));
+            }
+            LifecycleEvent::MicroContinue | LifecycleEvent::MicroStop => {
+                let stop = m.message.event == LifecycleEvent::MicroStop;
+                verdicts.borrow_mut().push((m.message.sim_time_s, stop));
+            }
+            _ => {}
+        }
     }
     if last_check.elapsed() < schemas::bus::PEER_CHECK {
         return None;
@@ -468,15 +504,31 @@ fn halt_now(
             dead.1
         )));
     }
-    while let Ok(Some(m)) = coupler_life.try_recv() {
-        if matches!(m.message.event, LifecycleEvent::Failed) {
-            return Some(Halt::CouplerFailed(format!(
-                "the coupler failed: {}",
-                m.message.reason
-            )));
-        }
-    }
     None
+}
+
+/// Under `coupler.micro_policy = "until-converged"`: waits for the
+/// coupler's verdict on the window ending at `t1_s`; `Ok(true)`: stop.
+fn await_verdict(
+    t1_s: f64,
+    verdicts: &RefCell<Vec<(f64, bool)>>,
+    check: &mut dyn FnMut(f64) -> Option<String>,
+) -> std::result::Result<bool, String> {
+    loop {
+        if let Some(why) = check(t1_s) {
+            return Err(why);
+        }
+        let mut v = verdicts.borrow_mut();
+        if let Some(i) = v
+            .iter()
+            .position(|&(t, _)| (t - t1_s).abs() <= 1e-9 * t1_s.max(1.0))
+        {
+            let (_, stop) = v.remove(i);
+            return Ok(stop);
+        }
+        drop(v);
+        std::thread::sleep(std::time::Duration::from_micros(100));
+    }
 }
 
 schemas::every_argument_has_help!(Cli);

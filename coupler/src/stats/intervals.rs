@@ -1,9 +1,9 @@
 //! Exact confidence intervals for counts, in bounded time at any count
-//! (the incomplete gamma and beta functions are in [`crate::incomplete`]).
+//! (the incomplete gamma and beta functions are in [`crate::stats::incomplete`]).
 
 use schemas::messages::Interval;
 
-use crate::incomplete::{Tail, beta_quantile, binomial_quantile, gamma_quantile};
+use crate::stats::incomplete::{Tail, beta_quantile, binomial_quantile, gamma_quantile};
 
 /// Exact (Garwood) interval for the mean of a Poisson count `n` at
 /// confidence 1 − alpha: [χ²(α/2; 2n)/2, χ²(1 − α/2; 2n + 2)/2], i.e. the

@@ -8,9 +8,9 @@
 
 use schemas::messages::Interval;
 
-use crate::eta_fit::{EtaFit, shear_kernel_m3};
-use crate::intervals::binomial_proportion;
-use crate::tally::Tally;
+use crate::estimators::eta_fit::{EtaFit, shear_kernel_m3};
+use crate::estimators::tally::Tally;
+use crate::stats::intervals::binomial_proportion;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Efficiency {

@@ -38,7 +38,7 @@ pub fn eta_batch_ci95(windows: &[(u64, f64)]) -> Option<Interval> {
         * w.iter()
             .map(|(c, e)| (e / se).powi(2) * (c / e - eta).powi(2))
             .sum::<f64>();
-    let t = crate::intervals::student_t_two_sided(n as f64 - 1.0, 0.05);
+    let t = crate::stats::intervals::student_t_two_sided(n as f64 - 1.0, 0.05);
     let half = t * var.sqrt();
     Some(Interval {
         lo: (eta - half).max(0.0),
@@ -83,7 +83,7 @@ mod tests {
             let (sn, se) = windows
                 .iter()
                 .fold((0u64, 0.0), |a, w| (a.0 + w.0, a.1 + w.1));
-            let p = crate::intervals::poisson_mean(sn, 0.05);
+            let p = crate::stats::intervals::poisson_mean(sn, 0.05);
             poisson_covered += usize::from(p.lo / se <= eta && eta <= p.hi / se);
         }
         let share = covered as f64 / runs as f64;

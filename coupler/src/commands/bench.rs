@@ -94,7 +94,7 @@ fn postcard_bytes(w: &StatsWindow) -> Vec<u8> {
 /// the collision surface) at the study's scale and beyond. Each row feeds
 /// nine windows of its scale, then times the tenth (median of `repeats`).
 pub fn bench_estimators(repeats: u32, json: bool, only_classes: Option<u32>) -> Result<()> {
-    use coupler::feed::Feeder;
+    use coupler::estimators::feed::Feeder;
     use coupler::synthetic::{Scale, window};
     let v0_m3 = 1.0e-9;
     let volume_m3 = 1.0e-3;

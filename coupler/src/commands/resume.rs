@@ -19,7 +19,7 @@ use schemas::reader::Recording;
 use schemas::recording::{McapFile, RecordSink, RecordedMessage, segment_path, segments};
 use schemas::topics::{CHANNELS, Process};
 
-use crate::live::CouplerState;
+use crate::commands::live::CouplerState;
 
 /// A run ready to go on.
 pub struct Resume {

@@ -10,8 +10,8 @@ use schemas::messages::{KernelUpdate, PsdSnapshot, RunDescription, StatsWindow};
 use schemas::reader::Recording;
 use schemas::topics::{KERNEL, PSD, RUN, STATS};
 
-use coupler::eta_fit::shear_kernel_m3;
-use coupler::tally::Tally;
+use coupler::estimators::eta_fit::shear_kernel_m3;
+use coupler::estimators::tally::Tally;
 
 type Plot<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
 

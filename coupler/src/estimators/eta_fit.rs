@@ -18,8 +18,8 @@
 
 use schemas::messages::Interval;
 
-use crate::intervals::poisson_mean;
-use crate::tally::Tally;
+use crate::estimators::tally::Tally;
+use crate::stats::intervals::poisson_mean;
 
 /// Both estimates of η, 1/s.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,7 +106,7 @@ pub fn fit_eta(t: &Tally, v0_m3: f64) -> EtaFit {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tally::PairTally;
+    use crate::estimators::tally::PairTally;
 
     /// Counts exactly at their expectation give back η exactly, and a zero
     /// least-squares residual.

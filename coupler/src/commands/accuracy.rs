@@ -19,7 +19,7 @@ use anyhow::{Context, Result, bail};
 use plotters::prelude::*;
 use schemas::scene::{Scene, SceneSource};
 
-use crate::table::{Row, TableArgs, measure};
+use crate::commands::table::{Row, TableArgs, measure};
 
 pub struct AccuracyArgs {
     pub scene: PathBuf,
@@ -209,7 +209,7 @@ fn to_json(points: &[Point], failed: &[(String, String)]) -> String {
 }
 
 fn plot(points: &[Point], path: &Path) -> Result<()> {
-    crate::report::font()?;
+    crate::commands::report::font()?;
     let root = SVGBackend::new(path, (720, 460)).into_drawing_area();
     root.fill(&WHITE)?;
     let (wmin, wmax) = points.iter().fold((f64::INFINITY, 0.0f64), |a, p| {
@@ -271,7 +271,7 @@ fn plot(points: &[Point], path: &Path) -> Result<()> {
             ("sans-serif", 11),
         )
     }))?;
-    crate::report::legend_at(&mut chart, SeriesLabelPosition::UpperRight)?;
+    crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperRight)?;
     root.present()?;
     Ok(())
 }

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use coupler::feed::Feeder;
+use coupler::estimators::feed::Feeder;
 use micro_dpm::Micro;
 use plotters::prelude::*;
 use schemas::scene::{MicroModel, SceneSource};
@@ -193,12 +193,12 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
     scene
         .validate()
         .map_err(|e| anyhow::anyhow!("{} with the table's times: {e}", source.display_name()))?;
-    if scene.windows() < coupler::batch_means::MIN_WINDOWS as u32 {
+    if scene.windows() < coupler::estimators::batch_means::MIN_WINDOWS as u32 {
         bail!(
             "{}: {} statistics windows; the batch-means interval needs at least {}: shorten the window or run longer",
             source.display_name(),
             scene.windows(),
-            coupler::batch_means::MIN_WINDOWS
+            coupler::estimators::batch_means::MIN_WINDOWS
         );
     }
     let started = Instant::now();
@@ -529,7 +529,7 @@ pub fn bed_label(model: MicroModel) -> &'static str {
 /// (`beds`: scene name → bed) and N0, a line per criterion [the study's
 /// figure].
 fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &Path) -> Result<()> {
-    crate::report::font()?;
+    crate::commands::report::font()?;
     let bed_of = |r: &Row| beds.get(&r.scene).copied().unwrap_or("");
     let n0s: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(r), r.n0)).collect();
     let panels = n0s.len().max(1);
@@ -591,7 +591,7 @@ fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &P
                 )
             }))?;
         }
-        crate::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
     }
     root.present()?;
     Ok(())
@@ -599,7 +599,7 @@ fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &P
 
 /// η against the particles' total volume, coloured by criterion.
 fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
-    crate::report::font()?;
+    crate::commands::report::font()?;
     let root = SVGBackend::new(path, (560, 420)).into_drawing_area();
     root.fill(&WHITE)?;
     let all: Vec<&Row> = rows.iter().collect();
@@ -637,7 +637,7 @@ fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
             .label(crit.clone())
             .legend(move |(x, y)| Circle::new((x + 9, y), 4, colour.filled()));
     }
-    crate::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
     root.present()?;
     Ok(())
 }

@@ -20,12 +20,12 @@ use schemas::messages::{
     StatsWindow,
 };
 
-use crate::intervals::poisson_mean;
+use crate::stats::intervals::poisson_mean;
 
-use crate::efficiency::{Efficiency, fit_efficiency};
-use crate::eta_fit::{EtaFit, fit_eta, shear_kernel_m3};
-use crate::rate_fit::{Choice, choose, fit_all};
-use crate::tally::Tally;
+use crate::estimators::efficiency::{Efficiency, fit_efficiency};
+use crate::estimators::eta_fit::{EtaFit, fit_eta, shear_kernel_m3};
+use crate::estimators::rate_fit::{Choice, choose, fit_all};
+use crate::estimators::tally::Tally;
 
 /// The online estimator: feed it windows in order.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
@@ -197,7 +197,8 @@ impl Feeder {
             t1_s: w.t1_s,
             eta_per_s: eta.ml_per_s,
             eta_ci95: eta.ml_ci95,
-            eta_batch_ci95: crate::batch_means::eta_batch_ci95(&per_window).unwrap_or(eta.ml_ci95),
+            eta_batch_ci95: crate::estimators::batch_means::eta_batch_ci95(&per_window)
+                .unwrap_or(eta.ml_ci95),
             eta_ls_per_s: eta.ls_per_s,
             eta_ls_rel_err: eta.ls_rel_err,
             collisions: eta.collisions,
@@ -221,6 +222,7 @@ impl Feeder {
                 .collect(),
             rate_fit_chosen: chosen_index,
             surface: self.surface(eta.ml_per_s),
+            extrapolated: false,
         };
         (
             update,

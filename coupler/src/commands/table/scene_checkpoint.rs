@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use coupler::feed::Feeder;
+use coupler::estimators::feed::Feeder;
 use micro_dpm::Micro;
 use schemas::checkpoint::{self, Header};
 use schemas::messages::KernelUpdate;

@@ -1,0 +1,191 @@
+//! What each message the coupler receives does: the run description,
+//! a statistics window fitted and answered, a PSD snapshot compared, a
+//! peer's lifecycle; and the flow control of the kernel updates.
+
+use super::*;
+
+use schemas::messages::KernelUpdate;
+
+/// Kernel updates sent ahead of the PSD snapshots that answer them. The
+/// coupler sends an update only while fewer than this are unanswered, so
+/// that macro-pbe's kernel buffer and the coupler's PSD buffer (each
+/// [`schemas::bus::SUBSCRIBER_BUFFER`]) never fill: a full one would block
+/// the coupler's send while macro-pbe blocks on its PSD send, a deadlock
+/// that a fast micro side with more than 256 windows used to reach.
+pub(super) const KERNEL_IN_FLIGHT: u32 = (schemas::bus::SUBSCRIBER_BUFFER / 2) as u32;
+
+/// Sends the pending kernel updates that flow control allows.
+pub(super) fn send_kernel_updates(
+    state: &mut RunState,
+    kernel_pub: &mut Publisher<schemas::messages::KernelUpdate>,
+    rec: &mut Recorder,
+) -> Result<bool> {
+    let mut sent = false;
+    while state.kernel_sent < state.psd_seen + KERNEL_IN_FLIGHT
+        && let Some((log_time_ns, update)) = state.pending_kernel.pop_front()
+    {
+        rec.publish(kernel_pub, log_time_ns, &update)?;
+        state.kernel_sent += 1;
+        sent = true;
+    }
+    Ok(sent)
+}
+
+/// What handling a message may write to: the estimators, the coupler's
+/// publishers and the recording.
+pub(super) struct Outputs<'a> {
+    pub(super) feeder: &'a mut Feeder,
+    pub(super) kernel_pub: &'a mut Publisher<schemas::messages::KernelUpdate>,
+    pub(super) comparison_pub: &'a mut Publisher<schemas::messages::Comparison>,
+    pub(super) rec: &'a mut Recorder,
+}
+
+pub(super) fn handle(
+    topic: &str,
+    sent: &Sent,
+    state: &mut RunState,
+    out: &mut Outputs,
+    scene: &schemas::scene::Scene,
+    feeding: bool,
+) -> Result<()> {
+    let v0_m3 = scene.v0_m3();
+    let Outputs {
+        feeder,
+        kernel_pub,
+        comparison_pub,
+        rec,
+    } = out;
+    if topic == RUN.name {
+        state.run = Some(decode(topic, &sent.postcard)?);
+    } else if topic == STATS.name {
+        let w: schemas::messages::StatsWindow = decode(topic, &sent.postcard)?;
+        rec.record_local(
+            COLLISION_GRID,
+            sent.header.log_time_ns,
+            &schemas::foxglove::collision_grid(&w, sent.header.log_time_ns),
+        )?;
+        let (update, _) = feeder.window(&w);
+        state.last_estimates = Some(format!(
+            "η = {:.4} 1/s (95 % [{:.4}, {:.4}]; least squares {:.4}), K0 = {:.4e} (95 % [{:.4e}, {:.4e}]) over {} collisions and {} aggregations",
+            update.eta_per_s,
+            update.eta_ci95.lo,
+            update.eta_ci95.hi,
+            update.eta_ls_per_s,
+            update.k0.at(update.t1_s),
+            update.k0_ci95.lo,
+            update.k0_ci95.hi,
+            update.collisions,
+            update.aggregations
+        ));
+        if feeding {
+            let stop = judge(state, &update, scene);
+            let last = update.clone();
+            state
+                .pending_kernel
+                .push_back((sent.header.log_time_ns, update));
+            if stop {
+                extrapolate(state, &last, scene);
+            }
+            send_kernel_updates(state, kernel_pub, rec)?;
+        }
+        state
+            .micro_counts_by_window
+            .insert(w.window, w.counts_t1.clone());
+        state.windows_seen += 1;
+        state.sim_time_s = w.t1_s;
+    } else if topic == PSD.name {
+        let snap: schemas::messages::PsdSnapshot = decode(topic, &sent.postcard)?;
+        if let Some(micro) = state.micro_counts_by_window.remove(&snap.window)
+            && feeding
+        {
+            let c = compare(&snap, &micro, v0_m3);
+            rec.publish(comparison_pub, sent.header.log_time_ns, &c)?;
+        }
+        state.psd_seen += 1;
+        // once the micro side has stopped, the macro side's time is the run's
+        if state.micro_stopped_after.is_some() {
+            state.sim_time_s = state.sim_time_s.max(snap.t_s);
+        }
+    } else if topic == MICRO_LIFECYCLE.name || topic == MACRO_LIFECYCLE.name {
+        let l: Lifecycle = decode(topic, &sent.postcard)?;
+        state.versions.insert(l.process.clone(), l.version.clone());
+        match l.event {
+            LifecycleEvent::Finished if topic == MICRO_LIFECYCLE.name => {
+                state.micro_finished = Some(l)
+            }
+            LifecycleEvent::Finished => state.macro_finished = Some(l),
+            LifecycleEvent::Failed if state.failure.is_none() => {
+                state.failure = Some(format!("{} failed: {}", l.process, l.reason));
+            }
+            LifecycleEvent::Started
+                if l.reason != state.expect_started && state.failure.is_none() =>
+            {
+                let said = if l.reason.is_empty() {
+                    "started afresh".to_owned()
+                } else {
+                    l.reason.clone()
+                };
+                let want = if state.expect_started.is_empty() {
+                    "a fresh run (start it without --resume)".to_owned()
+                } else {
+                    format!(
+                        "{} (start it with --resume on that boundary)",
+                        state.expect_started
+                    )
+                };
+                state.failure = Some(format!("{} {said}, but this run is {want}", l.process));
+            }
+            // the micro side's sim time within a long window, for the bar
+            LifecycleEvent::Heartbeat if topic == MICRO_LIFECYCLE.name => {
+                state.sim_time_s = state.sim_time_s.max(l.sim_time_s);
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Under `until-converged`, the verdict on the window `update` answers
+/// (queued for the micro side); returns whether the micro side stops.
+fn judge(state: &mut RunState, update: &KernelUpdate, scene: &schemas::scene::Scene) -> bool {
+    let Some(test) = state.convergence.as_mut() else {
+        return false;
+    };
+    if state.micro_stopped_after.is_some() {
+        return false;
+    }
+    let v = test.judge(update);
+    let last_window = update.window + 1 >= scene.windows();
+    let stop = v.converged && !last_window;
+    let reason = if stop {
+        format!(
+            "window {} (t = {} s): every estimate within its tolerance: {}; the micro side stops here, the macro side goes on alone to {} s with this η and K0(t)",
+            update.window, update.t1_s, v.reason, scene.time.end_s
+        )
+    } else {
+        format!(
+            "window {} (t = {} s): {}: the micro side goes on",
+            update.window, update.t1_s, v.reason
+        )
+    };
+    state.pending_verdicts.push((update.t1_s, stop, reason));
+    if stop {
+        state.micro_stopped_after = Some(update.window);
+    }
+    stop
+}
+
+/// The windows after the micro side's stop: its last update carried on,
+/// η as it was and K0(t) as fitted, each marked `extrapolated`.
+fn extrapolate(state: &mut RunState, last: &KernelUpdate, scene: &schemas::scene::Scene) {
+    for k in last.window + 1..scene.windows() {
+        let mut u = last.clone();
+        u.window = k;
+        u.t0_s = scene.window_start_s(k);
+        u.t1_s = scene.window_start_s(k + 1);
+        u.extrapolated = true;
+        state
+            .pending_kernel
+            .push_back((schemas::sim_time_ns(u.t1_s), u));
+    }
+}

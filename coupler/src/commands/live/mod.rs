@@ -1,0 +1,313 @@
+//! `coupler live`: start (or attach to) micro-dpm and macro-pbe, fit and feed
+//! the kernel, and record every message of all three into one MCAP.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use schemas::bus::{Bus, Publisher, RawSubscriber, Sent, decode};
+use schemas::checkpoint::Checkpointer;
+use schemas::lifecycle::LifecyclePublisher;
+use schemas::messages::{ClassCount, Lifecycle, LifecycleEvent, RunDescription, TopicCount};
+use schemas::recording::{FileSink, RecordSink, RecordedMessage};
+use schemas::scene::SceneSource;
+use schemas::topics::{
+    CHANNELS, COLLISION_GRID, COMPARISON, COUPLER_LIFECYCLE, KERNEL, LOG, MACRO_LIFECYCLE,
+    MICRO_LIFECYCLE, Message, PSD, Process, RUN, STATS,
+};
+
+use coupler::estimators::comparison::compare;
+use coupler::estimators::feed::Feeder;
+
+mod acks;
+mod checkpoint;
+mod handle;
+mod peers;
+mod recorder;
+mod run_loop;
+mod state;
+
+use acks::*;
+pub use checkpoint::CouplerState;
+use checkpoint::*;
+use handle::*;
+use peers::*;
+use recorder::*;
+use run_loop::*;
+use state::*;
+
+/// How long the coupler waits for its peers to say their last word after it
+/// has asked them to stop.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
+
+pub struct LiveArgs {
+    pub scene: SceneSource,
+    /// `--resume DIR`: go on with the killed run in DIR (its scene.toml is `scene`).
+    pub resume: Option<PathBuf>,
+    /// `--out`; `None`: a fresh folder under `runs/`, linked as `runs/latest`.
+    pub out_dir: Option<PathBuf>,
+    /// Replace an existing `run.mcap` in `out_dir`.
+    pub force: bool,
+    pub run_id: String,
+    pub attach: bool,
+    pub quiet: bool,
+    /// `--split-size`, `--split-duration`.
+    pub split: Split,
+}
+
+/// When the recording goes on in a new segment, as rosbag2 splits a bag:
+/// after `max_bytes` of messages (their JSON, uncompressed) or
+/// `max_duration_ns` of sim time in the current one.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Split {
+    pub max_bytes: Option<u64>,
+    pub max_duration_ns: Option<u64>,
+}
+
+/// User plus system CPU time of this process or of its reaped children, s.
+fn cpu_s(who: libc::c_int) -> f64 {
+    // SAFETY: getrusage(2) fills the struct it is given; all-zero is a valid rusage.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(who, &mut u) } != 0 {
+        return f64::NAN;
+    }
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// The p-th percentile (0..=100) of `v`, nearest rank.
+fn percentile(v: &mut [u64], p: f64) -> u64 {
+    if v.is_empty() {
+        return 0;
+    }
+    v.sort_unstable();
+    let rank = ((p / 100.0) * v.len() as f64).ceil().max(1.0) as usize;
+    v[rank.min(v.len()) - 1]
+}
+
+pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+    let wall = Instant::now();
+    // the run id first (a second run with it fails here), then the folder:
+    // nothing is written before both are known good
+    let bus = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
+    let (out, resume) = match &args.resume {
+        Some(dir) => {
+            let out = crate::commands::out_dir::OutDir::existing(dir)?;
+            let r = crate::commands::resume::prepare(&out.path, &args.scene.text)?;
+            (out, Some(r))
+        }
+        None => (
+            crate::commands::out_dir::OutDir::prepare(
+                args.out_dir.as_deref(),
+                args.force,
+                &args.scene.scene.scene.name,
+            )?,
+            None,
+        ),
+    };
+    let segment = resume.as_ref().map_or(0, |r| r.segment);
+    let mcap_path = schemas::recording::segment_path(&out.path, segment);
+    // the children read the same scene text, so write it where they can
+    let scene_path = out.path.join("scene.toml");
+    if resume.is_none() {
+        std::fs::write(&scene_path, &args.scene.text)
+            .with_context(|| format!("writing {}", scene_path.display()))?;
+    }
+    if let Some(r) = &resume
+        && !args.quiet
+    {
+        eprintln!(
+            "coupler: resuming {} from checkpoint {} (t = {} s, {} windows done); recording into {}",
+            out.path.display(),
+            r.name,
+            r.coupler.t_s,
+            r.coupler.windows_done,
+            mcap_path.display()
+        );
+    }
+
+    let scene = &args.scene.scene;
+    let mut run_meta = BTreeMap::new();
+    run_meta.insert("run_id".into(), args.run_id.clone());
+    run_meta.insert("scene_name".into(), scene.scene.name.clone());
+    run_meta.insert("scene_file".into(), args.scene.display_name());
+    run_meta.insert("scene".into(), args.scene.text.clone());
+    run_meta.insert("seed".into(), scene.scene.seed.to_string());
+    run_meta.insert("coupler_version".into(), schemas::VERSION.into());
+    if let Some(r) = &resume {
+        run_meta.insert("resumed_from".into(), r.name.clone());
+    }
+    let mut segments = Segments {
+        split: args.split,
+        dir: out.path.clone(),
+        index: segment,
+        run_meta,
+        scene_text: args.scene.text.clone(),
+        bytes: 0,
+        start_ns: None,
+    };
+    let mut rec = Recorder::new(segments.open(segment)?);
+    if args.split.max_bytes.is_some() || args.split.max_duration_ns.is_some() {
+        rec.segments = Some(segments);
+    }
+
+    let checkpoints = (args.scene.scene.time.checkpoint_every_s > 0.0 || resume.is_some())
+        .then(|| out.path.join(schemas::checkpoint::DIR_NAME));
+    let result = run_loop(
+        &args,
+        &bus,
+        &scene_path,
+        &mut rec,
+        &stop,
+        checkpoints,
+        resume,
+    );
+
+    let (code, state) = match result {
+        Ok((code, state)) => (Ok(code), Some(state)),
+        Err(e) => (schemas::signals::unless_interrupted(Err(e), &stop), None),
+    };
+    let mut summary = BTreeMap::new();
+    summary.insert(
+        "wall_s".into(),
+        format!("{:.3}", wall.elapsed().as_secs_f64()),
+    );
+    for (topic, n) in &rec.counts {
+        summary.insert(format!("recorded{topic}"), n.to_string());
+    }
+    if let Some(mut s) = state {
+        for (p, v) in &s.versions {
+            summary.insert(format!("{p}_version"), v.clone());
+        }
+        let p50 = percentile(&mut s.stats_latency_ns, 50.0);
+        let p99 = percentile(&mut s.stats_latency_ns, 99.0);
+        summary.insert(
+            "stats_latency_p50_us".into(),
+            format!("{:.1}", p50 as f64 / 1e3),
+        );
+        summary.insert(
+            "stats_latency_p99_us".into(),
+            format!("{:.1}", p99 as f64 / 1e3),
+        );
+        let (own_cpu, children_cpu) = (cpu_s(libc::RUSAGE_SELF), cpu_s(libc::RUSAGE_CHILDREN));
+        summary.insert("coupler_cpu_s".into(), format!("{own_cpu:.3}"));
+        summary.insert("children_cpu_s".into(), format!("{children_cpu:.3}"));
+        if !args.quiet {
+            eprintln!(
+                "coupler: {} windows to t = {} s in {:.3} s wall; statistics-window latency p50 {:.1} µs, p99 {:.1} µs",
+                s.windows_seen,
+                s.sim_time_s,
+                wall.elapsed().as_secs_f64(),
+                p50 as f64 / 1e3,
+                p99 as f64 / 1e3
+            );
+            eprintln!(
+                "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
+            );
+            if let Some(e) = &s.last_estimates {
+                eprintln!("coupler: at the end: {e}");
+            }
+            let dir = out.path.display();
+            eprintln!(
+                "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with docs/foxglove/layout.json"
+            );
+        }
+    }
+    rec.sink.metadata("summary", summary)?;
+    rec.sink.finish()?;
+    if !args.quiet {
+        let last = rec.segments.as_ref().map_or(segment, |s| s.index);
+        if last == 0 {
+            eprintln!("coupler: recording finished: {}", mcap_path.display());
+        } else {
+            eprintln!(
+                "coupler: recording finished: {} (segments run.mcap to run.{last}.mcap: give the folder to the readers)",
+                out.path.display()
+            );
+        }
+    }
+    code
+}
+
+/// The run's progress line: it fits 80 columns (see the test).
+const PROGRESS: &str =
+    "{bar:20} sim {pos}/{len} ms, {elapsed_precise} elapsed, ~{eta_precise} left";
+
+fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(
+        Some((end_s * 1000.0) as u64),
+        if quiet {
+            ProgressDrawTarget::hidden()
+        } else {
+            ProgressDrawTarget::stderr()
+        },
+    );
+    bar.set_style(
+        ProgressStyle::with_template(PROGRESS).unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use schemas::recording::MemorySink;
+    use schemas::topics::STATS;
+
+    fn sent(sequence: u64) -> Sent {
+        let w = schemas::messages::StatsWindow {
+            window: sequence as u32,
+            t0_s: 0.0,
+            t1_s: 1.0,
+            counts_t0: vec![],
+            merges: vec![],
+            pairs: vec![],
+            counts_t1: vec![],
+            bed_volume_m3: 1.0,
+            mean_bed_height_m: 1.0,
+            pressure_drop_pa: 0.0,
+            events: 0,
+            wall_s: 0.0,
+        };
+        Sent {
+            header: schemas::bus::WireHeader {
+                sequence,
+                log_time_ns: sequence,
+                publish_time_ns: 0,
+            },
+            postcard: schemas::bus::encode(&w).unwrap(),
+        }
+    }
+
+    /// The line at its widest (a 30 s run past 10 hours) fits 80 columns.
+    #[test]
+    fn the_progress_line_fits_80_columns() {
+        let line = PROGRESS
+            .replace("{bar:20}", &"#".repeat(20))
+            .replace("{pos}/{len}", "29999/30000")
+            .replace("{elapsed_precise}", "10:59:59")
+            .replace("{eta_precise}", "99:59:59");
+        assert!(line.chars().count() <= 80, "{line}");
+    }
+
+    /// A jump in a channel's sequence numbers is reported (and logged in
+    /// the recording); a gapless channel is not.
+    #[test]
+    fn a_lost_message_is_reported_as_a_gap() {
+        let mut rec = Recorder::new(Box::new(MemorySink::default()));
+        let stats = STATS.channel();
+        for s in [0, 1, 2] {
+            rec.record(stats, &sent(s)).unwrap();
+        }
+        assert!(rec.gaps.is_empty());
+        rec.record(stats, &sent(5)).unwrap();
+        assert_eq!(rec.gaps.len(), 1, "{:?}", rec.gaps);
+        assert!(rec.gaps[0].contains("2 message(s) lost") && rec.gaps[0].contains("/micro/stats"));
+        assert_eq!(rec.counts.get(LOG.name), Some(&1));
+    }
+}

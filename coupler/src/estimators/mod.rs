@@ -1,0 +1,19 @@
+//! What the coupler estimates from the micro side's counts.
+//!
+//! * [`tally`]: cumulative per-pair counts and exposures.
+//! * [`eta_fit`]: the bed parameter η, least squares [T5.6, T5.7] and Poisson ML.
+//! * [`efficiency`]: the aggregation efficiency K0.
+//! * [`batch_means`]: an interval of η from the window-to-window scatter.
+//! * [`rate_fit`]: the study's line, quadratic and exponential fits of the aggregation rate [T6.2].
+//! * [`feed`]: the kernel update for a window.
+//! * [`comparison`]: macro versus micro class numbers.
+//! * [`convergence`]: whether the micro side has told enough (`until-converged`).
+
+pub mod batch_means;
+pub mod comparison;
+pub mod convergence;
+pub mod efficiency;
+pub mod eta_fit;
+pub mod feed;
+pub mod rate_fit;
+pub mod tally;

@@ -1,0 +1,186 @@
+//! `coupler.micro_policy = "until-converged"` through the live loop: the
+//! micro side stops once the coupler's estimates are within the
+//! tolerance, every verdict is recorded, the macro side goes on alone to
+//! the scene's end, and the recording replays bit for bit.
+
+use std::process::Command;
+
+mod common;
+use common::{bin, live, live_command, repo, run_ok, scratch};
+
+use schemas::messages::{KernelUpdate, LifecycleEvent, PsdSnapshot, StatsWindow};
+use schemas::reader::Recording;
+use schemas::scene::Scene;
+use schemas::topics::{COUPLER_LIFECYCLE, KERNEL, PSD, STATS};
+
+/// The tolerance of the test: ±10 % on every interval.
+const WITHIN: f64 = 0.1;
+
+/// The well-mixed scene (its kernel does not drift, its truth is known):
+/// run in full, and under `until-converged` from the command line.
+#[test]
+fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
+    let dir = scratch("until-converged");
+    let scene_path = repo().join("scenes/well-mixed.toml");
+    let scene = Scene::from_file(&scene_path).unwrap();
+    let windows = scene.windows() as usize;
+    let pid = std::process::id();
+    live(
+        &scene_path,
+        &dir.join("full"),
+        &format!("policy-full-{pid}"),
+    );
+    run_ok(
+        live_command(
+            &scene_path,
+            &dir.join("adaptive"),
+            &format!("policy-ad-{pid}"),
+        )
+        .args(["--micro-policy", "until-converged"])
+        .args(["--converged-within", &WITHIN.to_string()]),
+    );
+    let full = Recording::open(&dir.join("full")).unwrap();
+    let ad = Recording::open(&dir.join("adaptive")).unwrap();
+    common::assert_gapless(&ad, "until-converged");
+
+    // the run's folder and recording say what the run did
+    let written = std::fs::read_to_string(dir.join("adaptive/scene.toml")).unwrap();
+    let written = Scene::from_toml("scene.toml", &written).unwrap();
+    assert_eq!(
+        written.coupler.micro_policy,
+        schemas::scene::MicroPolicy::UntilConverged
+    );
+    assert_eq!(written.coupler.converged_within, WITHIN);
+
+    // the micro side stopped early, after the same windows as the full run
+    let stats_full: Vec<StatsWindow> = full.payloads(STATS).unwrap();
+    let stats: Vec<StatsWindow> = ad.payloads(STATS).unwrap();
+    let n = stats.len();
+    assert_eq!(stats_full.len(), windows);
+    assert!(
+        n >= 7 && n < windows,
+        "stopped after {n} of {windows} windows (η needs 3, K0 4 from 3 s)"
+    );
+    let strip = |w: &StatsWindow| StatsWindow {
+        wall_s: 0.0,
+        ..w.clone()
+    };
+    for (a, b) in stats.iter().zip(&stats_full) {
+        assert_eq!(strip(a), strip(b), "window {}", a.window);
+    }
+
+    // one verdict per window the micro side sent: go on, …, go on, stop
+    let verdicts: Vec<_> = ad
+        .payloads(COUPLER_LIFECYCLE)
+        .unwrap()
+        .into_iter()
+        .filter(|l| {
+            matches!(
+                l.event,
+                LifecycleEvent::MicroContinue | LifecycleEvent::MicroStop
+            )
+        })
+        .collect();
+    assert_eq!(verdicts.len(), n);
+    for (v, w) in verdicts.iter().zip(&stats) {
+        assert_eq!(v.sim_time_s, w.t1_s);
+        assert!(v.reason.contains("η"), "{}", v.reason);
+    }
+    assert!(
+        verdicts[..n - 1]
+            .iter()
+            .all(|v| v.event == LifecycleEvent::MicroContinue)
+    );
+    let stop = &verdicts[n - 1];
+    assert_eq!(stop.event, LifecycleEvent::MicroStop);
+    assert!(stop.reason.contains("K0"), "{}", stop.reason);
+
+    // the kernel: measured as in the full run up to the stop, then the last
+    // one carried on to every later window
+    let kernel: Vec<KernelUpdate> = ad.payloads(KERNEL).unwrap();
+    let kernel_full: Vec<KernelUpdate> = full.payloads(KERNEL).unwrap();
+    assert_eq!(kernel.len(), windows);
+    for (a, b) in kernel[..n].iter().zip(&kernel_full) {
+        assert_eq!(a, b, "window {}", a.window);
+    }
+    let last = &kernel[n - 1];
+    for (k, u) in kernel.iter().enumerate().skip(n) {
+        assert!(u.extrapolated);
+        assert_eq!(u.window as usize, k);
+        assert_eq!(u.t1_s, scene.window_start_s(k as u32 + 1));
+        assert_eq!((u.eta_per_s, u.k0), (last.eta_per_s, last.k0));
+    }
+    // the converged estimates: within the tolerance and covering the truth
+    let wm = scene.well_mixed.as_ref().unwrap();
+    let half = |i: schemas::messages::Interval| (i.hi - i.lo) / (i.hi + i.lo);
+    assert!(half(last.eta_batch_ci95) <= WITHIN);
+    assert!(half(last.k0_ci95) <= WITHIN);
+    // (the exact Poisson interval: the well-mixed collisions are Poisson)
+    assert!(
+        last.eta_ci95.contains(wm.eta_true_per_s),
+        "{:?}",
+        last.eta_ci95
+    );
+    assert!(
+        last.k0_ci95.contains(wm.success_probability),
+        "{:?}",
+        last.k0_ci95
+    );
+
+    // the macro side went on to the end; its particle number there
+    // against the full run's exact process: its aggregations A are off by
+    // at most the estimates' error (each within ±10 %, so ±2·10 % of A in
+    // the kernel ηK0) plus the exact process's own noise (3√A)
+    let psd: Vec<PsdSnapshot> = ad.payloads(PSD).unwrap();
+    assert_eq!(psd.len(), windows);
+    let n0: u64 = scene.particles.initial_counts.iter().sum();
+    let micro_end: u64 = stats_full
+        .last()
+        .unwrap()
+        .counts_t1
+        .iter()
+        .map(|c| c.count)
+        .sum();
+    let a = (n0 - micro_end) as f64;
+    let pbe_end = psd.last().unwrap().mu0;
+    assert!(
+        (pbe_end - micro_end as f64).abs() <= 2.0 * WITHIN * a + 3.0 * a.sqrt(),
+        "PBE {pbe_end} against the exact process {micro_end} after {a} aggregations"
+    );
+
+    // replay alone, and play into a live macro side, reproduce it
+    common::assert_replays_bit_for_bit(&dir.join("adaptive"));
+    common::assert_report_renders(&dir.join("adaptive"), &dir.join("report"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A policy the program does not know, and a tolerance out of range,
+/// are refused before anything runs, naming the flag or key.
+#[test]
+fn a_bad_policy_or_tolerance_is_refused() {
+    let dir = scratch("bad-policy");
+    let scene = repo().join("scenes/quickstart.toml");
+    for (args, says) in [
+        (
+            vec!["--micro-policy", "sometimes"],
+            "--micro-policy sometimes",
+        ),
+        (vec!["--converged-within", "1.5"], "converged_within"),
+    ] {
+        let out = Command::new(bin("coupler"))
+            .arg("live")
+            .arg(&scene)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+        assert!(!dir.join("out/run.mcap").exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
