@@ -7,7 +7,7 @@ use schemas::scene::SceneSource;
 
 mod commands;
 
-use commands::{accuracy, bench, info, live, play, report, table};
+use commands::{accuracy, bench, info, live, play, policies, report, table};
 
 #[derive(Parser)]
 #[command(
@@ -194,6 +194,21 @@ enum Command {
         /// key), e.g. "bed.flow_step_s=5e-5"; repeat for more.
         #[arg(long = "variant")]
         variants: Vec<String>,
+    },
+    /// What stopping the micro side early costs: each RUN's PBE against the
+    /// DPM of FULL (the same scene under `micro_policy = "full"`) at chosen
+    /// times, by micro-side wall time; DIR/policies.json and policies.svg.
+    Policies {
+        /// The run of the scene under `full` (a recording or a run's folder).
+        full: PathBuf,
+        /// Runs of the same scene under other policies or tolerances.
+        runs: Vec<PathBuf>,
+        /// Times to compare at, s (window ends; comma separated).
+        #[arg(long, value_delimiter = ',', required = true)]
+        at: Vec<f64>,
+        /// Output folder (policies.json, policies.svg).
+        #[arg(long, default_value = "runs/policies")]
+        out: PathBuf,
     },
     /// Measure the online estimators: wall time of one window at the
     /// study's scale and beyond (1e7–1e9 collisions, 1e2–1e4 class pairs,
@@ -388,6 +403,12 @@ fn run() -> Result<ExitCode> {
             end_s: end,
             variants,
         })?,
+        Command::Policies {
+            full,
+            runs,
+            at,
+            out,
+        } => policies::policies(&full, &runs, &at, &out)?,
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, out)?,
         Command::BenchEstimators {
             repeats,

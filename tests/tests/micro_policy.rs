@@ -148,7 +148,40 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
         "PBE {pbe_end} against the exact process {micro_end} after {a} aggregations"
     );
 
-    // replay alone, and play into a live macro side, reproduce it
+    // the chart: the full run first, its own PBE against its own DPM as
+    // the live coupler compared them; the adaptive run's micro side cheaper
+    let charts = dir.join("policies");
+    run_ok(
+        Command::new(bin("coupler"))
+            .arg("policies")
+            .arg(dir.join("full"))
+            .arg(dir.join("adaptive"))
+            .args(["--at", "10,20,30", "--out"])
+            .arg(&charts),
+    );
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(charts.join("policies.json")).unwrap())
+            .unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["label"], "full");
+    assert!(rows[0]["micro_stopped_at_s"].is_null());
+    assert_eq!(rows[1]["label"], "until-converged ±10 %");
+    assert_eq!(rows[1]["micro_stopped_at_s"], stats[n - 1].t1_s);
+    let wall = |r: &serde_json::Value| r["micro_wall_s"].as_f64().unwrap();
+    assert!(wall(&rows[1]) < wall(&rows[0]), "{rows:?}");
+    let recorded: Vec<schemas::messages::Comparison> =
+        full.payloads(schemas::topics::COMPARISON).unwrap();
+    for e in rows[0]["errors"].as_array().unwrap() {
+        let t = e["t_s"].as_f64().unwrap();
+        let c = recorded.iter().find(|c| c.t_s == t).unwrap();
+        assert_eq!(e["l1_over_poisson"].as_f64().unwrap(), c.l1_over_poisson);
+        assert_eq!(e["rel_diff_mu2"].as_f64().unwrap(), c.rel_diff_mu2);
+    }
+    let svg = std::fs::read_to_string(charts.join("policies.svg")).unwrap();
+    assert!(svg.contains("<circle") && svg.contains("until-converged"));
+
+    // replay alone reproduces it
     common::assert_replays_bit_for_bit(&dir.join("adaptive"));
     common::assert_report_renders(&dir.join("adaptive"), &dir.join("report"));
     let _ = std::fs::remove_dir_all(&dir);

@@ -7,6 +7,7 @@ pub mod info;
 pub mod live;
 pub mod out_dir;
 pub mod play;
+pub mod policies;
 pub mod report;
 pub mod resume;
 pub mod table;

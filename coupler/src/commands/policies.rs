@@ -1,0 +1,245 @@
+//! `coupler policies FULL RUN…`: what stopping the micro side early costs
+//! [docs/model.md §3.1]. FULL is a recording of a scene run under
+//! `micro_policy = "full"`; each RUN the same scene (same seed) under
+//! another policy or tolerance. At each time of `--at`, each run's PBE is
+//! held against FULL's DPM: the L1 distance of the class numbers in units
+//! of the DPM's Poisson noise (Σ_k |N_k^PBE − N_k^DPM| / Σ_k √max(N_k^DPM, 1),
+//! as `/coupler/comparison`) and the relative errors of μ0 and μ2; beside
+//! them the run's micro-side wall time (its windows' wall times summed) and
+//! where its micro side stopped. FULL itself is the first row: its own
+//! PBE's distance from its own DPM is the model's error, which no policy
+//! can go below. Written: `policies.json` and `policies.svg`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use plotters::prelude::*;
+use schemas::messages::{PsdSnapshot, StatsWindow};
+use schemas::reader::Recording;
+use schemas::scene::{MicroPolicy, Scene};
+use schemas::topics::{PSD, STATS};
+
+use coupler::estimators::comparison::compare;
+
+/// One recording of the chart.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PolicyRun {
+    pub recording: PathBuf,
+    /// `full`, or `until-converged ±10 %`.
+    pub label: String,
+    pub policy: String,
+    pub converged_within: Option<f64>,
+    /// The end of the micro side's last window when it stopped before the
+    /// scene's end, s.
+    pub micro_stopped_at_s: Option<f64>,
+    /// The micro side's windows' wall times, summed, s.
+    pub micro_wall_s: f64,
+    pub errors: Vec<ErrorAt>,
+}
+
+/// A run's PBE against the full run's DPM at one time.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct ErrorAt {
+    pub t_s: f64,
+    pub l1_over_poisson: f64,
+    pub rel_diff_mu0: f64,
+    pub rel_diff_mu2: f64,
+}
+
+struct Loaded {
+    scene: Scene,
+    stats: Vec<StatsWindow>,
+    psd: Vec<PsdSnapshot>,
+}
+
+fn load(path: &Path) -> Result<Loaded> {
+    let rec = Recording::open(path)?;
+    let scene = rec
+        .scene()
+        .with_context(|| format!("{}: no scene.toml attached", path.display()))??;
+    Ok(Loaded {
+        scene,
+        stats: rec.payloads(STATS)?,
+        psd: rec.payloads(PSD)?,
+    })
+}
+
+/// The element of `v` whose time `t(x)` is `t_s` (to a nanosecond).
+fn at<T>(v: &[T], t_s: f64, t: impl Fn(&T) -> f64) -> Option<&T> {
+    v.iter().find(|x| (t(x) - t_s).abs() < 1e-9)
+}
+
+/// The chart's rows: `full` first, then each of `runs`, at the times `at_s`.
+pub fn measure(full: &Path, runs: &[PathBuf], at_s: &[f64]) -> Result<Vec<PolicyRun>> {
+    let reference = load(full)?;
+    if reference.scene.coupler.micro_policy != MicroPolicy::Full {
+        bail!(
+            "{}: not a full run (its micro_policy is {}); give the run of the scene under `full` first",
+            full.display(),
+            reference.scene.coupler.micro_policy.name()
+        );
+    }
+    let v0 = reference.scene.v0_m3();
+    let mut out = Vec::new();
+    for path in std::iter::once(full).chain(runs.iter().map(PathBuf::as_path)) {
+        let run = load(path)?;
+        let (a, b) = (&run.scene, &reference.scene);
+        if a.scene.seed != b.scene.seed
+            || a.particles != b.particles
+            || a.time != b.time
+            || a.scene.model != b.scene.model
+        {
+            bail!(
+                "{} is not a run of the scene of {} (seed, particles, model or times differ)",
+                path.display(),
+                full.display()
+            );
+        }
+        let mut errors = Vec::new();
+        for &t in at_s {
+            let dpm = at(&reference.stats, t, |w| w.t1_s).with_context(|| {
+                format!("{}: no statistics window ends at {t} s", full.display())
+            })?;
+            let pbe = at(&run.psd, t, |p| p.t_s)
+                .with_context(|| format!("{}: no PSD snapshot at {t} s", path.display()))?;
+            let c = compare(pbe, &dpm.counts_t1, v0);
+            errors.push(ErrorAt {
+                t_s: t,
+                l1_over_poisson: c.l1_over_poisson,
+                rel_diff_mu0: c.rel_diff_mu0,
+                rel_diff_mu2: c.rel_diff_mu2,
+            });
+        }
+        let policy = run.scene.coupler.micro_policy;
+        let within =
+            (policy == MicroPolicy::UntilConverged).then_some(run.scene.coupler.converged_within);
+        let last_t1 = run.stats.last().map_or(0.0, |w| w.t1_s);
+        out.push(PolicyRun {
+            recording: path.to_owned(),
+            label: match within {
+                Some(w) => format!("{} ±{} %", policy.name(), 100.0 * w),
+                None => policy.name().to_owned(),
+            },
+            policy: policy.name().to_owned(),
+            converged_within: within,
+            micro_stopped_at_s: (last_t1 < run.scene.time.end_s - 1e-9).then_some(last_t1),
+            micro_wall_s: run.stats.iter().map(|w| w.wall_s).sum(),
+            errors,
+        });
+    }
+    Ok(out)
+}
+
+/// `coupler policies`: the rows, `policies.json` and `policies.svg` in `out`.
+pub fn policies(full: &Path, runs: &[PathBuf], at_s: &[f64], out: &Path) -> Result<()> {
+    if at_s.is_empty() {
+        bail!("--at: give the times to compare at, e.g. --at 10,20,30");
+    }
+    let rows = measure(full, runs, at_s)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let json = out.join("policies.json");
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&rows).expect("plain values serialize"),
+    )
+    .with_context(|| format!("writing {}", json.display()))?;
+    let svg = out.join("policies.svg");
+    plot(&rows, &svg)?;
+    for r in &rows {
+        let errs: Vec<String> = r
+            .errors
+            .iter()
+            .map(|e| {
+                format!(
+                    "{} s: L1 {:.2}, μ0 {:+.2} %, μ2 {:+.1} %",
+                    e.t_s,
+                    e.l1_over_poisson,
+                    100.0 * e.rel_diff_mu0,
+                    100.0 * e.rel_diff_mu2
+                )
+            })
+            .collect();
+        println!(
+            "{}: micro side {:.0} s of wall{}; {}",
+            r.label,
+            r.micro_wall_s,
+            r.micro_stopped_at_s
+                .map(|t| format!(", stopped at {t} s"))
+                .unwrap_or_default(),
+            errs.join("; ")
+        );
+    }
+    println!("written: {} and {}", json.display(), svg.display());
+    Ok(())
+}
+
+fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
+    crate::commands::report::font()?;
+    let root = SVGBackend::new(path, (760, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let walls = rows.iter().map(|r| r.micro_wall_s.max(1e-3));
+    let (wmin, wmax) = walls.fold((f64::INFINITY, 0.0f64), |a, w| (a.0.min(w), a.1.max(w)));
+    let ymax = rows
+        .iter()
+        .flat_map(|r| r.errors.iter().map(|e| e.l1_over_poisson))
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max)
+        * 1.5
+        + 1e-3;
+    let mut chart = crate::commands::report::chart_on(
+        &root,
+        "the PBE against the full run's DPM, by the micro side's wall time",
+    )
+    .build_cartesian_2d((wmin * 0.7..wmax * 1.6).log_scale(), 0.0..ymax)?;
+    chart
+        .configure_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .x_desc("micro side's wall time (s)")
+        .y_desc("L1 / Poisson noise")
+        .draw()?;
+    let colours = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+    ];
+    let times: Vec<f64> = rows
+        .first()
+        .map(|r| r.errors.iter().map(|e| e.t_s).collect())
+        .unwrap_or_default();
+    for (k, &t) in times.iter().enumerate() {
+        let c = colours[k % colours.len()];
+        chart
+            .draw_series(rows.iter().filter_map(|r| {
+                let e = r.errors.get(k)?;
+                Some(Circle::new(
+                    (r.micro_wall_s.max(1e-3), e.l1_over_poisson),
+                    5,
+                    c.filled(),
+                ))
+            }))?
+            .label(format!("t = {t} s"))
+            .legend(move |(x, y)| Circle::new((x + 9, y), 5, c.filled()));
+    }
+    // labels staggered upwards, so that runs at the same place stay legible
+    chart.draw_series(rows.iter().enumerate().map(|(k, r)| {
+        let top = r
+            .errors
+            .iter()
+            .map(|e| e.l1_over_poisson)
+            .filter(|x| x.is_finite())
+            .fold(0.0, f64::max);
+        Text::new(
+            r.label.clone(),
+            (
+                r.micro_wall_s.max(1e-3),
+                top + (0.03 + 0.045 * (k % 6) as f64) * ymax,
+            ),
+            ("sans-serif", 11),
+        )
+    }))?;
+    crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    root.present()?;
+    Ok(())
+}
