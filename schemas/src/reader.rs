@@ -769,7 +769,22 @@ mod tests {
         let r = recover(&cut, &fixed).unwrap();
         let rec = Recording::open(&fixed).unwrap();
         assert_eq!(rec.entries.len(), r.messages);
-        assert!(r.messages > 1000 && (r.messages as u64) < n, "{r:?}");
+        // every chunk that lies wholly before the cut is kept, and nothing
+        // of the one the cut goes through: at most one chunk is lost
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let cut_at = (bytes.len() * 2 / 3) as u64;
+        let (mut whole, mut chunks) = (0usize, 0);
+        for index in &summary.chunk_indexes {
+            if index.chunk_start_offset + index.chunk_length <= cut_at {
+                whole += summary.stream_chunk(&bytes, index).unwrap().count();
+                chunks += 1;
+            }
+        }
+        assert!(
+            chunks >= 3 && chunks < summary.chunk_indexes.len(),
+            "{chunks} chunks"
+        );
+        assert_eq!(r.messages, whole, "{r:?}");
         // gapless from 0: only the tail is lost
         let seq: Vec<u64> = rec.entries.iter().map(|e| e.header.sequence).collect();
         assert_eq!(seq, (0..seq.len() as u64).collect::<Vec<_>>());

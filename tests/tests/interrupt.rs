@@ -31,6 +31,7 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
     .unwrap();
     // deterministic "random" delays between 20 and 670 ms (the run takes ~0.8 s)
     let mut x: u64 = 0x9e3779b97f4a7c15;
+    let (mut times, mut interrupted, mut counted) = (Vec::new(), 0, 0);
     for rep in 0..20 {
         x = x
             .wrapping_mul(6364136223846793005)
@@ -64,6 +65,11 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
             matches!(status.code(), Some(130) | Some(0)),
             "rep {rep} ({delay:?}): exit status {status}"
         );
+        // a run that finished before the signal says nothing of Ctrl-C
+        if status.code() == Some(130) {
+            interrupted += 1;
+            times.push(took);
+        }
         // the other two are gone with their nodes and the run's services
         let deadline = Instant::now() + Duration::from_secs(2) - took.min(Duration::from_secs(2));
         loop {
@@ -83,7 +89,10 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
         common::assert_gapless(&rec, &format!("rep {rep}"));
         for topic in [MICRO_LIFECYCLE, MACRO_LIFECYCLE] {
             let lives: Vec<Lifecycle> = rec.payloads(topic).unwrap();
+            // (a peer stopped before it had published anything says only
+            // `started`, with no counts)
             if let Some(last) = lives.last().filter(|l| !l.published.is_empty()) {
+                counted += 1;
                 for p in &last.published {
                     let recorded = rec.entries.iter().filter(|e| e.topic == p.topic).count() as u64;
                     let want = p.count + u64::from(p.topic == topic.name);
@@ -100,5 +109,23 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
             rec.entries.len()
         );
     }
+    // what README says: most runs really interrupted, their peers' counts
+    // checked, and the coupler out within half a second at the median
+    // (each within 2 s above, on a loaded 2-core machine)
+    assert!(
+        interrupted >= 15,
+        "only {interrupted} of 20 runs were interrupted"
+    );
+    assert!(
+        counted >= 24,
+        "only {counted} of 40 peers' counts were checked"
+    );
+    times.sort();
+    let median = times[times.len() / 2];
+    eprintln!(
+        "Ctrl-C to exit: median {median:?}, slowest {:?}",
+        times.last().unwrap()
+    );
+    assert!(median < Duration::from_millis(500), "median {median:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
