@@ -264,6 +264,47 @@ mod tests {
         );
     }
 
+    /// The outcome from the inputs alone: with v_n0, v_t0 the normal and
+    /// tangential contact velocities before, a collision sticks when
+    /// μ_f (1 + e) |v_n0| ≥ 2/7 (1 + β0) |v_t0| and then leaves
+    /// v_t = −β0 v_t0; otherwise it slides, and the Coulomb limit
+    /// |J_t| = μ_f J_n changes v_t by 7/2 μ_f (1 + e) |v_n0| against it.
+    #[test]
+    fn sticking_and_sliding_give_the_tangential_velocities_of_the_model() {
+        let mut rng = Pcg64::seed_from_u64(11);
+        let (mut sticking, mut sliding) = (0, 0);
+        for _ in 0..4000 {
+            let c = contacts(&mut rng);
+            let (mut a, mut b) = pair(&mut rng);
+            let n = (a.x - b.x).normalize();
+            let v0 = contact_velocity(&a, &b);
+            let vn0 = v0.dot(&n);
+            if vn0 >= 0.0 {
+                continue;
+            }
+            let vt0 = v0 - n * vn0;
+            collide(&c, &mut a, &mut b);
+            let v1 = contact_velocity(&a, &b);
+            let vt1 = v1 - n * v1.dot(&n);
+            let limit = c.friction * (1.0 + c.restitution) * vn0.abs();
+            let stick = 2.0 / 7.0 * (1.0 + c.tangential_restitution) * vt0.norm();
+            let tol = 1e-9 * v0.norm();
+            if limit >= stick * (1.0 + 1e-9) {
+                sticking += 1;
+                let want = -vt0 * c.tangential_restitution;
+                assert!((vt1 - want).norm() < tol, "sticking: {vt1} vs {want}");
+            } else if limit <= stick * (1.0 - 1e-9) {
+                sliding += 1;
+                let want = vt0 - vt0.normalize() * (3.5 * limit);
+                assert!((vt1 - want).norm() < tol, "sliding: {vt1} vs {want}");
+            }
+        }
+        assert!(
+            sticking > 200 && sliding > 200,
+            "both regimes: {sticking} sticking, {sliding} sliding"
+        );
+    }
+
     #[test]
     fn elastic_frictionless_collisions_keep_energy_and_spin() {
         let mut rng = Pcg64::seed_from_u64(8);

@@ -246,6 +246,43 @@ fn a_bed_run_is_a_pure_function_of_its_seed() {
     assert_ne!(xa, xc);
 }
 
+/// Thread independence where it can break: a bed of 5000 particles, more
+/// than one 4096-particle chunk of the parallel kick, porosity and drag
+/// sums, 40 flow steps on 1, 2 and 4 threads: the same state bit for bit.
+#[test]
+fn a_bed_of_two_chunks_is_the_same_on_1_2_and_4_threads() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenes/pseudo3d-n5000-i10-equal-number.toml");
+    let scene = Scene::from_toml("n5000", &std::fs::read_to_string(&path).unwrap()).unwrap();
+    let run = || {
+        let mut bed = Bed::new(BedParams::from_scene(&scene).unwrap()).unwrap();
+        assert!(bed.spheres.len() > micro_dpm::bed::coupling::CHUNK);
+        for _ in 0..40 {
+            bed.flow_step(false).unwrap();
+        }
+        (
+            bed.spheres
+                .kin
+                .iter()
+                .map(|k| (k.x, k.v))
+                .collect::<Vec<_>>(),
+            (bed.gas.p.clone(), bed.gas.u.clone(), bed.gas.eps.clone()),
+            bed.spheres.collisions,
+        )
+    };
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(run)
+    };
+    let one = on(1);
+    assert!(one.2 > 1000, "{} collisions", one.2);
+    assert!(on(2) == one, "2 threads differ from 1");
+    assert!(on(4) == one, "4 threads differ from 1");
+}
+
 /// The soft-sphere mini bed (the study's spring table) with its gas for 30
 /// flow steps: the particles' vertical momentum changes by exactly the
 /// impulses of drag, pressure, gravity and the walls (contacts between

@@ -880,6 +880,95 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    /// A merge [T6.1]: the merged sphere at the pair's mass centre with
+    /// their mass, volume, momentum and spin angular momentum Σ I ω, its
+    /// class the sum; refused, changing nothing, where the merged sphere
+    /// would overlap another sphere or a wall.
+    #[test]
+    fn a_merge_keeps_mass_volume_momentum_and_spin_and_needs_room() {
+        let body = |x: [f64; 3], v: [f64; 3], radius: f64, class: u32| Body {
+            x: Vec3::from(x),
+            v: Vec3::from(v),
+            radius,
+            mass: 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),
+            class,
+        };
+        let (ra, rb) = (1.0e-3, 1.26e-3);
+        let pair = [
+            body([0.010, 0.005, 0.010], [0.3, -0.1, 0.2], ra, 1),
+            body([0.010 + ra + rb, 0.005, 0.010], [-0.2, 0.4, 0.1], rb, 2),
+        ];
+        let spheres = |extra: &[Body]| {
+            let mut bodies = pair.to_vec();
+            bodies.extend_from_slice(extra);
+            let mut s = HardSpheres::new(
+                Vec3::new(0.03, 0.01, 0.03),
+                Contact::STUDY_TEXT,
+                0.0,
+                1000,
+                &bodies,
+            );
+            s.omega[0] = Vec3::new(30.0, -5.0, 12.0);
+            s.omega[1] = Vec3::new(-8.0, 20.0, 3.0);
+            s
+        };
+        let mut s = spheres(&[body([0.020, 0.005, 0.020], [0.0; 3], ra, 1)]);
+        let inertia = |s: &HardSpheres, k: usize| 0.4 * s.mass[k] * s.kin[k].radius.powi(2);
+        let (m0, p0) = (s.mass[0] + s.mass[1], s.momentum());
+        let centre = (s.kin[0].x * s.mass[0] + s.kin[1].x * s.mass[1]) / m0;
+        let volume = ra.powi(3) + rb.powi(3);
+        let spin = s.omega[0] * inertia(&s, 0) + s.omega[1] * inertia(&s, 1);
+        assert!(s.merge(0, 1, 0.0));
+        assert!(s.alive[0] && !s.alive[1] && s.alive[2]);
+        assert_eq!(s.mass[0], m0);
+        assert!((s.kin[0].radius.powi(3) - volume).abs() < 1e-15 * volume);
+        assert!((s.kin[0].x - centre).norm() < 1e-15);
+        assert!((s.momentum() - p0).norm() < 1e-15 * p0.norm());
+        assert!((s.omega[0] * inertia(&s, 0) - spin).norm() < 1e-12 * spin.norm());
+        assert_eq!(s.class[0], 3);
+
+        // another sphere where the merged one would be, or a wall
+        let merged = volume.cbrt();
+        let in_the_way = body(
+            [centre.x, centre.y, centre.z + merged + 0.9 * ra],
+            [0.0; 3],
+            ra,
+            1,
+        );
+        let mut s = spheres(&[in_the_way]);
+        let before = (
+            s.kin.clone(),
+            s.mass.clone(),
+            s.omega.clone(),
+            s.class.clone(),
+        );
+        assert!(!s.merge(0, 1, 0.0), "overlaps a sphere");
+        assert_eq!(
+            (
+                s.kin.clone(),
+                s.mass.clone(),
+                s.omega.clone(),
+                s.class.clone()
+            ),
+            before
+        );
+        assert!(s.alive.iter().all(|&a| a));
+        let mut near_wall = pair.to_vec();
+        for b in &mut near_wall {
+            // the pair along y, the merged sphere (larger than each) past y = 0
+            b.x.y = b.x.y - 0.005 + 1.05 * rb;
+        }
+        let mut s = HardSpheres::new(
+            Vec3::new(0.03, 0.01, 0.03),
+            Contact::STUDY_TEXT,
+            0.0,
+            1000,
+            &near_wall,
+        );
+        assert!(!s.merge(0, 1, 0.0), "overlaps the wall y = 0");
+        assert!(s.alive.iter().all(|&a| a));
+    }
+
     /// The step's first prediction, pair by pair, gives every particle the
     /// same earliest event time as predicting each particle on its own,
     /// including the fast ones that take their partners from the search.
