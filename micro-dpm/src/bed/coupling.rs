@@ -153,6 +153,28 @@ impl<const N: usize> Stencil<N> {
     }
 }
 
+/// Beetstra's local mixture diameter ⟨d⟩ per cell [T3.5]: 1/⟨d⟩ =
+/// Σ_i ξ_i/d_i with ξ_i the particles' mass fractions, that is ⟨d⟩ =
+/// Σ m / Σ (m/d), each particle spread onto the cell centres by its
+/// stencil's weights; 0 in a cell without particles. Each particle is
+/// (position, mass, diameter).
+pub fn mixture_diameters<const N: usize>(
+    grid: &GasGrid,
+    particles: impl Iterator<Item = ([f64; 3], f64, f64)>,
+) -> Vec<f64> {
+    let mut m = vec![0.0; grid.cells()];
+    let mut md = vec![0.0; grid.cells()];
+    for ([x, y, z], mass, d) in particles {
+        let st = grid.centre_stencil::<N>(x, y, z);
+        st.deposit(&mut m, mass);
+        st.deposit(&mut md, mass / d);
+    }
+    m.iter()
+        .zip(&md)
+        .map(|(a, b)| if *b > 0.0 { a / b } else { 0.0 })
+        .collect()
+}
+
 /// Pressure gradients on the u, v and w faces, Pa/m: interior faces by
 /// the difference of their cells, wall and inflow faces copied from their
 /// neighbour, the outlet face with p = 0 on it.
@@ -284,6 +306,33 @@ mod tests {
 
     fn grid() -> GasGrid {
         GasGrid::pseudo3d(4, 6, 0.01, 0.01, 0.01)
+    }
+
+    /// ⟨d⟩ = Σm / Σ(m/d): two sizes at one cell centre give the mass-
+    /// weighted harmonic mean there (and nothing elsewhere); one size gives
+    /// that size wherever its particles' weights fall.
+    #[test]
+    fn the_mixture_diameter_is_the_mass_weighted_harmonic_mean() {
+        let g = grid();
+        let centre = [1.5 * g.dx, 0.005, 2.5 * g.dz];
+        let (m1, d1, m2, d2) = (2.0e-6, 1.0e-3, 5.0e-6, 1.6e-3);
+        let md = mixture_diameters::<4>(&g, [(centre, m1, d1), (centre, m2, d2)].into_iter());
+        let c = g.cell(1, 0, 2);
+        let want = (m1 + m2) / (m1 / d1 + m2 / d2);
+        assert!((md[c] - want).abs() < 1e-15, "{} vs {want}", md[c]);
+        assert!(md.iter().enumerate().all(|(k, &v)| k == c || v == 0.0));
+        // one size, anywhere: that size in every cell it reaches
+        let one = (0..40).map(|k| {
+            let f = k as f64 / 40.0;
+            (
+                [0.005 + 0.03 * f, 0.005, 0.005 + 0.05 * (1.0 - f)],
+                3.0e-6,
+                1.2e-3,
+            )
+        });
+        let md = mixture_diameters::<4>(&g, one);
+        assert!(md.iter().filter(|&&v| v > 0.0).count() > 4);
+        assert!(md.iter().all(|&v| v == 0.0 || (v - 1.2e-3).abs() < 1e-15));
     }
 
     fn grid_3d() -> GasGrid {

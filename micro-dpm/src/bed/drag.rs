@@ -135,6 +135,53 @@ mod tests {
         assert!((b / stokes - 1.064).abs() < 1e-3, "{}", b / stokes);
     }
 
+    /// Beetstra's F(ε, Re) [T3.6] at its limits and against the single
+    /// sphere: F → 1 (Stokes) as φ = 1 − ε → 0 and Re → 0; at Re → 0 the
+    /// viscous part 10φ/ε² + ε²(1 + 1.5√φ) alone; F/Re → 0.413/(24ε²)
+    /// (1/ε + 3εφ) as Re → ∞; at φ = 0 within 7 % of Schiller–Naumann's
+    /// 1 + 0.15 Re^0.687 for Re ≤ 10 and within 16 % up to Re = 100 (the
+    /// correlations' own difference there, computed from both); and it
+    /// rises with Re and with φ.
+    #[test]
+    fn beetstra_has_its_limits_and_follows_the_single_sphere() {
+        assert!((beetstra_f(1.0, 1e-12) - 1.0).abs() < 1e-9);
+        for phi in [0.05f64, 0.2, 0.4, 0.6] {
+            let eps = 1.0 - phi;
+            let viscous = 10.0 * phi / (eps * eps) + eps * eps * (1.0 + 1.5 * phi.sqrt());
+            assert!(
+                (beetstra_f(eps, 1e-12) / viscous - 1.0).abs() < 1e-6,
+                "φ = {phi}"
+            );
+            let re = 1e9;
+            let inertial = 0.413 / (24.0 * eps * eps) * (1.0 / eps + 3.0 * eps * phi);
+            assert!(
+                (beetstra_f(eps, re) / re / inertial - 1.0).abs() < 1e-2,
+                "φ = {phi}: F/Re {} vs {inertial}",
+                beetstra_f(eps, re) / re
+            );
+            let mut last = 0.0;
+            for re in [0.1, 1.0, 10.0, 100.0, 1000.0] {
+                let f = beetstra_f(eps, re);
+                assert!(
+                    f > last && f > beetstra_f(eps + 0.05, re),
+                    "φ = {phi}, Re = {re}"
+                );
+                last = f;
+            }
+        }
+        for (re, within) in [
+            (0.1, 0.07),
+            (1.0, 0.07),
+            (10.0, 0.07),
+            (50.0, 0.16),
+            (100.0, 0.16),
+        ] {
+            let sn = 1.0 + 0.15 * f64::powf(re, 0.687);
+            let r = beetstra_f(1.0, re) / sn;
+            assert!((r - 1.0).abs() < within, "Re = {re}: {r}");
+        }
+    }
+
     /// In a packed bed at low Re Beetstra (Carman–Kozeny, 180) and Ergun
     /// (150) differ by their constants: 180/150 = 1.2, to within the
     /// ε²(1 + 1.5√(1−ε)) and 0.064 ε terms (≈ 8 % at ε = 0.4).

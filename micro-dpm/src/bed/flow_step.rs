@@ -428,17 +428,13 @@ impl Bed {
         // Beetstra's local mixture diameter ⟨d⟩ = Σm / Σ(m/d) per cell
         let s = &self.spheres;
         let mean_d = if self.params.drag == DragChoice::Beetstra {
-            let mut m = vec![0.0; g.cells()];
-            let mut md = vec![0.0; g.cells()];
-            for i in (0..s.len()).filter(|&i| s.alive[i]) {
-                let st = g.centre_stencil::<N>(s.kin[i].x.x, s.kin[i].x.y, s.kin[i].x.z);
-                st.deposit(&mut m, s.mass[i]);
-                st.deposit(&mut md, s.mass[i] / (2.0 * s.kin[i].radius));
-            }
-            m.iter()
-                .zip(&md)
-                .map(|(a, b)| if *b > 0.0 { a / b } else { 0.0 })
-                .collect()
+            coupling::mixture_diameters::<N>(
+                &g,
+                (0..s.len()).filter(|&i| s.alive[i]).map(|i| {
+                    let x = s.kin[i].x;
+                    ([x.x, x.y, x.z], s.mass[i], 2.0 * s.kin[i].radius)
+                }),
+            )
         } else {
             Vec::new()
         };
