@@ -113,6 +113,42 @@ fn cell_average_and_fixed_pivot_converge_on_scott_and_golovin() {
     }
 }
 
+/// The shear kernel (the one the coupled runs use), which has no closed
+/// form: errors on geometric grids of ratio 2, √2 and 2^(1/4) against the
+/// converged 2^(1/16) reference put on each grid with number and volume
+/// kept ([`macro_pbe::problems::on_grid`]). Measured: CA 1.25e-2, 6.1e-3,
+/// 1.9e-3 (orders 1.04, 1.68), FP 4.5e-2, 1.3e-2, 3.5e-3 (1.81, 1.86). Held:
+/// overall orders above 1.2 (CA) and 1.6 (FP, second order on geometric
+/// grids) over the two halvings of ln r, and CA at least as accurate as FP
+/// on every grid.
+#[test]
+fn cell_average_and_fixed_pivot_converge_on_the_shear_kernel() {
+    let p = Problem::Shear;
+    let reference = macro_pbe::problems::reference(p, &[p.t_end()], p.x_max()).unwrap();
+    let errors = |method: Method| -> Vec<f64> {
+        [1.0, 2.0, 4.0]
+            .iter()
+            .map(|q| {
+                let out = solve(p, geometric(p, method, 2f64.powf(1.0 / q))).unwrap();
+                let exact = macro_pbe::problems::on_grid(&reference[0], &out.grid);
+                relative_l1(&out.numbers, &exact)
+            })
+            .collect()
+    };
+    let (ca, fp) = (errors(Method::CellAverage), errors(Method::FixedPivot));
+    let (oca, ofp) = (orders(&ca), orders(&fp));
+    eprintln!("shear: CA errors {ca:?} orders {oca:?}; FP errors {fp:?} orders {ofp:?}");
+    let overall = |e: &[f64]| (e[0] / e[2]).log2() / 2.0;
+    assert!(
+        overall(&ca) > 1.2 && overall(&fp) > 1.6,
+        "CA {ca:?} FP {fp:?}"
+    );
+    assert!(
+        ca.iter().zip(&fp).all(|(c, f)| c <= f),
+        "CA {ca:?} FP {fp:?}"
+    );
+}
+
 #[test]
 fn moments_follow_scott_and_golovin() {
     let p = Problem::SumGolovin;
