@@ -184,6 +184,19 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
     // replay alone reproduces it
     common::assert_replays_bit_for_bit(&dir.join("adaptive"));
     common::assert_report_renders(&dir.join("adaptive"), &dir.join("report"));
+    // the report shows the macro side alone at a time after the stop
+    run_ok(
+        Command::new(bin("coupler"))
+            .arg("report")
+            .arg(dir.join("adaptive"))
+            .args(["--at", "20", "--out"])
+            .arg(dir.join("report-at")),
+    );
+    let svg = std::fs::read_to_string(dir.join("report-at/distributions.svg")).unwrap();
+    assert!(
+        svg.contains("t = 20 s: macro (line; the micro side had stopped)"),
+        "no macro-only distribution at 20 s"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

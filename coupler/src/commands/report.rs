@@ -334,13 +334,28 @@ fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
 }
 
 /// The window that ends nearest `t_s` and the macro snapshot at its end.
-fn at_time(d: &Data, t_s: f64) -> Option<(&StatsWindow, Option<&PsdSnapshot>)> {
-    let w = d
+/// The window end nearest `t_s` among the micro side's windows and the
+/// macro side's snapshots (which go on alone after an `until-converged`
+/// stop), with what each side has there.
+fn at_time(d: &Data, t_s: f64) -> Option<(f64, Option<&StatsWindow>, Option<&PsdSnapshot>)> {
+    let t = d
         .stats
         .iter()
-        .min_by(|a, b| (a.t1_s - t_s).abs().total_cmp(&(b.t1_s - t_s).abs()))?;
-    let p = d.psd.iter().find(|p| (p.t_s - w.t1_s).abs() < 1e-9);
-    Some((w, p))
+        .map(|w| w.t1_s)
+        .chain(d.psd.iter().map(|p| p.t_s))
+        .min_by(|a, b| (a - t_s).abs().total_cmp(&(b - t_s).abs()))?;
+    let w = d.stats.iter().find(|w| (w.t1_s - t).abs() < 1e-9);
+    let p = d.psd.iter().find(|p| (p.t_s - t).abs() < 1e-9);
+    Some((t, w, p))
+}
+
+/// The last time the recording has a window or a snapshot for, s.
+fn last_time(d: &Data) -> Option<f64> {
+    d.stats
+        .iter()
+        .map(|w| w.t1_s)
+        .chain(d.psd.iter().map(|p| p.t_s))
+        .max_by(f64::total_cmp)
 }
 
 /// Class numbers at the start, at the chosen times (`report --at`) and at
@@ -350,15 +365,16 @@ fn distributions(d: &Data, area: &Plot) -> Result<()> {
         return Ok(());
     };
     let mut times: Vec<f64> = d.at.clone();
-    times.push(last_w.t1_s);
-    let mut picked: Vec<(&StatsWindow, Option<&PsdSnapshot>)> =
+    times.push(last_time(d).unwrap_or(last_w.t1_s));
+    let mut picked: Vec<(f64, Option<&StatsWindow>, Option<&PsdSnapshot>)> =
         times.iter().filter_map(|&t| at_time(d, t)).collect();
     // a time asked for twice, or the end asked for with --at, is drawn once
-    picked.sort_by_key(|(w, _)| w.window);
-    picked.dedup_by_key(|(w, _)| w.window);
+    picked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    picked.dedup_by(|a, b| a.0 == b.0);
     let max_class = picked
         .iter()
-        .flat_map(|(w, _)| w.counts_t1.iter())
+        .flat_map(|(_, w, _)| w.iter().flat_map(|w| w.counts_t1.iter()))
+        .chain(&last_w.counts_t1)
         .chain(&first.counts_t0)
         .map(|c| c.class)
         .max()
@@ -370,7 +386,7 @@ fn distributions(d: &Data, area: &Plot) -> Result<()> {
         .map(|c| c.count as f64)
         .fold(1.0, f64::max)
         * 1.5;
-    let shown: Vec<String> = picked.iter().map(|(w, _)| format!("{}", w.t1_s)).collect();
+    let shown: Vec<String> = picked.iter().map(|(t, _, _)| format!("{t}")).collect();
     let mut chart = ChartBuilder::on(area)
         .caption(
             format!(
@@ -411,20 +427,24 @@ fn distributions(d: &Data, area: &Plot) -> Result<()> {
         BLUE,
     ];
     let n = picked.len();
-    for (k, (w, p)) in picked.iter().enumerate() {
+    for (k, (t, w, p)) in picked.iter().enumerate() {
         // the end in red, the chosen times before it in the other colours
         let colour = if k + 1 == n {
             RED
         } else {
             palette[1 + k % (palette.len() - 1)]
         };
+        let dots = w.map(|w| series(&w.counts_t1)).unwrap_or_default();
         chart
             .draw_series(
-                series(&w.counts_t1)
-                    .into_iter()
+                dots.into_iter()
                     .map(|pt| Circle::new(pt, 2, colour.filled())),
             )?
-            .label(format!("t = {} s: micro (dots), macro (line)", w.t1_s))
+            .label(if w.is_some() {
+                format!("t = {t} s: micro (dots), macro (line)")
+            } else {
+                format!("t = {t} s: macro (line; the micro side had stopped)")
+            })
             .legend(move |(x, y)| Circle::new((x + 10, y), 3, colour.filled()));
         if let Some(p) = p {
             let macro_pts: Vec<(f64, f64)> = p
@@ -578,13 +598,12 @@ fn wall_times(d: &Data, area: &Plot) -> Result<()> {
 /// Writes DIR/index.html and its figures.
 pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
     let mut d = load(recording)?;
-    if let (Some(first), Some(last)) = (d.stats.first(), d.stats.last()) {
+    if let (Some(first), Some(last)) = (d.stats.first(), last_time(&d)) {
         for &t in at {
-            if !(t.is_finite() && t >= first.t0_s && t <= last.t1_s) {
+            if !(t.is_finite() && t >= first.t0_s && t <= last) {
                 bail!(
-                    "--at {t}: outside the recording's windows [{} s, {} s]",
+                    "--at {t}: outside the recording's windows [{} s, {last} s]",
                     first.t0_s,
-                    last.t1_s
                 );
             }
         }
