@@ -707,11 +707,10 @@ impl SceneSource {
             .unwrap_or_else(|| "<embedded quickstart>".into())
     }
 
-    /// The scene with keys of `[coupler]` set from the command line (each
-    /// `(key, value)` a TOML value as text, e.g. `("micro_policy",
-    /// "\"until-converged\"")`), the rest of the text and its comments
-    /// kept: the text written into the run's folder and its recording, so
-    /// that both say what the run did.
+    /// The scene with keys of `[coupler]` set from the command line (e.g.
+    /// `("micro_policy", "until-converged".into())`), the rest of the text
+    /// and its comments kept: the text written into the run's folder and
+    /// its recording, so that both say what the run did.
     pub fn with_coupler_keys(self, keys: &[(&str, toml_edit::Value)]) -> Result<Self, SceneError> {
         if keys.is_empty() {
             return Ok(self);

@@ -79,9 +79,8 @@ pub fn measure(full: &Path, runs: &[PathBuf], at_s: &[f64]) -> Result<Vec<Policy
             reference.scene.coupler.micro_policy.name()
         );
     }
-    let v0 = reference.scene.v0_m3();
-    let mut out = Vec::new();
-    for path in std::iter::once(full).chain(runs.iter().map(PathBuf::as_path)) {
+    let mut out = vec![row(full, &reference, &reference, full, at_s)?];
+    for path in runs {
         let run = load(path)?;
         let (a, b) = (&run.scene, &reference.scene);
         if a.scene.seed != b.scene.seed
@@ -95,39 +94,50 @@ pub fn measure(full: &Path, runs: &[PathBuf], at_s: &[f64]) -> Result<Vec<Policy
                 full.display()
             );
         }
-        let mut errors = Vec::new();
-        for &t in at_s {
-            let dpm = at(&reference.stats, t, |w| w.t1_s).with_context(|| {
-                format!("{}: no statistics window ends at {t} s", full.display())
-            })?;
-            let pbe = at(&run.psd, t, |p| p.t_s)
-                .with_context(|| format!("{}: no PSD snapshot at {t} s", path.display()))?;
-            let c = compare(pbe, &dpm.counts_t1, v0);
-            errors.push(ErrorAt {
-                t_s: t,
-                l1_over_poisson: c.l1_over_poisson,
-                rel_diff_mu0: c.rel_diff_mu0,
-                rel_diff_mu2: c.rel_diff_mu2,
-            });
-        }
-        let policy = run.scene.coupler.micro_policy;
-        let within =
-            (policy == MicroPolicy::UntilConverged).then_some(run.scene.coupler.converged_within);
-        let last_t1 = run.stats.last().map_or(0.0, |w| w.t1_s);
-        out.push(PolicyRun {
-            recording: path.to_owned(),
-            label: match within {
-                Some(w) => format!("{} ±{} %", policy.name(), 100.0 * w),
-                None => policy.name().to_owned(),
-            },
-            policy: policy.name().to_owned(),
-            converged_within: within,
-            micro_stopped_at_s: (last_t1 < run.scene.time.end_s - 1e-9).then_some(last_t1),
-            micro_wall_s: run.stats.iter().map(|w| w.wall_s).sum(),
-            errors,
-        });
+        out.push(row(path, &run, &reference, full, at_s)?);
     }
     Ok(out)
+}
+
+/// One run's row: its PBE against the reference's DPM at each of `at_s`.
+fn row(
+    path: &Path,
+    run: &Loaded,
+    reference: &Loaded,
+    full: &Path,
+    at_s: &[f64],
+) -> Result<PolicyRun> {
+    let v0 = reference.scene.v0_m3();
+    let mut errors = Vec::new();
+    for &t in at_s {
+        let dpm = at(&reference.stats, t, |w| w.t1_s)
+            .with_context(|| format!("{}: no statistics window ends at {t} s", full.display()))?;
+        let pbe = at(&run.psd, t, |p| p.t_s)
+            .with_context(|| format!("{}: no PSD snapshot at {t} s", path.display()))?;
+        let c = compare(pbe, &dpm.counts_t1, v0);
+        errors.push(ErrorAt {
+            t_s: t,
+            l1_over_poisson: c.l1_over_poisson,
+            rel_diff_mu0: c.rel_diff_mu0,
+            rel_diff_mu2: c.rel_diff_mu2,
+        });
+    }
+    let policy = run.scene.coupler.micro_policy;
+    let within =
+        (policy == MicroPolicy::UntilConverged).then_some(run.scene.coupler.converged_within);
+    let last_t1 = run.stats.last().map_or(0.0, |w| w.t1_s);
+    Ok(PolicyRun {
+        recording: path.to_owned(),
+        label: match within {
+            Some(w) => format!("{} ±{} %", policy.name(), 100.0 * w),
+            None => policy.name().to_owned(),
+        },
+        policy: policy.name().to_owned(),
+        converged_within: within,
+        micro_stopped_at_s: (last_t1 < run.scene.time.end_s - 1e-9).then_some(last_t1),
+        micro_wall_s: run.stats.iter().map(|w| w.wall_s).sum(),
+        errors,
+    })
 }
 
 /// `coupler policies`: the rows, `policies.json` and `policies.svg` in `out`.

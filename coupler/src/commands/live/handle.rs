@@ -79,12 +79,11 @@ pub(super) fn handle(
         ));
         if feeding {
             let stop = judge(state, &update, scene);
-            let last = update.clone();
             state
                 .pending_kernel
                 .push_back((sent.header.log_time_ns, update));
             if stop {
-                extrapolate(state, &last, scene);
+                extrapolate(state, scene);
             }
             send_kernel_updates(state, kernel_pub, rec)?;
         }
@@ -175,9 +174,16 @@ fn judge(state: &mut RunState, update: &KernelUpdate, scene: &schemas::scene::Sc
     stop
 }
 
-/// The windows after the micro side's stop: its last update carried on,
-/// η as it was and K0(t) as fitted, each marked `extrapolated`.
-fn extrapolate(state: &mut RunState, last: &KernelUpdate, scene: &schemas::scene::Scene) {
+/// The windows after the micro side's stop: its last update (the one
+/// just queued) carried on, η as it was and K0(t) as fitted, each marked
+/// `extrapolated`.
+fn extrapolate(state: &mut RunState, scene: &schemas::scene::Scene) {
+    let last = state
+        .pending_kernel
+        .back()
+        .expect("the stopping window's update was just queued")
+        .1
+        .clone();
     for k in last.window + 1..scene.windows() {
         let mut u = last.clone();
         u.window = k;
