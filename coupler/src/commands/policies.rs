@@ -200,7 +200,10 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
         &root,
         "the PBE against the full run's DPM, by the micro side's wall time",
     )
-    .build_cartesian_2d((wmin * 0.7..wmax * 1.6).log_scale(), 0.0..ymax)?;
+    .build_cartesian_2d(
+        crate::commands::report::log_axis(wmin * 0.7, wmax * 1.6),
+        0.0..ymax,
+    )?;
     chart
         .configure_mesh()
         .light_line_style(RGBColor(238, 238, 238))
