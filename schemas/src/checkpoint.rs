@@ -320,6 +320,21 @@ pub fn prune(checkpoints: &Path) {
     }
 }
 
+/// Removes the boundaries after the newest complete one, for a run that has
+/// finished: nothing will complete them any more (the macro side's after
+/// the micro side stopped under `until-converged`).
+pub fn remove_unfinished(checkpoints: &Path) {
+    let newest = complete(checkpoints).last().map(|(w, _)| *w);
+    let Ok(entries) = std::fs::read_dir(checkpoints) else {
+        return;
+    };
+    for p in entries.filter_map(|e| e.ok()).map(|e| e.path()) {
+        if boundary_of(&p).is_some_and(|w| newest.is_none_or(|n| w > n)) {
+            let _ = std::fs::remove_dir_all(&p);
+        }
+    }
+}
+
 /// A process's checkpoints: where they go (none without `--checkpoints`
 /// or `--resume`) and, when resuming, the one it starts from.
 pub struct Checkpointer<T> {
@@ -429,6 +444,15 @@ mod tests {
         d
     }
 
+    fn boundaries_in(d: &Path) -> Vec<u32> {
+        let mut w: Vec<u32> = std::fs::read_dir(d)
+            .unwrap()
+            .filter_map(|e| boundary_of(&e.unwrap().path()))
+            .collect();
+        w.sort();
+        w
+    }
+
     /// A state comes back bit for bit; another scene's or format's is refused.
     #[test]
     fn a_checkpoint_reads_back_exactly_and_only_for_its_scene() {
@@ -475,13 +499,10 @@ mod tests {
         assert!(resolve(&boundary_dir(&d, 10)).is_err());
         assert_eq!(resolve(&boundary_dir(&d, 4)).unwrap().0, 4);
         prune(&d);
-        let left: Vec<u32> = std::fs::read_dir(&d)
-            .unwrap()
-            .filter_map(|e| boundary_of(&e.unwrap().path()))
-            .collect::<std::collections::BTreeSet<_>>()
-            .into_iter()
-            .collect();
-        assert_eq!(left, vec![6, 8, 10]);
+        assert_eq!(boundaries_in(&d), vec![6, 8, 10]);
+        // a finished run: boundary 10 will never complete, and goes
+        remove_unfinished(&d);
+        assert_eq!(boundaries_in(&d), vec![6, 8]);
         assert!(matches!(
             resolve(&scratch("empty")),
             Err(CheckpointError::NoComplete { .. })

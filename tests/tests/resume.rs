@@ -246,6 +246,21 @@ fn a_killed_until_converged_run_resumes_identically() {
     assert!(windows < 30);
     assert_eq!(stopped(&cut), (stops, windows));
     common::assert_replays_bit_for_bit(&cut);
+    // after the stop no side writes a checkpoint that could not complete
+    for run in [&whole, &cut] {
+        let (done, _) = boundaries(run);
+        let dirs = std::fs::read_dir(run.join("checkpoints")).unwrap().count();
+        assert_eq!(
+            dirs,
+            done.len(),
+            "incomplete boundaries beside {done:?} in {}",
+            run.display()
+        );
+        assert!(
+            done.last().is_some_and(|&w| w as usize <= windows),
+            "{done:?}"
+        );
+    }
 }
 
 /// The mini bed (particles, gas, snapshots, warm-up), its recording split

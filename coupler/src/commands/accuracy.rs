@@ -230,7 +230,10 @@ fn plot(points: &[Point], path: &Path) -> Result<()> {
         .margin(12)
         .x_label_area_size(38)
         .y_label_area_size(55)
-        .build_cartesian_2d(crate::commands::report::log_axis(wmin, wmax * 4.0), 0.0..ymax)?;
+        .build_cartesian_2d(
+            crate::commands::report::log_axis(wmin, wmax * 4.0),
+            0.0..ymax,
+        )?;
     chart
         .configure_mesh()
         .light_line_style(RGBColor(238, 238, 238))

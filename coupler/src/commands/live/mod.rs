@@ -164,9 +164,14 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         &scene_path,
         &mut rec,
         &stop,
-        checkpoints,
+        checkpoints.clone(),
         resume,
     );
+    if result.is_ok()
+        && let Some(dir) = &checkpoints
+    {
+        schemas::checkpoint::remove_unfinished(dir);
+    }
 
     let (code, state) = match result {
         Ok((code, state)) => (Ok(code), Some(state)),
