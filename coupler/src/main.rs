@@ -290,6 +290,11 @@ fn run() -> Result<ExitCode> {
                 }
                 None => SceneSource::load(scene.as_deref())?,
             };
+            if attach && (micro_policy.is_some() || converged_within.is_some()) {
+                anyhow::bail!(
+                    "--micro-policy and --converged-within cannot go with --attach: micro-dpm started by hand reads the policy from its scene file; write `micro_policy` and `converged_within` under [coupler] in the scene and start all three with it"
+                );
+            }
             let mut keys: Vec<(&str, toml_edit::Value)> = Vec::new();
             if let Some(p) = &micro_policy {
                 if schemas::scene::MicroPolicy::from_name(p).is_none() {

@@ -12,7 +12,7 @@ use schemas::bus::Bus;
 use schemas::lifecycle::LifecyclePublisher;
 use schemas::messages::{LifecycleEvent, RunDescription, TopicCount};
 use schemas::reader::Recording;
-use schemas::scene::{Scene, SceneSource};
+use schemas::scene::SceneSource;
 use schemas::topics::{COUPLER_LIFECYCLE, KERNEL, PSD, Process, RUN};
 
 use macro_pbe::kernels::Shape;
@@ -126,10 +126,7 @@ pub fn main() -> Result<ExitCode> {
             let scene = SceneSource::load(scene.as_deref())?;
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
             let ckpt = Checkpointer::open(Process::Macro, checkpoints, resume, &scene.text)?;
-            schemas::signals::unless_interrupted(
-                live(&scene.scene, &run_id, ckpt, stop.clone()),
-                &stop,
-            )
+            schemas::signals::unless_interrupted(live(&scene, &run_id, ckpt, stop.clone()), &stop)
         }
         Command::Bench { json, out } => {
             crate::bench::bench(json, &out)?;
@@ -206,18 +203,19 @@ fn solver_for(spec: &MacroSpec, run: &RunDescription) -> Result<PbeSolver> {
 }
 
 fn live(
-    scene: &Scene,
+    source: &SceneSource,
     run_id: &str,
     mut ckpt: Checkpointer<MacroState>,
     stop: Arc<AtomicBool>,
 ) -> Result<ExitCode> {
+    let scene = &source.scene;
     // a long solve stops at its next step on Ctrl-C
     macro_pbe::integrate::interrupt_on(stop.clone());
     let bus = Bus::new(Process::Macro, run_id, stop.clone())?;
     let run_sub = bus.subscriber(RUN)?;
     let kernel_sub = bus.subscriber(KERNEL)?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
-    let mut life = LifecyclePublisher::new(&bus, schemas::VERSION)?;
+    let mut life = LifecyclePublisher::new(&bus, schemas::VERSION)?.for_scene(&source.text);
     let mut psd_pub = bus.publisher(PSD)?;
     // one deadline for both waits
     let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;

@@ -11,6 +11,8 @@ pub struct LifecyclePublisher {
     process: Process,
     version: &'static str,
     publisher: Publisher<Lifecycle>,
+    /// See [`Lifecycle::scene`].
+    scene: String,
 }
 
 impl LifecyclePublisher {
@@ -19,7 +21,14 @@ impl LifecyclePublisher {
             process: bus.process(),
             version,
             publisher: bus.publisher(lifecycle_topic(bus.process()))?,
+            scene: String::new(),
         })
+    }
+
+    /// Names the scene (its text) in the process's `started`.
+    pub fn for_scene(mut self, text: &str) -> Self {
+        self.scene = scene_id(text);
+        self
     }
 
     pub fn publisher(&self) -> &Publisher<Lifecycle> {
@@ -52,9 +61,19 @@ impl LifecyclePublisher {
             wall_time_ns: crate::wall_clock_ns(),
             reason: reason.to_owned(),
             published,
+            scene: if event == LifecycleEvent::Started {
+                self.scene.clone()
+            } else {
+                String::new()
+            },
         };
         self.publisher.send(crate::sim_time_ns(sim_time_s), &msg)
     }
+}
+
+/// A scene's identity in [`Lifecycle::scene`]: 16 hex digits of the hash of its text.
+pub fn scene_id(text: &str) -> String {
+    format!("{:016x}", crate::checkpoint::scene_hash(text))
 }
 
 /// After a process's `started`: waits until the coupler answers

@@ -384,6 +384,11 @@ pub struct Lifecycle {
     pub reason: String,
     /// Messages published before this one, per channel (on `finished`).
     pub published: Vec<TopicCount>,
+    /// On `started`: the scene the process runs, as 16 hex digits of
+    /// [`crate::checkpoint::scene_hash`] of its text (the coupler refuses
+    /// a peer started with another scene than its own); empty otherwise.
+    #[serde(default)]
+    pub scene: String,
 }
 
 #[cfg(test)]

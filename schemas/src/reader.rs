@@ -893,6 +893,7 @@ mod tests {
             wall_time_ns: k,
             reason: format!("heartbeat number {k} with some text to fill the chunk"),
             published: vec![],
+            scene: String::new(),
         }
     }
 

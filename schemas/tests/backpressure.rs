@@ -23,6 +23,7 @@ fn message(k: u64) -> Lifecycle {
         wall_time_ns: k,
         reason: String::new(),
         published: vec![],
+        scene: String::new(),
     }
 }
 

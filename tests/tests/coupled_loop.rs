@@ -175,18 +175,7 @@ fn attach_to_processes_started_by_hand() {
     let dir = scratch("attach");
     let scene = repo().join("scenes/quickstart.toml");
     let run_id = format!("attach-{}", std::process::id());
-    let mut peers: Vec<_> = ["macro-pbe", "micro-dpm"]
-        .iter()
-        .map(|p| {
-            Command::new(bin(p))
-                .arg("run")
-                .arg(&scene)
-                .arg("--run-id")
-                .arg(&run_id)
-                .spawn()
-                .unwrap()
-        })
-        .collect();
+    let peers = common::start_peers(&scene, &run_id);
     std::thread::sleep(std::time::Duration::from_millis(300));
     run(Command::new(bin("coupler"))
         .arg("live")
@@ -197,8 +186,13 @@ fn attach_to_processes_started_by_hand() {
         .arg("--out")
         .arg(&dir)
         .arg("--quiet"));
-    for p in &mut peers {
-        assert!(p.wait().unwrap().success());
+    for p in peers {
+        let out = p.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let py = run(Command::new("python3")
         .arg(repo().join("tests/py/check_mcap.py"))
@@ -207,6 +201,65 @@ fn attach_to_processes_started_by_hand() {
     assert_eq!(
         summary["finished"],
         serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Three terminals with two scenes: the peers started with the
+/// quickstart scene, the coupler with a copy that differs by one comment.
+/// The coupler refuses them by name, all three exit with an error, none
+/// hangs; and the policy flags, which the peers could not see, are
+/// refused with `--attach`.
+#[test]
+fn attach_refuses_peers_started_with_another_scene() {
+    let dir = scratch("attach-mismatch");
+    let scene = repo().join("scenes/quickstart.toml");
+    let other = dir.join("quickstart-edited.toml");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(&scene).unwrap() + "\n# edited\n";
+    std::fs::write(&other, text).unwrap();
+    let run_id = format!("attach-mismatch-{}", std::process::id());
+    let peers = common::start_peers(&scene, &run_id);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let mut coupler = Command::new(bin("coupler"));
+    coupler
+        .arg("live")
+        .arg(&other)
+        .arg("--attach")
+        .arg("--run-id")
+        .arg(&run_id)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .arg("--quiet");
+    let out = coupler.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("was started with another scene than the coupler's")
+            && err.contains("same scene file"),
+        "{err}"
+    );
+    for p in peers {
+        let out = p.wait_with_output().unwrap();
+        assert!(!out.status.success(), "a peer of a refused run must fail");
+    }
+    let out = Command::new(bin("coupler"))
+        .arg("live")
+        .arg(&scene)
+        .args([
+            "--attach",
+            "--run-id",
+            "x",
+            "--micro-policy",
+            "until-converged",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("cannot go with --attach") && err.contains("[coupler]"),
+        "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -230,3 +230,50 @@ fn a_bad_policy_or_tolerance_is_refused() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The three-terminal start under `until-converged`, the policy in the
+/// scene file all three read: micro-dpm started by hand stops when the
+/// coupler says so and exits cleanly, macro-pbe goes on to the end, and
+/// the recording replays bit for bit.
+#[test]
+fn until_converged_works_with_peers_started_by_hand() {
+    let dir = scratch("until-converged-attach");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(repo().join("scenes/well-mixed.toml")).unwrap()
+        + "\n[coupler]\nmicro_policy = \"until-converged\"\n";
+    let scene_path = dir.join("well-mixed-until-converged.toml");
+    std::fs::write(&scene_path, text).unwrap();
+    let windows = Scene::from_file(&scene_path).unwrap().windows() as usize;
+    let run_id = format!("policy-attach-{}", std::process::id());
+    let peers = common::start_peers(&scene_path, &run_id);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    run_ok(
+        Command::new(bin("coupler"))
+            .arg("live")
+            .arg(&scene_path)
+            .args(["--attach", "--run-id", &run_id, "--quiet", "--out"])
+            .arg(dir.join("run")),
+    );
+    for p in peers {
+        let out = p.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let rec = Recording::open(&dir.join("run")).unwrap();
+    common::assert_gapless(&rec, "until-converged, three terminals");
+    let stops = rec
+        .payloads(COUPLER_LIFECYCLE)
+        .unwrap()
+        .into_iter()
+        .filter(|l| l.event == LifecycleEvent::MicroStop)
+        .count();
+    assert_eq!(stops, 1);
+    let n = rec.payloads::<StatsWindow>(STATS).unwrap().len();
+    assert!(n < windows, "the micro side ran {n} of {windows} windows");
+    assert_eq!(rec.payloads::<PsdSnapshot>(PSD).unwrap().len(), windows);
+    common::assert_replays_bit_for_bit(&dir.join("run"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

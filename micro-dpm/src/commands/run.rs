@@ -156,10 +156,9 @@ fn run(
     let windows_done = resumed.as_ref().map_or(0, |h| h.windows_done);
     let bus = Bus::new(Process::Micro, run_id, stop.clone())?;
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
-    let life = Rc::new(RefCell::new(LifecyclePublisher::new(
-        &bus,
-        schemas::VERSION,
-    )?));
+    let life = Rc::new(RefCell::new(
+        LifecyclePublisher::new(&bus, schemas::VERSION)?.for_scene(&source.text),
+    ));
     let mut run_pub = bus.publisher(RUN)?;
     let mut stats_pub = bus.publisher(STATS)?;
     let snapshots = scene.bed.as_ref().is_some_and(|b| b.snapshot_every_s > 0.0);

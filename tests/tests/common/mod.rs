@@ -135,6 +135,25 @@ pub fn ctrl_c_group(child: &std::process::Child) {
     }
 }
 
+/// The three-terminal start's first two: macro-pbe and micro-dpm started
+/// by hand for `scene` under `run_id` (stderr captured), before the
+/// coupler attaches to them.
+pub fn start_peers(scene: &Path, run_id: &str) -> Vec<std::process::Child> {
+    ["macro-pbe", "micro-dpm"]
+        .iter()
+        .map(|p| {
+            Command::new(bin(p))
+                .arg("run")
+                .arg(scene)
+                .arg("--run-id")
+                .arg(run_id)
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect()
+}
+
 /// Waits for `child` to exit; kills it and fails, saying `what`, after
 /// `limit`. Returns its status and the time waited.
 pub fn wait_within(

@@ -14,17 +14,28 @@ pub(super) struct Acks {
     pub(super) t_ns: u64,
     /// Peers that said `started` and have not been told `attached` yet.
     pub(super) starting: BTreeMap<String, Process>,
+    /// The coupler's scene, as a peer's `started` must name it.
+    pub(super) scene: String,
 }
 
 impl Acks {
-    /// Notes a peer's lifecycle message if it is a last word.
-    pub(super) fn note(&mut self, topic: &str, sent: &Sent) {
+    /// For a run of the scene whose text is `scene_text`.
+    pub(super) fn for_scene(scene_text: &str) -> Self {
+        Acks {
+            scene: schemas::lifecycle::scene_id(scene_text),
+            ..Acks::default()
+        }
+    }
+
+    /// Notes a peer's lifecycle message if it is a `started` or a last
+    /// word; a `started` for another scene than the coupler's is an error.
+    pub(super) fn note(&mut self, topic: &str, sent: &Sent) -> Result<()> {
         self.t_ns = self.t_ns.max(sent.header.log_time_ns);
         let Some(p) = Process::ALL
             .into_iter()
             .find(|p| schemas::topics::lifecycle_topic(*p).name == topic)
         else {
-            return;
+            return Ok(());
         };
         if let Ok(l) = decode::<Lifecycle>(topic, &sent.postcard) {
             match l.event {
@@ -32,11 +43,24 @@ impl Acks {
                     self.finals.insert(l.process, p);
                 }
                 LifecycleEvent::Started => {
+                    if l.scene != self.scene {
+                        bail!(
+                            "{} was started with another scene than the coupler's (scene {} against {}): start micro-dpm, macro-pbe and the coupler with the same scene file",
+                            l.process,
+                            if l.scene.is_empty() {
+                                "unnamed"
+                            } else {
+                                &l.scene
+                            },
+                            self.scene
+                        );
+                    }
                     self.starting.insert(l.process, p);
                 }
                 _ => {}
             }
         }
+        Ok(())
     }
 
     /// Answers each peer's `started` with `attached` once every subscriber
@@ -108,7 +132,7 @@ pub(super) fn drain_into(
     for sub in subs {
         while let Some(sent) = sub.try_recv()? {
             rec.record(sub.channel(), &sent)?;
-            acks.note(sub.channel().topic, &sent);
+            acks.note(sub.channel().topic, &sent)?;
             n += 1;
         }
     }

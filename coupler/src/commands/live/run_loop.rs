@@ -136,7 +136,7 @@ impl<'a> Coupling<'a> {
                 extra.join(" ")
             );
         }
-        let mut acks = Acks::default();
+        let mut acks = Acks::for_scene(&args.scene.text);
         // a peer that exits before subscribing (bad scene, no room for its
         // particles) ends the wait at once
         let scene_name = args.scene.display_name();
@@ -262,7 +262,7 @@ impl<'a> Coupling<'a> {
                         .push(now.saturating_sub(sent.header.publish_time_ns));
                 }
                 out.rec.record(sub.channel(), &sent)?;
-                self.acks.note(sub.channel().topic, &sent);
+                self.acks.note(sub.channel().topic, &sent)?;
                 if sub.channel().topic == STATS.name {
                     // fitted below, one per pass: recording and acks never
                     // wait behind the estimators
