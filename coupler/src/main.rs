@@ -55,13 +55,15 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
         /// How long the micro side runs, over the scene's
-        /// `coupler.micro_policy`: `full` (to the end) or `until-converged`
+        /// `coupler.micro_policy`: `full` (to the end), `until-converged`
         /// (until η and K0 are known within --converged-within; the macro
-        /// side then goes on alone). Written into the run's scene.toml.
+        /// side then goes on alone) or `bursts` (paused there, then run for
+        /// `coupler.burst_windows` every `coupler.burst_every_s`). Written
+        /// into the run's scene.toml.
         #[arg(long, value_name = "POLICY", conflicts_with = "resume")]
         micro_policy: Option<String>,
         /// The relative half-width every estimate's 95 % interval must be
-        /// within under `until-converged` (0.1: ±10 %), over the scene's
+        /// within under `until-converged` and `bursts` (0.1: ±10 %), over the scene's
         /// `coupler.converged_within`.
         #[arg(long, value_name = "FRACTION", conflicts_with = "resume")]
         converged_within: Option<f64>,
@@ -298,7 +300,7 @@ fn run() -> Result<ExitCode> {
             let mut keys: Vec<(&str, toml_edit::Value)> = Vec::new();
             if let Some(p) = &micro_policy {
                 if schemas::scene::MicroPolicy::from_name(p).is_none() {
-                    anyhow::bail!("--micro-policy {p}: say `full` or `until-converged`");
+                    anyhow::bail!("--micro-policy {p}: say `full`, `until-converged` or `bursts`");
                 }
                 keys.push(("micro_policy", p.as_str().into()));
             }

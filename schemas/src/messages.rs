@@ -362,6 +362,11 @@ pub enum LifecycleEvent {
     /// tolerance; the micro side finishes at `sim_time_s` (the window's
     /// end) and the macro side goes on alone.
     MicroStop,
+    /// Under `"bursts"`: the micro side waits after the window ending at
+    /// `sim_time_s` (its own clock) while the macro side goes on alone for
+    /// `burst_every_s`; a `micro_continue` for the same window starts the
+    /// next burst. `reason` says why and until when.
+    MicroPause,
 }
 
 /// How many messages a process published on one of its channels.

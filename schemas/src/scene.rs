@@ -58,6 +58,13 @@ pub struct CouplerSpec {
     /// interval must be within (0.1: ±10 %).
     #[serde(default = "within")]
     pub converged_within: f64,
+    /// `bursts`: macro-side time between a pause of the micro side and its
+    /// next burst, s (a whole number of windows).
+    #[serde(default = "burst_every")]
+    pub burst_every_s: f64,
+    /// `bursts`: statistics windows in a burst.
+    #[serde(default = "burst_windows")]
+    pub burst_windows: u32,
 }
 
 /// How long the micro side runs.
@@ -71,6 +78,11 @@ pub enum MicroPolicy {
     /// `converged_within`; the macro side then goes on alone with the last
     /// η and K0(t) extrapolated.
     UntilConverged,
+    /// As `until-converged`, but the micro side is paused, not stopped,
+    /// and runs again for `burst_windows` windows every `burst_every_s`
+    /// of macro time; a burst that the fitted η and K0 do not predict
+    /// keeps it running until one does.
+    Bursts,
 }
 
 impl MicroPolicy {
@@ -78,19 +90,37 @@ impl MicroPolicy {
         match self {
             MicroPolicy::Full => "full",
             MicroPolicy::UntilConverged => "until-converged",
+            MicroPolicy::Bursts => "bursts",
         }
+    }
+
+    /// The micro side waits for the coupler's verdict after each window.
+    pub fn awaits_verdicts(self) -> bool {
+        self != MicroPolicy::Full
     }
 
     /// The policy named `name` (as the scene spells it), or `None`.
     pub fn from_name(name: &str) -> Option<Self> {
-        [MicroPolicy::Full, MicroPolicy::UntilConverged]
-            .into_iter()
-            .find(|p| p.name() == name)
+        [
+            MicroPolicy::Full,
+            MicroPolicy::UntilConverged,
+            MicroPolicy::Bursts,
+        ]
+        .into_iter()
+        .find(|p| p.name() == name)
     }
 }
 
 fn within() -> f64 {
     0.1
+}
+
+fn burst_every() -> f64 {
+    5.0
+}
+
+fn burst_windows() -> u32 {
+    2
 }
 
 fn aicc() -> crate::messages::RateFitChoice {
@@ -112,6 +142,8 @@ impl Default for CouplerSpec {
             rate_fit_choice: aicc(),
             micro_policy: MicroPolicy::Full,
             converged_within: within(),
+            burst_every_s: burst_every(),
+            burst_windows: burst_windows(),
         }
     }
 }
@@ -606,7 +638,22 @@ impl Scene {
                 "`coupler.converged_within` = {w}: the relative half-width wanted of each interval must be between 0 and 1 (0.1 for ±10 %)"
             ));
         }
+        let every = self.coupler.burst_every_s / self.time.window_s;
+        if !(every.is_finite() && every >= 1.0 - 1e-9 && (every - every.round()).abs() < 1e-9) {
+            return Err(format!(
+                "`coupler.burst_every_s` = {}: must be a whole number (≥ 1) of windows of `time.window_s` = {} s",
+                self.coupler.burst_every_s, self.time.window_s
+            ));
+        }
+        if self.coupler.burst_windows == 0 {
+            return Err("`coupler.burst_windows` = 0: a burst needs at least one window".into());
+        }
         Ok(())
+    }
+
+    /// `bursts`: the macro side's windows between a pause and a burst.
+    pub fn burst_every_windows(&self) -> u32 {
+        (self.coupler.burst_every_s / self.time.window_s).round() as u32
     }
 
     /// Volume of a class-1 particle, m³.

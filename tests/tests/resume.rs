@@ -263,6 +263,35 @@ fn a_killed_until_converged_run_resumes_identically() {
     }
 }
 
+/// The well-mixed scene under `bursts`, killed once and resumed: the
+/// same recording. Checkpoints are written in lockstep only, so a kill
+/// after the first pause resumes from the boundary before it and the
+/// pauses and bursts come again, decision for decision.
+#[test]
+fn a_killed_bursts_run_resumes_identically() {
+    let dir = scratch("resume-bursts-scene");
+    let text = std::fs::read_to_string(common::repo().join("scenes/well-mixed.toml")).unwrap()
+        + "\n[coupler]\nmicro_policy = \"bursts\"\n";
+    let scene = dir.join("well-mixed-bursts.toml");
+    std::fs::write(&scene, text).unwrap();
+    let (whole, cut) = kill_and_resume("resume-bursts", &scene, 1, &[]);
+    let pauses = |run: &Path| {
+        Recording::open(run)
+            .unwrap()
+            .payloads(schemas::topics::COUPLER_LIFECYCLE)
+            .unwrap()
+            .into_iter()
+            .filter(|l| l.event == schemas::messages::LifecycleEvent::MicroPause)
+            .count()
+    };
+    assert_eq!(pauses(&whole), 4);
+    assert_eq!(pauses(&cut), 4);
+    common::assert_replays_bit_for_bit(&cut);
+    let (done, _) = boundaries(&cut);
+    let dirs = std::fs::read_dir(cut.join("checkpoints")).unwrap().count();
+    assert_eq!(dirs, done.len(), "incomplete boundaries beside {done:?}");
+}
+
 /// The mini bed (particles, gas, snapshots, warm-up), its recording split
 /// every 0.1 s of sim time, killed once: the readers take the segments as
 /// one recording and say what they say of the same run unsplit.

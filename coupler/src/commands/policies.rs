@@ -25,12 +25,12 @@ use coupler::estimators::comparison::compare;
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PolicyRun {
     pub recording: PathBuf,
-    /// `full`, or `until-converged ±10 %`.
+    /// `full`, `until-converged ±10 %` or `bursts ±10 %, 2 windows every 5 s`.
     pub label: String,
     pub policy: String,
     pub converged_within: Option<f64>,
-    /// The end of the micro side's last window when it stopped before the
-    /// scene's end, s.
+    /// The end of the micro side's last window (its own clock) when it
+    /// stopped before the scene's end, s.
     pub micro_stopped_at_s: Option<f64>,
     /// The micro side's windows' wall times, summed, s.
     pub micro_wall_s: f64,
@@ -123,14 +123,22 @@ fn row(
         });
     }
     let policy = run.scene.coupler.micro_policy;
-    let within =
-        (policy == MicroPolicy::UntilConverged).then_some(run.scene.coupler.converged_within);
+    let within = policy
+        .awaits_verdicts()
+        .then_some(run.scene.coupler.converged_within);
     let last_t1 = run.stats.last().map_or(0.0, |w| w.t1_s);
+    let c = &run.scene.coupler;
     Ok(PolicyRun {
         recording: path.to_owned(),
-        label: match within {
-            Some(w) => format!("{} ±{} %", policy.name(), 100.0 * w),
-            None => policy.name().to_owned(),
+        label: match (policy, within) {
+            (MicroPolicy::Bursts, Some(w)) => format!(
+                "bursts ±{} %, {} windows every {} s",
+                100.0 * w,
+                c.burst_windows,
+                c.burst_every_s
+            ),
+            (_, Some(w)) => format!("{} ±{} %", policy.name(), 100.0 * w),
+            (_, None) => policy.name().to_owned(),
         },
         policy: policy.name().to_owned(),
         converged_within: within,

@@ -94,6 +94,15 @@ impl Feeder {
         &self.tally
     }
 
+    /// Each window's collisions N_k and expected collisions per unit η
+    /// E_k (s), in order: what the batch means and the burst test read.
+    pub fn window_exposures(&self) -> Vec<(u64, f64)> {
+        self.windows
+            .iter()
+            .map(|wt| (wt.tally.collisions, wt.per_eta_s))
+            .collect()
+    }
+
     /// Collisions per second the kernel `eta` predicts over a window's tally.
     fn predicted_rate(&self, w: &WindowTally, eta: f64) -> f64 {
         eta * w.per_eta_s / (w.t1_s - w.t0_s)
@@ -143,11 +152,7 @@ impl Feeder {
         });
         let eta = fit_eta(&self.tally, self.v0_m3);
         // each window's collisions and expected collisions per unit η
-        let per_window: Vec<(u64, f64)> = self
-            .windows
-            .iter()
-            .map(|wt| (wt.tally.collisions, wt.per_eta_s))
-            .collect();
+        let per_window = self.window_exposures();
         let mut sliding = Tally::default();
         for wt in self
             .windows

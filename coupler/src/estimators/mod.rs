@@ -8,8 +8,10 @@
 //! * [`feed`]: the kernel update for a window.
 //! * [`comparison`]: macro versus micro class numbers.
 //! * [`convergence`]: whether the micro side has told enough (`until-converged`).
+//! * [`burst_check`]: whether a burst is what the model predicts (`bursts`).
 
 pub mod batch_means;
+pub mod burst_check;
 pub mod comparison;
 pub mod convergence;
 pub mod efficiency;

@@ -312,7 +312,7 @@ fn run(
             publish_snapshots(&mut sim, &mut particles_pub)?;
         }
     }
-    let until_converged = scene.coupler.micro_policy == schemas::scene::MicroPolicy::UntilConverged;
+    let awaits_verdicts = scene.coupler.micro_policy.awaits_verdicts();
     let mut k = windows_done;
     while result.is_ok() && k < scene.windows() {
         if let Some(why) = check(sim.time_s()) {
@@ -330,7 +330,7 @@ fn run(
                 stats_pub.send(schemas::sim_time_ns(t1), &window)?;
                 // the coupler's verdict before anything else: the checkpoint
                 // after it is of a run that goes on
-                if until_converged {
+                if awaits_verdicts {
                     match await_verdict(t1, &verdicts, &mut check) {
                         Ok(false) => {}
                         Ok(true) => break,

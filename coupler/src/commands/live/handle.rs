@@ -78,12 +78,23 @@ pub(super) fn handle(
             update.aggregations
         ));
         if feeding {
-            let stop = judge(state, &update, scene);
-            state
-                .pending_kernel
-                .push_back((sent.header.log_time_ns, update));
-            if stop {
-                extrapolate(state, scene);
+            if state.bursts.is_some() {
+                let exposures = feeder.window_exposures();
+                super::bursts::on_window(
+                    state,
+                    &exposures,
+                    update,
+                    scene,
+                    sent.header.log_time_ns,
+                )?;
+            } else {
+                let stop = judge(state, &update, scene);
+                state
+                    .pending_kernel
+                    .push_back((sent.header.log_time_ns, update));
+                if stop {
+                    extrapolate(state, scene);
+                }
             }
             send_kernel_updates(state, kernel_pub, rec)?;
         }
@@ -91,7 +102,8 @@ pub(super) fn handle(
             .micro_counts_by_window
             .insert(w.window, w.counts_t1.clone());
         state.windows_seen += 1;
-        state.sim_time_s = w.t1_s;
+        // under `bursts` the micro side's clock lags the macro side's
+        state.sim_time_s = state.sim_time_s.max(w.t1_s);
     } else if topic == PSD.name {
         let snap: schemas::messages::PsdSnapshot = decode(topic, &sent.postcard)?;
         if let Some(micro) = state.micro_counts_by_window.remove(&snap.window)
@@ -101,10 +113,11 @@ pub(super) fn handle(
             rec.publish(comparison_pub, sent.header.log_time_ns, &c)?;
         }
         state.psd_seen += 1;
-        // once the micro side has stopped, the macro side's time is the run's
-        if state.micro_stopped_after.is_some() {
+        // once the micro side has left lockstep, the macro side's time is the run's
+        if !state.lockstep() {
             state.sim_time_s = state.sim_time_s.max(snap.t_s);
         }
+        super::bursts::on_psd(state, scene);
     } else if topic == MICRO_LIFECYCLE.name || topic == MACRO_LIFECYCLE.name {
         let l: Lifecycle = decode(topic, &sent.postcard)?;
         state.versions.insert(l.process.clone(), l.version.clone());
@@ -167,7 +180,12 @@ fn judge(state: &mut RunState, update: &KernelUpdate, scene: &schemas::scene::Sc
             update.window, update.t1_s, v.reason
         )
     };
-    state.pending_verdicts.push((update.t1_s, stop, reason));
+    let event = if stop {
+        LifecycleEvent::MicroStop
+    } else {
+        LifecycleEvent::MicroContinue
+    };
+    state.pending_verdicts.push((update.t1_s, event, reason));
     if stop {
         state.micro_stopped_after = Some(update.window);
     }
@@ -184,7 +202,20 @@ fn extrapolate(state: &mut RunState, scene: &schemas::scene::Scene) {
         .expect("the stopping window's update was just queued")
         .1
         .clone();
-    for k in last.window + 1..scene.windows() {
+    carry_on(state, scene, &last, last.window + 1, scene.windows());
+}
+
+/// Queues `last` carried on to the macro side's windows `from..to`: η as
+/// it was, K0(t) as fitted, each marked `extrapolated`, with its window's
+/// times.
+pub(super) fn carry_on(
+    state: &mut RunState,
+    scene: &schemas::scene::Scene,
+    last: &KernelUpdate,
+    from: u32,
+    to: u32,
+) {
+    for k in from..to {
         let mut u = last.clone();
         u.window = k;
         u.t0_s = scene.window_start_s(k);

@@ -25,6 +25,7 @@ use coupler::estimators::comparison::compare;
 use coupler::estimators::feed::Feeder;
 
 mod acks;
+mod bursts;
 mod checkpoint;
 mod handle;
 mod peers;

@@ -165,7 +165,7 @@ impl<'a> Coupling<'a> {
             scene.coupler.rate_fit_choice,
         );
         let mut state = RunState::default();
-        if scene.coupler.micro_policy == schemas::scene::MicroPolicy::UntilConverged {
+        if scene.coupler.micro_policy.awaits_verdicts() {
             state.convergence = Some(coupler::estimators::convergence::Convergence::new(
                 scene.coupler.converged_within,
                 scene.time.aggregation_from_s,
@@ -193,6 +193,10 @@ impl<'a> Coupling<'a> {
             r.coupler
                 .state
                 .restore(&mut state, &mut feeder, rec, &mut acks);
+        }
+        // checkpoints are written in lockstep only, so a resumed run is in it
+        if scene.coupler.micro_policy == schemas::scene::MicroPolicy::Bursts {
+            state.bursts = Some(super::bursts::Bursts::new(state.windows_seen));
         }
         let sent = life.send(
             LifecycleEvent::Started,
@@ -289,21 +293,13 @@ impl<'a> Coupling<'a> {
             handle(STATS.name, &sent, state, &mut out, scene, feeding)?;
             let k = state.windows_seen.saturating_sub(1);
             // no boundary after the micro side's stop: it writes none
-            if feeding
-                && self.ck.enabled()
-                && scene.checkpoint_after_window(k)
-                && state.micro_stopped_after.is_none()
+            if feeding && self.ck.enabled() && scene.checkpoint_after_window(k) && state.lockstep()
             {
                 state.ckpt_wait = Some(k + 1);
             }
         }
         if self.interrupted_at.is_none() && self.failed_at.is_none() {
-            for (t1_s, stop, why) in std::mem::take(&mut state.pending_verdicts) {
-                let event = if stop {
-                    LifecycleEvent::MicroStop
-                } else {
-                    LifecycleEvent::MicroContinue
-                };
+            for (t1_s, event, why) in std::mem::take(&mut state.pending_verdicts) {
                 let sent = self.life.send(event, t1_s, &why, vec![])?;
                 self.rec.record(COUPLER_LIFECYCLE.channel(), &sent)?;
                 worked = true;

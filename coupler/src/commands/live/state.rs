@@ -36,12 +36,25 @@ pub(super) struct RunState {
     pub(super) convergence: Option<coupler::estimators::convergence::Convergence>,
     /// Verdicts made but not yet sent to the micro side: the window's end,
     /// whether it stops, why.
-    pub(super) pending_verdicts: Vec<(f64, bool, String)>,
+    pub(super) pending_verdicts: Vec<(f64, LifecycleEvent, String)>,
     /// The window after which the micro side was told to stop.
     pub(super) micro_stopped_after: Option<u32>,
+    /// `coupler.micro_policy = "bursts"`: where the micro side is.
+    pub(super) bursts: Option<super::bursts::Bursts>,
 }
 
 impl RunState {
+    /// The micro side sends a window for each of the macro side's, as it
+    /// did from the start: no stop or pause yet. Checkpoints are written
+    /// only then (after it the three sides are at different windows).
+    pub(super) fn lockstep(&self) -> bool {
+        self.micro_stopped_after.is_none()
+            && self
+                .bursts
+                .as_ref()
+                .is_none_or(|b| b.phase == super::bursts::Phase::Lockstep)
+    }
+
     /// The statistics windows the micro side sends: all of the scene's,
     /// or those up to the one it was told to stop after.
     pub(super) fn micro_windows(&self, windows: u32) -> u32 {
