@@ -9,5 +9,7 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(rec) = schemas::reader::Recording::from_bytes(path, data) {
         let _ = rec.messages(schemas::topics::STATS);
     }
-    let _ = schemas::reader::complete_prefix(data);
+    if let Ok((kept, _)) = schemas::reader::salvage(data) {
+        let _ = schemas::reader::Recording::from_bytes(path, &kept);
+    }
 });
