@@ -314,6 +314,10 @@ mod tests {
         rec.record(stats, &sent(5)).unwrap();
         assert_eq!(rec.gaps.len(), 1, "{:?}", rec.gaps);
         assert!(rec.gaps[0].contains("2 message(s) lost") && rec.gaps[0].contains("/micro/stats"));
+        // and the run fails for it (the coupler exits non-zero with this)
+        let e = run_loop::outcome(None, &rec.gaps).unwrap_err().to_string();
+        assert!(e.contains("the recording has gaps") && e.contains("/micro/stats"), "{e}");
+        assert!(run_loop::outcome(None, &[]).is_ok());
         assert_eq!(rec.counts.get(LOG.name), Some(&1));
     }
 }

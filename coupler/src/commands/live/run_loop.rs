@@ -516,17 +516,24 @@ impl<'a> Coupling<'a> {
             }
             return Ok((ExitCode::from(130), self.state));
         }
-        if let Some(why) = &self.state.failure {
-            return Err(anyhow!("the run failed: {why}"));
-        }
-        if !self.rec.gaps.is_empty() {
-            return Err(anyhow!(
-                "the recording has gaps (every message is kept, but some never arrived): {}",
-                self.rec.gaps.join("; ")
-            ));
-        }
+        outcome(self.state.failure.as_deref(), &self.rec.gaps)?;
         Ok((ExitCode::SUCCESS, self.state))
     }
+}
+
+/// A run that was not interrupted: an error when a side failed or when a
+/// message was lost on the way (a sequence gap), whatever else went well.
+pub(super) fn outcome(failure: Option<&str>, gaps: &[String]) -> Result<()> {
+    if let Some(why) = failure {
+        return Err(anyhow!("the run failed: {why}"));
+    }
+    if !gaps.is_empty() {
+        return Err(anyhow!(
+            "the recording has gaps (every message is kept, but some never arrived): {}",
+            gaps.join("; ")
+        ));
+    }
+    Ok(())
 }
 
 /// Stopped (or a peer missing) before the run began: whatever the peers
