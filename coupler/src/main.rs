@@ -117,18 +117,13 @@ enum Command {
         /// Playback speed: simulated seconds per wall second.
         #[arg(long, default_value_t = 1.0)]
         rate: f64,
-        /// Play only messages at or after this sim time, s.
+        /// Seek: pace the playback from this sim time, s (the updates
+        /// before it go out at once, since a PBE run cannot begin midway).
         #[arg(long)]
         start: Option<f64>,
-        /// Play only messages at or before this sim time, s.
+        /// Stop after the kernel update ending at or before this sim time, s.
         #[arg(long)]
         end: Option<f64>,
-        /// Play only the topics matching this regular expression.
-        #[arg(long)]
-        topics: Option<String>,
-        /// Play again from the start until Ctrl-C.
-        #[arg(long = "loop")]
-        looping: bool,
         /// Fail unless the macro side's snapshots equal the recorded ones bit for bit.
         #[arg(long)]
         expect_identical: bool,
@@ -342,8 +337,6 @@ fn run() -> Result<ExitCode> {
             rate,
             start,
             end,
-            topics,
-            looping,
             expect_identical,
         } => {
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
@@ -355,8 +348,6 @@ fn run() -> Result<ExitCode> {
                         rate,
                         start_s: start,
                         end_s: end,
-                        topics,
-                        looping,
                         expect_identical,
                     },
                     stop.clone(),

@@ -11,7 +11,10 @@ use std::path::{Path, PathBuf};
 use schemas::reader::{Recording, salvage};
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_owned()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_owned()
 }
 
 fn files(dir: &Path) -> Vec<PathBuf> {
@@ -47,7 +50,11 @@ fn every_saved_recording_input_is_an_error_or_a_recording() {
     let regressions = files(&repo().join("schemas/tests/fuzz-regressions"));
     assert!(regressions.len() >= 2, "{regressions:?}");
     inputs.extend(regressions);
-    assert!(inputs.len() > 100, "the corpus is missing: {} files", inputs.len());
+    assert!(
+        inputs.len() > 100,
+        "the corpus is missing: {} files",
+        inputs.len()
+    );
     for p in &inputs {
         let bytes = std::fs::read(p).unwrap();
         let r = std::panic::catch_unwind(|| read_any(&bytes));
@@ -58,7 +65,11 @@ fn every_saved_recording_input_is_an_error_or_a_recording() {
 #[test]
 fn every_saved_scene_input_is_an_error_or_a_scene() {
     let inputs = files(&repo().join("fuzz/corpus/scene_parser"));
-    assert!(inputs.len() > 100, "the corpus is missing: {} files", inputs.len());
+    assert!(
+        inputs.len() > 100,
+        "the corpus is missing: {} files",
+        inputs.len()
+    );
     let mut scenes = 0;
     for p in &inputs {
         let bytes = std::fs::read(p).unwrap();

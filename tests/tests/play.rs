@@ -1,6 +1,6 @@
 //! `coupler play`: a recording published back onto the bus drives an
 //! unchanged `macro-pbe run` to the same snapshots as `macro-pbe replay`,
-//! at the requested rate, and time selection works.
+//! at the requested rate, and seeking (`--start`) and `--end` work.
 
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -85,6 +85,28 @@ fn play_drives_a_live_macro_pbe_to_the_recorded_snapshots() {
     );
     assert!(text.contains("answered 6 snapshots (6 compared"), "{text}");
 
+    // a seek: the updates before 4 s go out at once, the pacing begins
+    // there, and the macro side still answers every window identically
+    let (out, wall) = play_into_macro(
+        &mcap,
+        &scene,
+        &format!("e2e-play-seek-{pid}"),
+        &["--rate", "2", "--start", "4", "--expect-identical"],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{text}\n{err}");
+    assert!(
+        text.contains("answered 12 snapshots (12 compared"),
+        "{text}"
+    );
+    assert!(
+        err.contains("seeking: the 7 kernel updates before 4 s go out at once"),
+        "{err}"
+    );
+    // 4 s to 6 s at 2×: at least 1 s of pacing
+    assert!(wall >= 1.0, "paced 2 s of sim time at 2× in {wall} s");
+
     // a recording split in segments plays from its folder as one
     let split = dir.join("split");
     common::run_ok(
@@ -120,5 +142,23 @@ fn play_drives_a_live_macro_pbe_to_the_recorded_snapshots() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rate"));
+    // and a start at or after the end, or before 0 s
+    for (args, says) in [
+        (
+            vec!["--start", "3", "--end", "2"],
+            "--start 3 is not before --end 2",
+        ),
+        (vec!["--start=-1"], "--start -1: give a sim time ≥ 0 s"),
+    ] {
+        let out = Command::new(bin("coupler"))
+            .arg("play")
+            .arg(&mcap)
+            .args(["--run-id", "never"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

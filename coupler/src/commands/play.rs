@@ -5,10 +5,16 @@
 //! The player opens the bus twice, as `micro-dpm` (the run description) and
 //! as `coupler` (the kernel updates and the coupler's lifecycle), so that
 //! the macro side finds the peers it expects. Messages go out at their
-//! recorded simulation times scaled by `--rate`; `--start`/`--end` (sim
-//! seconds) and `--topics` (a regex) select what is played; `--loop` plays
-//! again until Ctrl-C; on a terminal the space key pauses and resumes.
-//! The macro side's PSD snapshots are compared with the recorded ones.
+//! recorded simulation times scaled by `--rate`. `--start` seeks: the
+//! updates before it go out at once (a PBE run cannot begin in the
+//! middle, so the macro side integrates them as fast as it can) and the
+//! pacing begins there; `--end` stops after the update ending there. On a
+//! terminal the space key pauses and resumes. The macro side's PSD
+//! snapshots are compared with the recorded ones.
+//!
+//! Only the macro side's inputs are played (`/micro/run`, `/coupler/kernel`):
+//! there is no topic selection, and no loop (a PBE run cannot go back in
+//! time; start another `macro-pbe run` and play again).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -17,7 +23,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use schemas::bus::Bus;
 use schemas::lifecycle::LifecyclePublisher;
 use schemas::messages::{KernelUpdate, LifecycleEvent, PsdSnapshot, RunDescription, TopicCount};
@@ -30,8 +36,6 @@ pub struct PlayArgs {
     pub rate: f64,
     pub start_s: Option<f64>,
     pub end_s: Option<f64>,
-    pub topics: Option<String>,
-    pub looping: bool,
     pub expect_identical: bool,
 }
 
@@ -42,33 +46,26 @@ enum Item {
 
 /// What `macro-pbe` needs of a recording, selected and in time order.
 fn playlist(rec: &Recording, args: &PlayArgs) -> Result<Vec<(u64, Item)>> {
+    if let Some(s) = args.start_s
+        && !(s.is_finite() && s >= 0.0)
+    {
+        anyhow::bail!("--start {s}: give a sim time ≥ 0 s");
+    }
     if let (Some(s), Some(e)) = (args.start_s, args.end_s)
         && s >= e
     {
         anyhow::bail!("--start {s} is not before --end {e}: give a start earlier than the end");
     }
-    let pattern = args
-        .topics
-        .as_deref()
-        .map(regex::Regex::new)
-        .transpose()
-        .context("--topics: not a regular expression")?;
-    let wanted = |topic: &str| pattern.as_ref().is_none_or(|p| p.is_match(topic));
-    let in_range = |t_ns: u64| {
-        let t = t_ns as f64 * 1e-9;
-        args.start_s.is_none_or(|s| t >= s - 1e-12) && args.end_s.is_none_or(|e| t <= e + 1e-12)
-    };
     let mut items = Vec::new();
-    if wanted(RUN.name) {
-        for (h, m) in rec.messages(RUN)? {
-            items.push((h.log_time_ns, Item::Run(m)));
-        }
+    for (h, m) in rec.messages(RUN)? {
+        items.push((h.log_time_ns, Item::Run(m)));
     }
-    if wanted(KERNEL.name) {
-        for (h, m) in rec.messages(KERNEL)? {
-            if in_range(h.log_time_ns) {
-                items.push((h.log_time_ns, Item::Kernel(m)));
-            }
+    for (h, m) in rec.messages(KERNEL)? {
+        if args
+            .end_s
+            .is_none_or(|e| h.log_time_ns as f64 * 1e-9 <= e + 1e-12)
+        {
+            items.push((h.log_time_ns, Item::Kernel(m)));
         }
     }
     // stable: the run description first at equal times
@@ -176,7 +173,7 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let items = playlist(&rec, &args)?;
     if items.is_empty() {
         bail!(
-            "{}: nothing to play (no /micro/run or /coupler/kernel message is selected)",
+            "{}: nothing to play (no /micro/run or /coupler/kernel message up to --end)",
             args.recording.display()
         );
     }
@@ -210,48 +207,56 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let _terminal = watch_space(paused.clone());
     let mut macro_side = MacroSide::default();
     let started = Instant::now();
-    let t_first = items[0].0;
+    // pacing from --start (the seek) or from the first message
+    let t_from = args
+        .start_s
+        .map_or(items[0].0, |s| schemas::sim_time_ns(s).max(items[0].0));
+    let seeking = items
+        .iter()
+        .filter(|(t, i)| *t < t_from && matches!(i, Item::Kernel(_)))
+        .count();
+    if seeking > 0 {
+        eprintln!(
+            "coupler: seeking: the {seeking} kernel updates before {} s go out at once",
+            t_from as f64 * 1e-9
+        );
+    }
     let mut sent = 0u64;
-    'outer: loop {
-        let clock = Instant::now();
-        let mut offset = Duration::ZERO;
-        for (t_ns, item) in &items {
-            let due = Duration::from_secs_f64((t_ns - t_first) as f64 * 1e-9 / args.rate);
-            loop {
-                if stop.load(Ordering::Relaxed) {
-                    break 'outer;
-                }
-                macro_side.drain(&psd_sub, &macro_life)?;
-                if let Some(why) = &macro_side.failed {
-                    bail!("macro-pbe failed while playing: {why}");
-                }
-                if paused.load(Ordering::Relaxed) {
-                    let pause_began = Instant::now();
-                    while paused.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
-                        std::thread::sleep(Duration::from_millis(20));
-                    }
-                    offset += pause_began.elapsed();
-                    continue;
-                }
-                let now = clock.elapsed();
-                if now >= due + offset {
-                    break;
-                }
-                std::thread::sleep((due + offset - now).min(Duration::from_millis(5)));
+    let clock = Instant::now();
+    let mut offset = Duration::ZERO;
+    'play: for (t_ns, item) in &items {
+        let due = Duration::from_secs_f64(t_ns.saturating_sub(t_from) as f64 * 1e-9 / args.rate);
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                break 'play;
             }
-            match item {
-                Item::Run(m) => {
-                    run_pub.send(*t_ns, m)?;
-                }
-                Item::Kernel(m) => {
-                    kernel_pub.send(*t_ns, m)?;
-                }
+            macro_side.drain(&psd_sub, &macro_life)?;
+            if let Some(why) = &macro_side.failed {
+                bail!("macro-pbe failed while playing: {why}");
             }
-            sent += 1;
+            if paused.load(Ordering::Relaxed) {
+                let pause_began = Instant::now();
+                while paused.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                offset += pause_began.elapsed();
+                continue;
+            }
+            let now = clock.elapsed();
+            if now >= due + offset {
+                break;
+            }
+            std::thread::sleep((due + offset - now).min(Duration::from_millis(5)));
         }
-        if !args.looping {
-            break;
+        match item {
+            Item::Run(m) => {
+                run_pub.send(*t_ns, m)?;
+            }
+            Item::Kernel(m) => {
+                kernel_pub.send(*t_ns, m)?;
+            }
         }
+        sent += 1;
     }
     let counts = vec![TopicCount {
         topic: KERNEL.name.into(),

@@ -316,7 +316,10 @@ mod tests {
         assert!(rec.gaps[0].contains("2 message(s) lost") && rec.gaps[0].contains("/micro/stats"));
         // and the run fails for it (the coupler exits non-zero with this)
         let e = run_loop::outcome(None, &rec.gaps).unwrap_err().to_string();
-        assert!(e.contains("the recording has gaps") && e.contains("/micro/stats"), "{e}");
+        assert!(
+            e.contains("the recording has gaps") && e.contains("/micro/stats"),
+            "{e}"
+        );
         assert!(run_loop::outcome(None, &[]).is_ok());
         assert_eq!(rec.counts.get(LOG.name), Some(&1));
     }
