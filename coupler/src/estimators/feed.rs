@@ -153,12 +153,15 @@ impl Feeder {
         let eta = fit_eta(&self.tally, self.v0_m3);
         // each window's collisions and expected collisions per unit η
         let per_window = self.window_exposures();
+        // the sliding η: the windows that began within the last
+        // `eta_sliding_s`, this one at least
         let mut sliding = Tally::default();
-        for wt in self
+        for (_, wt) in self
             .windows
             .iter()
             .rev()
-            .take_while(|wt| wt.t1_s > w.t1_s - self.eta_sliding_s - 1e-12)
+            .enumerate()
+            .take_while(|(i, wt)| *i == 0 || wt.t0_s >= w.t1_s - self.eta_sliding_s - 1e-9)
         {
             sliding.merge(&wt.tally);
         }
