@@ -40,6 +40,43 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
         serde_json::json!(["coupler", "macro-pbe", "micro-dpm"])
     );
 
+    // `coupler info`: each channel with the independent reader's count,
+    // its time span and schema, then the run's metadata, each key once
+    let info = run(Command::new(bin("coupler")).arg("info").arg(&dir));
+    let info = String::from_utf8_lossy(&info.stdout);
+    for (channel, n) in summary["channels"].as_object().unwrap() {
+        let line = info
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(channel.as_str()))
+            .unwrap_or_else(|| panic!("{channel} missing from info:\n{info}"));
+        let cols: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(cols[1], n.to_string(), "{line}");
+    }
+    let stats_line = info
+        .lines()
+        .find(|l| l.starts_with("/micro/stats"))
+        .unwrap();
+    let cols: Vec<&str> = stats_line.split_whitespace().collect();
+    assert_eq!(
+        &cols[2..],
+        ["0.500", "6.000", "fbagg.StatsWindow"],
+        "{stats_line}"
+    );
+    for key in [
+        "run_id",
+        "scene_name: quickstart",
+        "seed: ",
+        "coupler_version",
+        "wall_s",
+    ] {
+        assert_eq!(
+            info.lines().filter(|l| l.starts_with(key)).count(),
+            1,
+            "{key} in\n{info}"
+        );
+    }
+    assert!(info.contains("attachments: scene.toml"), "{info}");
+
     // the Rust reader: every channel gapless, every message typed
     let rec = Recording::open(&mcap).unwrap();
     common::assert_gapless(&rec, "live run");

@@ -50,6 +50,8 @@ pub fn info(path: &Path) -> Result<()> {
             *hi as f64 / 1e9
         );
     }
+    // a key the run record gave is not repeated from the summary
+    let mut printed = std::collections::BTreeMap::new();
     if let Some(run) = rec.metadata.get("run") {
         for key in [
             "run_id",
@@ -60,12 +62,16 @@ pub fn info(path: &Path) -> Result<()> {
         ] {
             if let Some(v) = run.get(key) {
                 println!("{key}: {}", printable(v));
+                printed.insert(key.to_owned(), v.clone());
             }
         }
     }
     if let Some(summary) = rec.metadata.get("summary") {
         for (k, v) in summary {
-            if k.ends_with("_version") || k == "wall_s" || k.starts_with("stats_latency") {
+            let shown = printed.get(k) == Some(v);
+            if !shown
+                && (k.ends_with("_version") || k == "wall_s" || k.starts_with("stats_latency"))
+            {
                 println!("{}: {}", printable(k), printable(v));
             }
         }
