@@ -88,10 +88,16 @@ fn every_bad_input_gets_a_clear_message_and_exit_2() {
         toml::from_str(&std::fs::read_to_string(repo().join("tests/data/bad_input.toml")).unwrap())
             .unwrap();
     let total = table.scene.len() + table.command.len() + table.recording.len();
-    assert!(
-        total >= 30,
-        "the table must keep at least 30 cases, has {total}"
-    );
+    // the README says how many: it must say the table's number
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let said: usize = readme
+        .split("`tests/data/bad_input.toml` lists ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .expect("README: \"`tests/data/bad_input.toml` lists N cases\"");
+    assert_eq!(total, said, "README says {said} bad-input cases, the table has {total}");
+    assert!(total >= 30, "the table must keep at least 30 cases, has {total}");
     let dir = scratch("bad-input");
     let quickstart = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
     let mut failures = Vec::new();
