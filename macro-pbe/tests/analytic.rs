@@ -293,8 +293,16 @@ fn the_gelation_stop_is_where_the_limit_is_crossed_whatever_the_window() {
             long.0,
             short.0
         );
+        // where README says each method stops (56 cells, √2 grid, 0.1 %)
+        let said = match method {
+            Method::FixedPivot => 0.9261,
+            _ => 1.0045,
+        };
         for (t, percent, limit) in [long, short] {
-            assert!(t > 0.9 && t < 1.1, "{method:?}: stop at {t} t_g");
+            assert!(
+                (t - said).abs() < 1e-3,
+                "{method:?}: stop at {t} t_g, README says {said}"
+            );
             assert!(
                 (percent - limit).abs() < 1e-3 * limit,
                 "{method:?}: {percent} % lost at the stop, limit {limit} %"
