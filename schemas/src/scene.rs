@@ -639,13 +639,16 @@ impl Scene {
             ));
         }
         let every = self.coupler.burst_every_s / self.time.window_s;
-        if !(every.is_finite() && every >= 1.0 - 1e-9 && (every - every.round()).abs() < 1e-9) {
+        let bursts = self.coupler.micro_policy == MicroPolicy::Bursts;
+        if bursts
+            && !(every.is_finite() && every >= 1.0 - 1e-9 && (every - every.round()).abs() < 1e-9)
+        {
             return Err(format!(
                 "`coupler.burst_every_s` = {}: must be a whole number (≥ 1) of windows of `time.window_s` = {} s",
                 self.coupler.burst_every_s, self.time.window_s
             ));
         }
-        if self.coupler.burst_windows == 0 {
+        if bursts && self.coupler.burst_windows == 0 {
             return Err("`coupler.burst_windows` = 0: a burst needs at least one window".into());
         }
         Ok(())
@@ -798,6 +801,29 @@ mod tests {
     fn the_quickstart_parses() {
         let s = Scene::from_toml("q", QUICKSTART).unwrap();
         assert!(s.windows() >= 2);
+    }
+
+    /// The bursts keys are read under `bursts` only: a `burst_every_s`
+    /// that is not a whole number of windows is fine otherwise, and
+    /// refused, naming the key, under it.
+    #[test]
+    fn the_burst_keys_are_checked_under_bursts_only() {
+        let with = |policy: &str, every: f64| {
+            Scene::from_toml(
+                "q",
+                &format!(
+                    "{QUICKSTART}\n[coupler]\nmicro_policy = \"{policy}\"\nburst_every_s = {every}\n"
+                ),
+            )
+        };
+        assert!(with("full", 1.25).is_ok());
+        assert!(with("until-converged", 1.25).is_ok());
+        let e = with("bursts", 1.25).unwrap_err().to_string();
+        assert!(
+            e.contains("coupler.burst_every_s") && e.contains("0.5 s"),
+            "{e}"
+        );
+        assert_eq!(with("bursts", 2.0).unwrap().burst_every_windows(), 4);
     }
 
     /// A key set from the command line replaces the file's, or is added

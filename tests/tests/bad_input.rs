@@ -96,8 +96,14 @@ fn every_bad_input_gets_a_clear_message_and_exit_2() {
         .and_then(|rest| rest.split_whitespace().next())
         .and_then(|n| n.parse().ok())
         .expect("README: \"`tests/data/bad_input.toml` lists N cases\"");
-    assert_eq!(total, said, "README says {said} bad-input cases, the table has {total}");
-    assert!(total >= 30, "the table must keep at least 30 cases, has {total}");
+    assert_eq!(
+        total, said,
+        "README says {said} bad-input cases, the table has {total}"
+    );
+    assert!(
+        total >= 30,
+        "the table must keep at least 30 cases, has {total}"
+    );
     let dir = scratch("bad-input");
     let quickstart = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
     let mut failures = Vec::new();
