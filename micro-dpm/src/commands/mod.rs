@@ -1,6 +1,7 @@
 //! micro-dpm's commands; the science is in the library.
 
 pub mod bench;
+pub mod list_scenes;
 pub mod run;
 pub mod snapshot;
 pub mod theory;

@@ -62,11 +62,17 @@ enum Command {
         #[arg(long, default_value_t = 4.0)]
         px_per_mm: f64,
     },
-    /// Write the study's scene files (pseudo-3D and 3D beds, and their variants) into DIR.
+    /// Write the study's scene files (pseudo-3D and 3D beds, and their
+    /// variants) into DIR; or, with --list, list the scenes of a folder.
     Scenes {
         /// Output folder of the scene files.
         #[arg(long, default_value = "scenes")]
         out: PathBuf,
+        /// List the scene files of DIR (default: scenes) instead, one line
+        /// each: model, N0, classes, end, aggregation and the file's first
+        /// comment line.
+        #[arg(long, value_name = "DIR", num_args = 0..=1, default_missing_value = "scenes")]
+        list: Option<PathBuf>,
     },
     /// The micro model against exact theory at any size: the shear box
     /// (Smoluchowski's shear kernel) or the granular gas (kinetic theory).
@@ -115,7 +121,21 @@ pub fn main() -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Scenes { out } => {
+        Command::Scenes {
+            list: Some(dir), ..
+        } => {
+            let bad = crate::commands::list_scenes::list(&dir)?;
+            Ok(if bad == 0 {
+                ExitCode::SUCCESS
+            } else {
+                eprintln!(
+                    "micro-dpm: {bad} scene files in {} do not parse",
+                    dir.display()
+                );
+                ExitCode::from(2)
+            })
+        }
+        Command::Scenes { out, list: None } => {
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let files = micro_dpm::study_scenes::scene_files();
             for (name, text) in &files {
