@@ -4,7 +4,6 @@
 //! does not predict, and every decision is recorded with its reason; the
 //! recording replays bit for bit.
 
-use std::path::Path;
 use std::process::Command;
 
 mod common;
@@ -138,19 +137,8 @@ fn bursts_pause_and_run_again_on_the_well_mixed_scene() {
 
     common::assert_replays_bit_for_bit(&dir.join("bursts"));
     // no checkpoint boundary is left that could not complete
-    assert!(!dir.join("bursts/checkpoints").exists() || only_complete(&dir.join("bursts")));
+    common::assert_only_complete_boundaries(&dir.join("bursts"));
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn only_complete(run: &Path) -> bool {
-    std::fs::read_dir(run.join("checkpoints"))
-        .unwrap()
-        .all(|e| {
-            let p = e.unwrap().path();
-            ["micro.ckpt", "macro.ckpt", "coupler.ckpt"]
-                .iter()
-                .all(|f| p.join(f).is_file())
-        })
 }
 
 /// The mini bed, aggregating from 0.2 s, ±50 %, a burst of one window

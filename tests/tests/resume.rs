@@ -248,14 +248,8 @@ fn a_killed_until_converged_run_resumes_identically() {
     common::assert_replays_bit_for_bit(&cut);
     // after the stop no side writes a checkpoint that could not complete
     for run in [&whole, &cut] {
+        common::assert_only_complete_boundaries(run);
         let (done, _) = boundaries(run);
-        let dirs = std::fs::read_dir(run.join("checkpoints")).unwrap().count();
-        assert_eq!(
-            dirs,
-            done.len(),
-            "incomplete boundaries beside {done:?} in {}",
-            run.display()
-        );
         assert!(
             done.last().is_some_and(|&w| w as usize <= windows),
             "{done:?}"
@@ -287,9 +281,7 @@ fn a_killed_bursts_run_resumes_identically() {
     assert_eq!(pauses(&whole), 4);
     assert_eq!(pauses(&cut), 4);
     common::assert_replays_bit_for_bit(&cut);
-    let (done, _) = boundaries(&cut);
-    let dirs = std::fs::read_dir(cut.join("checkpoints")).unwrap().count();
-    assert_eq!(dirs, done.len(), "incomplete boundaries beside {done:?}");
+    common::assert_only_complete_boundaries(&cut);
 }
 
 /// The mini bed (particles, gas, snapshots, warm-up), its recording split

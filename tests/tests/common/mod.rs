@@ -135,6 +135,23 @@ pub fn ctrl_c_group(child: &std::process::Child) {
     }
 }
 
+/// Every checkpoint boundary a finished run left in `run` is complete
+/// (none that could never complete, e.g. after the micro side left lockstep).
+pub fn assert_only_complete_boundaries(run: &Path) {
+    let dir = run.join(schemas::checkpoint::DIR_NAME);
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return;
+    };
+    let done = schemas::checkpoint::complete(&dir);
+    assert_eq!(
+        entries.count(),
+        done.len(),
+        "incomplete boundaries beside {:?} in {}",
+        done.iter().map(|(w, _)| w).collect::<Vec<_>>(),
+        run.display()
+    );
+}
+
 /// The three-terminal start's first two: macro-pbe and micro-dpm started
 /// by hand for `scene` under `run_id` (stderr captured), before the
 /// coupler attaches to them.
