@@ -154,38 +154,9 @@ mod tests {
     use rand::SeedableRng;
     use rand_distr::{Distribution, Gamma, Poisson};
     use rand_pcg::Pcg64;
-    use schemas::messages::K0Feed;
 
     fn fed(k0: f64, k0_half: f64) -> KernelUpdate {
-        KernelUpdate {
-            window: 9,
-            t0_s: 9.0,
-            t1_s: 10.0,
-            eta_per_s: 0.0,
-            eta_ci95: Interval { lo: 0.0, hi: 0.0 },
-            eta_batch_ci95: Interval { lo: 0.0, hi: 0.0 },
-            eta_ls_per_s: 0.0,
-            eta_ls_rel_err: 0.0,
-            collisions: 0,
-            k0: K0Model::constant(k0),
-            k0_ci95: Interval {
-                lo: k0 - k0_half,
-                hi: k0 + k0_half,
-            },
-            aggregations: 100,
-            bed_volume_m3: 1.0,
-            eta_sliding_per_s: 0.0,
-            eta_sliding_ci95: Interval { lo: 0.0, hi: 0.0 },
-            eta_sliding_ls_per_s: 0.0,
-            eta_sliding_ls_rel_err: 0.0,
-            k0_window: k0,
-            k0_window_ci95: Interval { lo: k0, hi: k0 },
-            k0_feed: K0Feed::Cumulative,
-            rate_fits: vec![],
-            rate_fit_chosen: 0,
-            surface: vec![],
-            extrapolated: false,
-        }
+        crate::estimators::convergence::tests::update(9, 0.0, 0.0, k0, k0_half, 100)
     }
 
     fn window_update(window: u32, lo: f64, hi: f64) -> KernelUpdate {

@@ -186,11 +186,12 @@ impl Convergence {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use schemas::messages::{Interval, K0Model};
 
-    fn update(
+    /// A kernel update with these estimates (also the burst test's).
+    pub(crate) fn update(
         window: u32,
         eta: f64,
         eta_half: f64,
