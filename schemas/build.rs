@@ -19,8 +19,14 @@ fn main() {
         "cargo:rustc-env=FBAGG_COMMIT={commit}{}",
         if modified { "-modified" } else { "" }
     );
-    // again when HEAD moves (a commit, a checkout); not on every edit
+    // again when HEAD moves (a commit, a checkout), when the index does
+    // (an add), and when any crate's sources change, so that an edited
+    // tree is never named as its commit
+    for crate_dir in ["src", "../micro-dpm/src", "../macro-pbe/src", "../coupler/src"] {
+        println!("cargo:rerun-if-changed={crate_dir}");
+    }
     if let Some(dir) = git(&["rev-parse", "--git-dir"]) {
+        println!("cargo:rerun-if-changed={dir}/index");
         println!("cargo:rerun-if-changed={dir}/HEAD");
         if let Some(r) = git(&["symbolic-ref", "-q", "HEAD"]) {
             println!("cargo:rerun-if-changed={dir}/{r}");

@@ -100,5 +100,6 @@ pub fn window(k: u32, scale: Scale, v0_m3: f64, volume_m3: f64) -> StatsWindow {
         pressure_drop_pa: 0.0,
         events: scale.collisions,
         wall_s: 0.0,
+        cpu_s: 0.0,
     }
 }

@@ -148,6 +148,7 @@ mod tests {
             pressure_drop_pa: 0.0,
             events: 0,
             wall_s: 0.0,
+            cpu_s: 0.0,
         }
     }
 

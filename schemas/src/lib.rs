@@ -17,6 +17,7 @@ pub mod bus;
 pub mod chart;
 pub mod checkpoint;
 pub mod cli;
+pub mod cpu_time;
 pub mod criteria;
 pub mod exposure;
 pub mod foxglove;

@@ -104,6 +104,23 @@ pub struct StatsWindow {
     pub events: u64,
     /// Wall time the micro side spent on this window, s.
     pub wall_s: f64,
+    /// CPU time (all its threads) the micro side spent on this window, s:
+    /// its cost on a shared machine, where wall time also counts what else
+    /// runs. 0 in recordings made before it was recorded.
+    #[serde(default)]
+    pub cpu_s: f64,
+}
+
+impl StatsWindow {
+    /// The window without its clock readings (`wall_s`, `cpu_s`): what two
+    /// runs of one scene and seed must agree on bit for bit.
+    pub fn without_clocks(&self) -> StatsWindow {
+        StatsWindow {
+            wall_s: 0.0,
+            cpu_s: 0.0,
+            ..self.clone()
+        }
+    }
 }
 
 /// Functional form of the aggregation efficiency K0(t) [T2.7, T6.2].

@@ -121,6 +121,7 @@ fn the_foxglove_layout_matches_the_channels() {
         pressure_drop_pa: 0.0,
         events: 0,
         wall_s: 0.0,
+        cpu_s: 0.0,
     };
     let point = ParticlePoint {
         x: 0.0,

@@ -91,12 +91,8 @@ fn bursts_pause_and_run_again_on_the_well_mixed_scene() {
     let stats: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
     let stats_full: Vec<StatsWindow> = full.payloads(STATS).unwrap();
     assert_eq!(stats.len(), 15);
-    let strip = |w: &StatsWindow| StatsWindow {
-        wall_s: 0.0,
-        ..w.clone()
-    };
     for (a, b) in stats.iter().zip(&stats_full) {
-        assert_eq!(strip(a), strip(b), "window {}", a.window);
+        assert_eq!(a.without_clocks(), b.without_clocks(), "window {}", a.window);
     }
 
     // the macro side: measured updates in lockstep (to 7 s), then each

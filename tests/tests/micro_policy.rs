@@ -61,12 +61,8 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
         n >= 7 && n < windows,
         "stopped after {n} of {windows} windows (η needs 3, K0 4 from 3 s)"
     );
-    let strip = |w: &StatsWindow| StatsWindow {
-        wall_s: 0.0,
-        ..w.clone()
-    };
     for (a, b) in stats.iter().zip(&stats_full) {
-        assert_eq!(strip(a), strip(b), "window {}", a.window);
+        assert_eq!(a.without_clocks(), b.without_clocks(), "window {}", a.window);
     }
 
     // one verdict per window the micro side sent: go on, …, go on, stop

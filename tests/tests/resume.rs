@@ -108,11 +108,11 @@ fn resume(run: &Path, run_id: &str, extra: &[&str]) -> Command {
 }
 
 /// Drops the fields that differ between any two runs of one scene:
-/// wall-clock times and the run id.
+/// wall-clock and CPU times and the run id.
 fn strip(v: &mut serde_json::Value) {
     match v {
         serde_json::Value::Object(m) => {
-            m.retain(|k, _| !matches!(k.as_str(), "wall_s" | "wall_time_ns" | "run_id"));
+            m.retain(|k, _| !matches!(k.as_str(), "wall_s" | "cpu_s" | "wall_time_ns" | "run_id"));
             m.values_mut().for_each(strip);
         }
         serde_json::Value::Array(a) => a.iter_mut().for_each(strip),

@@ -41,6 +41,7 @@ fn window(k: u32) -> StatsWindow {
         pressure_drop_pa: 0.0,
         events: 1_000_000,
         wall_s: 0.01,
+        cpu_s: 0.0,
     }
 }
 

@@ -986,6 +986,7 @@ mod moment_tests {
             pressure_drop_pa: 0.0,
             events: 0,
             wall_s: 0.0,
+            cpu_s: 0.0,
         };
         let stats = [
             window(0, &[(1, 10), (2, 5)], &[]),

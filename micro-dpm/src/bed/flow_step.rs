@@ -706,6 +706,7 @@ impl Bed {
         check: StopCheck,
     ) -> Result<StatsWindow, BedError> {
         let started = Instant::now();
+        let cpu0 = schemas::cpu_time::own_s();
         let t0_s = self.time_s();
         let counts_t0 = self.class_counts();
         let events0 = self.spheres.events;
@@ -753,6 +754,7 @@ impl Bed {
             pressure_drop_pa: self.sums.pressure_drop / steps,
             events: self.spheres.events - events0,
             wall_s: started.elapsed().as_secs_f64(),
+            cpu_s: schemas::cpu_time::own_s() - cpu0,
         })
     }
 

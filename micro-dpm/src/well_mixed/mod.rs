@@ -158,6 +158,7 @@ impl WellMixed {
         check: &mut dyn FnMut(f64) -> Option<String>,
     ) -> Result<StatsWindow, (f64, String)> {
         let started = Instant::now();
+        let cpu0 = schemas::cpu_time::own_s();
         let t0_s = self.t_s;
         let counts_t0 = self.class_counts();
         let mut pairs: HashMap<(u32, u32), PairCount> = HashMap::new();
@@ -226,6 +227,7 @@ impl WellMixed {
             pressure_drop_pa: 0.0,
             events,
             wall_s: started.elapsed().as_secs_f64(),
+            cpu_s: schemas::cpu_time::own_s() - cpu0,
         })
     }
 }

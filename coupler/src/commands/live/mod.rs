@@ -70,17 +70,6 @@ pub struct Split {
     pub max_duration_ns: Option<u64>,
 }
 
-/// User plus system CPU time of this process or of its reaped children, s.
-fn cpu_s(who: libc::c_int) -> f64 {
-    // SAFETY: getrusage(2) fills the struct it is given; all-zero is a valid rusage.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    if unsafe { libc::getrusage(who, &mut u) } != 0 {
-        return f64::NAN;
-    }
-    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
-    t(u.ru_utime) + t(u.ru_stime)
-}
-
 /// The p-th percentile (0..=100) of `v`, nearest rank.
 fn percentile(v: &mut [u64], p: f64) -> u64 {
     if v.is_empty() {
@@ -200,7 +189,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             "stats_latency_p99_us".into(),
             format!("{:.1}", p99 as f64 / 1e3),
         );
-        let (own_cpu, children_cpu) = (cpu_s(libc::RUSAGE_SELF), cpu_s(libc::RUSAGE_CHILDREN));
+        let (own_cpu, children_cpu) = (schemas::cpu_time::own_s(), schemas::cpu_time::children_s());
         summary.insert("coupler_cpu_s".into(), format!("{own_cpu:.3}"));
         summary.insert("children_cpu_s".into(), format!("{children_cpu:.3}"));
         if !args.quiet {
@@ -279,6 +268,7 @@ mod tests {
             pressure_drop_pa: 0.0,
             events: 0,
             wall_s: 0.0,
+            cpu_s: 0.0,
         };
         Sent {
             header: schemas::bus::WireHeader {
