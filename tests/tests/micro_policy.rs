@@ -166,6 +166,11 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
     assert_eq!(rows[1]["micro_stopped_at_s"], stats[n - 1].t1_s);
     let wall = |r: &serde_json::Value| r["micro_wall_s"].as_f64().unwrap();
     assert!(wall(&rows[1]) < wall(&rows[0]), "{rows:?}");
+    // the cost axis is the micro side's CPU time, carried by every window
+    let cpu = |r: &serde_json::Value| r["micro_cpu_s"].as_f64().unwrap();
+    assert!(0.0 < cpu(&rows[1]) && cpu(&rows[1]) < cpu(&rows[0]), "{rows:?}");
+    let cpu_windows: f64 = stats.iter().map(|w| w.cpu_s).sum();
+    assert!((cpu(&rows[1]) - cpu_windows).abs() <= 1e-9 * cpu_windows, "{rows:?}");
     let recorded: Vec<schemas::messages::Comparison> =
         full.payloads(schemas::topics::COMPARISON).unwrap();
     for e in rows[0]["errors"].as_array().unwrap() {
@@ -176,6 +181,7 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
     }
     let svg = std::fs::read_to_string(charts.join("policies.svg")).unwrap();
     assert!(svg.contains("<circle") && svg.contains("until-converged"));
+    assert!(svg.contains("micro side&apos;s CPU time") || svg.contains("micro side's CPU time"));
 
     // replay alone reproduces it
     common::assert_replays_bit_for_bit(&dir.join("adaptive"));

@@ -5,8 +5,12 @@
 //! held against FULL's DPM: the L1 distance of the class numbers in units
 //! of the DPM's Poisson noise (Σ_k |N_k^PBE − N_k^DPM| / Σ_k √max(N_k^DPM, 1),
 //! as `/coupler/comparison`) and the relative errors of μ0 and μ2; beside
-//! them the run's micro-side wall time (its windows' wall times summed) and
-//! where its micro side stopped. FULL itself is the first row: its own
+//! them the run's cost, the micro side's CPU time (its windows' `cpu_s`
+//! summed: on a shared machine wall time also counts whatever else ran, and
+//! runs made at different times under different loads would not compare),
+//! its wall time and the macro side's, and where its micro side stopped.
+//! The chart's axis is the CPU time; a recording made before windows
+//! carried it is charted by wall time, and the axis says so. FULL itself is the first row: its own
 //! PBE's distance from its own DPM is the model's error, which no policy
 //! can go below. Written: `policies.json` and `policies.svg`.
 
@@ -32,8 +36,13 @@ pub struct PolicyRun {
     /// The end of the micro side's last window (its own clock) when it
     /// stopped before the scene's end, s.
     pub micro_stopped_at_s: Option<f64>,
+    /// The micro side's windows' CPU times, summed, s (None for a
+    /// recording made before windows carried it).
+    pub micro_cpu_s: Option<f64>,
     /// The micro side's windows' wall times, summed, s.
     pub micro_wall_s: f64,
+    /// The macro side's intervals' wall times, summed, s.
+    pub macro_wall_s: f64,
     pub errors: Vec<ErrorAt>,
 }
 
@@ -143,7 +152,13 @@ fn row(
         policy: policy.name().to_owned(),
         converged_within: within,
         micro_stopped_at_s: (last_t1 < run.scene.time.end_s - 1e-9).then_some(last_t1),
+        micro_cpu_s: run
+            .stats
+            .iter()
+            .all(|w| w.cpu_s > 0.0)
+            .then(|| run.stats.iter().map(|w| w.cpu_s).sum()),
         micro_wall_s: run.stats.iter().map(|w| w.wall_s).sum(),
+        macro_wall_s: run.psd.iter().map(|p| p.solver.wall_s).sum(),
         errors,
     })
 }
@@ -177,13 +192,17 @@ pub fn policies(full: &Path, runs: &[PathBuf], at_s: &[f64], out: &Path) -> Resu
                 )
             })
             .collect();
+        let cost = match r.micro_cpu_s {
+            Some(c) => format!("{c:.0} s of CPU, {:.0} s of wall", r.micro_wall_s),
+            None => format!("{:.0} s of wall", r.micro_wall_s),
+        };
         println!(
-            "{}: micro side {:.0} s of wall{}; {}",
+            "{}: micro side {cost}{}; macro side {:.1} s of wall; {}",
             r.label,
-            r.micro_wall_s,
             r.micro_stopped_at_s
                 .map(|t| format!(", stopped at {t} s"))
                 .unwrap_or_default(),
+            r.macro_wall_s,
             errs.join("; ")
         );
     }
@@ -195,8 +214,21 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
     crate::commands::report::font()?;
     let root = SVGBackend::new(path, (760, 480)).into_drawing_area();
     root.fill(&WHITE)?;
-    let walls = rows.iter().map(|r| r.micro_wall_s.max(1e-3));
-    let (wmin, wmax) = walls.fold((f64::INFINITY, 0.0f64), |a, w| (a.0.min(w), a.1.max(w)));
+    // CPU time where every run has it, else wall time for all
+    let by_cpu = rows.iter().all(|r| r.micro_cpu_s.is_some());
+    let cost = |r: &PolicyRun| {
+        if by_cpu {
+            r.micro_cpu_s.unwrap_or(0.0)
+        } else {
+            r.micro_wall_s
+        }
+        .max(1e-3)
+    };
+    let what = if by_cpu { "CPU" } else { "wall" };
+    let (wmin, wmax) = rows
+        .iter()
+        .map(cost)
+        .fold((f64::INFINITY, 0.0f64), |a, w| (a.0.min(w), a.1.max(w)));
     let ymax = rows
         .iter()
         .flat_map(|r| r.errors.iter().map(|e| e.l1_over_poisson))
@@ -206,7 +238,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
         + 1e-3;
     let mut chart = crate::commands::report::chart_on(
         &root,
-        "the PBE against the full run's DPM, by the micro side's wall time",
+        &format!("the PBE against the full run's DPM, by the micro side's {what} time"),
     )
     .build_cartesian_2d(
         crate::commands::report::log_axis(wmin * 0.7, wmax * 1.6),
@@ -215,7 +247,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
     chart
         .configure_mesh()
         .light_line_style(RGBColor(238, 238, 238))
-        .x_desc("micro side's wall time (s)")
+        .x_desc(format!("micro side's {what} time (s)"))
         .y_desc("L1 / Poisson noise")
         .draw()?;
     let colours = [
@@ -235,7 +267,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
             .draw_series(rows.iter().filter_map(|r| {
                 let e = r.errors.get(k)?;
                 Some(Circle::new(
-                    (r.micro_wall_s.max(1e-3), e.l1_over_poisson),
+                    (cost(r), e.l1_over_poisson),
                     5,
                     c.filled(),
                 ))
@@ -254,7 +286,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
         Text::new(
             r.label.clone(),
             (
-                r.micro_wall_s.max(1e-3),
+                cost(r),
                 top + (0.03 + 0.045 * (k % 6) as f64) * ymax,
             ),
             ("sans-serif", 11),
