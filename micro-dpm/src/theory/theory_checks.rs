@@ -111,18 +111,40 @@ pub struct GasRun {
     pub simulated_s: f64,
 }
 
-/// The granular gas at solids fraction `phi`: a simple-cubic lattice of
-/// `side`³ sites, classes 1 and 2 half each at random, Maxwellian
-/// velocities (kT = 1e-9 J, v_rms ~ 0.1 m/s), zero total momentum;
-/// equilibrated over ~20 collisions per particle, then counted until
-/// `collisions` collisions.
-pub fn granular_gas(
-    phi: f64,
-    side: usize,
-    seed: u64,
-    collisions: u64,
-) -> Result<(Vec<PairCheck>, GasRun), String> {
-    let kt = 1e-9;
+/// The granular gas's start: a simple-cubic lattice of `side`³ sites in a
+/// cube of side `box_m` filled to solids fraction `phi`, classes 1 and 2
+/// half each at random, Maxwellian velocities (kT = [`GAS_KT_J`]), zero
+/// total momentum. Shared by the periodic box here and the tests that run
+/// the bed's own engine on the same problem.
+pub struct GasStart {
+    pub box_m: f64,
+    /// (position, velocity, radius, mass, class) of each sphere.
+    pub spheres: Vec<(Vec3, Vec3, f64, f64, u32)>,
+    /// Spheres of class 1 and of class 2.
+    pub counts: [f64; 2],
+}
+
+/// kT of the granular gas's start, J (v_rms ~ 0.1 m/s).
+pub const GAS_KT_J: f64 = 1e-9;
+
+/// Mass of a class-`c` sphere, kg.
+pub fn mass_kg(c: u32) -> f64 {
+    RHO_KG_M3 * std::f64::consts::PI / 6.0 * diameter(c).powi(3)
+}
+
+/// The two species of a gas of `counts` spheres in `volume_m3`, for
+/// [`collision_rate`].
+pub fn species(counts: [f64; 2], volume_m3: f64) -> [Species; 2] {
+    [1u32, 2].map(|c| Species {
+        diameter_m: diameter(c),
+        number_density: counts[c as usize - 1] / volume_m3,
+        mass_kg: mass_kg(c),
+    })
+}
+
+/// See [`GasStart`].
+pub fn gas_start(phi: f64, side: usize, seed: u64) -> Result<GasStart, String> {
+    let kt = GAS_KT_J;
     if !(phi > 0.0 && phi < 0.45) || side < 2 {
         return Err(format!(
             "solids fraction {phi} on a lattice of {side}³: the fraction must be in (0, 0.45) and the lattice at least 2 a side"
@@ -134,8 +156,7 @@ pub fn granular_gas(
     for k in (1..n).rev() {
         classes.swap(k, rng.random_range(0..=k));
     }
-    let mass = |c: u32| RHO_KG_M3 * std::f64::consts::PI / 6.0 * diameter(c).powi(3);
-    let solid: f64 = classes.iter().map(|&c| mass(c) / RHO_KG_M3).sum();
+    let solid: f64 = classes.iter().map(|&c| mass_kg(c) / RHO_KG_M3).sum();
     let box_side = (solid / phi).cbrt();
     let a = box_side / side as f64;
     if a <= diameter(2) {
@@ -147,11 +168,11 @@ pub fn granular_gas(
     let mut p = Vec3::zeros();
     for (k, &c) in classes.iter().enumerate() {
         let (x, y, z) = (k / (side * side), (k / side) % side, k % side);
-        let s = (kt / mass(c)).sqrt();
+        let s = (kt / mass_kg(c)).sqrt();
         let v = Vec3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)) * s;
-        p += v * mass(c);
+        p += v * mass_kg(c);
         let pos = Vec3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5) * a;
-        spheres.push((pos, v, diameter(c) / 2.0, mass(c), c));
+        spheres.push((pos, v, diameter(c) / 2.0, mass_kg(c), c));
     }
     let total_mass: f64 = spheres.iter().map(|s| s.3).sum();
     for s in &mut spheres {
@@ -161,6 +182,28 @@ pub fn granular_gas(
         classes.iter().filter(|&&c| c == 1).count() as f64,
         classes.iter().filter(|&&c| c == 2).count() as f64,
     ];
+    Ok(GasStart {
+        box_m: box_side,
+        spheres,
+        counts,
+    })
+}
+
+/// The granular gas at solids fraction `phi`: a simple-cubic lattice of
+/// `side`³ sites ([`gas_start`]) in a periodic box, equilibrated over ~20 collisions per particle, then counted until
+/// `collisions` collisions.
+pub fn granular_gas(
+    phi: f64,
+    side: usize,
+    seed: u64,
+    collisions: u64,
+) -> Result<(Vec<PairCheck>, GasRun), String> {
+    let GasStart {
+        box_m: box_side,
+        spheres,
+        counts,
+    } = gas_start(phi, side, seed)?;
+    let n = spheres.len();
     let elastic = Contact {
         restitution: 1.0,
         friction: 0.0,
@@ -185,11 +228,7 @@ pub fn granular_gas(
     let span = t - t0;
     // kT from the kinetic energy: 3/2 N kT (momentum is zero)
     let kt_measured = 2.0 * b.kinetic_energy() / (3.0 * n as f64);
-    let mix = [1u32, 2].map(|c| Species {
-        diameter_m: diameter(c),
-        number_density: counts[c as usize - 1] / volume,
-        mass_kg: mass(c),
-    });
+    let mix = species(counts, volume);
     let (n1, n2) = (counts[0], counts[1]);
     let theory = [
         collision_rate(&mix, 0, 0, kt_measured, n1 * (n1 - 1.0) / 2.0, volume),
