@@ -22,7 +22,12 @@ fn main() {
     // again when HEAD moves (a commit, a checkout), when the index does
     // (an add), and when any crate's sources change, so that an edited
     // tree is never named as its commit
-    for crate_dir in ["src", "../micro-dpm/src", "../macro-pbe/src", "../coupler/src"] {
+    for crate_dir in [
+        "src",
+        "../micro-dpm/src",
+        "../macro-pbe/src",
+        "../coupler/src",
+    ] {
         println!("cargo:rerun-if-changed={crate_dir}");
     }
     if let Some(dir) = git(&["rev-parse", "--git-dir"]) {

@@ -92,7 +92,12 @@ fn bursts_pause_and_run_again_on_the_well_mixed_scene() {
     let stats_full: Vec<StatsWindow> = full.payloads(STATS).unwrap();
     assert_eq!(stats.len(), 15);
     for (a, b) in stats.iter().zip(&stats_full) {
-        assert_eq!(a.without_clocks(), b.without_clocks(), "window {}", a.window);
+        assert_eq!(
+            a.without_clocks(),
+            b.without_clocks(),
+            "window {}",
+            a.window
+        );
     }
 
     // the macro side: measured updates in lockstep (to 7 s), then each

@@ -62,7 +62,12 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
         "stopped after {n} of {windows} windows (η needs 3, K0 4 from 3 s)"
     );
     for (a, b) in stats.iter().zip(&stats_full) {
-        assert_eq!(a.without_clocks(), b.without_clocks(), "window {}", a.window);
+        assert_eq!(
+            a.without_clocks(),
+            b.without_clocks(),
+            "window {}",
+            a.window
+        );
     }
 
     // one verdict per window the micro side sent: go on, …, go on, stop
@@ -168,9 +173,15 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
     assert!(wall(&rows[1]) < wall(&rows[0]), "{rows:?}");
     // the cost axis is the micro side's CPU time, carried by every window
     let cpu = |r: &serde_json::Value| r["micro_cpu_s"].as_f64().unwrap();
-    assert!(0.0 < cpu(&rows[1]) && cpu(&rows[1]) < cpu(&rows[0]), "{rows:?}");
+    assert!(
+        0.0 < cpu(&rows[1]) && cpu(&rows[1]) < cpu(&rows[0]),
+        "{rows:?}"
+    );
     let cpu_windows: f64 = stats.iter().map(|w| w.cpu_s).sum();
-    assert!((cpu(&rows[1]) - cpu_windows).abs() <= 1e-9 * cpu_windows, "{rows:?}");
+    assert!(
+        (cpu(&rows[1]) - cpu_windows).abs() <= 1e-9 * cpu_windows,
+        "{rows:?}"
+    );
     let recorded: Vec<schemas::messages::Comparison> =
         full.payloads(schemas::topics::COMPARISON).unwrap();
     for e in rows[0]["errors"].as_array().unwrap() {

@@ -266,11 +266,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
         chart
             .draw_series(rows.iter().filter_map(|r| {
                 let e = r.errors.get(k)?;
-                Some(Circle::new(
-                    (cost(r), e.l1_over_poisson),
-                    5,
-                    c.filled(),
-                ))
+                Some(Circle::new((cost(r), e.l1_over_poisson), 5, c.filled()))
             }))?
             .label(format!("t = {t} s"))
             .legend(move |(x, y)| Circle::new((x + 9, y), 5, c.filled()));
@@ -285,10 +281,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
             .fold(0.0, f64::max);
         Text::new(
             r.label.clone(),
-            (
-                cost(r),
-                top + (0.03 + 0.045 * (k % 6) as f64) * ymax,
-            ),
+            (cost(r), top + (0.03 + 0.045 * (k % 6) as f64) * ymax),
             ("sans-serif", 11),
         )
     }))?;
