@@ -100,6 +100,66 @@ fn soft_head_on_contact_returns_the_restitution_and_keeps_momentum() {
 }
 
 #[test]
+fn soft_head_on_contact_lasts_the_damped_half_period() {
+    // the overlap of a linear spring–dashpot is δ(t) = (u/ω_d) e^(−ζω0 t)
+    // sin(ω_d t), so the contact lasts π/ω_d = t_c / sqrt(1 − ζ²), t_c =
+    // π sqrt(m_ab/k). Sampled every h = t_c/200 and the two crossings of
+    // δ = 0 placed by linear interpolation (error ~ (h/t_c)² ≈ 3e-5);
+    // symplectic Euler's phase error is ~ (ω0 h)²/24 ≈ 1e-5 for the spring,
+    // but first order, ~ ζ ω0 h, for the dashpot it takes explicitly.
+    let tc = contact_time_s(K, mass(D) / 2.0);
+    for e in [1.0, 0.9, 0.7] {
+        let u = 0.5;
+        let size = Vec3::new(0.02, 0.02, 0.02);
+        let mut s = boxed(
+            &[
+                body(
+                    Vec3::new(0.01 - 0.6 * D, 0.01, 0.01),
+                    Vec3::new(u, 0.0, 0.0),
+                    D,
+                ),
+                body(
+                    Vec3::new(0.01 + 0.6 * D, 0.01, 0.01),
+                    Vec3::new(-u, 0.0, 0.0),
+                    D,
+                ),
+            ],
+            size,
+        );
+        let h = tc / 200.0;
+        let mut k = SoftSpheres::new(soft(e, 0.0), h, &s);
+        let overlap = |s: &HardSpheres| D - (s.kin[1].x - s.kin[0].x).norm();
+        let mut log = Vec::new();
+        let (mut t, mut before) = (0.0, overlap(&s));
+        let mut crossings = Vec::new();
+        // 0.1 D apart at 2u: contact after 1e-4 s; run to twice that
+        while t < 2.5e-4 {
+            k.step(&mut s, h, &[Vec3::zeros(); 2], |_, _| false, &mut log)
+                .unwrap();
+            t += h;
+            let now = overlap(&s);
+            if (before <= 0.0) != (now <= 0.0) {
+                crossings.push(t - h + h * before / (before - now));
+            }
+            before = now;
+        }
+        assert_eq!(crossings.len(), 2, "e = {e}: one contact: {crossings:?}");
+        let zeta = damping_ratio(e);
+        let expected = tc / (1.0 - zeta * zeta).sqrt();
+        let measured = crossings[1] - crossings[0];
+        eprintln!("e = {e}: contact {measured:.5e} s against t_c/sqrt(1 − ζ²) = {expected:.5e} s");
+        let tolerance = 1e-4 + zeta * std::f64::consts::PI / 200.0;
+        assert!(
+            (measured / expected - 1.0).abs() < tolerance,
+            "e = {e}: contact lasted {measured:e} s, theory {expected:e} s"
+        );
+        // and it ends with the restitution
+        let e_measured = (s.kin[1].v.x - s.kin[0].v.x) / (2.0 * u);
+        assert!((e_measured - e).abs() < 1e-3, "e = {e}: {e_measured}");
+    }
+}
+
+#[test]
 fn soft_spheres_fail_when_the_substep_does_not_resolve_the_contact() {
     // the scene refuses a substep above t_c/20; below it the contact is
     // resolved, far above it the restitution comes out wrong
