@@ -53,6 +53,50 @@ fn no_overlaps_after_the_steps_and_merges_keep_the_mass() {
     assert_eq!(volume_units, 1500 + 2 * 500 + 500);
 }
 
+/// The bed draws a merge for each collision with the scene's probability
+/// p (only where it then finds room does it merge): over 600 flow steps of
+/// the mini bed at p = 0.05, the share of collisions drawn (merged or
+/// refused for lack of room) is p within four binomial σ, and every
+/// merge the log records is one particle fewer.
+#[test]
+fn each_collision_draws_a_merge_with_the_scenes_probability() {
+    let p = 0.05;
+    let mut bed = mini(|t| {
+        t.replace(
+            "aggregation_probability = 0.01",
+            &format!("aggregation_probability = {p}"),
+        )
+    });
+    let (mut collisions, mut drawn, mut merged) = (0u64, 0u64, 0u64);
+    for _ in 0..600 {
+        bed.flow_step(true).unwrap();
+        for c in bed.step_collisions() {
+            collisions += 1;
+            match c.outcome {
+                Outcome::Merged => {
+                    drawn += 1;
+                    merged += 1;
+                }
+                Outcome::Refused => drawn += 1,
+                Outcome::Rebound => {}
+            }
+        }
+    }
+    let n = collisions as f64;
+    let sigma = (p * (1.0 - p) / n).sqrt();
+    let share = drawn as f64 / n;
+    eprintln!(
+        "{collisions} collisions, {drawn} drawn ({share:.5} against p = {p}, σ {sigma:.5}), {merged} merged"
+    );
+    assert!(collisions > 10_000, "{collisions} collisions");
+    assert!(
+        (share - p).abs() < 4.0 * sigma,
+        "{drawn} of {collisions} collisions drawn to merge: {share} against p = {p} (σ {sigma})"
+    );
+    assert!(merged > 0 && merged <= drawn);
+    assert_eq!(bed.spheres.len() - bed.particles(), merged as usize);
+}
+
 /// Two spheres that meet and are told to merge: the merged sphere keeps
 /// mass, volume (R³) and momentum, sits at the mass centre of the contact,
 /// and is in class i + j.

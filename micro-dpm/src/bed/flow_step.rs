@@ -406,6 +406,11 @@ impl Bed {
         crate::class_counts(&self.counts)
     }
 
+    /// The last flow step's collisions, in time order.
+    pub fn step_collisions(&self) -> &[CollisionRecord] {
+        &self.log
+    }
+
     pub fn particles(&self) -> usize {
         self.spheres.alive_count()
     }
