@@ -135,6 +135,21 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         )),
         "the report does not show the {refused} refusals"
     );
+    // three windows with aggregation on: too few for the rate fits, and
+    // the chart says so instead of drawing an empty legend
+    let rate = std::fs::read_to_string(dir.join("report/aggregation-rate.svg")).unwrap();
+    let active = stats
+        .iter()
+        .filter(|w| w.t0_s >= scene.time.aggregation_from_s)
+        .count();
+    assert!(
+        active < 4,
+        "{active} windows aggregated: the test needs a run too short to fit"
+    );
+    assert!(
+        rate.contains("no fits [T6.2]: they need 4 windows with aggregation on"),
+        "the aggregation chart does not say why it has no fits"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

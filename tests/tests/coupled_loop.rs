@@ -143,6 +143,17 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
         )),
         "the report does not show the scene's η and p"
     );
+    // and the η chart draws it, the heat maps have their colour scale
+    let eta_svg = std::fs::read_to_string(dir.join("report/eta.svg")).unwrap();
+    assert!(
+        eta_svg.contains(&format!("true η = {} 1/s", truth.eta_true_per_s)),
+        "the η chart does not draw the scene's η"
+    );
+    let surface = std::fs::read_to_string(dir.join("report/collision-surface.svg")).unwrap();
+    assert!(
+        surface.lines().any(|l| l.trim() == "m³/s"),
+        "no colour scale on the heat maps"
+    );
     // --at adds the distributions at chosen times (the nearest window ends)
     let t_mid = stats[stats.len() / 2].t1_s;
     run(Command::new(bin("coupler"))

@@ -11,6 +11,7 @@ use schemas::reader::Recording;
 use schemas::topics::{KERNEL, PSD, RUN, STATS};
 
 use coupler::estimators::eta_fit::shear_kernel_m3;
+use coupler::estimators::feed::RATE_FIT_MIN_WINDOWS;
 use coupler::estimators::tally::Tally;
 
 type Plot<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
@@ -188,7 +189,11 @@ fn collision_surface(d: &Data, area: &Plot) -> Result<()> {
         .copied()
         .filter(|x| x.is_finite() && *x > 0.0);
     let (lo, hi) = all.fold((f64::MAX, 0f64), |(a, b), x| (a.min(x), b.max(x)));
-    let halves = area.split_evenly((1, 2));
+    // both maps on one logarithmic colour scale, drawn at the right
+    let (maps, bar) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(110));
+    let halves = maps.split_evenly((1, 2));
+    // one segment per class, labelled at its middle
+    let class_axis = || (1..classes).into_segmented();
     for (panel, (title, m)) in halves.iter().zip([
         ("measured K'(i,j) (m³/s)", &measured),
         ("fitted ηK(i,j) (m³/s)", &fitted),
@@ -198,30 +203,63 @@ fn collision_surface(d: &Data, area: &Plot) -> Result<()> {
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(30)
-            .build_cartesian_2d(0.5..classes as f64 + 0.5, 0.5..classes as f64 + 0.5)?;
+            .build_cartesian_2d(class_axis(), class_axis())?;
         chart
             .configure_mesh()
             .disable_mesh()
             .x_desc("class i")
             .y_desc("class j")
+            .x_labels(classes as usize)
+            .y_labels(classes as usize)
             .draw()?;
         chart.draw_series(
-            (0..classes as usize)
-                .flat_map(|i| (0..classes as usize).map(move |j| (i, j)))
+            (1..=classes)
+                .flat_map(|i| (1..=classes).map(move |j| (i, j)))
                 .map(|(i, j)| {
-                    let v = m[i][j];
-                    let color = if v.is_finite() && v > 0.0 && hi > lo {
-                        let f = ((v.ln() - lo.ln()) / (hi.ln() - lo.ln())).clamp(0.0, 1.0);
-                        HSLColor(0.7 * (1.0 - f), 0.85, 0.5).to_rgba()
-                    } else {
-                        RGBAColor(220, 220, 220, 1.0)
-                    };
-                    let (x, y) = (i as f64 + 1.0, j as f64 + 1.0);
-                    Rectangle::new([(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)], color.filled())
+                    use SegmentValue::Exact;
+                    Rectangle::new(
+                        [(Exact(i), Exact(j)), (Exact(i + 1), Exact(j + 1))],
+                        heat(m[i as usize - 1][j as usize - 1], lo, hi).filled(),
+                    )
                 }),
         )?;
     }
+    if hi > lo {
+        let mut scale = ChartBuilder::on(&bar)
+            .caption("m³/s", ("sans-serif", 13))
+            .margin(10)
+            .margin_top(40)
+            .margin_bottom(40)
+            .right_y_label_area_size(60)
+            .build_cartesian_2d(0.0..1.0, log_axis(lo, hi))?;
+        scale
+            .configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_label_style(("sans-serif", 12))
+            .y_label_formatter(&|v| format!("{v:.1e}"))
+            .draw()?;
+        let steps = 100;
+        scale.draw_series((0..steps).map(|k| {
+            let f = |k: usize| (lo.ln() + (hi.ln() - lo.ln()) * k as f64 / steps as f64).exp();
+            Rectangle::new(
+                [(0.0, f(k)), (1.0, f(k + 1))],
+                heat(f(k).sqrt() * f(k + 1).sqrt(), lo, hi).filled(),
+            )
+        }))?;
+    }
     Ok(())
+}
+
+/// The heat maps' colour for `v` on a logarithmic scale from `lo` (blue)
+/// to `hi` (red); grey where there is no value.
+fn heat(v: f64, lo: f64, hi: f64) -> RGBAColor {
+    if v.is_finite() && v > 0.0 && hi > lo {
+        let f = ((v.ln() - lo.ln()) / (hi.ln() - lo.ln())).clamp(0.0, 1.0);
+        HSLColor(0.7 * (1.0 - f), 0.85, 0.5).to_rgba()
+    } else {
+        RGBAColor(220, 220, 220, 1.0)
+    }
 }
 
 fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
@@ -238,7 +276,8 @@ fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
             k.eta_ls_per_s,
         ]
     });
-    let (y0, y1) = range(vals.filter(|v| *v < f64::MAX / 2.0));
+    let truth = d.truth.as_ref().map(|t| t.eta_true_per_s);
+    let (y0, y1) = range(vals.chain(truth).filter(|v| *v < f64::MAX / 2.0));
     let mut chart = ChartBuilder::on(area)
         .caption(
             "bed parameter η with its 95 % intervals (Poisson; batch means, grey)",
@@ -305,6 +344,18 @@ fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
         ))?
         .label("least squares [T5.6]")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+    if let Some(eta) = truth {
+        // the well-mixed scene's own η, which every estimate is held to
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x0, eta), (x1, eta)],
+                8,
+                5,
+                BLACK.stroke_width(2),
+            ))?
+            .label(format!("true η = {eta} 1/s (the scene's)"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+    }
     legend(&mut chart)?;
     Ok(())
 }
@@ -323,11 +374,17 @@ fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
         .collect();
     let (x0, x1) = range(d.stats.iter().flat_map(|w| [w.t0_s, w.t1_s]));
     let (_, y1) = range(pts.iter().map(|p| p.1));
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            "aggregations per second and the study's fits [T6.2]",
-            ("sans-serif", 16),
+    let fits = d.kernels.last().filter(|k| !k.rate_fits.is_empty());
+    let caption = if fits.is_some() {
+        "aggregations per second and the study's fits [T6.2]".to_owned()
+    } else {
+        format!(
+            "aggregations per second (no fits [T6.2]: they need {RATE_FIT_MIN_WINDOWS} windows with aggregation on, this run has {})",
+            pts.len()
         )
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 16))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(55)
@@ -338,12 +395,17 @@ fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
         .y_desc("aggregations / s")
         .draw()?;
     chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
-    if let Some(k) = d.kernels.last() {
-        for (n, (f, color)) in k.rate_fits.iter().zip([RED, BLUE, GREEN]).enumerate() {
+    if let Some(k) = fits {
+        for (n, (f, color)) in k
+            .rate_fits
+            .iter()
+            .zip([RED, BLUE, GREEN, MAGENTA])
+            .enumerate()
+        {
             let chosen = n as u32 == k.rate_fit_chosen;
             let label = format!(
-                "{:?}: rel. error {:.3}{}",
-                f.rate.kind,
+                "{}: rel. error {:.3}{}",
+                f.rate,
                 f.rel_err,
                 if chosen { " (chosen, AICc)" } else { "" }
             );

@@ -27,6 +27,10 @@ use crate::estimators::eta_fit::{EtaFit, fit_eta, shear_kernel_m3};
 use crate::estimators::rate_fit::{Choice, choose, fit_all};
 use crate::estimators::tally::Tally;
 
+/// Windows with aggregation on that the rate fits [T6.2] need (the
+/// quadratic has three parameters; one more leaves a residual).
+pub const RATE_FIT_MIN_WINDOWS: usize = 4;
+
 /// The online estimator: feed it windows in order.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct Feeder {
@@ -177,7 +181,7 @@ impl Feeder {
             .iter()
             .map(|wt| wt.tally.aggregations as f64 / (wt.t1_s - wt.t0_s))
             .collect();
-        let fits = if active.len() >= 4 {
+        let fits = if active.len() >= RATE_FIT_MIN_WINDOWS {
             fit_all(&t, &y)
         } else {
             Vec::new()
