@@ -135,6 +135,11 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         )),
         "the report does not show the {refused} refusals"
     );
+    // its least-squares η says why it is not the table's
+    assert!(
+        html.contains("`coupler table` measures a scene with aggregation off"),
+        "the report does not say why its least squares differs from the table's"
+    );
     // three windows with aggregation on: too few for the rate fits, and
     // the chart says so instead of drawing an empty legend
     let rate = std::fs::read_to_string(dir.join("report/aggregation-rate.svg")).unwrap();

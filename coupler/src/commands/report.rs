@@ -765,7 +765,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
         let _ = write!(
             html,
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
-<tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}</td></tr>\
+<tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}{}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{} ({:?}), 95 % [{:.3e}, {:.3e}]</td></tr>\
 <tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}</table>",
             k.eta_per_s,
@@ -775,6 +775,15 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             k.eta_batch_ci95.hi,
             k.eta_ls_per_s,
             k.eta_ls_rel_err,
+            if k.aggregations > 0 {
+                " (over every pair seen, the classes merging made among them: the \
+                 least squares weighs each pair alike, so their few collisions move it \
+                 far more than the ML, which weighs by exposure; `coupler table` \
+                 measures a scene with aggregation off, the collision kernel alone, \
+                 and its η differs from this run's by that)"
+            } else {
+                ""
+            },
             k.k0,
             k.k0.kind,
             k.k0_ci95.lo,
