@@ -5,7 +5,9 @@ use std::time::Instant;
 
 use anyhow::{Result, bail};
 use clap::Subcommand;
-use micro_dpm::theory::theory_checks::{PairCheck, granular_gas, shear_box};
+use micro_dpm::theory::theory_checks::{
+    KINETIC_MODEL_TOLERANCE, PairCheck, SHEAR_MODEL_TOLERANCE, granular_gas, shear_box,
+};
 
 #[derive(Subcommand)]
 pub enum Check {
@@ -48,34 +50,69 @@ pub enum Check {
     },
 }
 
-fn print(label: &str, checks: &[PairCheck], wall_s: f64, json: bool) {
+/// Prints the checks; returns those that fail their tolerance.
+fn print(label: &str, checks: &[PairCheck], model: f64, wall_s: f64, json: bool) -> Vec<String> {
+    let mut failed = Vec::new();
     for c in checks {
+        let pass = c.passes(model);
+        if !pass {
+            failed.push(format!(
+                "{label} ({},{}): {:+.2} %, beyond its tolerance ±{:.2} %",
+                c.i,
+                c.j,
+                100.0 * c.relative_error(),
+                100.0 * c.tolerance(model)
+            ));
+        }
         if json {
             println!(
-                "{{\"case\": \"{label}\", \"i\": {}, \"j\": {}, \"collisions\": {}, \"measured_per_s\": {:.6e}, \"theory_per_s\": {:.6e}, \"relative_error\": {:.5}, \"poisson_sigma\": {:.5}, \"wall_s\": {wall_s:.2}}}",
+                "{{\"case\": \"{label}\", \"i\": {}, \"j\": {}, \"collisions\": {}, \"measured_per_s\": {:.6e}, \"theory_per_s\": {:.6e}, \"relative_error\": {:.5}, \"poisson_sigma\": {:.5}, \"tolerance\": {:.5}, \"pass\": {pass}, \"wall_s\": {wall_s:.2}}}",
                 c.i,
                 c.j,
                 c.collisions,
                 c.measured_per_s,
                 c.theory_per_s,
                 c.relative_error(),
-                c.poisson_sigma()
+                c.poisson_sigma(),
+                c.tolerance(model)
             );
         } else {
             println!(
-                "{label:<14} ({},{})  {:>10} collisions  {:>12.1}/s  theory {:>12.1}/s  {:+6.2} % (±{:.2} % Poisson)",
+                "{label:<14} ({},{})  {:>10} collisions  {:>12.1}/s  theory {:>12.1}/s  {:+6.2} % (±{:.2} % Poisson; tolerance ±{:.2} %: {})",
                 c.i,
                 c.j,
                 c.collisions,
                 c.measured_per_s,
                 c.theory_per_s,
                 100.0 * c.relative_error(),
-                100.0 * c.poisson_sigma()
+                100.0 * c.poisson_sigma(),
+                100.0 * c.tolerance(model),
+                if pass { "pass" } else { "FAIL" }
             );
         }
     }
     if !json {
         println!("{label:<14} {wall_s:.1} s wall");
+    }
+    failed
+}
+
+/// The verdict line; an error (non-zero exit) when a pair failed.
+fn verdict(pairs: usize, failed: &[String], model: f64, json: bool) -> Result<()> {
+    if failed.is_empty() {
+        if !json {
+            println!(
+                "theory: all {pairs} class pairs within their tolerance ({:.0} % for the theory itself plus 3 Poisson σ): pass",
+                100.0 * model
+            );
+        }
+        Ok(())
+    } else {
+        bail!(
+            "{} of {pairs} class pairs off the theory: {}",
+            failed.len(),
+            failed.join("; ")
+        )
     }
 }
 
@@ -96,7 +133,15 @@ pub fn theory(check: Check) -> Result<()> {
             }
             let started = Instant::now();
             let checks = shear_box(per_class, shear_rate, time, seed);
-            print("shear", &checks, started.elapsed().as_secs_f64(), json);
+            let model = SHEAR_MODEL_TOLERANCE;
+            let failed = print(
+                "shear",
+                &checks,
+                model,
+                started.elapsed().as_secs_f64(),
+                json,
+            );
+            verdict(checks.len(), &failed, model, json)?;
         }
         Check::Kinetic {
             phi,
@@ -105,12 +150,21 @@ pub fn theory(check: Check) -> Result<()> {
             seed,
             json,
         } => {
+            let model = KINETIC_MODEL_TOLERANCE;
+            let (mut pairs, mut failed) = (0, Vec::new());
             for f in phi {
                 let started = Instant::now();
                 let (checks, run) = granular_gas(f, side, seed, collisions)
                     .map_err(|e| anyhow::anyhow!("--phi/--side: {e}"))?;
                 let label = format!("kinetic φ={f}");
-                print(&label, &checks, started.elapsed().as_secs_f64(), json);
+                pairs += checks.len();
+                failed.extend(print(
+                    &label,
+                    &checks,
+                    model,
+                    started.elapsed().as_secs_f64(),
+                    json,
+                ));
                 if !json {
                     println!(
                         "{label:<14} {} particles, {:.3} s simulated, energy drift {:.1e}, smallest gap {:.1e} d",
@@ -118,6 +172,7 @@ pub fn theory(check: Check) -> Result<()> {
                     );
                 }
             }
+            verdict(pairs, &failed, model, json)?;
         }
     }
     Ok(())

@@ -39,7 +39,24 @@ impl PairCheck {
     pub fn poisson_sigma(&self) -> f64 {
         1.0 / (self.collisions.max(1) as f64).sqrt()
     }
+
+    /// The tolerance the check is held to: what the theory itself is good
+    /// for (`model` relative: 0 for the shear box's exact onsets, ~1 % for
+    /// kinetic theory with the BMCSL χ) plus three Poisson σ.
+    pub fn tolerance(&self, model: f64) -> f64 {
+        model + 3.0 * self.poisson_sigma()
+    }
+
+    /// Whether the measured rate is within [`PairCheck::tolerance`].
+    pub fn passes(&self, model: f64) -> bool {
+        self.relative_error().abs() <= self.tolerance(model)
+    }
 }
+
+/// What the shear box's and the granular gas's theories are good for
+/// (see [`PairCheck::tolerance`]).
+pub const SHEAR_MODEL_TOLERANCE: f64 = 0.0;
+pub const KINETIC_MODEL_TOLERANCE: f64 = 0.01;
 
 /// The smallest grains' diameter and the density of both problems.
 pub const D1_M: f64 = 1e-3;
