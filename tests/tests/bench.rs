@@ -13,7 +13,7 @@ fn bench(threads: usize) -> serde_json::Value {
     let out = run(Command::new(bin("micro-dpm"))
         .arg("bench")
         .arg(repo().join("scenes/pseudo3d-mini.toml"))
-        .args(["--sim-time", "0.05", "--json"])
+        .args(["--end", "0.05", "--json"])
         .env("RAYON_NUM_THREADS", threads.to_string()));
     serde_json::from_slice(&out.stdout).expect("bench --json prints one JSON object")
 }

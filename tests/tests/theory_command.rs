@@ -10,7 +10,7 @@ use common::bin;
 #[test]
 fn the_theory_command_gives_each_pair_a_verdict_and_passes() {
     let out = Command::new(bin("micro-dpm"))
-        .args(["theory", "shear", "--per-class", "400", "--time", "0.4"])
+        .args(["theory", "shear", "--per-class", "400", "--end", "0.4"])
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
@@ -33,13 +33,29 @@ fn the_theory_command_gives_each_pair_a_verdict_and_passes() {
         "{text}"
     );
 
+    // the older name of the flag still works, and means the same
+    let old = Command::new(bin("micro-dpm"))
+        .args(["theory", "shear", "--per-class", "400", "--time", "0.4"])
+        .output()
+        .unwrap();
+    let strip_wall = |t: &str| {
+        t.lines()
+            .filter(|l| !l.ends_with(" s wall"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(
+        strip_wall(&String::from_utf8_lossy(&old.stdout)),
+        strip_wall(&text)
+    );
+
     let out = Command::new(bin("micro-dpm"))
         .args([
             "theory",
             "shear",
             "--per-class",
             "400",
-            "--time",
+            "--end",
             "0.4",
             "--json",
         ])

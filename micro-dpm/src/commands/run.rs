@@ -84,9 +84,10 @@ enum Command {
     Bench {
         /// A bed scene file (TOML): pseudo-3D or 3D.
         scene: PathBuf,
-        /// Simulated time, s (the scene's end when omitted).
-        #[arg(long)]
-        sim_time: Option<f64>,
+        /// Run to this simulated time, s (the scene's end when omitted;
+        /// `--sim-time` is an older name).
+        #[arg(long, alias = "sim-time")]
+        end: Option<f64>,
         /// One JSON object instead of the table.
         #[arg(long)]
         json: bool,
@@ -146,11 +147,9 @@ pub fn main() -> Result<ExitCode> {
             println!("wrote {} scene files to {}", files.len(), out.display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench {
-            scene,
-            sim_time,
-            json,
-        } => crate::commands::bench::bench(&scene, sim_time, json).map(|()| ExitCode::SUCCESS),
+        Command::Bench { scene, end, json } => {
+            crate::commands::bench::bench(&scene, end, json).map(|()| ExitCode::SUCCESS)
+        }
         Command::Theory { check } => {
             crate::commands::theory::theory(check).map(|()| ExitCode::SUCCESS)
         }

@@ -19,9 +19,10 @@ pub enum Check {
         /// Shear rate Γ, 1/s.
         #[arg(long, default_value_t = 50.0)]
         shear_rate: f64,
-        /// Counted time, s.
-        #[arg(long, default_value_t = 1.0)]
-        time: f64,
+        /// Count collisions up to this simulated time, s (`--time` is an
+        /// older name).
+        #[arg(long, alias = "time", default_value_t = 1.0)]
+        end: f64,
         /// Seed of the starting positions and velocities.
         #[arg(long, default_value_t = 5)]
         seed: u64,
@@ -121,7 +122,7 @@ pub fn theory(check: Check) -> Result<()> {
         Check::Shear {
             per_class,
             shear_rate,
-            time,
+            end: time,
             seed,
             json,
         } => {
@@ -129,7 +130,7 @@ pub fn theory(check: Check) -> Result<()> {
                 || !(shear_rate > 0.0 && shear_rate.is_finite())
                 || !(time > 0.0 && time.is_finite())
             {
-                bail!("--per-class must be ≥ 2, --shear-rate and --time finite and > 0");
+                bail!("--per-class must be ≥ 2, --shear-rate and --end finite and > 0");
             }
             let started = Instant::now();
             let checks = shear_box(per_class, shear_rate, time, seed);
