@@ -217,6 +217,14 @@ fn live(
     let coupler_life = bus.subscriber(COUPLER_LIFECYCLE)?;
     let mut life = LifecyclePublisher::new(&bus, schemas::VERSION)?.for_scene(&source.text);
     let mut psd_pub = bus.publisher(PSD)?;
+    let by_hand = schemas::lifecycle::started_by_hand();
+    if by_hand {
+        eprintln!(
+            "macro-pbe: scene {} (run id {run_id}): waiting for the coupler (`coupler live SCENE --run-id {run_id} --attach`)",
+            scene.scene.name
+        );
+    }
+    let wall = std::time::Instant::now();
     // one deadline for both waits
     let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
     life.publisher()
@@ -386,6 +394,15 @@ fn live(
     // last messages (said on stderr): not a success
     if !schemas::lifecycle::await_ack(&coupler_life, Process::Macro, &last) {
         return Ok(ExitCode::from(1));
+    }
+    if by_hand {
+        eprintln!(
+            "macro-pbe: finished: {updates} kernel updates to t = {t} s ({}) in {:.1} s",
+            solver
+                .as_ref()
+                .map_or_else(|| "no solver".to_owned(), |s| s.config_label()),
+            wall.elapsed().as_secs_f64()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

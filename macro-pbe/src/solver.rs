@@ -250,6 +250,12 @@ impl PbeSolver {
         &self.scheme.grid
     }
 
+    /// The method and the grid now in use (it may have grown), e.g.
+    /// `exact-discrete/uniform x128`.
+    pub fn config_label(&self) -> String {
+        self.config.label()
+    }
+
     pub fn numbers(&self) -> &[f64] {
         &self.y[..self.scheme.cells()]
     }

@@ -72,6 +72,15 @@ impl LifecyclePublisher {
 }
 
 /// A scene's identity in [`Lifecycle::scene`]: 16 hex digits of the hash of its text.
+/// Set by `coupler live` in the environment of the peers it starts.
+pub const CHILD_ENV: &str = "FBAGG_CHILD";
+
+/// Whether this peer was started by hand (three terminals), not by
+/// `coupler live`: it then says on stderr what it waits for and what it did.
+pub fn started_by_hand() -> bool {
+    std::env::var_os(CHILD_ENV).is_none()
+}
+
 pub fn scene_id(text: &str) -> String {
     format!("{:016x}", crate::checkpoint::scene_hash(text))
 }

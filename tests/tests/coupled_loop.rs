@@ -234,13 +234,23 @@ fn attach_to_processes_started_by_hand() {
         .arg("--out")
         .arg(&dir)
         .arg("--quiet"));
-    for p in peers {
+    for (p, name) in peers.into_iter().zip(["macro-pbe", "micro-dpm"]) {
         let out = p.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{err}");
+        // started by hand, each says what it waits for and what it did
         assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+            err.contains(&format!(
+                "{name}: scene quickstart (run id {run_id}): waiting for the coupler"
+            )),
+            "{err}"
         );
+        let done = if name == "micro-dpm" {
+            "micro-dpm: finished: 12 windows to t = 6 s in "
+        } else {
+            "macro-pbe: finished: 12 kernel updates to t = 6 s ("
+        };
+        assert!(err.contains(done), "{err}");
     }
     let py = run(Command::new("python3")
         .arg(repo().join("tests/py/check_mcap.py"))

@@ -214,16 +214,32 @@ fn run(
             .unwrap_or_default(),
         vec![],
     )?;
+    // started by hand, it says what it waits for and, at the end, what it did
+    let by_hand = schemas::lifecycle::started_by_hand();
+    if by_hand {
+        eprintln!(
+            "micro-dpm: scene {} (run id {run_id}): waiting for the coupler (`coupler live SCENE --run-id {run_id} --attach`)",
+            scene.scene.name
+        );
+    }
     // nothing else until the coupler's subscribers are connected
     schemas::lifecycle::await_attached(&bus, &coupler_life, Process::Micro, &stop)?;
+    let wall = std::time::Instant::now();
+    if by_hand {
+        eprintln!(
+            "micro-dpm: the coupler is attached; {} windows to t = {} s",
+            scene.windows() - windows_done,
+            scene.time.end_s
+        );
+    }
     // a bed shows a bar of its own when started by hand on a terminal
-    // (`coupler live` shows one for the whole run and sets FBAGG_CHILD),
-    // and tells the coupler its sim time once a second (Heartbeat) so that
-    // the coupler's bar moves within long windows
+    // (`coupler live` shows one for the whole run), and tells the coupler
+    // its sim time once a second (Heartbeat) so that the coupler's bar
+    // moves within long windows
     use std::io::IsTerminal;
-    let by_hand = std::env::var_os("FBAGG_CHILD").is_none() && std::io::stderr().is_terminal();
+    let bar_shown = by_hand && std::io::stderr().is_terminal();
     let bar = sim.bed_mut().map(|bed| {
-        let (bar, mut draw) = micro_dpm::bed::progress::bar(scene.time.end_s, !by_hand);
+        let (bar, mut draw) = micro_dpm::bed::progress::bar(scene.time.end_s, !bar_shown);
         let life = life.clone();
         let mut last = std::time::Instant::now();
         bed.on_progress = Some(Box::new(move |p| {
@@ -417,6 +433,19 @@ fn run(
     // last messages (said on stderr): not a success
     if !schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last) {
         return Ok(ExitCode::from(1));
+    }
+    if by_hand {
+        eprintln!(
+            "micro-dpm: finished: {} windows to t = {} s in {:.1} s{}",
+            k - windows_done,
+            sim.time_s(),
+            wall.elapsed().as_secs_f64(),
+            if k < scene.windows() {
+                " (the coupler's policy stopped the micro side)"
+            } else {
+                ""
+            }
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

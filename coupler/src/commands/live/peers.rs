@@ -40,7 +40,7 @@ pub(super) fn spawn(
         .arg("--run-id")
         .arg(run_id)
         .args(checkpoint_args)
-        .env("FBAGG_CHILD", "1")
+        .env(schemas::lifecycle::CHILD_ENV, "1")
         .stdin(Stdio::null())
         .spawn()
         .with_context(|| {
