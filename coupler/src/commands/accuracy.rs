@@ -123,6 +123,14 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
     let reference =
         measure(&base, &times(Some(args.reference_end_s))).context("the reference run")?;
     let eta_ref = reference.eta_ml_per_s;
+    eprintln!(
+        "    η = {:.2} 1/s (batch means [{:.2}, {:.2}]), {} collisions, {:.1} s wall",
+        reference.eta_ml_per_s,
+        reference.eta_batch_lo,
+        reference.eta_batch_hi,
+        reference.collisions,
+        reference.wall_s
+    );
     let point = |label: String, row: Row, reference: bool| Point {
         difference: row.eta_ml_per_s / eta_ref - 1.0,
         half_width: 0.5 * (row.eta_batch_hi - row.eta_batch_lo) / row.eta_ml_per_s,

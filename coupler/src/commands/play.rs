@@ -224,6 +224,9 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let mut sent = 0u64;
     let clock = Instant::now();
     let mut offset = Duration::ZERO;
+    // the position, on a terminal
+    let end_ns = items.last().map_or(0, |(t, _)| *t);
+    let bar = position_bar(end_ns);
     'play: for (t_ns, item) in &items {
         let due = Duration::from_secs_f64(t_ns.saturating_sub(t_from) as f64 * 1e-9 / args.rate);
         loop {
@@ -235,6 +238,7 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
                 bail!("macro-pbe failed while playing: {why}");
             }
             if paused.load(Ordering::Relaxed) {
+                bar.set_message("paused (space: go on)");
                 let pause_began = Instant::now();
                 while paused.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(20));
@@ -257,7 +261,14 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             }
         }
         sent += 1;
+        bar.set_position(*t_ns / 1_000_000);
+        bar.set_message(format!(
+            "t = {:.2} s, {} snapshots back (space: pause)",
+            *t_ns as f64 * 1e-9,
+            macro_side.received.len()
+        ));
     }
+    bar.finish_and_clear();
     let counts = vec![TopicCount {
         topic: KERNEL.name.into(),
         count: kernel_pub.published(),
@@ -325,4 +336,21 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// A bar of the playback's simulated time (ms) on stderr, hidden when
+/// stderr is not a terminal.
+fn position_bar(end_ns: u64) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    let target = if std::io::stderr().is_terminal() {
+        indicatif::ProgressDrawTarget::stderr()
+    } else {
+        indicatif::ProgressDrawTarget::hidden()
+    };
+    let bar = indicatif::ProgressBar::with_draw_target(Some(end_ns / 1_000_000), target);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:20} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
 }

@@ -132,6 +132,11 @@ pub fn theory(check: Check) -> Result<()> {
             {
                 bail!("--per-class must be ≥ 2, --shear-rate and --end finite and > 0");
             }
+            if !json {
+                eprintln!(
+                    "shear: {per_class} tracers of each class at Γ = {shear_rate} 1/s, counting to t = {time} s ..."
+                );
+            }
             let started = Instant::now();
             let checks = shear_box(per_class, shear_rate, time, seed);
             let model = SHEAR_MODEL_TOLERANCE;
@@ -154,6 +159,12 @@ pub fn theory(check: Check) -> Result<()> {
             let model = KINETIC_MODEL_TOLERANCE;
             let (mut pairs, mut failed) = (0, Vec::new());
             for f in phi {
+                if !json {
+                    eprintln!(
+                        "kinetic φ={f}: {} spheres, ~20 collisions each to equilibrate, then {collisions} counted ...",
+                        side.pow(3)
+                    );
+                }
                 let started = Instant::now();
                 let (checks, run) = granular_gas(f, side, seed, collisions)
                     .map_err(|e| anyhow::anyhow!("--phi/--side: {e}"))?;
