@@ -226,9 +226,12 @@ fn quantize(v: f32) -> f32 {
 /// The gas of a pseudo-3D bed as a float32 grid in frame `bed`: columns
 /// along x, rows up the height (the grid plane turned into x–z by a
 /// quarter turn about x), one cell per gas cell, fields `porosity`,
-/// `gas_speed_m_s` and `pressure_pa`.
+/// `gas_speed_m_s` and `pressure_pa`. The plane stands at y = `behind_y_m`
+/// (the back wall), so that a front view (from −y) sees the particles in
+/// front of it.
 pub fn gas_grid(
     (nx, dx, dz): (usize, f64, f64),
+    behind_y_m: f64,
     fields: &[(&str, &[f32])],
     timestamp_ns: u64,
 ) -> Grid {
@@ -247,7 +250,7 @@ pub fn gas_grid(
         pose: Pose {
             position: Vector3 {
                 x: 0.0,
-                y: 0.0,
+                y: behind_y_m,
                 z: 0.0,
             },
             // +90° about x: the grid's y (rows) points up the bed

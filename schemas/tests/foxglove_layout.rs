@@ -93,6 +93,60 @@ fn the_foxglove_layout_matches_the_channels() {
         );
     }
 
+    // a panel's title is the config key the app reads for it
+    // (PANEL_TITLE_CONFIG_KEY = "foxglovePanelTitle" in Foxglove's
+    // studio-base util/layout.ts); "title" is not read, and the panel
+    // would show its type's name
+    for (id, c) in config {
+        assert!(
+            c.get("title").is_none(),
+            "{id}: `title` is not a key the app reads"
+        );
+        if id.starts_with("Plot!") || id.starts_with("3D!") {
+            assert!(
+                c["foxglovePanelTitle"]
+                    .as_str()
+                    .is_some_and(|t| !t.is_empty()),
+                "{id}: no foxglovePanelTitle"
+            );
+        }
+    }
+    // the cameras as the app places them (CameraStateSettings.ts,
+    // #updateCameras): the view is centred on `targetOffset` in the
+    // followed frame (`target` is not read for it); an orthographic
+    // camera (perspective false) always looks straight down −z, so the
+    // bed's front view needs a perspective camera at phi = 90° (on the
+    // horizon), theta 0 (from −y, z up)
+    let camera = |id: &str| &config[id]["cameraState"];
+    let bed = camera("3D!bed");
+    assert_eq!(
+        bed["perspective"], true,
+        "the bed from the front needs perspective"
+    );
+    assert_eq!(bed["phi"].as_f64(), Some(90.0));
+    assert_eq!(bed["thetaOffset"].as_f64(), Some(0.0));
+    let offset = |c: &Value| -> Vec<f64> {
+        c["targetOffset"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    // the study's pseudo-3D bed, 0.10 × 0.01 × 0.30 m: its middle
+    assert_eq!(offset(bed), [0.05, 0.005, 0.15]);
+    // the bed's height fills the view: 2 d tan(fovy / 2) ≥ 0.30 m
+    let (d, fovy) = (
+        bed["distance"].as_f64().unwrap(),
+        bed["fovy"].as_f64().unwrap(),
+    );
+    assert!(2.0 * d * (fovy.to_radians() / 2.0).tan() >= 0.30);
+    // the collision grid (1 m cells over classes 1..n from the origin,
+    // seen from above) centred on ten classes
+    let grid = camera("3D!collisions");
+    assert_eq!(grid["perspective"], false);
+    assert_eq!(offset(grid), [5.0, 5.0, 0.0]);
+
     let schema_of = |topic: &str| {
         let c = CHANNELS.iter().find(|c| c.topic == topic);
         (c.map(|c| (c.json_schema)())).unwrap_or_else(|| panic!("{topic} is not a channel"))
@@ -138,6 +192,7 @@ fn the_foxglove_layout_matches_the_channels() {
             field_names(
                 &gas_grid(
                     (1, 1.0, 1.0),
+                    0.01,
                     &[("porosity", &f), ("gas_speed_m_s", &f), ("pressure_pa", &f)],
                     0,
                 )

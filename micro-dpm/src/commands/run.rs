@@ -476,6 +476,7 @@ fn publish_snapshots(
 ) -> Result<()> {
     if let (Some(bed), Some((p, g))) = (sim.bed_mut(), publishers.as_mut()) {
         let grid = bed.gas.grid;
+        let depth_m = bed.spheres.size.y;
         for s in bed.snapshots.drain(..) {
             p.send(
                 s.t_ns,
@@ -488,7 +489,7 @@ fn publish_snapshots(
             ];
             g.send(
                 s.t_ns,
-                &schemas::foxglove::gas_grid((grid.nx, grid.dx, grid.dz), &fields, s.t_ns),
+                &schemas::foxglove::gas_grid((grid.nx, grid.dx, grid.dz), depth_m, &fields, s.t_ns),
             )?;
         }
     }
