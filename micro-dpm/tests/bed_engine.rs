@@ -15,6 +15,13 @@ use micro_dpm::theory::event_driven::PeriodicBox;
 use micro_dpm::theory::kinetic_theory::collision_rate;
 use micro_dpm::theory::theory_checks::{D1_M, gas_start, species};
 
+/// Elastic, smooth spheres.
+const ELASTIC: Contact = Contact {
+    restitution: 1.0,
+    friction: 0.0,
+    tangential_restitution: 0.0,
+};
+
 fn bodies(spheres: &[(Vec3, Vec3, f64, f64, u32)], offset: f64) -> Vec<Body> {
     spheres
         .iter()
@@ -141,12 +148,7 @@ fn same_as_periodic_box(
 
 #[test]
 fn the_bed_engine_collides_as_the_event_driven_reference_elastic_dilute() {
-    let elastic = Contact {
-        restitution: 1.0,
-        friction: 0.0,
-        tangential_restitution: 0.0,
-    };
-    same_as_periodic_box(0.1, 7, elastic, 3.0, 0.25, 1);
+    same_as_periodic_box(0.1, 7, ELASTIC, 3.0, 0.25, 1);
 }
 
 #[test]
@@ -174,12 +176,7 @@ fn bulk_rates_against_kinetic_theory(
     let l = start.box_m;
     let bodies = bodies(&start.spheres, 0.0);
     let n = bodies.len();
-    let elastic = Contact {
-        restitution: 1.0,
-        friction: 0.0,
-        tangential_restitution: 0.0,
-    };
-    let mut bed = HardSpheres::new(Vec3::new(l, l, l), elastic, 0.0, 1000, &bodies);
+    let mut bed = HardSpheres::new(Vec3::new(l, l, l), ELASTIC, 0.0, 1000, &bodies);
     bed.elastic_walls = true;
     let mut log = Vec::new();
     while bed.collisions < 20 * n as u64 {
@@ -263,32 +260,22 @@ fn assert_within(label: &str, checks: [(u64, f64); 3]) {
 
 #[test]
 fn the_bed_engine_meets_kinetic_theory_in_a_dilute_walled_gas() {
-    let elastic = Contact {
-        restitution: 1.0,
-        friction: 0.0,
-        tangential_restitution: 0.0,
-    };
-    let checks = bulk_rates_against_kinetic_theory(0.05, 14, elastic, 1e-3, 8.0, 3);
+    let checks = bulk_rates_against_kinetic_theory(0.05, 14, ELASTIC, 1e-3, 8.0, 3);
     assert_within("φ = 0.05, elastic", checks);
 }
 
 #[test]
 fn the_bed_engine_meets_kinetic_theory_in_a_dense_walled_gas() {
-    let elastic = Contact {
-        restitution: 1.0,
-        friction: 0.0,
-        tangential_restitution: 0.0,
-    };
-    let checks = bulk_rates_against_kinetic_theory(0.2, 14, elastic, 2e-4, 2.0, 4);
+    let checks = bulk_rates_against_kinetic_theory(0.2, 14, ELASTIC, 2e-4, 2.0, 4);
     assert_within("φ = 0.2, elastic", checks);
 }
 
 #[test]
 fn the_bed_engine_meets_kinetic_theory_in_a_cooling_gas() {
-    // e = 0.95, smooth: the gas cools (Haff's law: its temperature falls
-    // to about a fifth here), each step's expectation follows it; the
-    // cooling state's velocity distribution is within ~0.1 % of Maxwell's
-    // in its collision rate at this e (a2 ≈ 0.003)
+    // e = 0.95, smooth: the gas cools (Haff's law), each step's
+    // expectation follows its temperature; the cooling state's velocity
+    // distribution (Sonine a2 ≈ −0.01 at this e, van Noije & Ernst) moves
+    // the collision rate by 3 a2 / 16 ≈ −0.2 %, inside the tolerance
     let inelastic = Contact {
         restitution: 0.95,
         friction: 0.0,

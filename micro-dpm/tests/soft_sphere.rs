@@ -51,12 +51,9 @@ fn total_angular_momentum(s: &HardSpheres) -> Vec3 {
         .sum()
 }
 
-/// Two equal spheres meet head on at ±u; returns (restitution measured,
-/// relative momentum change, onsets).
-fn head_on(e: f64, substep_s: f64) -> (f64, f64, u64) {
-    let size = Vec3::new(0.02, 0.02, 0.02);
-    let u = 0.5;
-    let mut s = boxed(
+/// Two equal spheres 0.2 D apart in a 2 cm box, closing head on at ±u.
+fn two_closing(u: f64) -> HardSpheres {
+    boxed(
         &[
             body(
                 Vec3::new(0.01 - 0.6 * D, 0.01, 0.01),
@@ -69,8 +66,15 @@ fn head_on(e: f64, substep_s: f64) -> (f64, f64, u64) {
                 D,
             ),
         ],
-        size,
-    );
+        Vec3::new(0.02, 0.02, 0.02),
+    )
+}
+
+/// Two equal spheres meet head on at ±u; returns (restitution measured,
+/// relative momentum change, onsets).
+fn head_on(e: f64, substep_s: f64) -> (f64, f64, u64) {
+    let u = 0.5;
+    let mut s = two_closing(u);
     let p0 = s.momentum();
     let mut k = SoftSpheres::new(soft(e, 0.0), substep_s, &s);
     let mut log = Vec::new();
@@ -110,22 +114,7 @@ fn soft_head_on_contact_lasts_the_damped_half_period() {
     let tc = contact_time_s(K, mass(D) / 2.0);
     for e in [1.0, 0.9, 0.7] {
         let u = 0.5;
-        let size = Vec3::new(0.02, 0.02, 0.02);
-        let mut s = boxed(
-            &[
-                body(
-                    Vec3::new(0.01 - 0.6 * D, 0.01, 0.01),
-                    Vec3::new(u, 0.0, 0.0),
-                    D,
-                ),
-                body(
-                    Vec3::new(0.01 + 0.6 * D, 0.01, 0.01),
-                    Vec3::new(-u, 0.0, 0.0),
-                    D,
-                ),
-            ],
-            size,
-        );
+        let mut s = two_closing(u);
         let h = tc / 200.0;
         let mut k = SoftSpheres::new(soft(e, 0.0), h, &s);
         let overlap = |s: &HardSpheres| D - (s.kin[1].x - s.kin[0].x).norm();
