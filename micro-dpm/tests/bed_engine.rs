@@ -13,7 +13,9 @@ use micro_dpm::bed::hard_sphere_step::{Body, HardSpheres};
 use micro_dpm::collision::{Contact, Vec3};
 use micro_dpm::theory::event_driven::PeriodicBox;
 use micro_dpm::theory::kinetic_theory::collision_rate;
-use micro_dpm::theory::theory_checks::{D1_M, gas_start, species};
+use micro_dpm::theory::theory_checks::{
+    D1_M, KINETIC_MODEL_TOLERANCE, PairCheck, gas_start, species,
+};
 
 /// Elastic, smooth spheres.
 const ELASTIC: Contact = Contact {
@@ -235,12 +237,21 @@ fn bulk_rates_against_kinetic_theory(
 }
 
 fn assert_within(label: &str, checks: [(u64, f64); 3]) {
-    // kinetic theory with the BMCSL χ is good to ~1 % at φ ≤ 0.3 (the
-    // periodic box meets it so, tests/kinetic.rs); on top of that, three
-    // Poisson σ of the count
+    // the tolerance `micro-dpm theory` holds kinetic theory to: ~1 % for
+    // the BMCSL χ at φ ≤ 0.3 (the periodic box meets it so,
+    // tests/kinetic.rs), plus three Poisson σ of the count
     for ((counted, expected), pair) in checks.iter().zip(["(1,1)", "(1,2)", "(2,2)"]) {
-        let rel = *counted as f64 / expected - 1.0;
-        let tolerance = 0.01 + 3.0 / (*counted as f64).sqrt();
+        let check = PairCheck {
+            i: 0,
+            j: 0,
+            collisions: *counted,
+            measured_per_s: *counted as f64,
+            theory_per_s: *expected,
+        };
+        let (rel, tolerance) = (
+            check.relative_error(),
+            check.tolerance(KINETIC_MODEL_TOLERANCE),
+        );
         eprintln!(
             "{label} {pair}: {counted} collisions in the bulk against {expected:.0} ({:+.2} %, tolerance {:.2} %)",
             100.0 * rel,
