@@ -196,14 +196,37 @@ fn work_precision(
     Ok(out)
 }
 
-/// The exact discrete right-hand side on uniform grids of 32 to 4096
-/// cells, shear kernel, by the pair table and by FFT (best of 5, µs per
-/// evaluation), and whether they agree: where the FFT pays
-/// ([`macro_pbe::scheme::FFT_FROM`] is set from it).
+/// The right-hand side by the full pair table against the fast birth
+/// terms, shear kernel (best of 5, µs per evaluation), and whether they
+/// agree: the exact discrete method on uniform grids of 32 to 4096 cells
+/// by FFT, cell average and fixed pivot on √2 and ⁴√2 grids of 8 to 256
+/// cells by prefix sums. Where each pays sets
+/// [`macro_pbe::scheme::FFT_FROM`] and [`macro_pbe::scheme::BANDED_FROM`].
 fn birth_crossover() -> Result<Vec<serde_json::Value>> {
-    let mut lines = Vec::new();
+    use macro_pbe::grid::Grid;
+    let mut cases: Vec<(&str, Method, Grid)> = Vec::new();
     for n in [32, 64, 128, 256, 512, 1024, 2048, 4096] {
-        let grid = macro_pbe::grid::Grid::uniform(n, 1e-9)?;
+        cases.push(("uniform", Method::ExactDiscrete, Grid::uniform(n, 1e-9)?));
+    }
+    for method in [Method::CellAverage, Method::FixedPivot] {
+        for n in [8, 16, 32, 64, 128] {
+            cases.push((
+                "ratio 2^(1/2)",
+                method,
+                Grid::geometric(n, 2f64.sqrt(), 1e-9)?,
+            ));
+        }
+        for n in [16, 32, 64, 128, 256] {
+            cases.push((
+                "ratio 2^(1/4)",
+                method,
+                Grid::geometric(n, 2f64.powf(0.25), 1e-9)?,
+            ));
+        }
+    }
+    let mut lines = Vec::new();
+    for (grid_name, method, grid) in cases {
+        let n = grid.cells();
         // a distribution reaching the grid's end, as a long run leaves it
         let y: Vec<f64> = (0..=n)
             .map(|k| {
@@ -215,15 +238,15 @@ fn birth_crossover() -> Result<Vec<serde_json::Value>> {
             })
             .collect();
         let mut results = Vec::new();
-        for fft in [false, true] {
-            let s = macro_pbe::scheme::Scheme::with_fft(
-                Method::ExactDiscrete,
+        for fast in [false, true] {
+            let s = macro_pbe::scheme::Scheme::with_fast_birth(
+                method,
                 grid.clone(),
                 Shape::Shear,
-                fft,
+                fast,
             )?;
             let (mut dy, mut work) = (vec![0.0; n + 1], vec![0.0; s.jvp_work_len()]);
-            let reps = (4_000_000 / (n * n / 4 + 2000)).max(3);
+            let reps = (4_000_000 / (s.pairs() + 20 * n + 2000)).max(3);
             let mut best = f64::INFINITY;
             for _ in 0..5 {
                 let started = Instant::now();
@@ -232,18 +255,27 @@ fn birth_crossover() -> Result<Vec<serde_json::Value>> {
                 }
                 best = best.min(started.elapsed().as_secs_f64() / reps as f64);
             }
-            results.push((best, dy));
+            results.push((best, dy, s.pairs()));
         }
-        let gross = results[0].1.iter().map(|a| a.abs()).fold(0.0, f64::max);
-        let diff = results[0]
-            .1
+        let gross = results[0].1[..n]
+            .iter()
+            .map(|a| a.abs())
+            .fold(0.0, f64::max);
+        let diff = results[0].1[..n]
             .iter()
             .zip(&results[1].1)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
+        let fast = if method == Method::ExactDiscrete {
+            "fft"
+        } else {
+            "prefix sums"
+        };
         lines.push(json!({
-            "birth_term": "exact discrete, shear kernel, uniform grid", "cells": n,
-            "direct_us": results[0].0 * 1e6, "fft_us": results[1].0 * 1e6,
+            "birth_term": format!("{}, shear kernel, {grid_name} grid", method.name()),
+            "fast": fast, "cells": n,
+            "direct_us": results[0].0 * 1e6, "fast_us": results[1].0 * 1e6,
+            "direct_pairs": results[0].2, "fast_pairs": results[1].2,
             "largest_difference_over_largest_rate": diff / gross,
         }));
     }

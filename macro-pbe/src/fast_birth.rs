@@ -276,8 +276,9 @@ mod tests {
             .collect();
         for shape in [Shape::Constant, Shape::Sum, Shape::Product, Shape::Shear] {
             let direct =
-                Scheme::with_fft(Method::ExactDiscrete, grid.clone(), shape, false).unwrap();
-            let fft = Scheme::with_fft(Method::ExactDiscrete, grid.clone(), shape, true).unwrap();
+                Scheme::with_fast_birth(Method::ExactDiscrete, grid.clone(), shape, false).unwrap();
+            let fft =
+                Scheme::with_fast_birth(Method::ExactDiscrete, grid.clone(), shape, true).unwrap();
             assert!(fft.is_fft() && !direct.is_fft());
             let scale = 1e-3 / shape.eval(1e-9, 1e-9);
             let mut work = vec![0.0; direct.jvp_work_len()];

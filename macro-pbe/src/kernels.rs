@@ -63,6 +63,36 @@ impl Shape {
         }
     }
 
+    /// The kernel as a finite sum of products, shape(x, y) = Σ c x^a y^b
+    /// (terms `(c, a, b)`), where it is one: what the fast birth terms
+    /// ([`crate::fast_birth`], [`crate::geometric_birth`]) need.
+    pub fn separable_terms(&self) -> Option<Vec<(f64, f64, f64)>> {
+        const THIRD: f64 = 1.0 / 3.0;
+        const TWO_THIRDS: f64 = 2.0 / 3.0;
+        Some(match *self {
+            Shape::Constant => vec![(1.0, 0.0, 0.0)],
+            Shape::Sum => vec![(1.0, 1.0, 0.0), (1.0, 0.0, 1.0)],
+            Shape::Product => vec![(1.0, 1.0, 1.0)],
+            // (x^⅓ + y^⅓)(x^-⅓ + y^-⅓) = 2 + x^⅓ y^-⅓ + x^-⅓ y^⅓
+            Shape::Brownian => vec![(2.0, 0.0, 0.0), (1.0, THIRD, -THIRD), (1.0, -THIRD, THIRD)],
+            // (x^⅓ + y^⅓)³ = x + y + 3 x^⅔ y^⅓ + 3 x^⅓ y^⅔
+            Shape::Shear => vec![
+                (1.0, 1.0, 0.0),
+                (1.0, 0.0, 1.0),
+                (3.0, TWO_THIRDS, THIRD),
+                (3.0, THIRD, TWO_THIRDS),
+            ],
+            // (x^⅔ + y^⅔)(1/x + 1/y) = x^-⅓ + y^-⅓ + x^⅔/y + y^⅔/x
+            Shape::Sastry => vec![
+                (1.0, -THIRD, 0.0),
+                (1.0, 0.0, -THIRD),
+                (1.0, TWO_THIRDS, -1.0),
+                (1.0, -1.0, TWO_THIRDS),
+            ],
+            Shape::Eke | Shape::Kapur { .. } => return None,
+        })
+    }
+
     pub fn name(&self) -> &'static str {
         match self {
             Shape::Constant => "constant",
@@ -103,6 +133,24 @@ mod tests {
                 "{s:?}"
             );
             assert!(s.eval(x, y) > 0.0);
+        }
+        // every separable form equals the kernel, both ways round
+        for s in all {
+            let Some(terms) = s.separable_terms() else {
+                assert!(matches!(s, Shape::Eke | Shape::Kapur { .. }), "{s:?}");
+                continue;
+            };
+            for (x, y) in [(1.0e-9, 1.0e-9), (2.0e-9, 7.5e-9), (3.0e-12, 5.0e-8)] {
+                let sum = |x: f64, y: f64| -> f64 {
+                    terms
+                        .iter()
+                        .map(|&(c, a, b)| c * x.powf(a) * y.powf(b))
+                        .sum()
+                };
+                let k = s.eval(x, y);
+                assert!((sum(x, y) - k).abs() <= 1e-13 * k, "{s:?} at ({x}, {y})");
+                assert!((sum(y, x) - k).abs() <= 1e-13 * k, "{s:?} at ({y}, {x})");
+            }
         }
         // (x^⅓ + y^⅓)³ = x + y + 3 x^⅔ y^⅓ + 3 x^⅓ y^⅔
         let (x, y): (f64, f64) = (3.0, 11.0);

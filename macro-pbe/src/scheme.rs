@@ -13,6 +13,13 @@
 //!   then given to the pivots around the cell's mean newborn volume
 //!   ([`crate::cell_average`]).
 //!
+//! On a geometric grid with a separable kernel (from [`BANDED_FROM`]
+//! cells), cell average and fixed pivot keep only the pairs near the
+//! diagonal in the table and take the rest by prefix sums
+//! ([`crate::geometric_birth`]); the exact discrete method on a uniform
+//! grid takes its births by FFT from [`FFT_FROM`] cells
+//! ([`crate::fast_birth`]).
+//!
 //! Newborns past the grid leave it; the state's last component integrates
 //! the volume they carry (in units of V0), so number and volume balances can
 //! be checked and reported.
@@ -39,6 +46,12 @@ pub struct Scheme {
     pub(crate) dest: Vec<u32>,
     /// FP: fraction to `dest` (the rest to dest + 1, off the grid past the last pivot). Exact: 1.
     pub(crate) frac: Vec<f64>,
+    /// Row j of the table holds the pairs (j, k) for k in j..row_end[j]
+    /// (all k ≥ j, except where the prefix sums take the far pairs).
+    row_end: Vec<u32>,
+    /// CA and FP on a geometric grid with a separable kernel from
+    /// [`BANDED_FROM`] cells: the far pairs by prefix sums.
+    banded: Option<std::sync::Arc<crate::geometric_birth::GeometricBirth>>,
     /// Exact discrete with a separable kernel on [`FFT_FROM`] cells or
     /// more: the right-hand side by FFT, and no pair table.
     fast: Option<std::sync::Arc<crate::fast_birth::FastBirth>>,
@@ -49,6 +62,11 @@ pub struct Scheme {
 /// ([`crate::fast_birth`]): the crossover measured by `macro-pbe bench`.
 pub const FFT_FROM: usize = 128;
 
+/// From this many cells cell average and fixed pivot on a geometric grid
+/// with a separable kernel take the far pairs' births by prefix sums
+/// ([`crate::geometric_birth`]): the crossover measured by `macro-pbe bench`.
+pub const BANDED_FROM: usize = 32;
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
     "the exact discrete method needs a uniform grid (pivots k·V0); use cell-average or fixed-pivot on a geometric grid"
@@ -57,27 +75,44 @@ pub struct NeedsUniformGrid;
 
 impl Scheme {
     pub fn new(method: Method, grid: Grid, shape: Shape) -> Result<Self, NeedsUniformGrid> {
-        let fft = grid.cells() >= FFT_FROM;
-        Self::with_fft(method, grid, shape, fft)
+        let from = if method == Method::ExactDiscrete {
+            FFT_FROM
+        } else {
+            BANDED_FROM
+        };
+        let fast = grid.cells() >= from;
+        Self::with_fast_birth(method, grid, shape, fast)
     }
 
-    /// As [`Scheme::new`], with the FFT right-hand side used whenever it
-    /// applies (`fft`) or never.
-    pub fn with_fft(
+    /// As [`Scheme::new`], with a fast birth term (by FFT, or by prefix
+    /// sums on a geometric grid) used whenever it applies (`fast`) or never.
+    pub fn with_fast_birth(
         method: Method,
         grid: Grid,
         shape: Shape,
-        fft: bool,
+        fast: bool,
     ) -> Result<Self, NeedsUniformGrid> {
         if method == Method::ExactDiscrete && !grid.is_integer_classes() {
             return Err(NeedsUniformGrid);
         }
         let n = grid.cells();
-        let fast = (fft && method == Method::ExactDiscrete)
+        let banded = shape
+            .separable_terms()
+            .filter(|_| fast)
+            .and_then(|terms| crate::geometric_birth::GeometricBirth::new(method, &grid, &terms));
+        let row_end = match &banded {
+            Some(b) => b.row_ends(),
+            None => vec![n as u32; n],
+        };
+        let fast = (fast && method == Method::ExactDiscrete)
             .then(|| crate::fast_birth::FastBirth::new(shape, n, grid.v0_m3))
             .flatten()
             .map(std::sync::Arc::new);
-        let pairs = if fast.is_some() { 0 } else { n * (n + 1) / 2 };
+        let pairs = match (&fast, &banded) {
+            (Some(_), _) => 0,
+            (None, Some(b)) => n * (n + 1) / 2 - b.far_pairs(),
+            (None, None) => n * (n + 1) / 2,
+        };
         let mut s = Scheme {
             method,
             shape,
@@ -89,13 +124,15 @@ impl Scheme {
             frac: Vec::with_capacity(pairs),
             grid,
             fast,
+            row_end,
+            banded: banded.map(std::sync::Arc::new),
         };
         if s.fast.is_some() {
             return Ok(s);
         }
         let x = s.grid.pivots.clone();
         for j in 0..n {
-            for k in j..n {
+            for k in j..s.row_end[j] as usize {
                 let v = x[j] + x[k];
                 let weight = if j == k { 0.5 } else { 1.0 };
                 let (dest, frac) = match method {
@@ -137,10 +174,19 @@ impl Scheme {
         self.fast.is_some()
     }
 
+    /// Whether the far pairs' births are by prefix sums
+    /// ([`crate::geometric_birth`]).
+    pub fn is_banded(&self) -> bool {
+        self.banded.is_some()
+    }
+
     /// d_i = scale Σ_k β(x_i, x_k) |y_k|, each cell's loss-rate coefficient.
     pub fn loss_rates(&self, scale: f64, y: &[f64]) -> Vec<f64> {
         if let Some(fast) = &self.fast {
             return fast.loss_rates(scale, y);
+        }
+        if let Some(banded) = &self.banded {
+            return banded.loss_rates(scale, y);
         }
         let mut d = vec![0.0; self.cells()];
         for p in 0..self.pairs() {
@@ -171,6 +217,9 @@ impl Scheme {
             births,
             volumes,
         );
+        if let Some(banded) = &self.banded {
+            lost += banded.add(scale, y, y, dy, births, volumes);
+        }
         if self.method == Method::CellAverage {
             lost += crate::cell_average::distribute(&self.grid, births, volumes, dy);
         }
@@ -222,6 +271,10 @@ impl Scheme {
             dbirths,
             dvolumes,
         );
+        if let Some(banded) = &self.banded {
+            lost += banded.add(scale, y, v, out, dbirths, dvolumes);
+            lost += banded.add(scale, v, y, out, dbirths, dvolumes);
+        }
         if self.method == Method::CellAverage {
             self.sweep(
                 |j| Some(scale * y[j]).filter(|&a| a != 0.0),
@@ -230,6 +283,9 @@ impl Scheme {
                 births,
                 volumes,
             );
+            if let Some(banded) = &self.banded {
+                banded.add(scale, y, y, &mut scratch[..n + 1], births, volumes);
+            }
             lost += crate::cell_average::distribute_linearised(
                 &self.grid, births, volumes, dbirths, dvolumes, out,
             );
@@ -262,13 +318,13 @@ impl Scheme {
         }
         let mut p = 0;
         for j in 0..n {
-            let len = n - j;
+            let end = self.row_end[j] as usize;
             let Some(a) = row(j) else {
-                p += len;
+                p += end - j;
                 continue;
             };
             let mut dj = 0.0;
-            for k in j..n {
+            for k in j..end {
                 let r = rate(a, k, self.w[p]);
                 dj += r;
                 dy[k] -= r;

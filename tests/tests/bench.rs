@@ -155,18 +155,29 @@ fn the_work_precision_study_reports_every_run_with_its_moments() {
             );
         }
     }
-    // the FFT birth term's crossover lines: the two right-hand sides agree
+    // the fast birth terms' crossover lines (FFT on 8 uniform grids,
+    // prefix sums on 2 × 10 geometric ones): each agrees with the pair
+    // table, and the prefix sums keep only a band of it
     let births: Vec<&serde_json::Value> = lines
         .iter()
         .filter(|l| l.get("birth_term").is_some())
         .collect();
-    assert_eq!(births.len(), 8);
-    for b in births {
+    assert_eq!(births.len(), 28);
+    for b in &births {
         assert!(
             num(b, "largest_difference_over_largest_rate") < 1e-12,
             "{b}"
         );
-        assert!(num(b, "direct_us") > 0.0 && num(b, "fft_us") > 0.0, "{b}");
+        assert!(num(b, "direct_us") > 0.0 && num(b, "fast_us") > 0.0, "{b}");
+    }
+    assert_eq!(births.iter().filter(|b| b["fast"] == "fft").count(), 8);
+    for b in births.iter().filter(|b| b["fast"] == "prefix sums") {
+        let (cells, pairs) = (num(b, "cells"), num(b, "fast_pairs"));
+        assert_eq!(num(b, "direct_pairs"), cells * (cells + 1.0) / 2.0, "{b}");
+        // a band of at most 14 partners a cell: on ⁴√2, x_k(1 + r^-d)
+        // stays below cell k's upper edge √r x_k (cell average) from
+        // d = 14 and below x_(k+1) (fixed pivot) from d = 10
+        assert!(pairs <= 14.0 * cells, "{b}");
     }
     assert!(dir.join("work-precision.svg").exists());
 }
