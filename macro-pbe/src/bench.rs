@@ -197,7 +197,7 @@ fn work_precision(
 }
 
 /// The right-hand side by the full pair table against the fast birth
-/// terms, shear kernel (best of 5, µs per evaluation), and whether they
+/// terms, shear kernel (best of 15, µs per evaluation), and whether they
 /// agree: the exact discrete method on uniform grids of 32 to 4096 cells
 /// by FFT, cell average and fixed pivot on √2 and ⁴√2 grids of 8 to 256
 /// cells by prefix sums. Where each pays sets
@@ -247,8 +247,9 @@ fn birth_crossover() -> Result<Vec<serde_json::Value>> {
             )?;
             let (mut dy, mut work) = (vec![0.0; n + 1], vec![0.0; s.jvp_work_len()]);
             let reps = (4_000_000 / (s.pairs() + 20 * n + 2000)).max(3);
+            // best of 15: the machine is shared
             let mut best = f64::INFINITY;
-            for _ in 0..5 {
+            for _ in 0..15 {
                 let started = Instant::now();
                 for _ in 0..reps {
                     s.eval(1e-3, std::hint::black_box(&y), &mut dy, &mut work);
@@ -328,7 +329,8 @@ fn performance() -> Result<serde_json::Value> {
         stats = Some(st);
     }
     let st = stats.expect("ran");
-    // RHS cost per cell pair, measured alone
+    // RHS cost per cell pair, measured alone (the pairs far from the
+    // diagonal are summed by prefix sums, not from the table)
     let grid = c.grid(v0)?;
     let scheme = macro_pbe::scheme::Scheme::new(Method::CellAverage, grid.clone(), Shape::Shear)?;
     let y: Vec<f64> = grid.transfer(&classes)?.into_iter().chain([0.0]).collect();
@@ -350,8 +352,9 @@ fn performance() -> Result<serde_json::Value> {
     Ok(json!({
         "performance": "shear, 100 geometric cells (r = 1.1), 15000 particles, 3 s to 30 s",
         "wall_s": best, "steps": st.steps, "rhs_evals": st.rhs_evals, "method": st.method,
-        "rhs_s_at_start": per_rhs, "rhs_s_all_cells_occupied": per_full_rhs, "pairs": scheme.pairs(),
-        "ns_per_pair": per_full_rhs / scheme.pairs() as f64 * 1e9,
+        "rhs_s_at_start": per_rhs, "rhs_s_all_cells_occupied": per_full_rhs,
+        "cell_pairs": cells * (cells + 1) / 2, "table_pairs": scheme.pairs(),
+        "ns_per_cell_pair": per_full_rhs / (cells * (cells + 1) / 2) as f64 * 1e9,
     }))
 }
 
