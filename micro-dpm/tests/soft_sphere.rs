@@ -163,43 +163,53 @@ fn soft_spheres_fail_when_the_substep_does_not_resolve_the_contact() {
     );
 }
 
-#[test]
-fn soft_oblique_contacts_keep_angular_momentum_and_lose_energy() {
-    // an off-centre hit with friction spins both spheres; the contact
-    // forces are internal, so Σ (x × m v + I ω) is kept
+/// The oblique hit of [`soft_oblique_contacts_keep_angular_momentum_and_lose_energy`]
+/// with friction coefficient `friction`: the spheres before and after.
+fn oblique_hit(friction: f64) -> (HardSpheres, HardSpheres) {
     let size = Vec3::new(0.02, 0.02, 0.02);
-    let mut s = boxed(
-        &[
-            body(
-                Vec3::new(0.01 - 0.7 * D, 0.01, 0.01 + 0.4 * D),
-                Vec3::new(0.6, 0.1, 0.0),
-                D,
-            ),
-            body(
-                Vec3::new(0.01 + 0.7 * D, 0.01, 0.01),
-                Vec3::new(-0.4, 0.0, 0.05),
-                D * 2f64.cbrt(),
-            ),
-        ],
-        size,
-    );
-    let energy = |s: &HardSpheres| -> f64 {
-        (0..2)
-            .map(|i| {
-                0.5 * s.mass[i] * s.kin[i].v.norm_squared()
-                    + 0.2 * s.mass[i] * s.kin[i].radius.powi(2) * s.omega[i].norm_squared()
-            })
-            .sum()
-    };
-    let (l0, p0, e0) = (total_angular_momentum(&s), s.momentum(), energy(&s));
+    let bodies = [
+        body(
+            Vec3::new(0.01 - 0.7 * D, 0.01, 0.01 + 0.4 * D),
+            Vec3::new(0.6, 0.1, 0.0),
+            D,
+        ),
+        body(
+            Vec3::new(0.01 + 0.7 * D, 0.01, 0.01),
+            Vec3::new(-0.4, 0.0, 0.05),
+            D * 2f64.cbrt(),
+        ),
+    ];
+    let (s0, mut s) = (boxed(&bodies, size), boxed(&bodies, size));
     let tc = contact_time_s(K, mass(D) / 2.0);
-    let mut k = SoftSpheres::new(soft(0.9, 0.3), tc / 25.0, &s);
+    let mut k = SoftSpheres::new(soft(0.9, friction), tc / 25.0, &s);
     let mut log = Vec::new();
     for _ in 0..20 {
         k.step(&mut s, 1e-4, &[Vec3::zeros(); 2], |_, _| false, &mut log)
             .unwrap();
     }
-    let (l1, p1, e1) = (total_angular_momentum(&s), s.momentum(), energy(&s));
+    (s0, s)
+}
+
+fn kinetic_energy(s: &HardSpheres) -> f64 {
+    (0..2)
+        .map(|i| {
+            0.5 * s.mass[i] * s.kin[i].v.norm_squared()
+                + 0.2 * s.mass[i] * s.kin[i].radius.powi(2) * s.omega[i].norm_squared()
+        })
+        .sum()
+}
+
+#[test]
+fn soft_oblique_contacts_keep_angular_momentum_and_lose_energy() {
+    // an off-centre hit with friction spins both spheres; the contact
+    // forces are internal, so Σ (x × m v + I ω) is kept
+    let (before, s) = oblique_hit(0.3);
+    let (l0, p0, e0) = (
+        total_angular_momentum(&before),
+        before.momentum(),
+        kinetic_energy(&before),
+    );
+    let (l1, p1, e1) = (total_angular_momentum(&s), s.momentum(), kinetic_energy(&s));
     let scale = mass(D) * 0.5 * D;
     eprintln!(
         "ΔL/(m u d) = {:.1e}, Δp/(m u) = {:.1e}, energy {e0:.4e} → {e1:.4e} J, spins {:.1} {:.1} rad/s",
@@ -212,7 +222,61 @@ fn soft_oblique_contacts_keep_angular_momentum_and_lose_energy() {
     assert!(s.omega[0].norm() > 1.0, "friction must spin the spheres");
     assert!((l1 - l0).norm() < 1e-10 * scale);
     assert!((p1 - p0).norm() < 1e-12 * mass(D));
-    assert!(e1 < e0 && e1 > 0.5 * e0);
+
+    // the energy: the impact's relative velocity (no forces before the
+    // touch) split along the line of centres at the touch, reduced mass
+    let (m1, m2) = (before.mass[0], before.mass[1]);
+    let m_red = m1 * m2 / (m1 + m2);
+    let (r, vr) = (
+        before.kin[1].x - before.kin[0].x,
+        before.kin[1].v - before.kin[0].v,
+    );
+    let reach = before.kin[0].radius + before.kin[1].radius;
+    // |r + vr t| = reach, the earlier root
+    let (a, b, c) = (
+        vr.norm_squared(),
+        r.dot(&vr),
+        r.norm_squared() - reach * reach,
+    );
+    let t_hit = (-b - (b * b - a * c).sqrt()) / a;
+    let normal = (r + vr * t_hit) / reach;
+    let vn = vr.dot(&normal);
+    let vt = (vr - normal * vn).norm();
+    assert!(
+        vt > 0.3 * vn.abs(),
+        "the hit must be oblique: v_n {vn}, v_t {vt}"
+    );
+    // without friction only the normal motion loses energy: (1 − e²) of
+    // its ½ m v_n², to the integrator's restitution. The explicit dashpot
+    // raises e by up to ~2 ζ ω0 h (the head-on test above: +0.0021 at
+    // e = 0.98 and t_c/20): here ζ = 0.034 and ω0 h = 0.11 (this pair's
+    // t_c over the lightest pair's t_c/25), so e may be up to 0.007 high,
+    // and 1 − e² up to 7 % low, never high
+    let (_, smooth) = oblique_hit(0.0);
+    let lost_smooth = e0 - kinetic_energy(&smooth);
+    let loss_n = (1.0 - 0.9f64 * 0.9) * 0.5 * m_red * vn * vn;
+    assert!(
+        (0.92..=1.0).contains(&(lost_smooth / loss_n)),
+        "frictionless: lost {lost_smooth:e} J against the normal {loss_n:e} J"
+    );
+    assert!(
+        smooth.omega.iter().all(|w| w.norm() < 1e-9),
+        "no friction, no spin"
+    );
+    // friction takes more, but at most what the tangential motion holds at
+    // the contact point (sticking: ½ (2/7) m v_t² for solid spheres, no
+    // spin before the hit)
+    let by_friction = (e0 - e1) - lost_smooth;
+    let loss_t_max = 0.5 * (2.0 / 7.0) * m_red * vt * vt;
+    eprintln!(
+        "frictionless loss / (1 − e²) ½ m v_n² = {:.4}; friction's share of ½ (2/7) m v_t² = {:.3}",
+        lost_smooth / loss_n,
+        by_friction / loss_t_max
+    );
+    assert!(
+        by_friction > 0.01 * loss_t_max && by_friction <= loss_t_max,
+        "friction took {by_friction:e} J; the tangential motion held {loss_t_max:e} J"
+    );
 }
 
 #[test]

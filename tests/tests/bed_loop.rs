@@ -13,6 +13,50 @@ use schemas::reader::Recording;
 use schemas::scene::Scene;
 use schemas::topics::{GAS, KERNEL, PARTICLES, RUN, STATS};
 
+/// The particles' and the gas's weight over the cross-section, Pa: what a
+/// fluidized bed's pressure drop carries.
+fn weight_per_area_pa(scene: &Scene) -> f64 {
+    let b = scene.bed.as_ref().unwrap();
+    let v0 = scene.v0_m3();
+    let solids_m3: f64 = scene
+        .particles
+        .initial_counts
+        .iter()
+        .enumerate()
+        .map(|(k, &n)| n as f64 * (k + 1) as f64 * v0)
+        .sum();
+    let gas_m3 = b.width_m * b.depth_m * b.height_m - solids_m3;
+    (solids_m3 * scene.particles.density_kg_m3 + gas_m3 * b.gas_density_kg_m3) * b.gravity_m_s2
+        / (b.width_m * b.depth_m)
+}
+
+/// A window's pressure drop carries the bed's weight within what a 0.1 s
+/// window of a mini bed moves (measured 0.75–1.19 of the weight over the
+/// two mini beds' windows: the bed's momentum changes within a window); a
+/// bed the gas does not hold up (drag or pressure force lost) falls far
+/// below. The mean over the run's windows is held tighter in
+/// [`mean_carries_its_weight`]; micro-dpm's pressure_drop tests hold long
+/// averages over seeds.
+fn carries_its_weight(w: &StatsWindow, weight_pa: f64) {
+    let ratio = w.pressure_drop_pa / weight_pa;
+    assert!(
+        (0.6..1.4).contains(&ratio),
+        "window {}: pressure drop {:.1} Pa against the weight {weight_pa:.1} Pa over the cross-section",
+        w.window,
+        w.pressure_drop_pa
+    );
+}
+
+/// The windows' mean pressure drop within 20 % of the weight (measured
+/// −5.9 % and −3.6 % over 0.4 s of the two mini beds).
+fn mean_carries_its_weight(stats: &[StatsWindow], weight_pa: f64) {
+    let mean = stats.iter().map(|w| w.pressure_drop_pa).sum::<f64>() / stats.len() as f64;
+    assert!(
+        (mean / weight_pa - 1.0).abs() < 0.2,
+        "mean pressure drop {mean:.1} Pa against the weight {weight_pa:.1} Pa"
+    );
+}
+
 #[test]
 fn a_bed_scene_runs_through_the_coupled_loop() {
     let dir = scratch("bed");
@@ -68,12 +112,13 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         assert!(w.mean_bed_height_m > 0.0 && w.mean_bed_height_m < b.height_m);
         let v = b.width_m * b.depth_m * w.mean_bed_height_m;
         assert!((w.bed_volume_m3 - v).abs() < 1e-12 * v);
-        assert!(w.pressure_drop_pa > 20.0, "{}", w.pressure_drop_pa);
+        carries_its_weight(w, weight_per_area_pa(&scene));
         // aggregation keeps the particle volume exactly
         assert_eq!(volume_units(&w.counts_t1), v_initial);
         let merged: u64 = w.pairs.iter().map(|p| p.aggregations).sum();
         assert_eq!(merged as usize, w.merges.len());
     }
+    mean_carries_its_weight(&stats, weight_per_area_pa(&scene));
     assert!(
         stats.iter().map(|w| w.merges.len()).sum::<usize>() > 0,
         "p = 0.01 from 0.3 s must merge something"
@@ -187,8 +232,9 @@ fn a_3d_bed_scene_runs_through_the_coupled_loop() {
             "window {}: {collisions} collisions",
             w.window
         );
-        assert!(w.pressure_drop_pa > 50.0, "{}", w.pressure_drop_pa);
+        carries_its_weight(w, weight_per_area_pa(&scene));
     }
+    mean_carries_its_weight(&stats, weight_per_area_pa(&scene));
     let (_, gas) = rec.messages(GAS).unwrap().pop().unwrap();
     assert_eq!((gas.column_count, gas.cell_stride), (5, 12));
     assert_eq!(gas.data.len(), 5 * 15 * 12);

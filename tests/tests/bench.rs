@@ -55,11 +55,21 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
     ] {
         assert!(phases[name].as_f64().unwrap() >= 0.0, "{name} in {one}");
     }
-    let sum: f64 = phases.values().map(|t| t.as_f64().unwrap()).sum();
+    // the timed phases cover the step: what no phase timer saw ("other",
+    // the wall time less the phases; measured 0.6 % of it) stays under
+    // 10 %, so a phase that stops being timed fails here, and the timed
+    // phases never add up to more than the wall time (to its ms rounding)
+    let timed: f64 = phases
+        .iter()
+        .filter(|(name, _)| name.as_str() != "other")
+        .map(|(_, t)| t.as_f64().unwrap())
+        .sum();
     assert!(
-        (sum - wall).abs() < 8e-3,
-        "phases {sum} s against wall {wall} s"
+        timed <= wall + 8e-3,
+        "phases {timed} s against wall {wall} s"
     );
+    let other = phases["other"].as_f64().unwrap();
+    assert!(other <= 0.1 * wall + 2e-3, "untimed {other} s of {wall} s");
     let events = phases["events"].as_f64().unwrap();
     let per = num(&one, "events_us_per_collision");
     assert!(per > 0.0);
