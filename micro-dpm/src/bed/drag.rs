@@ -213,11 +213,34 @@ mod tests {
         }
     }
 
+    /// A lone sphere (ε = 1) under Wen & Yu feels Schiller & Naumann's
+    /// drag, 3π μ d (1 + 0.15 Re^0.687) per unit slip below Re = 1000 and
+    /// ½ ρ_g 0.44 (π d²/4) |u − v| above; in dilute flow (ε ≥ 0.8) the
+    /// same at the slip ε |u − v| (in Re and the dynamic pressure), times
+    /// ε^(−2.65).
     #[test]
-    fn wen_yu_is_finite_and_positive_in_dilute_flow() {
-        for eps in [0.8, 0.9, 0.99, 1.0] {
-            let f = drag_per_slip(DragChoice::ErgunWenYu, &AIR, eps, 2.0, 1e-3, 1e-3);
-            assert!(f.is_finite() && f > 0.0, "ε = {eps}: {f}");
+    fn wen_yu_in_dilute_flow_is_the_lone_sphere_s_drag_hindered() {
+        let d = 1e-3;
+        let lone = |re: f64, slip: f64| {
+            if re < 1000.0 {
+                3.0 * std::f64::consts::PI * AIR.viscosity_pa_s * d * (1.0 + 0.15 * re.powf(0.687))
+            } else {
+                0.5 * AIR.density_kg_m3 * 0.44 * std::f64::consts::PI / 4.0 * d * d * slip
+            }
+        };
+        for slip in [0.01, 2.0, 30.0] {
+            for eps in [0.8, 0.9, 0.99, 1.0] {
+                let re = reynolds(&AIR, eps, slip, d);
+                let f = drag_per_slip(DragChoice::ErgunWenYu, &AIR, eps, slip, d, d);
+                // Re, and the Newton range's dynamic pressure, at ε |u − v|
+                let expected = lone(re, eps * slip) * eps.powf(-2.65);
+                assert!(
+                    (f / expected - 1.0).abs() < 1e-12,
+                    "ε = {eps}, slip {slip} m/s (Re {re:.3}): {f} against {expected}"
+                );
+            }
         }
+        // the three slips cover the Stokes end, the middle and the Newton range
+        assert!(reynolds(&AIR, 1.0, 0.01, d) < 1.0 && reynolds(&AIR, 1.0, 30.0, d) > 1000.0);
     }
 }

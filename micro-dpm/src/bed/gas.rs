@@ -882,12 +882,24 @@ mod tests {
         gas.max_iterations = 2;
         let e = gas.step(1e-4, 41).unwrap_err();
         let msg = e.to_string();
+        // the worst residual is where the porosity changed: the cell the
+        // solve could not absorb, named with its porosity
+        let GasError::PressureDiverged {
+            step,
+            iterations,
+            i,
+            j,
+            k,
+            porosity,
+            ..
+        } = e
+        else {
+            panic!("{msg}");
+        };
+        assert_eq!((step, iterations, i, j, k), (41, 2, 2, 0, 1), "{msg}");
+        assert_eq!(porosity, 0.55, "{msg}");
         assert!(
-            matches!(e, GasError::PressureDiverged { step: 41, .. }),
-            "{msg}"
-        );
-        assert!(
-            msg.contains("worst cell i = ") && msg.contains("porosity"),
+            msg.contains("worst cell i = 2, j = 0, k = 1, porosity 0.550"),
             "{msg}"
         );
     }
