@@ -110,7 +110,8 @@ pub fn boundary_dir(checkpoints: &Path, windows_done: u32) -> PathBuf {
     checkpoints.join(format!("w{windows_done:06}"))
 }
 
-fn file_name(process: Process) -> &'static str {
+/// The file of `process`'s checkpoint in a boundary folder.
+pub fn file_name(process: Process) -> &'static str {
     match process {
         Process::Micro => "micro.ckpt",
         Process::Macro => "macro.ckpt",
@@ -194,12 +195,14 @@ fn read_parts(
     process: Process,
     scene_hash: u64,
 ) -> Result<(Header, Vec<u8>, PathBuf), CheckpointError> {
-    read_file_parts(&boundary.join(file_name(process)), scene_hash)
+    read_file_parts(&boundary.join(file_name(process)), Some(scene_hash))
 }
 
+/// The header and the state's bytes of the file `path`; with
+/// `scene_hash`, the header must be of that scene.
 fn read_file_parts(
     path: &Path,
-    scene_hash: u64,
+    scene_hash: Option<u64>,
 ) -> Result<(Header, Vec<u8>, PathBuf), CheckpointError> {
     let path = path.to_owned();
     let bytes = crate::read_input_file(&path).map_err(|e| io(&path, e))?;
@@ -220,7 +223,7 @@ fn read_file_parts(
     }
     let (header, rest) =
         postcard::take_from_bytes::<Header>(body).map_err(|e| format(e.to_string()))?;
-    if header.scene_hash != scene_hash {
+    if scene_hash.is_some_and(|h| h != header.scene_hash) {
         return Err(CheckpointError::Mismatch {
             path,
             detail: "written for another scene than the run folder's scene.toml (was it edited?); put the scene back, or start the run again".into(),
@@ -253,7 +256,27 @@ pub fn read_file<T: DeserializeOwned>(
     path: &Path,
     scene_hash: u64,
 ) -> Result<Checkpoint<T>, CheckpointError> {
-    let (header, rest, path) = read_file_parts(path, scene_hash)?;
+    let (header, rest, path) = read_file_parts(path, Some(scene_hash))?;
+    let state = postcard::from_bytes(&rest).map_err(|e| CheckpointError::Format {
+        path,
+        detail: e.to_string(),
+    })?;
+    Ok(Checkpoint { header, state })
+}
+
+/// The header of the checkpoint file `path` (any scene's).
+pub fn read_file_header(path: &Path) -> Result<Header, CheckpointError> {
+    read_file_parts(path, None).map(|(h, _, _)| h)
+}
+
+/// [`read_file`] without the scene check, for a reader that checks the
+/// state against its scene itself (`micro-dpm bench --from` compares the
+/// bed's parameters; a `coupler table` checkpoint's hash also covers the
+/// table's time options, which the bench does not have).
+pub fn read_file_any_scene<T: DeserializeOwned>(
+    path: &Path,
+) -> Result<Checkpoint<T>, CheckpointError> {
+    let (header, rest, path) = read_file_parts(path, None)?;
     let state = postcard::from_bytes(&rest).map_err(|e| CheckpointError::Format {
         path,
         detail: e.to_string(),

@@ -191,3 +191,86 @@ fn the_work_precision_study_reports_every_run_with_its_moments() {
     }
     assert!(dir.join("work-precision.svg").exists());
 }
+
+/// `micro-dpm bench --from`: a bench that starts from a run's checkpoint
+/// times the developed bed. Here the mini bed run with checkpoints every
+/// 0.1 s; the bench from its folder starts at the latest complete boundary
+/// (0.5 s) with the bed as the run left it (particles merged), and its
+/// collisions over 0.1 s are the run's own in its last window (the same
+/// bed at the same time; the bench does not aggregate, the run does at
+/// p = 0.01). A scene that is not the checkpoint's is
+/// refused, naming the fix.
+#[test]
+fn a_bench_from_a_checkpoint_times_the_developed_bed() {
+    use schemas::messages::StatsWindow;
+    use schemas::reader::Recording;
+    let dir = common::scratch("bench-from");
+    let text = std::fs::read_to_string(repo().join("scenes/pseudo3d-mini.toml")).unwrap();
+    let text = text.replace("window_s = 0.1", "window_s = 0.1\ncheckpoint_every_s = 0.1");
+    let scene = dir.join("mini.toml");
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("run");
+    common::live(
+        &scene,
+        &out,
+        &format!("e2e-bench-from-{}", std::process::id()),
+    );
+    let bench_from = |scene: &std::path::Path, from: &std::path::Path| {
+        Command::new(bin("micro-dpm"))
+            .arg("bench")
+            .arg(scene)
+            .arg("--from")
+            .arg(from)
+            .args(["--for", "0.1", "--json"])
+            .output()
+            .unwrap()
+    };
+    let o = bench_from(&out.join("scene.toml"), &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(num(&b, "from_s"), 0.5, "{b}");
+    assert_eq!(num(&b, "sim_s"), 0.1, "{b}");
+    let rec = Recording::open(&out.join("run.mcap")).unwrap();
+    let stats: Vec<StatsWindow> = rec.payloads(schemas::topics::STATS).unwrap();
+    for w in &stats {
+        eprintln!(
+            "DBG window {} {}-{}: {} collisions",
+            w.window,
+            w.t0_s,
+            w.t1_s,
+            w.pairs.iter().map(|p| p.collisions).sum::<u64>()
+        );
+    }
+    let last = stats.last().unwrap();
+    assert_eq!((last.t0_s, last.t1_s), (0.5, 0.6));
+    let particles: u64 = last.counts_t0.iter().map(|c| c.count).sum();
+    assert_eq!(
+        num(&b, "particles"),
+        particles as f64,
+        "the bed the run left at 0.5 s"
+    );
+    assert!(particles < 1500, "the run merged some particles by 0.5 s");
+    // the same 0.1 s of the same bed: the run's window and the bench
+    // collide alike (measured 30 828 against 31 081: the run's merges at
+    // p = 0.01 set the trajectories apart; from the packed start the first
+    // 0.1 s give 28 216, and the first 0.05 s from 0.5 s alone 38 % more
+    // a second than the whole window: a rate wants the whole window)
+    let run_collisions = last.pairs.iter().map(|p| p.collisions).sum::<u64>() as f64;
+    let bench_collisions = num(&b, "collisions");
+    eprintln!(
+        "collisions in 0.5–0.6 s: the run's window {run_collisions}, the bench from its checkpoint {bench_collisions}"
+    );
+    assert!(
+        (bench_collisions / run_collisions - 1.0).abs() < 0.03,
+        "bench {bench_collisions} against the run's {run_collisions}"
+    );
+    // the checkpoint of another scene's bed
+    let o = bench_from(&repo().join("scenes/bed3d-mini.toml"), &out);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("the checkpoint's bed is not the one") && err.contains("scene.toml"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -4,10 +4,104 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use micro_dpm::Micro;
 use micro_dpm::bed::{Bed, BedParams};
 use schemas::scene::SceneSource;
 
-pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
+/// Where the timed run ends.
+#[derive(Debug, Clone, Copy)]
+pub enum Until {
+    /// At this simulated time, s.
+    End(f64),
+    /// After this many simulated seconds, s.
+    For(f64),
+    /// At the scene's end.
+    SceneEnd,
+}
+
+/// The counters a bench reports as differences over the timed run (a bed
+/// from a checkpoint carries its run's totals).
+#[derive(Debug, Clone, Copy)]
+struct Counts {
+    collisions: u64,
+    wall_collisions: u64,
+    builds: u64,
+    events: u64,
+    iterations: u64,
+}
+
+impl Counts {
+    fn of(bed: &Bed) -> Self {
+        Counts {
+            collisions: bed.spheres.collisions,
+            wall_collisions: bed.spheres.wall_collisions,
+            builds: bed.spheres.builds,
+            events: bed.spheres.events,
+            iterations: bed.gas.total_iterations,
+        }
+    }
+}
+
+/// The scene's bed: placed afresh, or read from `from`.
+fn start(source: &SceneSource, params: BedParams, from: Option<&Path>) -> Result<Bed> {
+    let Some(from) = from else {
+        return Bed::new(params).context("setting up the bed");
+    };
+    let bed = read_bed(from)?;
+    if bed.params != params {
+        bail!(
+            "{}: the checkpoint's bed is not the one {} sets up (another scene, or the scene was edited); give the scene the run was made with (a run folder's scene.toml)",
+            from.display(),
+            source.display_name()
+        );
+    }
+    Ok(bed)
+}
+
+/// The bed of a checkpoint: a live run's micro-dpm checkpoint (its
+/// folders, or micro.ckpt) or a `coupler table` scene's.
+fn read_bed(from: &Path) -> Result<Bed> {
+    use schemas::checkpoint::{self, CheckpointError};
+    let file = if from.is_dir() {
+        let (_, boundary) = checkpoint::resolve(from)?;
+        boundary.join(checkpoint::file_name(schemas::topics::Process::Micro))
+    } else {
+        from.to_owned()
+    };
+    /// A table scene's state starts with its micro side (postcard reads
+    /// fields in order and leaves the rest).
+    #[derive(serde::Deserialize)]
+    struct TableScene {
+        micro: Micro,
+    }
+    let header = checkpoint::read_file_header(&file)?;
+    let micro = match header.process.as_str() {
+        "micro-dpm" => checkpoint::read_file_any_scene::<Micro>(&file)?.state,
+        "coupler table" => {
+            checkpoint::read_file_any_scene::<TableScene>(&file)?
+                .state
+                .micro
+        }
+        other => {
+            return Err(CheckpointError::Mismatch {
+                path: file,
+                detail: format!(
+                    "a checkpoint of {other}, not of a bed; give micro-dpm's (micro.ckpt) or a `coupler table` scene's"
+                ),
+            }
+            .into());
+        }
+    };
+    match micro {
+        Micro::Bed(bed) => Ok(*bed),
+        Micro::WellMixed(_) => bail!(
+            "{}: a checkpoint of a well-mixed scene; `micro-dpm bench` times beds",
+            file.display()
+        ),
+    }
+}
+
+pub fn bench(scene: &Path, from: Option<&Path>, until: Until, json: bool) -> Result<()> {
     let source = SceneSource::load(Some(scene))?;
     let Some(params) = BedParams::from_scene(&source.scene) else {
         bail!(
@@ -15,13 +109,26 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
             source.display_name()
         );
     };
-    let sim_s = sim_time_s.unwrap_or(source.scene.time.end_s);
     let started = Instant::now();
-    let mut bed = Bed::new(params).context("setting up the bed")?;
+    let mut bed = start(&source, params, from)?;
+    let t_start = bed.time_s();
+    let end_s = match until {
+        Until::End(t) => t,
+        Until::For(d) => t_start + d,
+        Until::SceneEnd => source.scene.time.end_s,
+    };
+    // to the ns: a checkpoint's time plus a duration is not exact in f64
+    let sim_s = ((end_s - t_start) * 1e9).round() / 1e9;
+    if !(sim_s > 0.0 && sim_s.is_finite()) {
+        bail!(
+            "nothing to time: the bed starts at t = {t_start} s and the run would end at {end_s} s; give `--for SECONDS`, or an `--end` after the start"
+        );
+    }
     let (bar, hook) = micro_dpm::bed::progress::bar(sim_s, json);
     bed.on_progress = Some(hook);
     let setup_s = started.elapsed().as_secs_f64();
     let particles = bed.particles();
+    let counts0 = Counts::of(&bed);
     let t0 = Instant::now();
     let (mut dp_sum, mut dp_n, mut flux_sum) = (0.0, 0u64, 0.0);
     let steps = (sim_s / bed.params.dt_s).round() as u64;
@@ -51,7 +158,12 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     let checkpoint_share = checkpoint_write_s / (wall_s / sim_s) * 100.0;
     let phases = bed.phase_times();
     let other_s = (wall_s - phases.total_s()).max(0.0);
-    let collisions = bed.spheres.collisions;
+    let now = Counts::of(&bed);
+    let collisions = now.collisions - counts0.collisions;
+    let wall_collisions = now.wall_collisions - counts0.wall_collisions;
+    let builds = now.builds - counts0.builds;
+    let events = now.events - counts0.events;
+    let iterations = now.iterations - counts0.iterations;
     let threads = rayon_threads();
     let particle_steps = particles as f64 * steps as f64;
     let dp = dp_sum / dp_n.max(1) as f64;
@@ -68,7 +180,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     ];
     // hard spheres: the events are processed one at a time, so their time
     // per simulated second is a floor no number of threads goes below
-    let all_collisions = collisions + bed.spheres.wall_collisions;
+    let all_collisions = collisions + wall_collisions;
     let events_us_per_collision = if bed.soft.is_none() && all_collisions > 0 {
         1e6 * phases.events_s / all_collisions as f64
     } else {
@@ -76,12 +188,12 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
     };
     if json {
         println!(
-            "{{\"particles\": {particles}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"checkpoint_bytes\": {checkpoint_bytes}, \"checkpoint_write_s\": {checkpoint_write_s:.4}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
+            "{{\"particles\": {particles}, \"from_s\": {t_start}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"checkpoint_bytes\": {checkpoint_bytes}, \"checkpoint_write_s\": {checkpoint_write_s:.4}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
             particle_steps / wall_s,
             collisions as f64 / wall_s,
-            bed.spheres.wall_collisions,
-            bed.spheres.builds,
-            bed.spheres.events,
+            wall_collisions,
+            builds,
+            events,
             bed.spheres.neighbours_per_particle(),
             phases
                 .rows()
@@ -92,14 +204,17 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         );
     } else {
         println!("particles            {particles}");
+        if from.is_some() {
+            println!("from                 t = {t_start} s (the checkpoint's bed)");
+        }
         println!("sim_s                {sim_s}");
         println!("wall_s               {wall_s:.3}   (set-up {setup_s:.3} s)");
         println!("particle_steps_per_s {:.4e}", particle_steps / wall_s);
         println!(
             "collisions_per_s     {:.4e}   ({collisions} pair, {} wall collisions; {} list builds)",
             collisions as f64 / wall_s,
-            bed.spheres.wall_collisions,
-            bed.spheres.builds
+            wall_collisions,
+            builds
         );
         println!("threads              {threads}");
         let share = |t: f64| 100.0 * t / wall_s.max(f64::MIN_POSITIVE);
@@ -113,7 +228,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         if events_us_per_collision > 0.0 {
             println!(
                 "events               {:.2} popped per collision (stale ones included), {:.1} listed neighbours per particle at the end",
-                bed.spheres.events as f64 / all_collisions as f64,
+                events as f64 / all_collisions as f64,
                 bed.spheres.neighbours_per_particle()
             );
             println!(
@@ -128,7 +243,7 @@ pub fn bench(scene: &Path, sim_time_s: Option<f64>, json: bool) -> Result<()> {
         );
         println!(
             "pressure solve       {:.1} iterations per step",
-            bed.gas.total_iterations as f64 / steps.max(1) as f64
+            iterations as f64 / steps.max(1) as f64
         );
         if let Some(soft) = &bed.soft {
             println!(

@@ -86,8 +86,19 @@ enum Command {
         scene: PathBuf,
         /// Run to this simulated time, s (the scene's end when omitted;
         /// `--sim-time` is an older name).
-        #[arg(long, alias = "sim-time")]
+        #[arg(long, alias = "sim-time", conflicts_with = "duration")]
         end: Option<f64>,
+        /// Run this many simulated seconds from the start (or from
+        /// `--from`'s checkpoint), s.
+        #[arg(long = "for", value_name = "SECONDS")]
+        duration: Option<f64>,
+        /// Start from a checkpoint of this scene's bed instead of the
+        /// packed start: a run folder, its checkpoints folder, a boundary
+        /// (`…/checkpoints/w000012`), or a checkpoint file (a boundary's
+        /// micro.ckpt, a `coupler table` scene's `<scene>.ckpt`). Times a
+        /// developed bed rather than the start-up burst.
+        #[arg(long, value_name = "CHECKPOINT")]
+        from: Option<PathBuf>,
         /// One JSON object instead of the table.
         #[arg(long)]
         json: bool,
@@ -147,8 +158,20 @@ pub fn main() -> Result<ExitCode> {
             println!("wrote {} scene files to {}", files.len(), out.display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { scene, end, json } => {
-            crate::commands::bench::bench(&scene, end, json).map(|()| ExitCode::SUCCESS)
+        Command::Bench {
+            scene,
+            end,
+            duration,
+            from,
+            json,
+        } => {
+            let until = match (end, duration) {
+                (Some(t), _) => crate::commands::bench::Until::End(t),
+                (None, Some(d)) => crate::commands::bench::Until::For(d),
+                (None, None) => crate::commands::bench::Until::SceneEnd,
+            };
+            crate::commands::bench::bench(&scene, from.as_deref(), until, json)
+                .map(|()| ExitCode::SUCCESS)
         }
         Command::Theory { check } => {
             crate::commands::theory::theory(check).map(|()| ExitCode::SUCCESS)
