@@ -72,6 +72,8 @@ fn the_eta_table_runs_fits_and_resumes() {
     let csv = std::fs::read_to_string(dir.join("eta-table.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 2, "{csv}");
+    // written whole each time (under a temporary name, then renamed)
+    assert!(!dir.join("eta-table.csv.tmp").exists());
     let (h, r) = (lines[0], lines[1]);
     assert!(r.starts_with("pseudo3d-mini,1500,3,"), "{r}");
     assert_eq!(field(h, r, "windows"), 4.0);
@@ -89,7 +91,20 @@ fn the_eta_table_runs_fits_and_resumes() {
     assert!(
         (hi / eta - 1.0 - half).abs() < 0.2 * half && (1.0 - lo / eta - half).abs() < 0.2 * half
     );
-    assert!(blo < eta && eta < bhi);
+    // the batch-means interval is about the same η (the table does not
+    // mix the estimators up) and wider than the Poisson one: a bed's
+    // windows scatter beyond Poisson (bubbles), which is why the table
+    // carries both
+    assert!(
+        ((blo + bhi) / 2.0 / eta - 1.0).abs() < 1e-9,
+        "batch means [{blo}, {bhi}] about {eta}"
+    );
+    assert!(
+        bhi - eta > 2.0 * (hi - eta),
+        "batch half-width {} against Poisson {}",
+        bhi - eta,
+        hi - eta
+    );
     assert!(
         (ls / eta - 1.0).abs() < 0.3,
         "least squares {ls} vs ML {eta}"

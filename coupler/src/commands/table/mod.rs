@@ -348,12 +348,7 @@ pub fn table(args: TableArgs) -> Result<()> {
         Vec::new()
     };
     let done: BTreeSet<String> = rows.iter().map(|r| r.scene.clone()).collect();
-    let mut file = File::create(&csv).with_context(|| format!("writing {}", csv.display()))?;
-    writeln!(file, "{HEADER}")?;
-    for r in &rows {
-        writeln!(file, "{}", r.csv())?;
-    }
-    file.flush()?;
+    write_table(&csv, &rows)?;
     let todo: Vec<&SceneSource> = sources
         .iter()
         .filter(|s| !done.contains(&s.scene.scene.name))
@@ -415,20 +410,35 @@ pub fn table(args: TableArgs) -> Result<()> {
                 row.collisions,
                 row.wall_s
             );
-            let written = writeln!(file, "{}", row.csv()).and_then(|()| file.flush());
-            if let Err(e) = written {
-                first_error.get_or_insert(
-                    anyhow::Error::from(e).context(format!("writing {}", csv.display())),
-                );
+            rows.push(row);
+            if let Err(e) = write_table(&csv, &rows) {
+                first_error.get_or_insert(e);
                 failed.store(true, std::sync::atomic::Ordering::SeqCst);
             }
-            rows.push(row);
         }
     });
     if let Some(e) = first_error {
         return Err(e);
     }
     finish(&args.out, &sources, rows)
+}
+
+/// Writes the table `rows` to `csv` whole: under a temporary name, synced,
+/// then renamed over it, so that a crash leaves the old table or the new
+/// one, never a cut one, and nothing keeps a handle on a file that
+/// someone else may replace (an editor, a `git checkout` of it: rows
+/// appended through an old handle went to a deleted file).
+fn write_table(csv: &Path, rows: &[Row]) -> Result<()> {
+    let mut text = format!("{HEADER}\n");
+    for r in rows {
+        text.push_str(&r.csv());
+        text.push('\n');
+    }
+    let tmp = csv.with_extension("csv.tmp");
+    let written = File::create(&tmp)
+        .and_then(|mut f| f.write_all(text.as_bytes()).and_then(|()| f.sync_all()))
+        .and_then(|()| std::fs::rename(&tmp, csv));
+    written.with_context(|| format!("writing {}", csv.display()))
 }
 
 /// The finished table (DIR/eta-table.csv, rows in the scenes' order) and
@@ -446,15 +456,7 @@ pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result
             .position(|n| *n == r.scene)
             .unwrap_or(usize::MAX)
     });
-    let mut text = format!("{HEADER}\n");
-    for r in &rows {
-        text.push_str(&r.csv());
-        text.push('\n');
-    }
-    let tmp = csv.with_extension("csv.tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|()| std::fs::rename(&tmp, &csv))
-        .with_context(|| format!("writing {}", csv.display()))?;
+    write_table(&csv, &rows)?;
     // each row's bed (for the figures' panels) and flow step; rows of
     // packed beds are counted, but not a shear collision rate
     let scenes: BTreeMap<&str, &schemas::scene::Scene> = sources
