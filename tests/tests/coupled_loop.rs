@@ -10,7 +10,7 @@ use std::process::Command;
 mod common;
 use common::{bin, live, repo, run_ok as run, scratch};
 
-use schemas::messages::StatsWindow;
+use schemas::messages::{PsdSnapshot, StatsWindow};
 use schemas::reader::Recording;
 use schemas::scene::Scene;
 use schemas::topics::{KERNEL, PSD, RUN, STATS};
@@ -168,17 +168,6 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
         svg.contains(&format!("t = {t_mid} s: micro")),
         "no distribution at {t_mid} s"
     );
-    // a recording compared with itself differs by nothing, and is plotted
-    let out = run(Command::new(bin("coupler"))
-        .arg("compare")
-        .arg(&mcap)
-        .arg(&mcap)
-        .arg("--out")
-        .arg(dir.join("compare")));
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("mu0 0.000e0, mu2 0.000e0"), "{text}");
-    let svg = std::fs::read_to_string(dir.join("compare/compare.svg")).unwrap();
-    assert!(svg.len() > 5000 && svg.contains("<polyline") && svg.contains("B/A − 1"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -212,6 +201,60 @@ fn two_runs_at_once_never_see_each_other() {
         assert_eq!(runs[0].1.seed, seed);
         assert_eq!(rec.messages(STATS).unwrap().len(), windows);
     }
+    // `coupler compare` of the two seeds: its largest relative differences
+    // of μ0 and μ2 over the 8 times both have, against the same computed
+    // here from the recorded numbers and pivots (printed to 4 digits)
+    let (a_mcap, b_mcap) = (a_dir.join("out/run.mcap"), b_dir.join("out/run.mcap"));
+    let out = run(Command::new(bin("coupler"))
+        .arg("compare")
+        .arg(&a_mcap)
+        .arg(&b_mcap)
+        .arg("--out")
+        .arg(a_dir.join("compare")));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let psd = |path: &std::path::Path| -> Vec<PsdSnapshot> {
+        Recording::open(path).unwrap().payloads(PSD).unwrap()
+    };
+    let (pa, pb) = (psd(&a_mcap), psd(&b_mcap));
+    let moment = |s: &PsdSnapshot, p: i32| -> f64 {
+        s.numbers
+            .iter()
+            .zip(&s.pivots_m3)
+            .map(|(n, x)| n * x.powi(p))
+            .sum()
+    };
+    let largest = |p: i32| {
+        pb.iter()
+            .map(|b| {
+                let a = pa.iter().find(|a| (a.t_s - b.t_s).abs() < 1e-9).unwrap();
+                (moment(b, p) / moment(a, p) - 1.0).abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    let (d0, d2) = (largest(0), largest(2));
+    assert!(d0 > 1e-3 && d2 > 1e-3, "two seeds differ: {d0}, {d2}");
+    let summary = text
+        .lines()
+        .find(|l| l.starts_with("largest relative difference over 8 snapshots"))
+        .unwrap_or_else(|| panic!("{text}"));
+    let printed = |name: &str| -> f64 {
+        let at = summary.find(&format!("{name} ")).unwrap() + name.len() + 1;
+        summary[at..]
+            .split([',', ' '])
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    for (name, ours) in [("mu0", d0), ("mu2", d2)] {
+        let theirs = printed(name);
+        assert!(
+            (theirs / ours - 1.0).abs() < 1e-3,
+            "{name}: printed {theirs}, recomputed {ours}: {summary}"
+        );
+    }
+    let svg = std::fs::read_to_string(a_dir.join("compare/compare.svg")).unwrap();
+    assert!(svg.len() > 5000 && svg.contains("<polyline") && svg.contains("B/A − 1"));
     let _ = std::fs::remove_dir_all(&a_dir);
     let _ = std::fs::remove_dir_all(&b_dir);
 }
