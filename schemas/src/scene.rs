@@ -664,6 +664,17 @@ impl Scene {
         std::f64::consts::PI / 6.0 * self.particles.smallest_diameter_m.powi(3)
     }
 
+    /// Volume of all the initial particles, Σ_k N_k k V0, m³.
+    pub fn solids_volume_m3(&self) -> f64 {
+        let v0 = self.v0_m3();
+        self.particles
+            .initial_counts
+            .iter()
+            .enumerate()
+            .map(|(k, &n)| n as f64 * (k + 1) as f64 * v0)
+            .sum()
+    }
+
     /// The collision parameters: `[contact]`, or the study's text.
     pub fn contact_spec(&self) -> ContactSpec {
         self.contact.clone().unwrap_or(ContactSpec::STUDY_TEXT)

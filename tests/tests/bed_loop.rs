@@ -17,14 +17,7 @@ use schemas::topics::{GAS, KERNEL, PARTICLES, RUN, STATS};
 /// fluidized bed's pressure drop carries.
 fn weight_per_area_pa(scene: &Scene) -> f64 {
     let b = scene.bed.as_ref().unwrap();
-    let v0 = scene.v0_m3();
-    let solids_m3: f64 = scene
-        .particles
-        .initial_counts
-        .iter()
-        .enumerate()
-        .map(|(k, &n)| n as f64 * (k + 1) as f64 * v0)
-        .sum();
+    let solids_m3 = scene.solids_volume_m3();
     let gas_m3 = b.width_m * b.depth_m * b.height_m - solids_m3;
     (solids_m3 * scene.particles.density_kg_m3 + gas_m3 * b.gas_density_kg_m3) * b.gravity_m_s2
         / (b.width_m * b.depth_m)

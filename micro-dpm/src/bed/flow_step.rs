@@ -114,13 +114,7 @@ impl BedParams {
         let b = scene.bed.as_ref()?;
         let c = scene.contact_spec();
         let v0 = scene.v0_m3();
-        let solids: f64 = scene
-            .particles
-            .initial_counts
-            .iter()
-            .enumerate()
-            .map(|(k, &n)| n as f64 * (k + 1) as f64 * v0)
-            .sum();
+        let solids = scene.solids_volume_m3();
         Some(BedParams {
             size: Vec3::new(b.width_m, b.depth_m, b.height_m),
             cells: [b.cells_x, b.cells_y, b.cells_z].map(|n| n as usize),

@@ -271,11 +271,7 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
         n0: counts.iter().sum(),
         classes: counts.iter().filter(|&&n| n > 0).count(),
         criterion: criterion_of(&scene.scene.name),
-        solids_volume_m3: counts
-            .iter()
-            .enumerate()
-            .map(|(k, &n)| n as f64 * (k + 1) as f64 * scene.v0_m3())
-            .sum(),
+        solids_volume_m3: scene.solids_volume_m3(),
         statistics_from_s: scene.time.statistics_from_s,
         end_s: scene.time.end_s,
         windows,
