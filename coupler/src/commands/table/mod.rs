@@ -487,13 +487,19 @@ pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result
     Ok(())
 }
 
-const COLOURS: [RGBColor; 6] = [
+/// Ten distinguishable colours (the tab10 palette): the study's table has
+/// nine criteria (four, and the shifted-volume series), each its own.
+const COLOURS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
 ];
 
 fn criteria(rows: &[Row]) -> Vec<String> {
