@@ -51,8 +51,9 @@ pub(crate) struct GeometricBirth {
     far_end: Vec<usize>,
     /// 1 / Δ_k, Δ_k = x_(k+1) − x_k (the grid's next pivot past the last).
     inv_gap: Vec<f64>,
-    /// x_(k+1), the grid's next pivot for the last k.
-    upper: Vec<f64>,
+    /// The grid's next pivot past the last, where fixed pivot's share of
+    /// the last cell's newborns goes (off the grid).
+    beyond: f64,
     pivots: Vec<f64>,
 }
 
@@ -107,15 +108,14 @@ impl GeometricBirth {
             .iter()
             .map(|&e| x.iter().map(|&xi| xi.powf(e)).collect())
             .collect();
-        let upper: Vec<f64> = (0..n)
-            .map(|k| if k + 1 < n { x[k + 1] } else { beyond })
-            .collect();
         Some(GeometricBirth {
             method,
             terms,
             powers,
-            inv_gap: (0..n).map(|k| 1.0 / (upper[k] - x[k])).collect(),
-            upper,
+            inv_gap: (0..n)
+                .map(|k| 1.0 / (x.get(k + 1).copied().unwrap_or(beyond) - x[k]))
+                .collect(),
+            beyond,
             far_end,
             pivots: x.clone(),
         })
@@ -212,7 +212,7 @@ impl GeometricBirth {
                     if k + 1 < n {
                         dy[k + 1] += up;
                     } else {
-                        lost += up * self.upper[k];
+                        lost += up * self.beyond;
                     }
                 }
             }
