@@ -264,24 +264,26 @@ pub fn read_file<T: DeserializeOwned>(
     Ok(Checkpoint { header, state })
 }
 
-/// The header of the checkpoint file `path` (any scene's).
-pub fn read_file_header(path: &Path) -> Result<Header, CheckpointError> {
-    read_file_parts(path, None).map(|(h, _, _)| h)
-}
-
-/// [`read_file`] without the scene check, for a reader that checks the
-/// state against its scene itself (`micro-dpm bench --from` compares the
-/// bed's parameters; a `coupler table` checkpoint's hash also covers the
-/// table's time options, which the bench does not have).
-pub fn read_file_any_scene<T: DeserializeOwned>(
+/// The checkpoint file `path` (any scene's), read once: its header, and
+/// its state decoded by `decode`, which picks the state's type from the
+/// header (a reader that checks the state against its scene itself:
+/// `micro-dpm bench --from` compares the bed's parameters; a `coupler
+/// table` checkpoint's hash also covers the table's time options, which the
+/// bench does not have). `decode` returns `Err(detail)` for a header it
+/// does not read.
+pub fn read_file_any_scene<T>(
     path: &Path,
+    decode: impl FnOnce(&Header, &[u8]) -> Result<T, String>,
 ) -> Result<Checkpoint<T>, CheckpointError> {
     let (header, rest, path) = read_file_parts(path, None)?;
-    let state = postcard::from_bytes(&rest).map_err(|e| CheckpointError::Format {
-        path,
-        detail: e.to_string(),
-    })?;
+    let state =
+        decode(&header, &rest).map_err(|detail| CheckpointError::Mismatch { path, detail })?;
     Ok(Checkpoint { header, state })
+}
+
+/// Decodes a state's bytes as `T` (for [`read_file_any_scene`]).
+pub fn decode_state<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
+    postcard::from_bytes(bytes).map_err(|e| format!("the state does not decode: {e}"))
 }
 
 /// The complete boundaries under `checkpoints`, oldest first.

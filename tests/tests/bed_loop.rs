@@ -239,10 +239,11 @@ fn a_3d_bed_scene_runs_through_the_coupled_loop() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `micro-dpm snapshot` writes one PNG front view per requested time, at
-/// the requested resolution, with particles drawn on the background.
+/// `micro-dpm snapshot` writes one PNG picture per requested time: the
+/// front view at the requested resolution framed in ink, with particles
+/// drawn on the panel's background, the depth view beside it and a legend.
 #[test]
-fn snapshot_writes_png_front_views() {
+fn snapshot_writes_png_pictures() {
     let dir = scratch("snapshots");
     let out = run(Command::new(bin("micro-dpm"))
         .arg("snapshot")
@@ -252,17 +253,46 @@ fn snapshot_writes_png_front_views() {
     let listed = String::from_utf8_lossy(&out.stdout);
     let files: Vec<&str> = listed.lines().collect();
     assert_eq!(files.len(), 2, "{listed}");
+    const PANEL: [u8; 3] = [236, 236, 236];
     for f in files {
         let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(f).unwrap()));
         let mut reader = decoder.read_info().unwrap();
         let mut buf = vec![0; reader.output_buffer_size().unwrap()];
         let info = reader.next_frame(&mut buf).unwrap();
-        // 3 cm × 9 cm at 4 px/mm
-        assert_eq!((info.width, info.height), (120, 360), "{f}");
-        let lit = buf.chunks(3).filter(|p| p != &[24, 24, 24]).count();
-        let share = lit as f64 / (120.0 * 360.0);
+        let px = |x: u32, y: u32| -> [u8; 3] {
+            let at = ((y * info.width + x) * 3) as usize;
+            [buf[at], buf[at + 1], buf[at + 2]]
+        };
+        // the front panel: its frame's top is the first row of 100 ink
+        // pixels (no text has one); 3 cm × 9 cm at 4 px/mm inside
+        let ink = |c: [u8; 3]| c.iter().all(|&v| v < 40);
+        let top = 1
+            + (0..info.height)
+                .find(|&y| (20..120).all(|x| ink(px(x, y))))
+                .expect("a front panel's frame");
+        let left = 1
+            + (0..40)
+                .rev()
+                .find(|&x| ink(px(x, top + 5)))
+                .expect("its left edge");
+        assert_eq!(px(left, top + 5), PANEL, "{f}: the panel's background");
+        assert!(
+            ink(px(left - 1, top + 10)) && ink(px(left + 120, top + 10)),
+            "{f}: frame"
+        );
+        assert!(
+            ink(px(left + 10, top + 360)) && !ink(px(left + 10, top + 359)),
+            "{f}: 360 px tall"
+        );
         // 1500 spheres in the lowest third: a sizeable, not a full, share
+        let lit = (left..left + 120)
+            .flat_map(|x| (top..top + 360).map(move |y| (x, y)))
+            .filter(|&(x, y)| px(x, y) != PANEL)
+            .count();
+        let share = lit as f64 / (120.0 * 360.0);
         assert!((0.05..0.6).contains(&share), "{f}: {share}");
+        // and more beside it: the depth panel and the legend
+        assert!(info.width > 2 * 120 + 100, "{f}: {} px wide", info.width);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

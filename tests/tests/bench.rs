@@ -199,7 +199,8 @@ fn the_work_precision_study_reports_every_run_with_its_moments() {
 /// collisions over 0.1 s are the run's own in its last window (the same
 /// bed at the same time; the bench does not aggregate, the run does at
 /// p = 0.01). A scene that is not the checkpoint's is
-/// refused, naming the fix.
+/// refused, naming the fix. `snapshot --from` draws from the same
+/// checkpoint.
 #[test]
 fn a_bench_from_a_checkpoint_times_the_developed_bed() {
     use schemas::messages::StatsWindow;
@@ -270,6 +271,33 @@ fn a_bench_from_a_checkpoint_times_the_developed_bed() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("the checkpoint's bed is not the one") && err.contains("scene.toml"),
+        "{err}"
+    );
+    // `snapshot --from` draws the same bed at its checkpoint's time and
+    // refuses a time before it, naming the flag
+    let snapshot_from = |at: &str| {
+        Command::new(bin("micro-dpm"))
+            .arg("snapshot")
+            .arg(out.join("scene.toml"))
+            .arg("--from")
+            .arg(&out)
+            .args(["--at", at, "--out"])
+            .arg(dir.join("pictures"))
+            .output()
+            .unwrap()
+    };
+    let o = snapshot_from("0.5,0.55");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let listed = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        listed.contains("bed-t000.500s.png") && listed.contains("bed-t000.550s.png"),
+        "{listed}"
+    );
+    let o = snapshot_from("0.3");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--at 0.3") && err.contains("before the checkpoint's bed (t = 0.5 s)"),
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);

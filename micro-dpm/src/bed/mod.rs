@@ -8,7 +8,7 @@
 //! * [`gas`]: the gas on a staggered grid (2D or 3D), pressure correction; [`pressure_solve`]: its MIC(0)-CG.
 //! * [`drag`]: the drag closures; [`coupling`]: porosity, gas at a particle, drag back to the grid.
 //! * [`placement`]: the initial positions.
-//! * [`phase_times`], [`progress`]: wall time per phase, the progress bar; [`snapshot_image`]: front views as PNG.
+//! * [`phase_times`], [`progress`]: wall time per phase, the progress bar; [`snapshot_image`]: pictures of the bed (front view, solids fraction through the depth, legend).
 
 pub mod coupling;
 pub mod drag;

@@ -4,7 +4,6 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use micro_dpm::Micro;
 use micro_dpm::bed::{Bed, BedParams};
 use schemas::scene::SceneSource;
 
@@ -42,65 +41,6 @@ impl Counts {
     }
 }
 
-/// The scene's bed: placed afresh, or read from `from`.
-fn start(source: &SceneSource, params: BedParams, from: Option<&Path>) -> Result<Bed> {
-    let Some(from) = from else {
-        return Bed::new(params).context("setting up the bed");
-    };
-    let bed = read_bed(from)?;
-    if bed.params != params {
-        bail!(
-            "{}: the checkpoint's bed is not the one {} sets up (another scene, or the scene was edited); give the scene the run was made with (a run folder's scene.toml)",
-            from.display(),
-            source.display_name()
-        );
-    }
-    Ok(bed)
-}
-
-/// The bed of a checkpoint: a live run's micro-dpm checkpoint (its
-/// folders, or micro.ckpt) or a `coupler table` scene's.
-fn read_bed(from: &Path) -> Result<Bed> {
-    use schemas::checkpoint::{self, CheckpointError};
-    let file = if from.is_dir() {
-        let (_, boundary) = checkpoint::resolve(from)?;
-        boundary.join(checkpoint::file_name(schemas::topics::Process::Micro))
-    } else {
-        from.to_owned()
-    };
-    /// A table scene's state starts with its micro side (postcard reads
-    /// fields in order and leaves the rest).
-    #[derive(serde::Deserialize)]
-    struct TableScene {
-        micro: Micro,
-    }
-    let header = checkpoint::read_file_header(&file)?;
-    let micro = match header.process.as_str() {
-        "micro-dpm" => checkpoint::read_file_any_scene::<Micro>(&file)?.state,
-        "coupler table" => {
-            checkpoint::read_file_any_scene::<TableScene>(&file)?
-                .state
-                .micro
-        }
-        other => {
-            return Err(CheckpointError::Mismatch {
-                path: file,
-                detail: format!(
-                    "a checkpoint of {other}, not of a bed; give micro-dpm's (micro.ckpt) or a `coupler table` scene's"
-                ),
-            }
-            .into());
-        }
-    };
-    match micro {
-        Micro::Bed(bed) => Ok(*bed),
-        Micro::WellMixed(_) => bail!(
-            "{}: a checkpoint of a well-mixed scene; `micro-dpm bench` times beds",
-            file.display()
-        ),
-    }
-}
-
 pub fn bench(scene: &Path, from: Option<&Path>, until: Until, json: bool) -> Result<()> {
     let source = SceneSource::load(Some(scene))?;
     let Some(params) = BedParams::from_scene(&source.scene) else {
@@ -110,7 +50,7 @@ pub fn bench(scene: &Path, from: Option<&Path>, until: Until, json: bool) -> Res
         );
     };
     let started = Instant::now();
-    let mut bed = start(&source, params, from)?;
+    let mut bed = super::bed_start::start(&source, params, from)?;
     let t_start = bed.time_s();
     let end_s = match until {
         Until::End(t) => t,

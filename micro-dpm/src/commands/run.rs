@@ -48,19 +48,27 @@ enum Command {
         #[arg(long, value_name = "PATH")]
         resume: Option<PathBuf>,
     },
-    /// Run a bed scene and write PNG front views of the bed at the given times.
+    /// Run a bed scene and write a PNG picture of the bed at each given
+    /// time: front view by class, solids fraction through the depth, legend,
+    /// scale bar and time (needs the chart font, as `coupler report`).
     Snapshot {
         /// A bed scene file (TOML): pseudo-3D or 3D.
         scene: PathBuf,
         /// Times, s, comma separated (e.g. 0,3,6,9,12,15).
         #[arg(long, value_delimiter = ',', required = true)]
         at: Vec<f64>,
+        /// Start from a checkpoint of this scene's bed instead of the
+        /// packed start (as `bench --from`): a run folder, its checkpoints
+        /// folder, a boundary, or a checkpoint file.
+        #[arg(long, value_name = "CHECKPOINT")]
+        from: Option<PathBuf>,
         /// Output folder of the PNG files.
         #[arg(long, default_value = "runs/snapshots")]
         out: PathBuf,
-        /// Image resolution, pixels per millimetre.
-        #[arg(long, default_value_t = 4.0)]
-        px_per_mm: f64,
+        /// Image resolution, pixels per millimetre (default: the bed at
+        /// least 720 px tall, at least 4 px/mm).
+        #[arg(long)]
+        px_per_mm: Option<f64>,
     },
     /// Write the study's scene files (pseudo-3D and 3D beds, and their
     /// variants) into DIR; or, with --list, list the scenes of a folder.
@@ -124,11 +132,14 @@ pub fn main() -> Result<ExitCode> {
         }
         Command::Snapshot {
             scene,
+            from,
             at,
             out,
             px_per_mm,
         } => {
-            for path in crate::commands::snapshot::snapshot(&scene, &at, &out, px_per_mm)? {
+            for path in
+                crate::commands::snapshot::snapshot(&scene, from.as_deref(), &at, &out, px_per_mm)?
+            {
                 println!("{}", path.display());
             }
             Ok(ExitCode::SUCCESS)
