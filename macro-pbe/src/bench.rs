@@ -9,6 +9,7 @@ use macro_pbe::kernels::Shape;
 use macro_pbe::problems::{Outcome, Problem, on_grid, reference, relative_l1, solve_at};
 use macro_pbe::scheme::Method;
 use macro_pbe::solver::{PbeSolver, Rate, SolverConfig};
+use plotters::coord::combinators::{BindKeyPoints, IntoLogRange};
 use plotters::prelude::*;
 use schemas::messages::K0Model;
 use schemas::scene::GridChoice;
@@ -17,11 +18,11 @@ use serde_json::json;
 /// One run of the work-precision study, at one of its problem's two times.
 #[derive(Debug, Clone)]
 struct Run {
-    kernel: &'static str,
+    kernel: String,
     /// 0: about 50 % aggregated, 1: about 95 %.
     time: usize,
     t: f64,
-    method: &'static str,
+    method: String,
     /// The grid's ratio is 2^(1/q).
     q: u32,
     rtol: f64,
@@ -114,10 +115,10 @@ pub fn bench(json_only: bool, out_dir: &Path) -> Result<()> {
                             for (time, (line, wall_s, error)) in lines.into_iter().enumerate() {
                                 println!("{line}");
                                 runs.push(Run {
-                                    kernel: problem.name(),
+                                    kernel: problem.name().into(),
                                     time,
                                     t: times[time],
-                                    method: method.name(),
+                                    method: method.name().into(),
                                     q,
                                     rtol,
                                     error,
@@ -146,6 +147,73 @@ pub fn bench(json_only: bool, out_dir: &Path) -> Result<()> {
     if !json_only {
         eprintln!("macro-pbe: chart written to {}", chart.display());
     }
+    Ok(())
+}
+
+/// Draws the work-precision chart again from a study's JSON lines (the
+/// output of `macro-pbe bench --json`), without running it: the lines with
+/// an error and a wall time; the others (failures, the performance and
+/// birth-term lines) are passed over.
+pub fn redraw(jsonl: &Path, out_dir: &Path) -> Result<()> {
+    let text =
+        std::fs::read_to_string(jsonl).with_context(|| format!("reading {}", jsonl.display()))?;
+    let mut runs = Vec::new();
+    for (n, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let v: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{} line {}: not JSON", jsonl.display(), n + 1))?;
+        let (Some(error), Some(wall_s)) = (v["error"].as_f64(), v["wall_s"].as_f64()) else {
+            continue;
+        };
+        let field = |key: &str| {
+            v[key]
+                .clone()
+                .as_str()
+                .map(str::to_owned)
+                .or_else(|| v[key].as_f64().map(|x| x.to_string()))
+        };
+        let missing = |key: &str| {
+            anyhow::anyhow!(
+                "{} line {}: no `{key}`; give the output of `macro-pbe bench --json`",
+                jsonl.display(),
+                n + 1
+            )
+        };
+        let num = |key: &str| v[key].as_f64().ok_or_else(|| missing(key));
+        let ratio = num("ratio")?;
+        runs.push(Run {
+            kernel: field("kernel").ok_or_else(|| missing("kernel"))?,
+            time: match v["aggregated"].as_str() {
+                Some("50 %") => 0,
+                Some("95 %") => 1,
+                _ => return Err(missing("aggregated")),
+            },
+            t: num("t")?,
+            method: field("method").ok_or_else(|| missing("method"))?,
+            // the ratio is 2^(1/q)
+            q: (std::f64::consts::LN_2 / ratio.ln()).round() as u32,
+            rtol: num("rtol")?,
+            error,
+            wall_s,
+        });
+    }
+    if runs.is_empty() {
+        anyhow::bail!(
+            "{}: no work-precision runs (lines with `error` and `wall_s`)",
+            jsonl.display()
+        );
+    }
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let chart = out_dir.join("work-precision.svg");
+    draw(&runs, &chart)?;
+    eprintln!(
+        "macro-pbe: {} runs, chart written to {}",
+        runs.len(),
+        chart.display()
+    );
     Ok(())
 }
 
@@ -359,12 +427,12 @@ fn performance() -> Result<serde_json::Value> {
 }
 
 /// The decades that hold [lo, hi]: (10^floor(log lo), 10^ceil(log hi)).
-fn decades(lo: f64, hi: f64) -> (f64, f64, usize) {
+fn decades(lo: f64, hi: f64) -> (f64, f64) {
     let (a, b) = (
         lo.log10().floor(),
         hi.log10().ceil().max(lo.log10().floor() + 1.0),
     );
-    (10f64.powf(a), 10f64.powf(b), (b - a) as usize + 1)
+    (10f64.powf(a), 10f64.powf(b))
 }
 
 /// Marker size for a tolerance: larger for tighter.
@@ -428,8 +496,15 @@ fn draw(runs: &[Run], path: &Path) -> Result<()> {
         let (emin, emax) = sel.iter().fold((f64::MAX, 0f64), |(a, b), r| {
             (a.min(r.error), b.max(r.error))
         });
-        let (x0, x1, xn) = decades(wmin, wmax);
-        let (y0, y1, yn) = decades(emin, emax);
+        let (x0, x1) = decades(wmin, wmax);
+        let (y0, y1) = decades(emin, emax);
+        // labelled at 1, 2, 5 × 10^k, or at the powers of ten alone where
+        // those would crowd (over more than two decades or so)
+        let axis = |lo: f64, hi: f64| {
+            (lo..hi)
+                .log_scale()
+                .with_key_points(schemas::chart::log_ticks_at_most(lo, hi, 8))
+        };
         let mut chart = ChartBuilder::on(panel)
             .caption(
                 format!(
@@ -441,23 +516,14 @@ fn draw(runs: &[Run], path: &Path) -> Result<()> {
             .margin(12)
             .x_label_area_size(38)
             .y_label_area_size(60)
-            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?;
-        let decade = |v: &f64| {
-            let k = v.log10().round();
-            if (v.log10() - k).abs() < 1e-9 {
-                format!("1e{k}")
-            } else {
-                String::new()
-            }
-        };
+            .build_cartesian_2d(axis(x0, x1), axis(y0, y1))?;
+        let label = |v: &f64| schemas::chart::log_label(*v);
         chart
             .configure_mesh()
             .x_desc("wall time, median of 5 (s)")
             .y_desc("relative L1 error")
-            .x_labels(xn)
-            .y_labels(yn)
-            .x_label_formatter(&decade)
-            .y_label_formatter(&decade)
+            .x_label_formatter(&label)
+            .y_label_formatter(&label)
             .draw()?;
         for (method, color) in methods {
             let mine: Vec<&&Run> = sel.iter().filter(|r| r.method == method).collect();

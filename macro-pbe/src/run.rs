@@ -88,6 +88,10 @@ enum Command {
         /// Where the chart goes.
         #[arg(long, default_value = "runs/bench")]
         out: PathBuf,
+        /// Draw the chart again from a study's JSON lines (a saved
+        /// `bench --json` output) instead of running it.
+        #[arg(long, value_name = "JSONL")]
+        chart_from: Option<PathBuf>,
     },
 }
 
@@ -128,7 +132,15 @@ pub fn main() -> Result<ExitCode> {
             let ckpt = Checkpointer::open(Process::Macro, checkpoints, resume, &scene.text)?;
             schemas::signals::unless_interrupted(live(&scene, &run_id, ckpt, stop.clone()), &stop)
         }
-        Command::Bench { json, out } => {
+        Command::Bench {
+            chart_from: Some(jsonl),
+            out,
+            ..
+        } => {
+            crate::bench::redraw(&jsonl, &out)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { json, out, .. } => {
             crate::bench::bench(json, &out)?;
             Ok(ExitCode::SUCCESS)
         }

@@ -106,14 +106,15 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
 /// plus off it); and on every kernel and time cell average's error falls
 /// from the r = 2 grid to the r = 2^(1/4) one at the tightest tolerance;
 /// the exact discrete right-hand side by FFT equals the pair table's on
-/// every grid length timed.
+/// every grid length timed; `--chart-from` draws the same chart from the
+/// saved lines.
 #[test]
 fn the_work_precision_study_reports_every_run_with_its_moments() {
     let dir = common::scratch("macro-pbe-bench");
     let out = run(Command::new(bin("macro-pbe"))
         .args(["bench", "--json", "--out"])
         .arg(&dir));
-    let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+    let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout.clone())
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -189,7 +190,38 @@ fn the_work_precision_study_reports_every_run_with_its_moments() {
         // d = 14 and below x_(k+1) (fixed pivot) from d = 10
         assert!(pairs <= 14.0 * cells, "{b}");
     }
-    assert!(dir.join("work-precision.svg").exists());
+    let chart = std::fs::read_to_string(dir.join("work-precision.svg")).unwrap();
+    // drawn again from the saved lines: the same chart, whose narrow axes
+    // are labelled at 2 and 5 × 10^k as well as at the powers of ten
+    let jsonl = dir.join("work-precision.jsonl");
+    std::fs::write(&jsonl, &out.stdout).unwrap();
+    let again = dir.join("again");
+    run(Command::new(bin("macro-pbe"))
+        .args(["bench", "--chart-from"])
+        .arg(&jsonl)
+        .arg("--out")
+        .arg(&again));
+    let redrawn = std::fs::read_to_string(again.join("work-precision.svg")).unwrap();
+    assert_eq!(
+        redrawn, chart,
+        "the chart from the JSON lines is the run's own"
+    );
+    assert!(
+        chart.contains("\n2e-") && chart.contains("\n5e-"),
+        "1-2-5 labels"
+    );
+    // lines that are not a study's are refused, naming the file
+    std::fs::write(&jsonl, "{\"kernel\": \"sum\"}\n").unwrap();
+    let o = Command::new(bin("macro-pbe"))
+        .args(["bench", "--chart-from"])
+        .arg(&jsonl)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("work-precision.jsonl: no work-precision runs"),
+        "{err}"
+    );
 }
 
 /// `micro-dpm bench --from`: a bench that starts from a run's checkpoint

@@ -118,27 +118,9 @@ pub(crate) fn log_axis(
     hi: f64,
 ) -> plotters::coord::combinators::WithKeyPoints<plotters::coord::combinators::LogCoord<f64>> {
     use plotters::coord::combinators::{BindKeyPoints, IntoLogRange};
-    (lo..hi).log_scale().with_key_points(log_ticks(lo, hi))
-}
-
-/// The numbers 1, 2, 5 × 10^k that lie in `lo..=hi` (`lo` > 0).
-pub(crate) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
-    if !(lo > 0.0 && hi >= lo && hi.is_finite()) {
-        return Vec::new();
-    }
-    let mut ticks = Vec::new();
-    let mut decade = 10f64.powi(lo.log10().floor() as i32);
-    while decade <= hi {
-        for m in [1.0, 2.0, 5.0] {
-            let t = m * decade;
-            // tolerate the rounding of the power of ten
-            if t >= lo * (1.0 - 1e-12) && t <= hi * (1.0 + 1e-12) {
-                ticks.push(t);
-            }
-        }
-        decade *= 10.0;
-    }
-    ticks
+    (lo..hi)
+        .log_scale()
+        .with_key_points(schemas::chart::log_ticks(lo, hi))
 }
 
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -1079,20 +1061,5 @@ mod escape_tests {
             super::html_escape("<script>alert('x&y')</script>"),
             "&lt;script&gt;alert(&#39;x&amp;y&#39;)&lt;/script&gt;"
         );
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::log_ticks;
-
-    #[test]
-    fn log_ticks_label_a_range_within_one_decade() {
-        // the well-mixed policies chart: 1.1 s to 10.2 s of wall
-        assert_eq!(log_ticks(1.1, 10.2), vec![2.0, 5.0, 10.0]);
-        assert_eq!(log_ticks(900.0, 7000.0), vec![1000.0, 2000.0, 5000.0]);
-        assert_eq!(log_ticks(0.05, 2.0), vec![0.05, 0.1, 0.2, 0.5, 1.0, 2.0]);
-        assert!(log_ticks(3.0, 4.0).is_empty());
-        assert!(log_ticks(0.0, 4.0).is_empty());
     }
 }
