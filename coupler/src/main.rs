@@ -171,13 +171,14 @@ enum Command {
     /// its η compared with the reference; DIR/accuracy.json and accuracy.svg.
     Accuracy {
         /// The bed scene file (TOML) whose variants are timed.
-        scene: PathBuf,
+        #[arg(required_unless_present = "chart_from")]
+        scene: Option<PathBuf>,
         /// Output folder (accuracy.json, accuracy.svg).
         #[arg(long, default_value = "runs/accuracy")]
         out: PathBuf,
         /// End of the reference run, s.
-        #[arg(long)]
-        reference_end: f64,
+        #[arg(long, required_unless_present = "chart_from")]
+        reference_end: Option<f64>,
         /// End of the variants (unless one sets time.end_s), s; default the scene's.
         #[arg(long)]
         end: Option<f64>,
@@ -191,6 +192,10 @@ enum Command {
         /// key), e.g. "bed.flow_step_s=5e-5"; repeat for more.
         #[arg(long = "variant")]
         variants: Vec<String>,
+        /// Draw accuracy.svg again from an accuracy.json (into --out)
+        /// instead of running anything.
+        #[arg(long, value_name = "JSON", conflicts_with_all = ["scene", "variants"])]
+        chart_from: Option<PathBuf>,
     },
     /// What stopping the micro side early costs: each RUN's PBE against the
     /// DPM of FULL (the same scene under `micro_policy = "full"`) at chosen
@@ -385,6 +390,11 @@ fn run() -> Result<ExitCode> {
             }
         }
         Command::Accuracy {
+            chart_from: Some(json),
+            out,
+            ..
+        } => println!("{}", accuracy::redraw(&json, &out)?.display()),
+        Command::Accuracy {
             scene,
             out,
             reference_end,
@@ -392,12 +402,14 @@ fn run() -> Result<ExitCode> {
             statistics_from,
             window,
             variants,
+            chart_from: None,
         } => accuracy::accuracy(accuracy::AccuracyArgs {
-            scene,
+            // clap requires both without --chart-from
+            scene: scene.context("a scene")?,
             out,
             statistics_from_s: statistics_from,
             window_s: window,
-            reference_end_s: reference_end,
+            reference_end_s: reference_end.context("--reference-end")?,
             end_s: end,
             variants,
         })?,

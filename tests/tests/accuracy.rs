@@ -1,7 +1,8 @@
 //! `coupler accuracy` end to end: a reference run and variants of a bed
 //! scene, each compared with the reference; a variant that breaks (here a
 //! flow step the gas Courant check refuses) is reported in the JSON, and
-//! the others still run.
+//! the others still run; `--chart-from` draws the chart again from the
+//! JSON.
 
 use std::process::Command;
 
@@ -66,7 +67,24 @@ fn speed_against_accuracy_runs_variants_and_reports_failures() {
         "{failure}"
     );
     let svg = std::fs::read_to_string(dir.join("accuracy.svg")).unwrap();
+    // the key names every run whole, and the failure
     assert!(svg.contains("<svg") && svg.contains("bed.flow_step_s=5e-5"));
+    assert!(
+        svg.contains("bed.flow_step_s=4e-3: failed"),
+        "the failed run in the key"
+    );
+    // drawn again from the JSON: the same chart
+    let again = dir.join("again");
+    let out = run(Command::new(bin("coupler"))
+        .args(["accuracy", "--chart-from"])
+        .arg(dir.join("accuracy.json"))
+        .arg("--out")
+        .arg(&again));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("accuracy.svg"));
+    assert_eq!(
+        std::fs::read_to_string(again.join("accuracy.svg")).unwrap(),
+        svg
+    );
 }
 
 /// A base that ends where the reference ends is the reference run, not a

@@ -182,7 +182,11 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
     std::fs::write(&json, to_json(&points, &failed))
         .with_context(|| format!("writing {}", json.display()))?;
     let svg = args.out.join("accuracy.svg");
-    plot(&points, &svg)?;
+    plot(
+        &points.iter().map(Drawn::of).collect::<Vec<_>>(),
+        &failed,
+        &svg,
+    )?;
     println!("{}", json.display());
     println!("{}", svg.display());
     Ok(())
@@ -216,21 +220,134 @@ fn to_json(points: &[Point], failed: &[(String, String)]) -> String {
     serde_json::to_string_pretty(&rows).expect("plain values serialize")
 }
 
-fn plot(points: &[Point], path: &Path) -> Result<()> {
+/// What the chart draws of a run: from a [`Point`], or from a line of
+/// `accuracy.json` when the chart is drawn again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drawn {
+    pub label: String,
+    pub reference: bool,
+    pub wall_s: f64,
+    /// |η/η_ref − 1| and the interval's half-width over η, both as fractions.
+    pub difference: f64,
+    pub half_width: f64,
+}
+
+impl Drawn {
+    fn of(p: &Point) -> Drawn {
+        Drawn {
+            label: p.label.clone(),
+            reference: p.reference,
+            wall_s: p.row.wall_s,
+            difference: p.difference,
+            half_width: p.half_width,
+        }
+    }
+}
+
+/// The runs and failures of an `accuracy.json`.
+pub fn read_json(text: &str, path: &Path) -> Result<(Vec<Drawn>, Vec<(String, String)>)> {
+    let rows: Vec<serde_json::Value> = serde_json::from_str(text).with_context(|| {
+        format!(
+            "{}: not the JSON array `coupler accuracy` writes",
+            path.display()
+        )
+    })?;
+    let (mut drawn, mut failed) = (Vec::new(), Vec::new());
+    for (k, r) in rows.iter().enumerate() {
+        let missing = |key: &str| {
+            anyhow::anyhow!(
+                "{} entry {}: no `{key}`; give an accuracy.json written by `coupler accuracy`",
+                path.display(),
+                k + 1
+            )
+        };
+        let label = r["label"]
+            .as_str()
+            .ok_or_else(|| missing("label"))?
+            .to_owned();
+        if let Some(error) = r["error"].as_str() {
+            failed.push((label, error.to_owned()));
+            continue;
+        }
+        let num = |key: &str| r[key].as_f64().ok_or_else(|| missing(key));
+        drawn.push(Drawn {
+            label,
+            reference: r["reference"]
+                .as_bool()
+                .ok_or_else(|| missing("reference"))?,
+            wall_s: num("wall_s")?,
+            difference: num("relative_difference")?,
+            half_width: num("relative_half_width")?,
+        });
+    }
+    if drawn.is_empty() {
+        bail!("{}: no runs to draw", path.display());
+    }
+    Ok((drawn, failed))
+}
+
+/// Draws `accuracy.svg` again from an `accuracy.json`, into `out`.
+pub fn redraw(json: &Path, out: &Path) -> Result<PathBuf> {
+    let text =
+        std::fs::read_to_string(json).with_context(|| format!("reading {}", json.display()))?;
+    let (drawn, failed) = read_json(&text, json)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let svg = out.join("accuracy.svg");
+    plot(&drawn, &failed, &svg)?;
+    Ok(svg)
+}
+
+/// A key's text in lines of at most `width` characters, broken at spaces
+/// (a word longer than a line stays whole).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match lines.last_mut() {
+            Some(line) if line.chars().count() + 1 + word.chars().count() <= width => {
+                line.push(' ');
+                line.push_str(word);
+            }
+            _ => lines.push(word.to_owned()),
+        }
+    }
+    if lines.is_empty() {
+        lines.push(String::new());
+    }
+    lines
+}
+
+/// The run's mark in the chart and the key: R for the reference, then 1, 2, …
+fn marks(drawn: &[Drawn]) -> Vec<String> {
+    let mut n = 0;
+    drawn
+        .iter()
+        .map(|d| {
+            if d.reference {
+                "R".to_owned()
+            } else {
+                n += 1;
+                n.to_string()
+            }
+        })
+        .collect()
+}
+
+fn plot(drawn: &[Drawn], failed: &[(String, String)], path: &Path) -> Result<()> {
     crate::commands::report::font()?;
-    let root = SVGBackend::new(path, (720, 460)).into_drawing_area();
+    let root = SVGBackend::new(path, (1000, 480)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (wmin, wmax) = points.iter().fold((f64::INFINITY, 0.0f64), |a, p| {
-        (a.0.min(p.row.wall_s), a.1.max(p.row.wall_s))
+    let (left, key) = root.split_horizontally(660);
+    let (wmin, wmax) = drawn.iter().fold((f64::INFINITY, 0.0f64), |a, d| {
+        (a.0.min(d.wall_s), a.1.max(d.wall_s))
     });
     let wmin = (wmin * 0.7).max(1e-2);
-    let ymax = points
+    let ymax = drawn
         .iter()
-        .map(|p| 100.0 * p.difference.abs().max(p.half_width))
+        .map(|d| 100.0 * d.difference.abs().max(d.half_width))
         .fold(0.0, f64::max)
         * 1.15
         + 1e-3;
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(&left)
         .caption(
             "micro side: η's accuracy against wall time",
             ("sans-serif", 18),
@@ -239,7 +356,7 @@ fn plot(points: &[Point], path: &Path) -> Result<()> {
         .x_label_area_size(38)
         .y_label_area_size(55)
         .build_cartesian_2d(
-            crate::commands::report::log_axis(wmin, wmax * 4.0),
+            crate::commands::report::log_axis(wmin, wmax * 1.6),
             0.0..ymax,
         )?;
     chart
@@ -250,39 +367,76 @@ fn plot(points: &[Point], path: &Path) -> Result<()> {
         .draw()?;
     let blue = RGBColor(31, 119, 180);
     let red = RGBColor(214, 39, 40);
+    let grey = RGBColor(170, 170, 170);
+    // a run's two marks joined, so that they read as one run
+    chart.draw_series(drawn.iter().map(|d| {
+        PathElement::new(
+            vec![
+                (d.wall_s, 100.0 * d.difference.abs()),
+                (d.wall_s, 100.0 * d.half_width),
+            ],
+            grey.stroke_width(1),
+        )
+    }))?;
     chart
         .draw_series(
-            points
+            drawn
                 .iter()
-                .filter(|p| !p.reference)
-                .map(|p| Circle::new((p.row.wall_s, 100.0 * p.difference.abs()), 5, red.filled())),
+                .filter(|d| !d.reference)
+                .map(|d| Circle::new((d.wall_s, 100.0 * d.difference.abs()), 5, red.filled())),
         )?
         .label("|η/η_ref − 1|")
         .legend(move |(x, y)| Circle::new((x + 9, y), 5, red.filled()));
     chart
-        .draw_series(points.iter().map(|p| {
-            TriangleMarker::new(
-                (p.row.wall_s, 100.0 * p.half_width),
-                6,
-                blue.stroke_width(2),
-            )
+        .draw_series(drawn.iter().map(|d| {
+            TriangleMarker::new((d.wall_s, 100.0 * d.half_width), 6, blue.stroke_width(2))
         }))?
         .label("95 % batch-means half-width / η")
         .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 6, blue.stroke_width(2)));
-    chart.draw_series(points.iter().map(|p| {
-        // long edit lists are cut in the chart (the JSON has them whole)
-        let label = if p.label.chars().count() > 34 {
-            format!("{}…", p.label.chars().take(33).collect::<String>())
-        } else {
-            p.label.clone()
-        };
-        Text::new(
-            label,
-            (p.row.wall_s, 100.0 * p.difference.abs().max(p.half_width)),
-            ("sans-serif", 11),
-        )
+    let marks = marks(drawn);
+    chart.draw_series(drawn.iter().zip(&marks).map(|(d, mark)| {
+        // the mark beside the higher of the run's two points
+        let top = (d.wall_s, 100.0 * d.difference.abs().max(d.half_width));
+        EmptyElement::at(top)
+            + Text::new(
+                mark.clone(),
+                (8, -14),
+                ("sans-serif", 13).into_font().color(&BLACK),
+            )
     }))?;
     crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperRight)?;
+    // the key: each mark's run, whole
+    let font = ("sans-serif", 12).into_font();
+    let mut y = 44;
+    key.draw(&Text::new(
+        "runs (scene edits)",
+        (6, 20),
+        ("sans-serif", 14).into_font(),
+    ))?;
+    for (d, mark) in drawn.iter().zip(&marks) {
+        let what = if d.reference {
+            "the reference run (η_ref)".to_owned()
+        } else {
+            d.label.clone()
+        };
+        key.draw(&Text::new(format!("{mark}"), (6, y), font.clone()))?;
+        for line in wrap(&what, 44) {
+            key.draw(&Text::new(line, (28, y), font.clone()))?;
+            y += 16;
+        }
+        y += 3;
+    }
+    for (label, _) in failed {
+        key.draw(&Text::new("✗", (6, y), font.clone().color(&red)))?;
+        for line in wrap(
+            &format!("{label}: failed (its error is in accuracy.json)"),
+            44,
+        ) {
+            key.draw(&Text::new(line, (28, y), font.clone()))?;
+            y += 16;
+        }
+        y += 3;
+    }
     root.present()?;
     Ok(())
 }
@@ -310,5 +464,25 @@ mod tests {
         assert_eq!(doc["contact"]["restitution"].as_float(), Some(0.97));
         assert!(edit_scene(text, "bed.flow_step_s").is_err());
         assert!(edit_scene(text, "bed.flow_step_s.x=1").is_err());
+    }
+
+    #[test]
+    fn the_key_wraps_at_spaces_and_numbers_the_runs() {
+        assert_eq!(wrap("a bb ccc", 4), ["a bb", "ccc"]);
+        assert_eq!(
+            wrap("contact.model=soft-sphere contact.tc_s=", 20),
+            ["contact.model=soft-sphere", "contact.tc_s="]
+        );
+        let d = |label: &str, reference: bool| Drawn {
+            label: label.into(),
+            reference,
+            wall_s: 1.0,
+            difference: 0.0,
+            half_width: 0.1,
+        };
+        assert_eq!(
+            marks(&[d("reference", true), d("base", false), d("x=1", false)]),
+            ["R", "1", "2"]
+        );
     }
 }
