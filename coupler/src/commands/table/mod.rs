@@ -537,10 +537,13 @@ fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &P
     let bed_of = |r: &Row| beds.get(&r.scene).copied().unwrap_or("");
     let n0s: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(r), r.n0)).collect();
     let panels = n0s.len().max(1);
-    let root = SVGBackend::new(path, (420 * panels as u32, 400)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let areas = root.split_evenly((1, panels));
     let crits = criteria(rows);
+    let width = 420 * panels as u32;
+    let key_h = key_height(crits.len(), width);
+    let root = SVGBackend::new(path, (width, 400 + key_h)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (plots, key) = root.split_vertically(400);
+    let areas = plots.split_evenly((1, panels));
     for (area, (bed, n0)) in areas.iter().zip(&n0s) {
         let mine: Vec<&Row> = rows
             .iter()
@@ -575,15 +578,10 @@ fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &P
             }
             // a small offset per criterion keeps the bars apart
             let dx = (c as f64 - 0.5 * (crits.len() as f64 - 1.0)) * 0.12;
-            chart
-                .draw_series(LineSeries::new(
-                    pts.iter().map(|r| (r.classes as f64 + dx, r.eta_ml_per_s)),
-                    colour.stroke_width(2),
-                ))?
-                .label(crit.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
+            chart.draw_series(LineSeries::new(
+                pts.iter().map(|r| (r.classes as f64 + dx, r.eta_ml_per_s)),
+                colour.stroke_width(2),
+            ))?;
             chart.draw_series(pts.iter().map(|r| {
                 ErrorBar::new_vertical(
                     r.classes as f64 + dx,
@@ -595,24 +593,70 @@ fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &P
                 )
             }))?;
         }
-        crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
     }
+    draw_key(&key, &crits, Swatch::Line)?;
     root.present()?;
+    Ok(())
+}
+
+/// How a criterion is marked in the key: by its line (η against classes)
+/// or its point (η against volume).
+#[derive(Clone, Copy)]
+enum Swatch {
+    Line,
+    Point,
+}
+
+/// One key entry's width, px: a swatch and the longest criterion name.
+const KEY_ENTRY_PX: u32 = 210;
+
+/// The height of the key strip below a figure `width` px wide.
+fn key_height(entries: usize, width: u32) -> u32 {
+    let per_row = (width.saturating_sub(20) / KEY_ENTRY_PX).max(1) as usize;
+    16 + 20 * entries.div_ceil(per_row) as u32
+}
+
+/// The criteria's key, in a strip of its own below the panels so that it
+/// covers no data (inside a panel it hid the shifted series' points).
+fn draw_key(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    crits: &[String],
+    swatch: Swatch,
+) -> Result<()> {
+    let (width, _) = area.dim_in_pixel();
+    let per_row = (width.saturating_sub(20) / KEY_ENTRY_PX).max(1) as usize;
+    let font = ("sans-serif", 13).into_font();
+    for (c, crit) in crits.iter().enumerate() {
+        let colour = COLOURS[c % COLOURS.len()];
+        let x = 20 + (c % per_row) as i32 * KEY_ENTRY_PX as i32;
+        let y = 10 + (c / per_row) as i32 * 20;
+        match swatch {
+            Swatch::Line => area.draw(&PathElement::new(
+                vec![(x, y), (x + 22, y)],
+                colour.stroke_width(2),
+            ))?,
+            Swatch::Point => area.draw(&Circle::new((x + 11, y), 4, colour.filled()))?,
+        }
+        area.draw(&Text::new(crit.clone(), (x + 28, y - 7), font.clone()))?;
+    }
     Ok(())
 }
 
 /// η against the particles' total volume, coloured by criterion.
 fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
     crate::commands::report::font()?;
-    let root = SVGBackend::new(path, (560, 420)).into_drawing_area();
+    let crits = criteria(rows);
+    let key_h = key_height(crits.len(), 560);
+    let root = SVGBackend::new(path, (560, 420 + key_h)).into_drawing_area();
     root.fill(&WHITE)?;
+    let (plot, key) = root.split_vertically(420);
     let all: Vec<&Row> = rows.iter().collect();
     let (lo, hi) = eta_range(&all);
     let vmax = rows
         .iter()
         .map(|r| r.solids_volume_m3 * 1e6)
         .fold(0.0, f64::max);
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(&plot)
         .caption("η against the particles' total volume", ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(35)
@@ -624,24 +668,21 @@ fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
         .x_desc("total particle volume (cm³)")
         .y_desc("η (1/s)")
         .draw()?;
-    for (c, crit) in criteria(rows).iter().enumerate() {
+    for (c, crit) in crits.iter().enumerate() {
         let colour = COLOURS[c % COLOURS.len()];
         let pts: Vec<&Row> = rows.iter().filter(|r| &r.criterion == crit).collect();
-        chart
-            .draw_series(pts.iter().map(|r| {
-                ErrorBar::new_vertical(
-                    r.solids_volume_m3 * 1e6,
-                    r.eta_batch_lo,
-                    r.eta_ml_per_s,
-                    r.eta_batch_hi,
-                    colour.filled(),
-                    6,
-                )
-            }))?
-            .label(crit.clone())
-            .legend(move |(x, y)| Circle::new((x + 9, y), 4, colour.filled()));
+        chart.draw_series(pts.iter().map(|r| {
+            ErrorBar::new_vertical(
+                r.solids_volume_m3 * 1e6,
+                r.eta_batch_lo,
+                r.eta_ml_per_s,
+                r.eta_batch_hi,
+                colour.filled(),
+                6,
+            )
+        }))?;
     }
-    crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    draw_key(&key, &crits, Swatch::Point)?;
     root.present()?;
     Ok(())
 }
