@@ -122,3 +122,73 @@ fn the_eta_table_runs_fits_and_resumes() {
         csv
     );
 }
+
+/// Soft spheres against hard ones on the mini bed with the same contact
+/// parameters (the soft scene, and its twin with the spring and the substep
+/// removed: hard spheres with e = 0.98 and friction 0.09), from the same
+/// start, η over 0.2–0.3 s in 4 windows: both count the same collisions,
+/// within 1 % (measured 38 083 soft against 38 061 hard, η 205.75 against
+/// 205.66 1/s). The twins part only as the bed develops; a soft contact
+/// counted more than once (chatter) or missed would move the count by far
+/// more. README quotes these figures.
+#[test]
+fn soft_and_hard_spheres_count_the_same_collisions_on_the_mini_bed() {
+    let dir = scratch("table-soft-hard");
+    let soft = repo().join("scenes/pseudo3d-mini-soft-sphere.toml");
+    let text = std::fs::read_to_string(&soft).unwrap();
+    let hard_text: String = text
+        .lines()
+        .filter(|l| {
+            !(l.starts_with("model = \"soft-sphere\"")
+                || l.starts_with("spring_constant_n_per_m")
+                || l.starts_with("particle_step_s"))
+        })
+        .map(|l| {
+            if l.starts_with("name = ") {
+                "name = \"mini-hard-twin\"\n".to_owned()
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    assert!(!hard_text.contains("soft-sphere\""), "the twin is hard");
+    let hard = dir.join("mini-hard-twin.toml");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(&hard, hard_text).unwrap();
+    run(Command::new(bin("coupler"))
+        .arg("table")
+        .arg(&soft)
+        .arg(&hard)
+        .args([
+            "--statistics-from",
+            "0.2",
+            "--end",
+            "0.3",
+            "--window",
+            "0.025",
+            "--jobs",
+            "2",
+            "--out",
+        ])
+        .arg(&dir));
+    let csv = std::fs::read_to_string(dir.join("eta-table.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 3, "{csv}");
+    let (s, h) = (lines[1], lines[2]);
+    assert!(
+        s.starts_with("pseudo3d-mini-soft-sphere,") && h.starts_with("mini-hard-twin,"),
+        "{csv}"
+    );
+    for key in ["collisions", "eta_ml_per_s"] {
+        let (vs, vh) = (field(lines[0], s, key), field(lines[0], h, key));
+        eprintln!(
+            "{key}: soft {vs}, hard {vh} ({:+.3} %)",
+            100.0 * (vs / vh - 1.0)
+        );
+        assert!(
+            (vs / vh - 1.0).abs() < 0.01,
+            "{key}: soft {vs} against hard {vh}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -7,7 +7,8 @@
 //! Constant density. The pressure drop over these beds is ~10³ Pa against
 //! 1 atm, so the ideal-gas density varies by ΔP/p ≈ 1 % over the bed; drag
 //! depends on ρ_g only through the inertial (Re) terms, which makes the
-//! difference below 1 % of the drag (ARCHITECTURE.md: "gas model").
+//! difference below 1 % of the drag (tests/pressure_drop.rs runs the mini
+//! bed with a gas 1.5 % denser: drag and pressure drop +0.6 to +0.9 %).
 //!
 //! Grid: nx × ny × nz cells of dx × dy × dz; pressure and porosity at cell
 //! centres, u on the x faces ((nx+1) × ny × nz), v on the y faces
@@ -902,32 +903,6 @@ mod tests {
             msg.contains("worst cell i = 2, j = 0, k = 1, porosity 0.550"),
             "{msg}"
         );
-    }
-
-    /// The gas is modelled at constant density. The ideal-gas density over
-    /// a bed with a 1.5 kPa pressure drop is 1.5 % higher at the bottom; the
-    /// drag changes by less than that (ρ enters only through Re).
-    #[test]
-    fn the_ideal_gas_density_change_over_a_bed_moves_the_drag_below_one_and_a_half_percent() {
-        use crate::bed::drag::{GasProps, drag_per_slip};
-        use schemas::scene::DragChoice;
-        let p_atm = 101_325.0;
-        let rho_top = p_atm * 28.8e-3 / (8.314 * 298.0);
-        let rho_bottom = rho_top * (1.0 + 1500.0 / p_atm);
-        for (eps, slip, d) in [(0.42, 3.0, 1e-3), (0.6, 2.0, 2.5e-3), (0.9, 6.0, 1e-3)] {
-            for choice in [DragChoice::ErgunWenYu, DragChoice::Beetstra] {
-                let f = |rho: f64| {
-                    let g = GasProps {
-                        viscosity_pa_s: 1.82e-5,
-                        density_kg_m3: rho,
-                    };
-                    drag_per_slip(choice, &g, eps, slip, d, d)
-                };
-                let change = f(rho_bottom) / f(rho_top) - 1.0;
-                assert!(change.abs() < 0.015, "{choice:?} ε = {eps}: {change:e}");
-            }
-        }
-        assert!((rho_top - 1.18).abs() < 0.01, "{rho_top}");
     }
 
     #[test]

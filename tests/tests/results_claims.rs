@@ -1,0 +1,174 @@
+//! What docs/results says of its committed tables, held against the tables:
+//! a table made again (or edited) that no longer shows what the text says
+//! fails here, naming the claim. The figures are the text's, to the digit it
+//! prints them with.
+
+use std::collections::BTreeMap;
+
+mod common;
+use common::repo;
+
+/// The rows of a `coupler table` CSV, each a column → value map.
+fn table(path: &str) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(repo().join(path)).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), header.len(), "{path}: {l}");
+            header
+                .iter()
+                .zip(cells)
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn num(row: &BTreeMap<String, String>, key: &str) -> f64 {
+    row[key]
+        .parse()
+        .unwrap_or_else(|_| panic!("{key} = {:?}", row[key]))
+}
+
+/// `lo..=hi` printed with `digits` decimals, as the text prints it.
+fn printed_range(values: impl Iterator<Item = f64>, digits: usize) -> (String, String) {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    (format!("{lo:.digits$}"), format!("{hi:.digits$}"))
+}
+
+const CATALOGUE: &str = "docs/results/study/catalogue/eta-table.csv";
+const MAIN: [&str; 4] = [
+    "equal-length",
+    "equal-number",
+    "equal-surface",
+    "equal-volume",
+];
+
+/// docs/results/study/README.md, "The catalogue": 29 rows; η rises with
+/// the number of classes for every criterion at both N0, from 134–144 1/s
+/// at I = 5 to 175–237 at I = 15 (N0 = 5000) and from 222–267 to 374–576
+/// (N0 = 10000); the shifted-volume series goes from 143.7 to 200.9 1/s as
+/// the solids go from 7.9 to 18.3 cm³.
+#[test]
+fn the_catalogue_shows_eta_rising_with_the_classes() {
+    let rows = table(CATALOGUE);
+    assert_eq!(rows.len(), 29);
+    let eta = |n0: &str, classes: &str, crit: &str| {
+        let r = rows
+            .iter()
+            .find(|r| r["n0"] == n0 && r["classes"] == classes && r["criterion"] == crit)
+            .unwrap_or_else(|| panic!("no row N0 = {n0}, I = {classes}, {crit}"));
+        num(r, "eta_ml_per_s")
+    };
+    for n0 in ["5000", "10000"] {
+        for crit in MAIN {
+            let (a, b, c) = (eta(n0, "5", crit), eta(n0, "10", crit), eta(n0, "15", crit));
+            assert!(
+                a < b && b < c,
+                "N0 = {n0}, {crit}: η {a:.1}, {b:.1}, {c:.1} at I = 5, 10, 15"
+            );
+        }
+    }
+    for (n0, classes, lo, hi) in [
+        ("5000", "5", "134", "144"),
+        ("5000", "15", "175", "237"),
+        ("10000", "5", "222", "267"),
+        ("10000", "15", "374", "576"),
+    ] {
+        let printed = printed_range(MAIN.iter().map(|c| eta(n0, classes, c)), 0);
+        assert_eq!(printed, (lo.into(), hi.into()), "N0 = {n0}, I = {classes}");
+    }
+    let shifted: Vec<&BTreeMap<String, String>> = rows
+        .iter()
+        .filter(|r| r["criterion"].starts_with("equal-number-shift"))
+        .collect();
+    assert_eq!(shifted.len(), 5);
+    let first = shifted
+        .iter()
+        .find(|r| r["criterion"] == "equal-number-shift0")
+        .unwrap();
+    let last = shifted
+        .iter()
+        .find(|r| r["criterion"] == "equal-number-shift4")
+        .unwrap();
+    assert_eq!(format!("{:.1}", num(first, "eta_ml_per_s")), "143.7");
+    assert_eq!(format!("{:.1}", num(last, "eta_ml_per_s")), "200.9");
+    assert_eq!(
+        format!("{:.1}", 1e6 * num(first, "solids_volume_m3")),
+        "7.9"
+    );
+    assert_eq!(
+        format!("{:.1}", 1e6 * num(last, "solids_volume_m3")),
+        "18.3"
+    );
+}
+
+/// The same text on the intervals: the batch-means 95 % intervals are
+/// ±2.4–15 % of η and 43–640 times the Poisson intervals; least squares
+/// lies 0.5–23 % below the ML η, most for equal volume and equal surface.
+#[test]
+fn the_catalogue_intervals_are_what_the_text_says() {
+    let rows = table(CATALOGUE);
+    let half = |r: &BTreeMap<String, String>, lo: &str, hi: &str| 0.5 * (num(r, hi) - num(r, lo));
+    let relative = rows
+        .iter()
+        .map(|r| 100.0 * half(r, "eta_batch_lo", "eta_batch_hi") / num(r, "eta_ml_per_s"));
+    let (lo, hi) = printed_range(relative, 1);
+    assert_eq!(
+        (
+            lo.as_str(),
+            format!("{:.0}", hi.parse::<f64>().unwrap()).as_str()
+        ),
+        ("2.4", "15")
+    );
+    let over_poisson: Vec<f64> = rows
+        .iter()
+        .map(|r| half(r, "eta_batch_lo", "eta_batch_hi") / half(r, "eta_ml_lo", "eta_ml_hi"))
+        .collect();
+    // "43–640": the least to the unit, the most to two figures
+    let (lo, hi) = printed_range(over_poisson.iter().copied(), 0);
+    assert_eq!(
+        (
+            lo.as_str(),
+            (hi.parse::<f64>().unwrap() / 10.0).round() * 10.0
+        ),
+        ("43", 640.0)
+    );
+    let ls_below = |r: &BTreeMap<String, String>| {
+        100.0 * (1.0 - num(r, "eta_ls_per_s") / num(r, "eta_ml_per_s"))
+    };
+    let (lo, hi) = printed_range(rows.iter().map(ls_below), 1);
+    assert_eq!(
+        (
+            lo.as_str(),
+            format!("{:.0}", hi.parse::<f64>().unwrap()).as_str()
+        ),
+        ("0.5", "23")
+    );
+    // most for equal volume and equal surface: at every N0 and I their
+    // least squares lies further below than equal number's and length's
+    for n0 in ["5000", "10000"] {
+        for classes in ["5", "10", "15"] {
+            let of = |crit: &str| {
+                ls_below(
+                    rows.iter()
+                        .find(|r| {
+                            r["n0"] == n0 && r["classes"] == classes && r["criterion"] == crit
+                        })
+                        .unwrap(),
+                )
+            };
+            let (surface, volume) = (of("equal-surface"), of("equal-volume"));
+            let (number, length) = (of("equal-number"), of("equal-length"));
+            assert!(
+                surface.min(volume) > number.max(length),
+                "N0 = {n0}, I = {classes}: LS below ML by {volume:.1} % (volume), {surface:.1} % (surface), {length:.1} % (length), {number:.1} % (number)"
+            );
+        }
+    }
+}
