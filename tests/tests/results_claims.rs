@@ -172,3 +172,67 @@ fn the_catalogue_intervals_are_what_the_text_says() {
         }
     }
 }
+
+/// The markdown table under `heading` in docs/results/README.md: each
+/// cell `η [lo, hi]` (a criterion's row, a column per I = 5, 10, 15) is the
+/// CSV row's ML η to the printed decimal and its batch-means interval to
+/// the unit. Returns the cells checked.
+fn check_markdown_table(heading: &str, csv: &str, n0: &str) -> usize {
+    let text = std::fs::read_to_string(repo().join("docs/results/README.md")).unwrap();
+    let at = text
+        .find(heading)
+        .unwrap_or_else(|| panic!("no section {heading:?}"));
+    let rows = table(csv);
+    let mut checked = 0;
+    for line in text[at..]
+        .lines()
+        .skip_while(|l| !l.starts_with("| equal"))
+        .take_while(|l| l.starts_with('|'))
+    {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        let criterion = cells[1].replace(' ', "-");
+        for (cell, classes) in cells[2..5].iter().zip(["5", "10", "15"]) {
+            let Some((eta, interval)) = cell.split_once(" [") else {
+                continue; // "packed", "not run": said in the text
+            };
+            let (lo, hi) = interval.trim_end_matches(']').split_once(", ").unwrap();
+            let row = rows
+                .iter()
+                .find(|r| r["n0"] == n0 && r["classes"] == classes && r["criterion"] == criterion)
+                .unwrap_or_else(|| panic!("{csv}: no row for {criterion}, I = {classes}"));
+            let decimals = eta.split_once('.').map_or(0, |(_, d)| d.len());
+            let what = format!("{heading}: {criterion}, I = {classes}");
+            assert_eq!(
+                format!("{:.decimals$}", num(row, "eta_ml_per_s")),
+                eta,
+                "{what}"
+            );
+            assert_eq!(format!("{:.0}", num(row, "eta_batch_lo")), lo, "{what}");
+            assert_eq!(format!("{:.0}", num(row, "eta_batch_hi")), hi, "{what}");
+            checked += 1;
+        }
+    }
+    checked
+}
+
+/// docs/results/README.md's η tables of the pseudo-3D bed at N0 = 15000 and
+/// the 3D bed are their CSVs' rows.
+#[test]
+fn the_results_tables_are_their_csv_rows() {
+    assert_eq!(
+        check_markdown_table(
+            "## η table, pseudo-3D bed, N0 = 15000",
+            "docs/results/n15000/eta-table.csv",
+            "15000"
+        ),
+        10
+    );
+    assert_eq!(
+        check_markdown_table(
+            "## η table, 3D bed (gas in 3D, N0 = 15000)",
+            "docs/results/bed3d/eta-table.csv",
+            "15000"
+        ),
+        6
+    );
+}
