@@ -54,20 +54,34 @@ struct Buffers {
 /// The exponents the kernels use: 0, 1, ⅓, ⅔.
 const EXPONENTS: [f64; 4] = [0.0, 1.0, 1.0 / 3.0, 2.0 / 3.0];
 
+/// The birth and death terms of `shape` from its separable form
+/// ([`Shape::separable_terms`]), if every exponent is one of [`EXPONENTS`]
+/// (constant, sum, product, shear; Brownian's and Sastry's negative powers
+/// are not). The deaths take the terms as they are; the births merge each
+/// term with its mirror, c x^a y^b + c' x^b y^a → (c + c') x^a y^b, as the
+/// convolution of x^a N with x^b N is that of x^b N with x^a N.
+fn terms_of(shape: Shape) -> Option<(Vec<Term>, Vec<Term>)> {
+    let index = |p: f64| EXPONENTS.iter().position(|&e| (e - p).abs() < 1e-12);
+    let death: Vec<Term> = shape
+        .separable_terms()?
+        .into_iter()
+        .map(|(c, a, b)| Some((c, index(a)?, index(b)?)))
+        .collect::<Option<_>>()?;
+    let mut birth: Vec<Term> = Vec::new();
+    for &(c, a, b) in &death {
+        match birth.iter_mut().find(|t| (t.1, t.2) == (b, a)) {
+            Some(mirror) => mirror.0 += c,
+            None => birth.push((c, a, b)),
+        }
+    }
+    Some((birth, death))
+}
+
 impl FastBirth {
     /// The FFT right-hand side for `shape` on the uniform grid of `cells`
     /// pivots k·V0, if the kernel is separable.
     pub(crate) fn new(shape: Shape, cells: usize, v0_m3: f64) -> Option<Self> {
-        let (birth, death): (Vec<Term>, Vec<Term>) = match shape {
-            Shape::Constant => (vec![(1.0, 0, 0)], vec![(1.0, 0, 0)]),
-            Shape::Sum => (vec![(2.0, 1, 0)], vec![(1.0, 1, 0), (1.0, 0, 1)]),
-            Shape::Product => (vec![(1.0, 1, 1)], vec![(1.0, 1, 1)]),
-            Shape::Shear => (
-                vec![(2.0, 1, 0), (6.0, 3, 2)],
-                vec![(1.0, 1, 0), (3.0, 3, 2), (3.0, 2, 3), (1.0, 0, 1)],
-            ),
-            _ => return None,
-        };
+        let (birth, death) = terms_of(shape)?;
         let len = (2 * cells).next_power_of_two();
         let mut planner = RealFftPlanner::<f64>::new();
         let forward = planner.plan_fft_forward(len);
@@ -249,6 +263,37 @@ impl std::fmt::Debug for FastBirth {
 
 #[cfg(test)]
 mod tests {
+    /// The terms from the separable forms are the hand-written ones the
+    /// FFT right-hand side began with (births merged with their mirrors).
+    #[test]
+    fn the_terms_come_from_the_separable_forms() {
+        use super::terms_of;
+        let sorted = |mut v: Vec<(f64, usize, usize)>| {
+            v.sort_by(|a, b| (a.1, a.2).cmp(&(b.1, b.2)));
+            v
+        };
+        for (shape, birth, death) in [
+            (Shape::Constant, vec![(1.0, 0, 0)], vec![(1.0, 0, 0)]),
+            (
+                Shape::Sum,
+                vec![(2.0, 1, 0)],
+                vec![(1.0, 1, 0), (1.0, 0, 1)],
+            ),
+            (Shape::Product, vec![(1.0, 1, 1)], vec![(1.0, 1, 1)]),
+            (
+                Shape::Shear,
+                vec![(2.0, 1, 0), (6.0, 3, 2)],
+                vec![(1.0, 1, 0), (3.0, 3, 2), (3.0, 2, 3), (1.0, 0, 1)],
+            ),
+        ] {
+            let (b, d) = terms_of(shape).unwrap();
+            assert_eq!(b, birth, "{shape:?}");
+            assert_eq!(sorted(d), sorted(death), "{shape:?}");
+        }
+        assert!(terms_of(Shape::Brownian).is_none() && terms_of(Shape::Sastry).is_none());
+        assert!(terms_of(Shape::Eke).is_none());
+    }
+
     use crate::grid::Grid;
     use crate::kernels::Shape;
     use crate::scheme::{Method, Scheme};
