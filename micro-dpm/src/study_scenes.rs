@@ -68,10 +68,15 @@ struct Run<'a> {
     /// `contact.wall`: the particle–particle parameters (the study's
     /// §3.4.1) or elastic, specular walls (its §3.1), a named variant.
     walls: &'static str,
-    /// The TC model and freezing (not in the study: they keep hard spheres
-    /// out of an inelastic collapse); off in a named variant.
-    remedies: bool,
+    /// The TC model's contact duration `contact.tc_s`, with freezing (not
+    /// in the study: they keep hard spheres out of an inelastic collapse):
+    /// [`TC_S`] in the scenes, other values and 0 (no remedies, no
+    /// freezing) in named variants.
+    tc_s: f64,
 }
+
+/// The scenes' TC contact duration, s.
+const TC_S: f64 = 1.0e-5;
 
 /// The study's drag.
 const BEETSTRA: &str = "beetstra";
@@ -195,15 +200,25 @@ method = \"exact-discrete\"
                 r.walls, r.walls
             )
         },
-        remedies = if r.remedies {
+        remedies = if r.tc_s == TC_S {
             "# the TC model keeps dense, dissipative regions from an inelastic collapse;
 # freezing keeps a jammed packing from colliding without end in one step
 tc_s = 1.0e-5
 freeze_after_collisions = 50"
+                .to_owned()
+        } else if r.tc_s > 0.0 {
+            format!(
+                "# the TC model with a contact duration of {:.0e} s in place of the scenes' 1e-5 s;
+# freezing as in the scenes
+tc_s = {:.1e}
+freeze_after_collisions = 50",
+                r.tc_s, r.tc_s
+            )
         } else {
             "# no TC model and no freezing (neither is in the study)
 tc_s = 0.0
 freeze_after_collisions = 0"
+                .to_owned()
         },
     )
 }
@@ -247,7 +262,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             bed: Geometry::Pseudo3d,
             drag: BEETSTRA,
             walls: "particle",
-            remedies: true,
+            tc_s: TC_S,
         });
     }
     // the other contact parameter set, on one start
@@ -265,7 +280,7 @@ pub fn scene_files() -> Vec<(String, String)> {
         bed: Geometry::Pseudo3d,
         drag: BEETSTRA,
         walls: "particle",
-        remedies: true,
+        tc_s: TC_S,
     });
     // the drag the scenes used before (Ergun below ε = 0.8, Wen & Yu above)
     runs.push(Run {
@@ -281,22 +296,35 @@ pub fn scene_files() -> Vec<(String, String)> {
         bed: Geometry::Pseudo3d,
         drag: "ergun-wen-yu",
         walls: "particle",
-        remedies: true,
+        tc_s: TC_S,
     });
     // the study's §3.1 walls (elastic, specular), and the scene without the
     // collapse remedies, each against the base scene
-    for (suffix, walls, remedies, what) in [
+    for (suffix, walls, tc_s, what) in [
         (
             "elastic-walls",
             "elastic",
-            true,
+            TC_S,
             "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)",
         ),
         (
             "no-remedies",
             "particle",
-            false,
+            0.0,
             "without the TC model and freezing (neither is in the study)",
+        ),
+        // does η move with the remedy's parameter? a decade either side
+        (
+            "tc1e-4",
+            "particle",
+            1.0e-4,
+            "with the TC model's contact duration ten times the scenes' (1e-4 s)",
+        ),
+        (
+            "tc1e-6",
+            "particle",
+            1.0e-6,
+            "with the TC model's contact duration a tenth of the scenes' (1e-6 s)",
         ),
     ] {
         runs.push(Run {
@@ -314,7 +342,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             bed: Geometry::Pseudo3d,
             drag: BEETSTRA,
             walls,
-            remedies,
+            tc_s,
         });
     }
     // shifted-volume series: classes s+1..s+5, equal number, N0 = 5000
@@ -338,7 +366,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             bed: Geometry::Pseudo3d,
             drag: BEETSTRA,
             walls: "particle",
-            remedies: true,
+            tc_s: TC_S,
         });
     }
     // the log-normal start over 14 classes
@@ -355,7 +383,7 @@ pub fn scene_files() -> Vec<(String, String)> {
         bed: Geometry::Pseudo3d,
         drag: BEETSTRA,
         walls: "particle",
-        remedies: true,
+        tc_s: TC_S,
     });
     // aggregation runs: from 3 s to 30 s, p = 0.001
     for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
@@ -384,7 +412,7 @@ pub fn scene_files() -> Vec<(String, String)> {
                 bed: Geometry::Bed3d,
                 drag: BEETSTRA,
                 walls: "particle",
-                remedies: true,
+                tc_s: TC_S,
             });
         }
         if matches!(criterion, "equal-number" | "equal-volume") {
@@ -404,7 +432,7 @@ pub fn scene_files() -> Vec<(String, String)> {
         bed: Geometry::Bed3dAppendix,
         drag: BEETSTRA,
         walls: "particle",
-        remedies: true,
+        tc_s: TC_S,
     });
     runs.iter()
         .map(|r| (format!("{}.toml", r.name), render(r)))
@@ -438,7 +466,7 @@ fn aggregation_run(bed: Geometry, criterion: &'static str, k: u32) -> Run<'stati
         bed,
         drag: BEETSTRA,
         walls: "particle",
-        remedies: true,
+        tc_s: TC_S,
     }
 }
 
