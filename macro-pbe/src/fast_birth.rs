@@ -269,7 +269,7 @@ mod tests {
     fn the_terms_come_from_the_separable_forms() {
         use super::terms_of;
         let sorted = |mut v: Vec<(f64, usize, usize)>| {
-            v.sort_by(|a, b| (a.1, a.2).cmp(&(b.1, b.2)));
+            v.sort_by_key(|t| (t.1, t.2));
             v
         };
         for (shape, birth, death) in [

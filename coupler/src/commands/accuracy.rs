@@ -244,8 +244,11 @@ impl Drawn {
     }
 }
 
+/// A failed run: its label and its error.
+pub type Failure = (String, String);
+
 /// The runs and failures of an `accuracy.json`.
-pub fn read_json(text: &str, path: &Path) -> Result<(Vec<Drawn>, Vec<(String, String)>)> {
+pub fn read_json(text: &str, path: &Path) -> Result<(Vec<Drawn>, Vec<Failure>)> {
     let rows: Vec<serde_json::Value> = serde_json::from_str(text).with_context(|| {
         format!(
             "{}: not the JSON array `coupler accuracy` writes",
@@ -419,7 +422,7 @@ fn plot(drawn: &[Drawn], failed: &[(String, String)], path: &Path) -> Result<()>
         } else {
             d.label.clone()
         };
-        key.draw(&Text::new(format!("{mark}"), (6, y), font.clone()))?;
+        key.draw(&Text::new(mark.clone(), (6, y), font.clone()))?;
         for line in wrap(&what, 44) {
             key.draw(&Text::new(line, (28, y), font.clone()))?;
             y += 16;
