@@ -55,11 +55,14 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let dir = scratch("bed");
     let scene_path = repo().join("scenes/pseudo3d-mini.toml");
     let scene = Scene::from_file(&scene_path).unwrap();
-    live(
+    let out = live(
         &scene_path,
         &dir,
         &format!("e2e-bed-{}", std::process::id()),
     );
+    // a fluidized bed: binary collisions, no warning
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("enduring contacts"), "{stderr}");
     let mcap = dir.join("run.mcap");
 
     let py = run(Command::new("python3")
@@ -294,5 +297,69 @@ fn snapshot_writes_png_pictures() {
         // and more beside it: the depth panel and the legend
         assert!(info.width > 2 * 120 + 100, "{f}: {} px wide", info.width);
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A bed in enduring contacts is said to be one: the mini bed at 0.3 m/s,
+/// far below its minimum fluidization, a packing that chatters (~15
+/// collisions per particle per flow step; a fluidized bed counts ~0.2).
+/// The live run warns on stderr and in the recording's log at its first
+/// window, and the report says it beside η, naming the fix.
+#[test]
+fn a_packed_bed_is_warned_of_as_enduring_contacts() {
+    let dir = scratch("bed-packed");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(repo().join("scenes/pseudo3d-mini.toml")).unwrap();
+    let edited: String = text
+        .lines()
+        .map(|l| match l.split(" = ").next() {
+            Some("inflow_m_s") => "inflow_m_s = 0.3".to_owned(),
+            Some("end_s") => "end_s = 0.13".to_owned(),
+            Some("window_s") => "window_s = 0.01".to_owned(),
+            Some("statistics_from_s") => "statistics_from_s = 0.1".to_owned(),
+            Some("aggregation_from_s") => "aggregation_from_s = 0.1".to_owned(),
+            _ => l.to_owned(),
+        })
+        .map(|l| l + "\n")
+        .collect();
+    let scene = dir.join("mini-packed.toml");
+    std::fs::write(&scene, edited).unwrap();
+    let run_dir = dir.join("run");
+    let out = live(
+        &scene,
+        &run_dir,
+        &format!("e2e-bed-packed-{}", std::process::id()),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("warning: window 0")
+            && stderr.contains("collisions per particle per flow step")
+            && stderr.contains("soft-sphere"),
+        "{stderr}"
+    );
+    assert_eq!(
+        stderr.matches("enduring contacts").count(),
+        1,
+        "warned once: {stderr}"
+    );
+    let rec = Recording::open(&run_dir.join("run.mcap")).unwrap();
+    let logs: Vec<schemas::foxglove::Log> = rec.payloads(schemas::topics::LOG).unwrap();
+    assert!(
+        logs.iter()
+            .any(|l| l.level == schemas::foxglove::WARNING
+                && l.message.contains("enduring contacts")),
+        "{logs:?}"
+    );
+    let o = run(Command::new(bin("coupler"))
+        .arg("report")
+        .arg(&run_dir)
+        .arg("--out")
+        .arg(dir.join("report")));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("coupler report: warning:"));
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    assert!(
+        html.contains("warning: enduring contacts"),
+        "the report's summary"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

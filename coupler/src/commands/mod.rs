@@ -3,6 +3,7 @@
 
 pub mod accuracy;
 pub mod bench;
+pub mod enduring_contacts;
 pub mod info;
 pub mod live;
 pub mod out_dir;

@@ -25,6 +25,8 @@ struct Data {
     /// What the well-mixed scene sets (the truth its measurements are
     /// held against), from the recording's scene attachment.
     truth: Option<schemas::scene::WellMixed>,
+    /// A bed scene's flow step, s (for its collisions per particle per step).
+    flow_step_s: Option<f64>,
     /// Times at which the distributions figure also shows micro and macro, s.
     at: Vec<f64>,
 }
@@ -37,18 +39,28 @@ fn load(path: &Path) -> Result<Data> {
         .next()
         .with_context(|| format!("{}: no run description (/micro/run)", path.display()))?
         .1;
+    let scene = rec.scene().and_then(Result::ok);
     Ok(Data {
         run,
         stats: rec.payloads(STATS)?,
         kernels: rec.payloads(KERNEL)?,
         psd: rec.payloads(PSD)?,
         summary: rec.metadata.get("summary").cloned().unwrap_or_default(),
-        truth: rec
-            .scene()
-            .and_then(Result::ok)
-            .and_then(|scene| scene.well_mixed),
+        flow_step_s: scene
+            .as_ref()
+            .and_then(|s| s.bed.as_ref())
+            .map(|b| b.flow_step_s),
+        truth: scene.and_then(|scene| scene.well_mixed),
         at: Vec::new(),
     })
+}
+
+/// A bed whose collisions are enduring contacts, when it is one: its η is
+/// not a shear collision rate ([`crate::commands::enduring_contacts`]).
+fn enduring_contacts(d: &Data) -> Option<String> {
+    use crate::commands::enduring_contacts::{ENDURING_CONTACTS, per_particle_step, warning};
+    let rate = per_particle_step(&d.stats, d.flow_step_s?)?;
+    (rate > ENDURING_CONTACTS).then(|| warning(rate))
 }
 
 /// The merge attempts refused for lack of room, when there were any: why a
@@ -692,6 +704,10 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
     }
     font()?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let enduring = enduring_contacts(&d);
+    if let Some(w) = &enduring {
+        eprintln!("coupler report: warning: {w}");
+    }
     type Figure = fn(&Data, &Plot) -> Result<()>;
     let figures: [(&str, &str, (u32, u32), Figure); 6] = [
         (
@@ -749,7 +765,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}{}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{} ({:?}), 95 % [{:.3e}, {:.3e}]</td></tr>\
-<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}</table>",
+<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}</table>",
             k.eta_per_s,
             k.eta_ci95.lo,
             k.eta_ci95.hi,
@@ -773,6 +789,10 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             k.collisions,
             k.aggregations,
             refusals_row(&d),
+            enduring.as_ref().map_or(String::new(), |w| format!(
+                "<tr><th>warning: enduring contacts</th><td>{}</td></tr>",
+                html_escape(w)
+            )),
             d.truth.as_ref().map_or(String::new(), |t| format!(
                 "<tr><th>set by the scene ([well_mixed])</th><td>η = {} 1/s (eta_true_per_s), \
                  K0 = p = {} (success_probability)</td></tr>",

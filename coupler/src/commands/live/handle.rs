@@ -40,6 +40,37 @@ pub(super) struct Outputs<'a> {
     pub(super) rec: &'a mut Recorder,
 }
 
+/// The first window of a bed that collides more than
+/// [`ENDURING_CONTACTS`](crate::commands::enduring_contacts::ENDURING_CONTACTS)
+/// times per particle per flow step is warned of, on stderr and in the
+/// recording's log: its η counts enduring contacts, not a shear rate.
+fn warn_of_enduring_contacts(
+    state: &mut RunState,
+    rec: &mut Recorder,
+    w: &schemas::messages::StatsWindow,
+    scene: &schemas::scene::Scene,
+) -> Result<()> {
+    use crate::commands::enduring_contacts::{ENDURING_CONTACTS, per_particle_step, warning};
+    let Some(dt_s) = scene.bed.as_ref().map(|b| b.flow_step_s) else {
+        return Ok(());
+    };
+    match per_particle_step(std::slice::from_ref(w), dt_s) {
+        Some(rate) if rate > ENDURING_CONTACTS && !state.warned_enduring => {
+            state.warned_enduring = true;
+            let text = format!(
+                "window {} ({}–{} s): {}",
+                w.window,
+                w.t0_s,
+                w.t1_s,
+                warning(rate)
+            );
+            eprintln!("coupler: warning: {text}");
+            rec.log("coupler", schemas::foxglove::WARNING, &text)
+        }
+        _ => Ok(()),
+    }
+}
+
 pub(super) fn handle(
     topic: &str,
     sent: &Sent,
@@ -64,6 +95,7 @@ pub(super) fn handle(
             sent.header.log_time_ns,
             &schemas::foxglove::collision_grid(&w, sent.header.log_time_ns),
         )?;
+        warn_of_enduring_contacts(state, rec, &w, scene)?;
         let (update, _) = feeder.window(&w);
         state.last_estimates = Some(format!(
             "η = {:.4} 1/s (95 % [{:.4}, {:.4}]; least squares {:.4}), K0 = {:.4e} (95 % [{:.4e}, {:.4e}]) over {} collisions and {} aggregations",

@@ -32,6 +32,8 @@ pub(super) struct RunState {
     pub(super) expect_started: String,
     /// The last window's estimates, η and K0 with their intervals.
     pub(super) last_estimates: Option<String>,
+    /// Whether a window's enduring contacts have been warned of (once a run).
+    pub(super) warned_enduring: bool,
     /// `coupler.micro_policy = "until-converged"`: the test of each window.
     pub(super) convergence: Option<coupler::estimators::convergence::Convergence>,
     /// Verdicts made but not yet sent to the micro side: the window's end,

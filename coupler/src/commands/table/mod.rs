@@ -84,10 +84,7 @@ pub struct Row {
     pub wall_s: f64,
 }
 
-/// Collisions per particle per flow step above which a bed's contacts are
-/// enduring, not binary: a fluidized bed counts ~0.1 (800 per particle per
-/// second at δt = 1e-4 s), a packed one tens of times more.
-pub const ENDURING_CONTACTS: f64 = 1.0;
+pub use crate::commands::enduring_contacts::ENDURING_CONTACTS;
 
 const HEADER: &str = "scene,n0,classes,criterion,solids_volume_m3,statistics_from_s,end_s,windows,collisions,eta_ml_per_s,eta_ml_lo,eta_ml_hi,eta_batch_lo,eta_batch_hi,eta_ls_per_s,eta_ls_rel_err,mean_bed_height_m,wall_s";
 
@@ -471,8 +468,9 @@ pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result
             .map(|b| b.flow_step_s);
         match dt.map(|dt| r.collisions_per_particle_step(dt)) {
             Some(rate) if rate > ENDURING_CONTACTS => eprintln!(
-                "coupler table: warning: {}: {rate:.2} collisions per particle per flow step, the mark of enduring contacts (a packed, defluidized region) rather than binary collisions; its η counts that chatter, not a shear collision rate, and is left out of the figures. Hard spheres fail there: run it with soft spheres (`contact.model = \"soft-sphere\"`).",
-                r.scene
+                "coupler table: warning: {}: {}; the row is left out of the figures.",
+                r.scene,
+                crate::commands::enduring_contacts::warning(rate)
             ),
             _ => plotted.push(r.clone()),
         }
