@@ -1,6 +1,7 @@
 //! Minimum fluidization: for a monodisperse bed, the inflow velocity at
 //! which the pressure drop levels off at the bed's weight lies within 15 %
-//! of the Ergun-based minimum fluidization velocity [docs/model.md §2.1].
+//! of the Ergun-based minimum fluidization velocity [docs/model.md §2.1],
+//! over three packings.
 //! `cargo test -p micro-dpm umf` selects this.
 //!
 //! The bed (tests/data/umf.toml) settles at a low inflow, then the inflow
@@ -14,9 +15,11 @@
 use micro_dpm::bed::{Bed, BedParams};
 use schemas::scene::Scene;
 
-fn bed() -> Bed {
+/// The test bed, placed with the scene's seed plus `seed_offset`.
+fn bed(seed_offset: u64) -> Bed {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/umf.toml");
-    let scene = Scene::from_toml("umf", &std::fs::read_to_string(&path).unwrap()).unwrap();
+    let mut scene = Scene::from_toml("umf", &std::fs::read_to_string(&path).unwrap()).unwrap();
+    scene.scene.seed += seed_offset;
     Bed::new(BedParams::from_scene(&scene).unwrap()).unwrap()
 }
 
@@ -48,9 +51,10 @@ fn ergun_umf(eps: f64, d: f64, mu: f64, rho: f64, rho_p: f64, g: f64) -> f64 {
     (-a + (a * a + 4.0 * b * c).sqrt()) / (2.0 * b)
 }
 
-#[test]
-fn umf_pressure_drop_levels_off_at_the_ergun_minimum_fluidization_velocity() {
-    let mut b = bed();
+/// One packing (seed offset `k`): the simulated U_mf over Ergun's, less
+/// one, and the plateau's pressure drop over the weight, less one.
+fn umf_deviation(k: u64) -> (f64, f64) {
+    let mut b = bed(k);
     let weight = b.weight_per_area_pa();
     hold(&mut b, 0.05, 2000, 1); // settle
     let mut packed = Vec::new();
@@ -58,7 +62,7 @@ fn umf_pressure_drop_levels_off_at_the_ergun_minimum_fluidization_velocity() {
     for u in [0.25, 0.4, 0.5, 0.6] {
         let (dp, eps) = hold(&mut b, u, 200, 300);
         eprintln!(
-            "U = {u:.2} m/s: ΔP = {dp:.1} Pa ({:.3} of the weight), ε = {eps:.3}",
+            "seed +{k}: U = {u:.2} m/s: ΔP = {dp:.1} Pa ({:.3} of the weight), ε = {eps:.3}",
             dp / weight
         );
         if dp < 0.9 * weight {
@@ -69,7 +73,7 @@ fn umf_pressure_drop_levels_off_at_the_ergun_minimum_fluidization_velocity() {
     // fluidized: the narrow bed slugs, so the plateau is averaged over 0.3 s
     let (plateau, eps) = hold(&mut b, 0.9, 1000, 3000);
     eprintln!(
-        "U = 0.90 m/s: ΔP = {plateau:.1} Pa ({:.3} of the weight), ε = {eps:.3}",
+        "seed +{k}: U = 0.90 m/s: ΔP = {plateau:.1} Pa ({:.3} of the weight), ε = {eps:.3}",
         plateau / weight
     );
     assert!(packed.len() >= 3, "too few packed points: {packed:?}");
@@ -96,14 +100,56 @@ fn umf_pressure_drop_levels_off_at_the_ergun_minimum_fluidization_velocity() {
         p.gravity_m_s2,
     );
     eprintln!(
-        "U_mf: simulated {simulated:.3} m/s, Ergun {ergun:.3} m/s at ε_mf = {eps_mf:.3} ({:+.1} %); weight {weight:.1} Pa",
+        "seed +{k}: U_mf simulated {simulated:.3} m/s, Ergun {ergun:.3} m/s at ε_mf = {eps_mf:.3} ({:+.1} %); weight {weight:.1} Pa",
         100.0 * (simulated / ergun - 1.0)
     );
-    assert!((simulated / ergun - 1.0).abs() < 0.15);
-    // above U_mf the pressure drop carries the bed and no more (the walls
-    // and the slugs' remaining scatter take a few per cent)
-    assert!(
-        (plateau / weight - 1.0).abs() < 0.08,
-        "plateau {plateau} Pa vs weight {weight} Pa"
-    );
+    (simulated / ergun - 1.0, plateau / weight - 1.0)
+}
+
+fn mean_and_se(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+/// Three packings (seeds), side by side. The simulated U_mf sits 5 % below
+/// Ergun's (measured −5.26, −4.85, −4.89 %: −5.00 % ± 0.13 %; the walls of a
+/// 1.5 × 0.5 cm bed loosen the packing next to them, which Ergun's equation
+/// at the bed's mean porosity does not see); the test guards the drag's
+/// inertial term, whose slip in the study's form moved U_mf by +27 %. So
+/// the ensemble mean ± 2 standard errors must lie within 15 % of Ergun's,
+/// half-way (in ratio) between the offset and that error. Above U_mf the
+/// pressure drop carries the bed and no more: the plateau within 8 % of
+/// the weight (the walls and the slugs' remaining scatter take a few per
+/// cent), for the mean ± 2 standard errors too (measured +1.01 % ± 0.20 %).
+/// The packings scatter far less than either tolerance: what sets them is
+/// the offset and the error guarded, not the noise.
+#[test]
+fn umf_pressure_drop_levels_off_at_the_ergun_minimum_fluidization_velocity() {
+    let runs: Vec<(f64, f64)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..3).map(|k| s.spawn(move || umf_deviation(k))).collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let umf: Vec<f64> = runs.iter().map(|r| r.0).collect();
+    let plateau: Vec<f64> = runs.iter().map(|r| r.1).collect();
+    for (what, xs, tolerance) in [
+        ("U_mf against Ergun's", &umf, 0.15),
+        ("the plateau against the weight", &plateau, 0.08),
+    ] {
+        let (mean, se) = mean_and_se(xs);
+        eprintln!(
+            "{what}: {:+.2} % ± {:.2} % over {} packings ({xs:?})",
+            100.0 * mean,
+            100.0 * se,
+            xs.len()
+        );
+        assert!(
+            mean.abs() + 2.0 * se < tolerance,
+            "{what}: {:+.2} % ± {:.2} %, against ±{:.0} %",
+            100.0 * mean,
+            100.0 * se,
+            100.0 * tolerance
+        );
+    }
 }
