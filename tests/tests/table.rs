@@ -192,3 +192,44 @@ fn soft_and_hard_spheres_count_the_same_collisions_on_the_mini_bed() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A table whose every row is left out of the figures (here one packed
+/// row, 44 collisions per particle per flow step, resumed from its CSV)
+/// finishes at once and says why it draws nothing; it used to hang drawing
+/// an η axis over no rows.
+#[test]
+fn a_table_with_no_row_to_draw_finishes_and_says_so() {
+    let dir = scratch("table-nothing-to-draw");
+    std::fs::create_dir_all(&dir).unwrap();
+    let header = "scene,n0,classes,criterion,solids_volume_m3,statistics_from_s,end_s,windows,collisions,eta_ml_per_s,eta_ml_lo,eta_ml_hi,eta_batch_lo,eta_batch_hi,eta_ls_per_s,eta_ls_rel_err,mean_bed_height_m,wall_s";
+    // 0.1 s at 1e-4 s: 1000 steps of 1500 particles; 6.6e7 collisions → 44
+    let row = "pseudo3d-mini,1500,3,pseudo3d-mini,1.5e-6,0.1,0.2,4,66000000,40000,39990,40010,39000,41000,39500,0.1,0.01,60.0";
+    std::fs::write(dir.join("eta-table.csv"), format!("{header}\n{row}\n")).unwrap();
+    let mut child = Command::new(bin("coupler"))
+        .arg("table")
+        .arg(repo().join("scenes/pseudo3d-mini.toml"))
+        .args(["--resume", "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if started.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("coupler table still drawing after 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("44.00 collisions per particle per flow step"),
+        "{err}"
+    );
+    assert!(err.contains("no row to draw"), "{err}");
+    assert!(!dir.join("eta-vs-volume.svg").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

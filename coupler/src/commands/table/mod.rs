@@ -475,11 +475,19 @@ pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result
             _ => plotted.push(r.clone()),
         }
     }
+    println!("{}", csv.display());
+    if plotted.is_empty() {
+        // an η axis over no rows has no range (plotters would search it
+        // for ticks without end): say so instead
+        eprintln!(
+            "coupler table: no row to draw (every row is left out above): the figures are not drawn"
+        );
+        return Ok(());
+    }
     let svg = out.join("eta-vs-classes.svg");
     plot_vs_classes(&plotted, &beds, &svg)?;
     let svg2 = out.join("eta-vs-volume.svg");
     plot_vs_volume(&plotted, &svg2)?;
-    println!("{}", csv.display());
     println!("{}", svg.display());
     println!("{}", svg2.display());
     Ok(())
@@ -505,7 +513,11 @@ fn criteria(rows: &[Row]) -> Vec<String> {
     set.into_iter().map(String::from).collect()
 }
 
+/// The η axis over `rows`, padded by 8 %; (0, 1) for no rows.
 fn eta_range(rows: &[&Row]) -> (f64, f64) {
+    if rows.is_empty() {
+        return (0.0, 1.0);
+    }
     let lo = rows
         .iter()
         .map(|r| r.eta_batch_lo.min(r.eta_ml_lo))
@@ -688,6 +700,14 @@ fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// With no rows the η axis still has a finite range (an infinite one
+    /// kept plotters' tick search running without end).
+    #[test]
+    fn the_eta_axis_of_no_rows_is_finite() {
+        let (lo, hi) = eta_range(&[]);
+        assert!(lo.is_finite() && hi.is_finite() && lo < hi, "{lo} {hi}");
+    }
 
     #[test]
     fn criteria_come_from_the_study_names() {
