@@ -3,6 +3,7 @@
 //! cross-section, and the momentum budgets of both phases close.
 //! `cargo test -p micro-dpm --test pressure_drop` selects these.
 
+mod common;
 use micro_dpm::bed::{Bed, BedParams};
 use schemas::scene::Scene;
 
@@ -58,14 +59,6 @@ fn scene(path: &str) -> Scene {
     Scene::from_file(&p).unwrap()
 }
 
-/// The mean and the standard error of the mean of `xs`.
-fn mean_and_se(xs: &[f64]) -> (f64, f64) {
-    let n = xs.len() as f64;
-    let mean = xs.iter().sum::<f64>() / n;
-    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (mean, (var / n).sqrt())
-}
-
 /// `scene` run with `seeds` seeds (the scene's and the next ones), side by
 /// side on threads.
 fn ensemble(scene: &Scene, seeds: u64) -> Vec<Averages> {
@@ -114,21 +107,7 @@ fn assert_carries_weight(runs: &[Averages], raw_tolerance: f64) {
         ("ΔP", &raw, raw_tolerance),
         ("ΔP corrected", &corrected, 0.03),
     ] {
-        let (mean, se) = mean_and_se(xs);
-        eprintln!(
-            "{what}: {:+.2} % ± {:.2} % (standard error, {} seeds){report}",
-            100.0 * mean,
-            100.0 * se,
-            xs.len()
-        );
-        assert!(
-            mean.abs() + 2.0 * se < tolerance,
-            "{what}: {:+.2} % ± {:.2} % over {} seeds, against ±{:.0} %{report}",
-            100.0 * mean,
-            100.0 * se,
-            xs.len(),
-            100.0 * tolerance
-        );
+        common::assert_ensemble_within(what, xs, tolerance, &report);
     }
 }
 

@@ -12,6 +12,7 @@
 //! Well above U_mf (0.9 m/s) the time-averaged pressure drop must sit on
 //! the plateau, the weight over the cross-section.
 
+mod common;
 use micro_dpm::bed::{Bed, BedParams};
 use schemas::scene::Scene;
 
@@ -106,13 +107,6 @@ fn umf_deviation(k: u64) -> (f64, f64) {
     (simulated / ergun - 1.0, plateau / weight - 1.0)
 }
 
-fn mean_and_se(xs: &[f64]) -> (f64, f64) {
-    let n = xs.len() as f64;
-    let mean = xs.iter().sum::<f64>() / n;
-    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (mean, (var / n).sqrt())
-}
-
 /// Three packings (seeds), side by side. The simulated U_mf sits 5 % below
 /// Ergun's (measured −5.26, −4.85, −4.89 %: −5.00 % ± 0.13 %; the walls of a
 /// 1.5 × 0.5 cm bed loosen the packing next to them, which Ergun's equation
@@ -137,19 +131,6 @@ fn umf_pressure_drop_levels_off_at_the_ergun_minimum_fluidization_velocity() {
         ("U_mf against Ergun's", &umf, 0.15),
         ("the plateau against the weight", &plateau, 0.08),
     ] {
-        let (mean, se) = mean_and_se(xs);
-        eprintln!(
-            "{what}: {:+.2} % ± {:.2} % over {} packings ({xs:?})",
-            100.0 * mean,
-            100.0 * se,
-            xs.len()
-        );
-        assert!(
-            mean.abs() + 2.0 * se < tolerance,
-            "{what}: {:+.2} % ± {:.2} %, against ±{:.0} %",
-            100.0 * mean,
-            100.0 * se,
-            100.0 * tolerance
-        );
+        common::assert_ensemble_within(what, xs, tolerance, "");
     }
 }
