@@ -236,3 +236,68 @@ fn the_results_tables_are_their_csv_rows() {
         6
     );
 }
+
+/// docs/results/study/README.md, "Where PBE and DPM part": the table of the
+/// three kernels against the DPM is what `scripts/size-efficiency.py` makes
+/// of the committed equal-number recording, row by row, and its α and
+/// interval are the script's to the printed digit.
+#[test]
+fn the_size_efficiency_table_is_the_scripts_reading_of_the_recording() {
+    let out = std::process::Command::new("python3")
+        .arg(repo().join("scripts/size-efficiency.py"))
+        .arg(repo().join("docs/results/study/aggregation-p3d-equal-number"))
+        .args(["--at", "10,20,30"])
+        .output()
+        .expect("python3");
+    let made = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "scripts/size-efficiency.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
+    let at = text
+        .find("## Where PBE and DPM part")
+        .expect("the size-efficiency section");
+    let section = &text[at..];
+    let printed: Vec<String> = section
+        .lines()
+        .skip_while(|l| !l.starts_with("| t | kernel"))
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| l.replace('−', "-"))
+        .collect();
+    assert_eq!(printed.len(), 14, "header, rule and 12 rows");
+    let made_rows: Vec<&str> = made
+        .lines()
+        .skip_while(|l| !l.starts_with("| t | kernel"))
+        .take_while(|l| l.starts_with('|'))
+        .collect();
+    assert_eq!(
+        made_rows, printed,
+        "the README's table against the script's"
+    );
+    let fit = made
+        .lines()
+        .find(|l| l.starts_with("E(v) ="))
+        .expect("the fit line");
+    // "… (v/V0)^-1.628, alpha 95 % [1.570, 1.686] …" printed as
+    // "α = 1.63, 95 % [1.57, 1.69]"
+    let number = |s: &str| -> f64 {
+        s.trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("{s:?} in {fit}"))
+    };
+    let alpha = number(fit.split_once("^-").unwrap().1.split(',').next().unwrap());
+    let (lo, hi) = fit
+        .split_once('[')
+        .unwrap()
+        .1
+        .split_once(']')
+        .unwrap()
+        .0
+        .split_once(',')
+        .unwrap();
+    let (lo, hi) = (number(lo), number(hi));
+    let claim = format!("**α = {alpha:.2}, 95 % [{lo:.2}, {hi:.2}]**");
+    assert!(section.contains(&claim), "{claim} from: {fit}");
+}
