@@ -389,6 +389,14 @@ pub fn scene_files() -> Vec<(String, String)> {
     for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
         runs.push(aggregation_run(Geometry::Pseudo3d, criterion, k));
     }
+    // and from the log-normal start
+    runs.push(Run {
+        name: "pseudo3d-aggregation-n15000-i14-lognormal".into(),
+        comment: "Aggregation run: N0 = 15000, the log-normal start over 14 classes (median class 4, σ = 0.5, as pseudo3d-n15000-i14-lognormal); random coalescence with p = 0.001 from 3 s to 30 s (docs/model.md §2.5).".into(),
+        counts: lognormal_counts(15000, 14, 4.0, 0.5),
+        criterion: None,
+        ..aggregation_run(Geometry::Pseudo3d, "equal-number", 0)
+    });
     // the 3D bed (§5.4): N0 = 15000, the four criteria, the three class
     // counts; the aggregation runs with equal number and equal volume; the
     // appendix bed as a variant
