@@ -25,11 +25,12 @@ pub fn per_particle_step(windows: &[StatsWindow], dt_s: f64) -> Option<f64> {
 }
 
 /// What to tell the user of a bed at `rate` collisions per particle per
-/// flow step (above [`ENDURING_CONTACTS`]).
-pub fn warning(rate: f64) -> String {
-    format!(
+/// flow step, if it is above [`ENDURING_CONTACTS`] (the one place the
+/// threshold is applied).
+pub fn warning_if(rate: f64) -> Option<String> {
+    (rate > ENDURING_CONTACTS).then(|| format!(
         "{rate:.2} collisions per particle per flow step, the mark of enduring contacts (a packed or slugging region) rather than binary collisions: η counts that chatter, not a shear collision rate. Hard spheres fail there: run the scene with soft spheres (`contact.model = \"soft-sphere\"`)"
-    )
+    ))
 }
 
 #[cfg(test)]
@@ -77,6 +78,9 @@ mod tests {
         assert!(per_particle_step(&w[..1], 1e-4).unwrap() < ENDURING_CONTACTS);
         assert!(per_particle_step(&w[1..], 1e-4).unwrap() > ENDURING_CONTACTS);
         assert!(per_particle_step(&[], 1e-4).is_none());
-        assert!(warning(1.53).starts_with("1.53 collisions per particle per flow step"));
+        let text = warning_if(1.53).expect("above the threshold");
+        assert!(text.starts_with("1.53 collisions per particle per flow step"));
+        assert_eq!(warning_if(ENDURING_CONTACTS), None);
+        assert_eq!(warning_if(0.16), None);
     }
 }

@@ -58,9 +58,8 @@ fn load(path: &Path) -> Result<Data> {
 /// A bed whose collisions are enduring contacts, when it is one: its η is
 /// not a shear collision rate ([`crate::commands::enduring_contacts`]).
 fn enduring_contacts(d: &Data) -> Option<String> {
-    use crate::commands::enduring_contacts::{ENDURING_CONTACTS, per_particle_step, warning};
-    let rate = per_particle_step(&d.stats, d.flow_step_s?)?;
-    (rate > ENDURING_CONTACTS).then(|| warning(rate))
+    use crate::commands::enduring_contacts::{per_particle_step, warning_if};
+    warning_if(per_particle_step(&d.stats, d.flow_step_s?)?)
 }
 
 /// The merge attempts refused for lack of room, when there were any: why a

@@ -50,25 +50,21 @@ fn warn_of_enduring_contacts(
     w: &schemas::messages::StatsWindow,
     scene: &schemas::scene::Scene,
 ) -> Result<()> {
-    use crate::commands::enduring_contacts::{ENDURING_CONTACTS, per_particle_step, warning};
+    use crate::commands::enduring_contacts::{per_particle_step, warning_if};
     let Some(dt_s) = scene.bed.as_ref().map(|b| b.flow_step_s) else {
         return Ok(());
     };
-    match per_particle_step(std::slice::from_ref(w), dt_s) {
-        Some(rate) if rate > ENDURING_CONTACTS && !state.warned_enduring => {
-            state.warned_enduring = true;
-            let text = format!(
-                "window {} ({}–{} s): {}",
-                w.window,
-                w.t0_s,
-                w.t1_s,
-                warning(rate)
-            );
-            eprintln!("coupler: warning: {text}");
-            rec.log("coupler", schemas::foxglove::WARNING, &text)
-        }
-        _ => Ok(()),
+    if state.warned_enduring {
+        return Ok(());
     }
+    let Some(warning) = per_particle_step(std::slice::from_ref(w), dt_s).and_then(warning_if)
+    else {
+        return Ok(());
+    };
+    state.warned_enduring = true;
+    let text = format!("window {} ({}–{} s): {warning}", w.window, w.t0_s, w.t1_s);
+    eprintln!("coupler: warning: {text}");
+    rec.log("coupler", schemas::foxglove::WARNING, &text)
 }
 
 pub(super) fn handle(

@@ -84,8 +84,6 @@ pub struct Row {
     pub wall_s: f64,
 }
 
-pub use crate::commands::enduring_contacts::ENDURING_CONTACTS;
-
 const HEADER: &str = "scene,n0,classes,criterion,solids_volume_m3,statistics_from_s,end_s,windows,collisions,eta_ml_per_s,eta_ml_lo,eta_ml_hi,eta_batch_lo,eta_batch_hi,eta_ls_per_s,eta_ls_rel_err,mean_bed_height_m,wall_s";
 
 impl Row {
@@ -466,13 +464,14 @@ pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result
             .get(r.scene.as_str())
             .and_then(|s| s.bed.as_ref())
             .map(|b| b.flow_step_s);
-        match dt.map(|dt| r.collisions_per_particle_step(dt)) {
-            Some(rate) if rate > ENDURING_CONTACTS => eprintln!(
-                "coupler table: warning: {}: {}; the row is left out of the figures.",
-                r.scene,
-                crate::commands::enduring_contacts::warning(rate)
+        match dt.and_then(|dt| {
+            crate::commands::enduring_contacts::warning_if(r.collisions_per_particle_step(dt))
+        }) {
+            Some(warning) => eprintln!(
+                "coupler table: warning: {}: {warning}; the row is left out of the figures.",
+                r.scene
             ),
-            _ => plotted.push(r.clone()),
+            None => plotted.push(r.clone()),
         }
     }
     println!("{}", csv.display());
@@ -700,6 +699,7 @@ fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::commands::enduring_contacts::ENDURING_CONTACTS;
 
     /// With no rows the η axis still has a finite range (an infinite one
     /// kept plotters' tick search running without end).
