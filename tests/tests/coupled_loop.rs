@@ -143,6 +143,18 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
         )),
         "the report does not show the scene's η and p"
     );
+    // merges of the well-mixed scene succeed with one probability whatever
+    // their size: the efficiency by merged size is flat, its α interval
+    // holds 0 (this seed's run; the interval is 95 %)
+    let law = html
+        .split_once("α 95 % [")
+        .and_then(|(_, rest)| rest.split_once(']'))
+        .map(|(inside, _)| inside.to_owned())
+        .expect("the report's efficiency by merged size");
+    let (lo, hi) = law.split_once(", ").unwrap();
+    let (lo, hi): (f64, f64) = (lo.parse().unwrap(), hi.parse().unwrap());
+    assert!(lo <= 0.0 && 0.0 <= hi, "α 95 % [{lo}, {hi}] excludes 0");
+    assert!(hi - lo < 1.0, "α 95 % [{lo}, {hi}] says nothing");
     // and the η chart draws it, the heat maps have their colour scale
     let eta_svg = std::fs::read_to_string(dir.join("report/eta.svg")).unwrap();
     assert!(

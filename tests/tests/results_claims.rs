@@ -300,4 +300,18 @@ fn the_size_efficiency_table_is_the_scripts_reading_of_the_recording() {
     let (lo, hi) = (number(lo), number(hi));
     let claim = format!("**α = {alpha:.2}, 95 % [{lo:.2}, {hi:.2}]**");
     assert!(section.contains(&claim), "{claim} from: {fit}");
+    // and `coupler report`'s own fit (golden section, not the script's
+    // grid) says the same to the printed digit
+    let out = common::scratch("results-claims-size-law");
+    common::run_ok(
+        std::process::Command::new(common::bin("coupler"))
+            .arg("report")
+            .arg(repo().join("docs/results/study/aggregation-p3d-equal-number"))
+            .arg("--out")
+            .arg(&out),
+    );
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    let reported = format!("<sup>−{alpha:.2}</sup>, α 95 % [{lo:.2}, {hi:.2}] over 4052 merges");
+    assert!(html.contains(&reported), "the report lacks {reported:?}");
+    assert!(out.join("efficiency.svg").exists());
 }

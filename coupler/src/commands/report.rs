@@ -12,6 +12,7 @@ use schemas::topics::{KERNEL, PSD, RUN, STATS};
 
 use coupler::estimators::eta_fit::shear_kernel_m3;
 use coupler::estimators::feed::RATE_FIT_MIN_WINDOWS;
+use coupler::estimators::size_efficiency::{MergedVolume, SizeLaw, by_merged_volume, fit_size_law};
 use coupler::estimators::tally::Tally;
 
 type Plot<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
@@ -79,6 +80,95 @@ fn refusals_row(d: &Data) -> String {
         merged + refused,
         100.0 * refused as f64 / (merged + refused) as f64
     )
+}
+
+/// The efficiency as a power of the merged volume, when the run merged at
+/// two merged volumes at least ([`coupler::estimators::size_efficiency`]).
+fn size_law(d: &Data) -> Option<(Vec<MergedVolume>, SizeLaw)> {
+    let data = by_merged_volume(&d.stats, d.run.aggregation_from_s);
+    let law = fit_size_law(&data)?;
+    Some((data, law))
+}
+
+fn size_law_row(d: &Data) -> String {
+    let Some((_, law)) = size_law(d) else {
+        return String::new();
+    };
+    format!(
+        "<tr><th>efficiency by merged size</th><td>E(v) = {:.3e} (v/V0)<sup>−{:.2}</sup>, \
+         α 95 % [{:.2}, {:.2}] over {} merges (Poisson ML, merges per collision by merged volume v: \
+         efficiency.svg); α ≠ 0 means K0 depends on size, which a K0(t) · shear kernel cannot follow</td></tr>",
+        law.e1, law.alpha, law.alpha_ci95.lo, law.alpha_ci95.hi, law.merges
+    )
+}
+
+/// Merges per collision against the merged volume (log–log), with their
+/// exact 95 % Poisson intervals, the fitted power law and the run's K0.
+fn efficiency_by_size(d: &Data, area: &Plot) -> Result<()> {
+    use coupler::stats::intervals::poisson_mean;
+    let Some((data, law)) = size_law(d) else {
+        area.draw(&Text::new(
+            "no merges at two merged volumes: no efficiency by size",
+            (20, 20),
+            ("sans-serif", 16),
+        ))?;
+        return Ok(());
+    };
+    let points: Vec<(f64, f64, f64, f64)> = data
+        .iter()
+        .filter(|m| m.merges > 0)
+        .map(|m| {
+            let ci = poisson_mean(m.merges, 0.05);
+            let c = m.collisions as f64;
+            (m.v_in_v0, m.merges as f64 / c, ci.lo / c, ci.hi / c)
+        })
+        .collect();
+    let (v0, v1) = (
+        points.iter().map(|p| p.0).fold(f64::MAX, f64::min) * 0.8,
+        points.iter().map(|p| p.0).fold(0.0, f64::max) * 1.25,
+    );
+    // the estimates and the law in view; a bar of a single merge may run off
+    let lo = points.iter().map(|p| p.1).fold(law.at(v1), f64::min) * 0.3;
+    let hi = points.iter().map(|p| p.3).fold(law.at(v0), f64::max) * 1.3;
+    let mut chart = chart_on(
+        area,
+        &format!(
+            "merges per collision by merged volume: E(v) = {:.3e} (v/V0)^-{:.2}, α [{:.2}, {:.2}]",
+            law.e1, law.alpha, law.alpha_ci95.lo, law.alpha_ci95.hi
+        ),
+    )
+    .build_cartesian_2d(log_axis(v0, v1), log_axis(lo, hi))?;
+    chart
+        .configure_mesh()
+        .x_desc("merged volume v / V0")
+        .y_desc("merges per collision")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| schemas::chart::log_label(*v))
+        .draw()?;
+    chart
+        .draw_series(points.iter().map(|&(v, e, l, h)| {
+            ErrorBar::new_vertical(v, l.max(lo), e, h.min(hi), BLACK.filled(), 4)
+        }))?
+        .label("measured, 95 % Poisson interval")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, BLACK.filled()));
+    let line = (0..=100).map(|s| {
+        let v = v0 * (v1 / v0).powf(s as f64 / 100.0);
+        (v, law.at(v))
+    });
+    chart
+        .draw_series(LineSeries::new(line, RED.stroke_width(2)))?
+        .label("power law, Poisson ML")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    let merges: u64 = data.iter().map(|m| m.merges).sum();
+    let collisions: u64 = data.iter().map(|m| m.collisions).sum();
+    if collisions > 0 && merges > 0 {
+        let k0 = merges as f64 / collisions as f64;
+        chart
+            .draw_series(LineSeries::new([(v0, k0), (v1, k0)], BLUE.stroke_width(1)))?
+            .label(format!("one K0 for all: {k0:.3e}"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    }
+    legend_at(&mut chart, SeriesLabelPosition::LowerLeft)
 }
 
 pub(crate) fn font() -> Result<()> {
@@ -708,7 +798,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
         eprintln!("coupler report: warning: {w}");
     }
     type Figure = fn(&Data, &Plot) -> Result<()>;
-    let figures: [(&str, &str, (u32, u32), Figure); 6] = [
+    let figures: [(&str, &str, (u32, u32), Figure); 7] = [
         (
             "collision-surface.svg",
             "Collision frequency per class pair: measured (exposure-corrected counts, [docs/model.md §2.4]) beside the fitted shear kernel. Grey: no exposure.",
@@ -726,6 +816,12 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             "Successful aggregations per second, with the study's straight-line, quadratic and exponential fits.",
             (900, 450),
             aggregation_rate,
+        ),
+        (
+            "efficiency.svg",
+            "Merges per collision by the merged particle's volume (the pairs summed by i + j while aggregation was on), with their exact 95 % Poisson intervals, the power law fitted to them and the run's one K0.",
+            (900, 450),
+            efficiency_by_size,
         ),
         (
             "distributions.svg",
@@ -764,7 +860,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}{}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{} ({:?}), 95 % [{:.3e}, {:.3e}]</td></tr>\
-<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}</table>",
+<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}{}</table>",
             k.eta_per_s,
             k.eta_ci95.lo,
             k.eta_ci95.hi,
@@ -788,6 +884,7 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
             k.collisions,
             k.aggregations,
             refusals_row(&d),
+            size_law_row(&d),
             enduring.as_ref().map_or(String::new(), |w| format!(
                 "<tr><th>warning: enduring contacts</th><td>{}</td></tr>",
                 html_escape(w)

@@ -3,6 +3,7 @@
 //! * [`tally`]: cumulative per-pair counts and exposures.
 //! * [`eta_fit`]: the bed parameter η, least squares [T5.6, T5.7] and Poisson ML.
 //! * [`efficiency`]: the aggregation efficiency K0.
+//! * [`size_efficiency`]: the efficiency as a power of the merged volume.
 //! * [`batch_means`]: an interval of η from the window-to-window scatter.
 //! * [`rate_fit`]: the study's line, quadratic and exponential fits of the aggregation rate [T6.2].
 //! * [`feed`]: the kernel update for a window.
@@ -18,4 +19,5 @@ pub mod efficiency;
 pub mod eta_fit;
 pub mod feed;
 pub mod rate_fit;
+pub mod size_efficiency;
 pub mod tally;
