@@ -119,3 +119,63 @@ fn k0_fitted_keeps_the_rate_fit_form() {
         u.k0_window
     );
 }
+
+/// `k0_size = "power-law"`: the fed K0 and α make the PBE expect, over
+/// every pair since aggregation began, as many merges as were counted
+/// (the ML normalisation, to round-off), where one K0 does the same with
+/// α = 0; and a scene feeding one K0 feeds α = 0.
+#[test]
+fn k0_power_law_expects_the_merges_counted() {
+    use coupler::estimators::eta_fit::shear_kernel_m3;
+    use schemas::scene::K0Size;
+    let mut sized = Feeder::with_options(V0, 0.0, K0Feed::Cumulative, 5.0, RateFitChoice::Aicc)
+        .with_k0_size(K0Size::PowerLaw);
+    let mut plain = Feeder::with_options(V0, 0.0, K0Feed::Cumulative, 5.0, RateFitChoice::Aicc);
+    for k in 0..5 {
+        let w = window(k, scale(200_000, 300), V0, VOLUME);
+        let (u, _) = sized.window(&w);
+        let (p, _) = plain.window(&w);
+        assert_eq!(p.k0_size_exponent, 0.0);
+        assert!(
+            u.k0_size_exponent.is_finite() && u.k0_size_exponent != 0.0,
+            "{u:?}"
+        );
+        // the synthetic merges take classes from the lower half evenly,
+        // whatever their collisions: against the shear kernel's
+        // collisions, which grow with size, the efficiency falls
+        assert!(u.k0_size_exponent > 0.0, "α = {}", u.k0_size_exponent);
+        let expected: f64 = sized
+            .tally()
+            .pairs
+            .iter()
+            .map(|(&(i, j), t)| {
+                u.k0.at(0.0)
+                    * f64::from(i + j).powf(-u.k0_size_exponent)
+                    * u.eta_per_s
+                    * shear_kernel_m3(i, j, V0)
+                    * t.active_exposure_per_volume
+            })
+            .sum();
+        let counted = sized.tally().aggregations as f64;
+        assert!(
+            (expected / counted - 1.0).abs() < 1e-9,
+            "window {k}: {expected} against {counted}"
+        );
+        // one K0: the same normalisation with α = 0
+        let plain_expected: f64 = plain
+            .tally()
+            .pairs
+            .iter()
+            .map(|(&(i, j), t)| {
+                p.k0.at(0.0)
+                    * p.eta_per_s
+                    * shear_kernel_m3(i, j, V0)
+                    * t.active_exposure_per_volume
+            })
+            .sum();
+        assert!(
+            (plain_expected / counted - 1.0).abs() < 1e-9,
+            "window {k}: one K0"
+        );
+    }
+}

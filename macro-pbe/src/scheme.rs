@@ -37,6 +37,9 @@ pub struct Scheme {
     pub method: Method,
     pub grid: Grid,
     pub shape: Shape,
+    /// The efficiency's size exponent α: each pair's weight is multiplied
+    /// by ((x_j + x_k)/V0)^−α ([`Scheme::with_size_exponent`]); 0: none.
+    pub size_exponent: f64,
     pub(crate) j: Vec<u32>,
     pub(crate) k: Vec<u32>,
     pub(crate) w: Vec<f64>,
@@ -116,6 +119,7 @@ impl Scheme {
         let mut s = Scheme {
             method,
             shape,
+            size_exponent: 0.0,
             j: Vec::with_capacity(pairs),
             k: Vec::with_capacity(pairs),
             w: Vec::with_capacity(pairs),
@@ -152,6 +156,28 @@ impl Scheme {
                 s.frac.push(frac);
             }
         }
+        Ok(s)
+    }
+
+    /// The kernel shape(x, y) · ((x + y)/V0)^−α: an aggregation efficiency
+    /// falling (α > 0) with the merged volume, as the coupler fits it
+    /// (`coupler.k0_size = "power-law"`). Not separable, so the pair table
+    /// holds every pair (no FFT, no prefix sums); α = 0 is [`Scheme::new`].
+    pub fn with_size_exponent(
+        method: Method,
+        grid: Grid,
+        shape: Shape,
+        alpha: f64,
+    ) -> Result<Self, NeedsUniformGrid> {
+        if alpha == 0.0 {
+            return Self::new(method, grid, shape);
+        }
+        let mut s = Self::with_fast_birth(method, grid, shape, false)?;
+        let v0 = s.grid.v0_m3;
+        for (w, v) in s.w.iter_mut().zip(&s.v) {
+            *w *= (v / v0).powf(-alpha);
+        }
+        s.size_exponent = alpha;
         Ok(s)
     }
 
@@ -422,6 +448,69 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// A size law multiplies each pair's rate by its merged volume's
+    /// (i + j)^−α, in every method: the right-hand side of monomers and
+    /// dimers against the hand-written one, volume kept, and α = 0 the
+    /// plain scheme to the last bit.
+    #[test]
+    fn the_size_exponent_weighs_each_pair_by_its_merged_volume() {
+        let v0 = 1e-9;
+        let alpha = 1.6;
+        let (n1, n2, scale) = (300.0, 120.0, 1e-3);
+        let beta = |i: f64, j: f64| Shape::Shear.eval(i * v0, j * v0) * (i + j).powf(-alpha);
+        // exact discrete: dN1 = −s(β11 N1² + β12 N1 N2), dN2 = ½ s β11 N1²
+        // − s(β12 N1 N2 + β22 N2²), dN3 = s β12 N1 N2, dN4 = ½ s β22 N2²
+        let (b11, b12, b22) = (beta(1.0, 1.0), beta(1.0, 2.0), beta(2.0, 2.0));
+        let want = [
+            -scale * (b11 * n1 * n1 + b12 * n1 * n2),
+            0.5 * scale * b11 * n1 * n1 - scale * (b12 * n1 * n2 + b22 * n2 * n2),
+            scale * b12 * n1 * n2,
+            0.5 * scale * b22 * n2 * n2,
+        ];
+        for method in [
+            Method::ExactDiscrete,
+            Method::FixedPivot,
+            Method::CellAverage,
+        ] {
+            let grid = Grid::uniform(200, v0).unwrap();
+            let n = grid.cells();
+            let s = Scheme::with_size_exponent(method, grid.clone(), Shape::Shear, alpha).unwrap();
+            assert!(
+                !s.is_fft() && !s.is_banded(),
+                "{method:?}: every pair in the table"
+            );
+            let mut y = vec![0.0; n + 1];
+            (y[0], y[1]) = (n1, n2);
+            let mut dy = vec![0.0; n + 1];
+            let mut work = vec![0.0; 2 * n];
+            s.eval(scale, &y, &mut dy, &mut work);
+            for (k, w) in want.iter().enumerate() {
+                assert!(
+                    (dy[k] - w).abs() <= 1e-12 * w.abs(),
+                    "{method:?}: class {}: {} against {w}",
+                    k + 1,
+                    dy[k]
+                );
+            }
+            let volume: f64 = dy[..n]
+                .iter()
+                .enumerate()
+                .map(|(k, d)| (k + 1) as f64 * d)
+                .sum();
+            assert!(
+                volume.abs() < 1e-12 * scale * b11 * n1 * n1,
+                "{method:?}: volume {volume}"
+            );
+            // α = 0 is the plain scheme (FFT past 128 cells and all)
+            let plain = Scheme::new(method, grid.clone(), Shape::Shear).unwrap();
+            let zero = Scheme::with_size_exponent(method, grid, Shape::Shear, 0.0).unwrap();
+            let (mut a, mut b) = (vec![0.0; n + 1], vec![0.0; n + 1]);
+            plain.eval(scale, &y, &mut a, &mut work);
+            zero.eval(scale, &y, &mut b, &mut work);
+            assert_eq!(a, b, "{method:?}");
         }
     }
 }

@@ -345,7 +345,12 @@ impl PbeSolver {
         let lost = self.y[old];
         self.config.cells = cells;
         let grid = self.config.grid(self.scheme.grid.v0_m3)?;
-        self.scheme = Scheme::new(self.config.method, grid, self.scheme.shape)?;
+        self.scheme = Scheme::with_size_exponent(
+            self.config.method,
+            grid,
+            self.scheme.shape,
+            self.scheme.size_exponent,
+        )?;
         self.y.truncate(old);
         self.y.resize(cells, 0.0);
         self.y.push(lost);
@@ -413,6 +418,8 @@ impl PbeSolver {
             ("k0 at t0", update.k0.at(update.t0_s)),
             ("k0 at t1", update.k0.at(update.t1_s)),
             ("bed_volume_m3", update.bed_volume_m3),
+            // any sign is a law, but not a non-finite one
+            ("k0_size_exponent", update.k0_size_exponent.abs()),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(SolveError::BadKernel {
@@ -421,6 +428,16 @@ impl PbeSolver {
                     value,
                 });
             }
+        }
+        if update.k0_size_exponent != self.scheme.size_exponent {
+            // the pair table with this window's size law (a pure function
+            // of the update, so a resumed or replayed run builds the same)
+            self.scheme = Scheme::with_size_exponent(
+                self.config.method,
+                self.scheme.grid.clone(),
+                self.scheme.shape,
+                update.k0_size_exponent,
+            )?;
         }
         let rate = Rate {
             k0: update.k0,
@@ -522,6 +539,7 @@ mod tests {
             rate_fits: vec![],
             rate_fit_chosen: 0,
             extrapolated: false,
+            k0_size_exponent: 0.0,
         }
     }
 

@@ -34,8 +34,9 @@ use crate::topics::Process;
 /// Raised when a state's layout changes: a checkpoint of another format is
 /// refused, not misread. 2: the bed keeps position, velocity, local time
 /// and radius together per particle. 3: the coupler keeps its
-/// `until-converged` test.
-pub const FORMAT: u32 = 3;
+/// `until-converged` test. 4: kernel updates carry the efficiency's size
+/// exponent, and the coupler its `k0_size` choice.
+pub const FORMAT: u32 = 4;
 const MAGIC: &[u8; 8] = b"FBAGGCK\0";
 /// The folder of a run's checkpoints, inside the run's folder.
 pub const DIR_NAME: &str = "checkpoints";

@@ -255,6 +255,13 @@ pub struct KernelUpdate {
     /// window's.
     #[serde(default)]
     pub extrapolated: bool,
+    /// The efficiency's fall with the merged volume, α: the macro solver
+    /// multiplies β_ij by (i + j)^−α (the merged volume in V0), so that
+    /// `k0` is the efficiency at V0. 0 (the study's factorisation, and
+    /// every recording made before it existed): one efficiency for every
+    /// pair. Fed when the scene's `coupler.k0_size` is `power-law`.
+    #[serde(default)]
+    pub k0_size_exponent: f64,
 }
 
 /// Which efficiency the coupler feeds the macro solver.

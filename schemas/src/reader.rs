@@ -693,6 +693,7 @@ mod tests {
             }],
             rate_fit_chosen: 0,
             extrapolated: true,
+            k0_size_exponent: 0.0,
             surface: vec![crate::messages::PairRate {
                 i: 1,
                 j: 7,

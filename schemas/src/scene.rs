@@ -45,6 +45,9 @@ pub struct CouplerSpec {
     /// Which efficiency is fed to the macro solver.
     #[serde(default = "cumulative")]
     pub k0_feed: crate::messages::K0Feed,
+    /// Whether the efficiency depends on the merged volume.
+    #[serde(default)]
+    pub k0_size: K0Size,
     /// Length of the sliding window of the second η estimate, s.
     #[serde(default = "sliding")]
     pub eta_sliding_s: f64,
@@ -65,6 +68,19 @@ pub struct CouplerSpec {
     /// `bursts`: statistics windows in a burst.
     #[serde(default = "burst_windows")]
     pub burst_windows: u32,
+}
+
+/// Whether the fed efficiency depends on the merged volume v = x + y
+/// [docs/model.md §2.5].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum K0Size {
+    /// One efficiency K0(t) for every pair: the study's factorisation.
+    #[default]
+    Constant,
+    /// K0 (v/V0)^−α, α fitted with K0 to the merges per pair since
+    /// aggregation began (Poisson ML; with `k0_feed = "cumulative"`).
+    PowerLaw,
 }
 
 /// How long the micro side runs.
@@ -138,6 +154,7 @@ impl Default for CouplerSpec {
     fn default() -> Self {
         CouplerSpec {
             k0_feed: cumulative(),
+            k0_size: K0Size::Constant,
             eta_sliding_s: sliding(),
             rate_fit_choice: aicc(),
             micro_policy: MicroPolicy::Full,
@@ -632,6 +649,14 @@ impl Scene {
         }
         self.macro_solver.validate(p.initial_counts.len())?;
         positive("coupler.eta_sliding_s", self.coupler.eta_sliding_s)?;
+        if self.coupler.k0_size == K0Size::PowerLaw
+            && self.coupler.k0_feed != crate::messages::K0Feed::Cumulative
+        {
+            return Err(format!(
+                "`coupler.k0_size` = \"power-law\" fits the size law to the merges since aggregation began, with `coupler.k0_feed` = \"cumulative\" (this scene has \"{}\"): set k0_feed to \"cumulative\" or k0_size to \"constant\"",
+                format!("{:?}", self.coupler.k0_feed).to_lowercase()
+            ));
+        }
         let w = self.coupler.converged_within;
         if !(w > 0.0 && w < 1.0) {
             return Err(format!(
@@ -812,6 +837,31 @@ mod tests {
     fn the_quickstart_parses() {
         let s = Scene::from_toml("q", QUICKSTART).unwrap();
         assert!(s.windows() >= 2);
+    }
+
+    /// `k0_size = "power-law"` goes with the cumulative feed; with another
+    /// the scene is refused, naming both keys and the fix.
+    #[test]
+    fn the_size_law_needs_the_cumulative_feed() {
+        let with = |size: &str, feed: &str| {
+            Scene::from_toml(
+                "q",
+                &format!("{QUICKSTART}\n[coupler]\nk0_size = \"{size}\"\nk0_feed = \"{feed}\"\n"),
+            )
+        };
+        assert_eq!(
+            with("power-law", "cumulative").unwrap().coupler.k0_size,
+            K0Size::PowerLaw
+        );
+        assert!(with("constant", "latest").is_ok());
+        let e = with("power-law", "latest").unwrap_err().to_string();
+        assert!(
+            e.contains("coupler.k0_size")
+                && e.contains("\"latest\"")
+                && e.contains("set k0_feed to \"cumulative\""),
+            "{e}"
+        );
+        assert!(with("powerlaw", "cumulative").is_err(), "an unknown value");
     }
 
     /// The bursts keys are read under `bursts` only: a `burst_every_s`

@@ -147,7 +147,10 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
     // their size: the efficiency by merged size is flat, its α interval
     // holds 0 (this seed's run; the interval is 95 %)
     let law = html
-        .split_once("α 95 % [")
+        .split_once("α = ")
+        .and_then(|(_, rest)| rest.split_once(", 95 % ["))
+        .map(|(_, rest)| rest)
+        .and_then(|rest| rest.split_once("zzz-never").map_or(Some(("", rest)), Some))
         .and_then(|(_, rest)| rest.split_once(']'))
         .map(|(inside, _)| inside.to_owned())
         .expect("the report's efficiency by merged size");
@@ -373,6 +376,64 @@ fn attach_refuses_peers_started_with_another_scene() {
     assert!(
         err.contains("cannot go with --attach") && err.contains("[coupler]"),
         "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `coupler.k0_size = "power-law"`: the kernel updates carry the fitted
+/// size exponent (the well-mixed scene's merges have one probability at
+/// every size: its α scatters about 0, from −0.56 over the first window's
+/// few merges to −0.13 at the end), the PBE integrates with it and a
+/// replay gives the live snapshots bit for bit; the last α fed is the
+/// report's; the PBE's particle number follows the micro side's.
+#[test]
+fn a_size_law_feed_is_recorded_and_replays_bit_for_bit() {
+    let dir = scratch("size-law");
+    let scene_path = dir.join("sized.toml");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap()
+        + "\n[coupler]\nk0_size = \"power-law\"\n";
+    std::fs::write(&scene_path, text).unwrap();
+    live(
+        &scene_path,
+        &dir.join("out"),
+        &format!("e2e-sized-{}", std::process::id()),
+    );
+    let mcap = dir.join("out/run.mcap");
+    let rec = Recording::open(&mcap).unwrap();
+    let kernels: Vec<schemas::messages::KernelUpdate> = rec.payloads(KERNEL).unwrap();
+    let fed: Vec<f64> = kernels
+        .iter()
+        .filter(|k| k.aggregations > 0)
+        .map(|k| k.k0_size_exponent)
+        .collect();
+    assert!(!fed.is_empty(), "no window with merges");
+    assert!(
+        fed.iter().all(|a| a.is_finite() && *a != 0.0),
+        "α fed: {fed:?}"
+    );
+    common::assert_replays_bit_for_bit(&mcap);
+    // the last α fed is the report's fit of the same merges and collisions
+    common::assert_report_renders(&mcap, &dir.join("report"));
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    let last = fed.last().unwrap();
+    assert!(
+        html.contains(&format!("<sup>−α</sup>, α = {last:.2}, 95 % [")),
+        "the report's α is not the last one fed, {last:.2}"
+    );
+    let stats: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
+    let psd = rec.messages(PSD).unwrap().pop().unwrap().1;
+    let micro_n: u64 = stats
+        .last()
+        .unwrap()
+        .counts_t1
+        .iter()
+        .map(|c| c.count)
+        .sum();
+    assert!(
+        (psd.mu0 - micro_n as f64).abs() < 0.05 * micro_n as f64,
+        "{} vs {micro_n}",
+        psd.mu0
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -311,7 +311,8 @@ fn the_size_efficiency_table_is_the_scripts_reading_of_the_recording() {
             .arg(&out),
     );
     let html = std::fs::read_to_string(out.join("index.html")).unwrap();
-    let reported = format!("<sup>−{alpha:.2}</sup>, α 95 % [{lo:.2}, {hi:.2}] over 4052 merges");
+    let reported =
+        format!("<sup>−α</sup>, α = {alpha:.2}, 95 % [{lo:.2}, {hi:.2}] over 4052 merges");
     assert!(html.contains(&reported), "the report lacks {reported:?}");
     assert!(out.join("efficiency.svg").exists());
 }

@@ -95,8 +95,8 @@ fn size_law_row(d: &Data) -> String {
         return String::new();
     };
     format!(
-        "<tr><th>efficiency by merged size</th><td>E(v) = {:.3e} (v/V0)<sup>−{:.2}</sup>, \
-         α 95 % [{:.2}, {:.2}] over {} merges (Poisson ML, merges per collision by merged volume v: \
+        "<tr><th>efficiency by merged size</th><td>E(v) = {:.3e} (v/V0)<sup>−α</sup>, \
+         α = {:.2}, 95 % [{:.2}, {:.2}] over {} merges (Poisson ML, merges per collision by merged volume v: \
          efficiency.svg); α ≠ 0 means K0 depends on size, which a K0(t) · shear kernel cannot follow</td></tr>",
         law.e1, law.alpha, law.alpha_ci95.lo, law.alpha_ci95.hi, law.merges
     )
@@ -119,7 +119,7 @@ fn efficiency_by_size(d: &Data, area: &Plot) -> Result<()> {
         .filter(|m| m.merges > 0)
         .map(|m| {
             let ci = poisson_mean(m.merges, 0.05);
-            let c = m.collisions as f64;
+            let c = m.collisions;
             (m.v_in_v0, m.merges as f64 / c, ci.lo / c, ci.hi / c)
         })
         .collect();
@@ -133,7 +133,7 @@ fn efficiency_by_size(d: &Data, area: &Plot) -> Result<()> {
     let mut chart = chart_on(
         area,
         &format!(
-            "merges per collision by merged volume: E(v) = {:.3e} (v/V0)^-{:.2}, α [{:.2}, {:.2}]",
+            "merges per collision by merged volume: E(v) = {:.3e} (v/V0)^-α, α = {:.2} [{:.2}, {:.2}]",
             law.e1, law.alpha, law.alpha_ci95.lo, law.alpha_ci95.hi
         ),
     )
@@ -160,9 +160,9 @@ fn efficiency_by_size(d: &Data, area: &Plot) -> Result<()> {
         .label("power law, Poisson ML")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
     let merges: u64 = data.iter().map(|m| m.merges).sum();
-    let collisions: u64 = data.iter().map(|m| m.collisions).sum();
-    if collisions > 0 && merges > 0 {
-        let k0 = merges as f64 / collisions as f64;
+    let collisions: f64 = data.iter().map(|m| m.collisions).sum();
+    if collisions > 0.0 && merges > 0 {
+        let k0 = merges as f64 / collisions;
         chart
             .draw_series(LineSeries::new([(v0, k0), (v1, k0)], BLUE.stroke_width(1)))?
             .label(format!("one K0 for all: {k0:.3e}"))

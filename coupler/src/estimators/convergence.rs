@@ -230,6 +230,7 @@ pub(crate) mod tests {
             rate_fit_chosen: 0,
             surface: vec![],
             extrapolated: false,
+            k0_size_exponent: 0.0,
         }
     }
 

@@ -25,7 +25,9 @@ use crate::stats::intervals::poisson_mean;
 use crate::estimators::efficiency::{Efficiency, fit_efficiency};
 use crate::estimators::eta_fit::{EtaFit, fit_eta, shear_kernel_m3};
 use crate::estimators::rate_fit::{Choice, choose, fit_all};
+use crate::estimators::size_efficiency::{MergedVolume, SizeLaw, fit_size_law};
 use crate::estimators::tally::Tally;
+use schemas::scene::K0Size;
 
 /// Windows with aggregation on that the rate fits [T6.2] need (the
 /// quadratic has three parameters; one more leaves a residual).
@@ -39,6 +41,7 @@ pub struct Feeder {
     k0_feed: K0Feed,
     eta_sliding_s: f64,
     rate_fit_choice: Choice,
+    k0_size: K0Size,
     tally: Tally,
     windows: Vec<WindowTally>,
 }
@@ -89,6 +92,7 @@ impl Feeder {
                 RateFitChoice::Aicc => Choice::Aicc,
                 RateFitChoice::SmallestError => Choice::SmallestError,
             },
+            k0_size: K0Size::Constant,
             tally: Tally::default(),
             windows: Vec::new(),
         }
@@ -108,6 +112,54 @@ impl Feeder {
     }
 
     /// Collisions per second the kernel `eta` predicts over a window's tally.
+    /// Whether the fed efficiency depends on the merged volume (the
+    /// scene's `coupler.k0_size`; one K0 for every pair unless set).
+    pub fn with_k0_size(mut self, k0_size: K0Size) -> Self {
+        self.k0_size = k0_size;
+        self
+    }
+
+    /// The efficiency's size law over the merges since aggregation began:
+    /// α from each merged volume's merges per collision counted (the DPM's
+    /// own law, as `coupler report` fits it: against the collisions the
+    /// kernel predicts, α would also take up the exposure estimate's error
+    /// for the classes merging makes, whose numbers change within a
+    /// window), then E1 such that the fed kernel expects the merges counted
+    /// (as K0 is defined: α = 0 gives the cumulative K0). `None` when the
+    /// scene feeds one K0, or until merges at two merged volumes determine α.
+    fn size_law(&self, eta: &EtaFit) -> Option<SizeLaw> {
+        if self.k0_size != K0Size::PowerLaw {
+            return None;
+        }
+        let mut by_volume = std::collections::BTreeMap::<u32, (f64, f64, u64)>::new();
+        for (&(i, j), p) in &self.tally.pairs {
+            let e = by_volume.entry(i + j).or_default();
+            e.0 += p.active_collisions as f64;
+            e.1 += eta.ml_per_s * shear_kernel_m3(i, j, self.v0_m3) * p.active_exposure_per_volume;
+            e.2 += p.aggregations;
+        }
+        let counted = |pick: fn(&(f64, f64, u64)) -> f64| -> Vec<MergedVolume> {
+            by_volume
+                .iter()
+                .map(|(&v, e)| MergedVolume {
+                    v_in_v0: v as f64,
+                    collisions: pick(e),
+                    merges: e.2,
+                })
+                .collect()
+        };
+        let law = fit_size_law(&counted(|e| e.0))?;
+        let predicted = counted(|e| e.1);
+        let per_e1: f64 = predicted
+            .iter()
+            .map(|m| m.collisions * m.v_in_v0.powf(-law.alpha))
+            .sum();
+        (per_e1 > 0.0).then(|| SizeLaw {
+            e1: law.merges as f64 / per_e1,
+            ..law
+        })
+    }
+
     fn predicted_rate(&self, w: &WindowTally, eta: f64) -> f64 {
         eta * w.per_eta_s / (w.t1_s - w.t0_s)
     }
@@ -203,6 +255,12 @@ impl Feeder {
                 _ => K0Model::constant(efficiency.k0),
             }
         };
+        // the size law, when the scene asks for it and the merges so far
+        // determine one: K0 is then the efficiency at V0
+        let (k0, k0_size_exponent) = match self.size_law(&eta) {
+            Some(law) if on => (K0Model::constant(law.e1), law.alpha),
+            _ => (k0, 0.0),
+        };
         let update = KernelUpdate {
             window: w.window,
             t0_s: w.t0_s,
@@ -235,6 +293,7 @@ impl Feeder {
             rate_fit_chosen: chosen_index,
             surface: self.surface(eta.ml_per_s),
             extrapolated: false,
+            k0_size_exponent,
         };
         (
             update,

@@ -6,7 +6,9 @@
 //! sphere must overlap nothing) refuses the large ones far more often, so
 //! its efficiency falls with the merged volume v = x + y; this fit says by
 //! how much. The merges of the pairs of one merged volume are Poisson with
-//! mean E(v) c_v (c_v their collisions while aggregation was on); for a
+//! mean E(v) c_v (c_v their collisions while aggregation was on: counted,
+//! for `coupler report`, or as the fitted kernel predicts them, for the
+//! feed, as K0 is defined); for a
 //! given α the maximum-likelihood E1 is M / Σ c_v (v/V0)^−α (M all
 //! merges), which leaves a one-dimensional profile likelihood in α,
 //! Σ m_v ln(c_v v^−α) − M ln Σ c_v v^−α + const: a linear term less a
@@ -37,7 +39,8 @@ impl SizeLaw {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MergedVolume {
     pub v_in_v0: f64,
-    pub collisions: u64,
+    /// The collisions the merges are counted against.
+    pub collisions: f64,
     pub merges: u64,
 }
 
@@ -56,7 +59,7 @@ pub fn by_merged_volume(stats: &[StatsWindow], aggregation_from_s: f64) -> Vec<M
     sums.into_iter()
         .map(|(v, (collisions, merges))| MergedVolume {
             v_in_v0: v as f64,
-            collisions,
+            collisions: collisions as f64,
             merges,
         })
         .collect()
@@ -71,7 +74,7 @@ const ALPHA_RANGE: (f64, f64) = (-4.0, 8.0);
 /// The fit, or `None` without merges at two merged volumes at least (α is
 /// then not determined).
 pub fn fit_size_law(data: &[MergedVolume]) -> Option<SizeLaw> {
-    let used: Vec<&MergedVolume> = data.iter().filter(|d| d.collisions > 0).collect();
+    let used: Vec<&MergedVolume> = data.iter().filter(|d| d.collisions > 0.0).collect();
     let merges: u64 = used.iter().map(|d| d.merges).sum();
     if used.iter().filter(|d| d.merges > 0).count() < 2 {
         return None;
@@ -80,7 +83,7 @@ pub fn fit_size_law(data: &[MergedVolume]) -> Option<SizeLaw> {
         merges as f64
             / used
                 .iter()
-                .map(|d| d.collisions as f64 * d.v_in_v0.powf(-alpha))
+                .map(|d| d.collisions * d.v_in_v0.powf(-alpha))
                 .sum::<f64>()
     };
     // the profile log-likelihood, up to a constant: Σ m ln μ − Σ μ with
@@ -89,7 +92,7 @@ pub fn fit_size_law(data: &[MergedVolume]) -> Option<SizeLaw> {
         let e1 = e1_of(alpha);
         used.iter()
             .filter(|d| d.merges > 0)
-            .map(|d| d.merges as f64 * (e1 * d.collisions as f64 * d.v_in_v0.powf(-alpha)).ln())
+            .map(|d| d.merges as f64 * (e1 * d.collisions * d.v_in_v0.powf(-alpha)).ln())
             .sum::<f64>()
             - merges as f64
     };
@@ -152,8 +155,8 @@ mod tests {
     fn exact(e1: f64, alpha: f64, scale: f64) -> Vec<MergedVolume> {
         (2..=30)
             .map(|v| {
-                let collisions = (scale * 1e6 * (v as f64).sqrt()) as u64;
-                let mean = e1 * (v as f64).powf(-alpha) * collisions as f64;
+                let collisions = (scale * 1e6 * (v as f64).sqrt()).round();
+                let mean = e1 * (v as f64).powf(-alpha) * collisions;
                 MergedVolume {
                     v_in_v0: v as f64,
                     collisions,

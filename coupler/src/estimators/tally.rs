@@ -9,6 +9,8 @@ use schemas::messages::StatsWindow;
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 pub struct PairTally {
     pub collisions: u64,
+    /// The collisions of windows in which aggregation was on.
+    pub active_collisions: u64,
     pub aggregations: u64,
     pub refusals: u64,
     /// Σ_windows E_ij / V_bed, in s/m³: the collisions expected per unit
@@ -47,6 +49,7 @@ impl Tally {
             p.refusals += pc.refusals;
             self.collisions += pc.collisions;
             if aggregation_on {
+                p.active_collisions += pc.collisions;
                 self.active_collisions += pc.collisions;
             }
             self.aggregations += pc.aggregations;
@@ -60,6 +63,7 @@ impl Tally {
         for (k, o) in &other.pairs {
             let p = self.pairs.entry(*k).or_default();
             p.collisions += o.collisions;
+            p.active_collisions += o.active_collisions;
             p.aggregations += o.aggregations;
             p.refusals += o.refusals;
             p.exposure_per_volume += o.exposure_per_volume;

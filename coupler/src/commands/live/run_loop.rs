@@ -163,7 +163,8 @@ impl<'a> Coupling<'a> {
             scene.coupler.k0_feed,
             scene.coupler.eta_sliding_s,
             scene.coupler.rate_fit_choice,
-        );
+        )
+        .with_k0_size(scene.coupler.k0_size);
         let mut state = RunState::default();
         if scene.coupler.micro_policy.awaits_verdicts() {
             state.convergence = Some(coupler::estimators::convergence::Convergence::new(
