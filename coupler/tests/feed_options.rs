@@ -144,38 +144,29 @@ fn k0_power_law_expects_the_merges_counted() {
         // whatever their collisions: against the shear kernel's
         // collisions, which grow with size, the efficiency falls
         assert!(u.k0_size_exponent > 0.0, "α = {}", u.k0_size_exponent);
-        let expected: f64 = sized
-            .tally()
-            .pairs
-            .iter()
-            .map(|(&(i, j), t)| {
-                u.k0.at(0.0)
-                    * f64::from(i + j).powf(-u.k0_size_exponent)
-                    * u.eta_per_s
-                    * shear_kernel_m3(i, j, V0)
-                    * t.active_exposure_per_volume
-            })
-            .sum();
+        // the merges the fed kernel expects over the tally
+        let expected = |f: &Feeder, u: &schemas::messages::KernelUpdate| -> f64 {
+            f.tally()
+                .pairs
+                .iter()
+                .map(|(&(i, j), t)| {
+                    u.k0.at(0.0)
+                        * f64::from(i + j).powf(-u.k0_size_exponent)
+                        * u.eta_per_s
+                        * shear_kernel_m3(i, j, V0)
+                        * t.active_exposure_per_volume
+                })
+                .sum()
+        };
         let counted = sized.tally().aggregations as f64;
-        assert!(
-            (expected / counted - 1.0).abs() < 1e-9,
-            "window {k}: {expected} against {counted}"
-        );
-        // one K0: the same normalisation with α = 0
-        let plain_expected: f64 = plain
-            .tally()
-            .pairs
-            .iter()
-            .map(|(&(i, j), t)| {
-                p.k0.at(0.0)
-                    * p.eta_per_s
-                    * shear_kernel_m3(i, j, V0)
-                    * t.active_exposure_per_volume
-            })
-            .sum();
-        assert!(
-            (plain_expected / counted - 1.0).abs() < 1e-9,
-            "window {k}: one K0"
-        );
+        for (what, got) in [
+            ("size law", expected(&sized, &u)),
+            ("one K0", expected(&plain, &p)),
+        ] {
+            assert!(
+                (got / counted - 1.0).abs() < 1e-9,
+                "window {k}, {what}: {got} against {counted}"
+            );
+        }
     }
 }

@@ -123,13 +123,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let (h, cloud) = clouds.last().unwrap();
     assert_eq!(h.log_time_ns, schemas::sim_time_ns(0.6));
     assert_eq!(cloud.point_stride, 14);
-    let n_last: u64 = stats
-        .last()
-        .unwrap()
-        .counts_t1
-        .iter()
-        .map(|c| c.count)
-        .sum();
+    let n_last = common::particles_at_end(&stats);
     assert_eq!(
         cloud.data.len() as u64,
         14 * n_last,

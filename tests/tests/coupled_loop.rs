@@ -114,19 +114,7 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
     );
 
     // the macro side followed the micro side: number within 5 % at the end
-    let psd = rec.messages(PSD).unwrap().pop().unwrap().1;
-    let micro_n: u64 = stats
-        .last()
-        .unwrap()
-        .counts_t1
-        .iter()
-        .map(|c| c.count)
-        .sum();
-    assert!(
-        (psd.mu0 - micro_n as f64).abs() < 0.05 * micro_n as f64,
-        "{} vs {micro_n}",
-        psd.mu0
-    );
+    assert_macro_number_follows(&rec, &stats);
 
     // replay: the PBE alone reproduces the live snapshots bit for bit
     common::assert_replays_bit_for_bit(&mcap);
@@ -422,18 +410,18 @@ fn a_size_law_feed_is_recorded_and_replays_bit_for_bit() {
         "the report's α is not the last one fed, {last:.2}"
     );
     let stats: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
+    assert_macro_number_follows(&rec, &stats);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The macro side followed the micro side: its particle number within 5 %
+/// of the bed's at the end.
+fn assert_macro_number_follows(rec: &Recording, stats: &[StatsWindow]) {
     let psd = rec.messages(PSD).unwrap().pop().unwrap().1;
-    let micro_n: u64 = stats
-        .last()
-        .unwrap()
-        .counts_t1
-        .iter()
-        .map(|c| c.count)
-        .sum();
+    let micro_n = common::particles_at_end(stats);
     assert!(
         (psd.mu0 - micro_n as f64).abs() < 0.05 * micro_n as f64,
         "{} vs {micro_n}",
         psd.mu0
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

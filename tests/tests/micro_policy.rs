@@ -135,13 +135,7 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
     let psd: Vec<PsdSnapshot> = ad.payloads(PSD).unwrap();
     assert_eq!(psd.len(), windows);
     let n0: u64 = scene.particles.initial_counts.iter().sum();
-    let micro_end: u64 = stats_full
-        .last()
-        .unwrap()
-        .counts_t1
-        .iter()
-        .map(|c| c.count)
-        .sum();
+    let micro_end = common::particles_at_end(&stats_full);
     let a = (n0 - micro_end) as f64;
     let pbe_end = psd.last().unwrap().mu0;
     assert!(

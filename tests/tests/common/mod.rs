@@ -190,3 +190,14 @@ pub fn wait_within(
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
 }
+
+/// The particles of the micro side at the end of its last window.
+pub fn particles_at_end(stats: &[schemas::messages::StatsWindow]) -> u64 {
+    stats
+        .last()
+        .expect("a window")
+        .counts_t1
+        .iter()
+        .map(|c| c.count)
+        .sum()
+}
