@@ -73,6 +73,9 @@ struct Run<'a> {
     /// [`TC_S`] in the scenes, other values and 0 (no remedies, no
     /// freezing) in named variants.
     tc_s: f64,
+    /// `coupler.k0_size = "power-law"`: the efficiency by merged size
+    /// (not in the study) in a named variant of an aggregation run.
+    size_law: bool,
 }
 
 /// The scenes' TC contact duration, s.
@@ -177,8 +180,18 @@ tangential_restitution = {b0:?}{walls}
 
 [macro]
 method = \"exact-discrete\"
-",
+{coupler}",
         comment = r.comment,
+        coupler = if r.size_law {
+            "
+# the coupler feeds an efficiency falling with the merged volume, K0 (v/V0)^-α,
+# α fitted each window (not in the study: docs/model.md §2.5)
+[coupler]
+k0_size = \"power-law\"
+"
+        } else {
+            ""
+        },
         name = r.name,
         criterion = r
             .criterion
@@ -263,6 +276,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             drag: BEETSTRA,
             walls: "particle",
             tc_s: TC_S,
+            size_law: false,
         });
     }
     // the other contact parameter set, on one start
@@ -281,6 +295,7 @@ pub fn scene_files() -> Vec<(String, String)> {
         drag: BEETSTRA,
         walls: "particle",
         tc_s: TC_S,
+        size_law: false,
     });
     // the drag the scenes used before (Ergun below ε = 0.8, Wen & Yu above)
     runs.push(Run {
@@ -297,6 +312,7 @@ pub fn scene_files() -> Vec<(String, String)> {
         drag: "ergun-wen-yu",
         walls: "particle",
         tc_s: TC_S,
+        size_law: false,
     });
     // the study's §3.1 walls (elastic, specular), and the scene without the
     // collapse remedies, each against the base scene
@@ -343,6 +359,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             drag: BEETSTRA,
             walls,
             tc_s,
+            size_law: false,
         });
     }
     // shifted-volume series: classes s+1..s+5, equal number, N0 = 5000
@@ -367,6 +384,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             drag: BEETSTRA,
             walls: "particle",
             tc_s: TC_S,
+            size_law: false,
         });
     }
     // the log-normal start over 14 classes
@@ -384,11 +402,19 @@ pub fn scene_files() -> Vec<(String, String)> {
         drag: BEETSTRA,
         walls: "particle",
         tc_s: TC_S,
+        size_law: false,
     });
     // aggregation runs: from 3 s to 30 s, p = 0.001
     for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
         runs.push(aggregation_run(Geometry::Pseudo3d, criterion, k));
     }
+    // the equal-number run with the efficiency by merged size fed
+    runs.push(Run {
+        name: "pseudo3d-aggregation-n15000-i10-equal-number-size-law".into(),
+        comment: "Aggregation run: N0 = 15000, 10 classes, equal number, as pseudo3d-aggregation-n15000-i10-equal-number, with the efficiency by merged size fed to the PBE (coupler.k0_size = \"power-law\"); p = 0.001 from 3 s to 30 s (docs/model.md §2.5).".into(),
+        size_law: true,
+        ..aggregation_run(Geometry::Pseudo3d, "equal-number", 0)
+    });
     // and from the log-normal start
     runs.push(Run {
         name: "pseudo3d-aggregation-n15000-i14-lognormal".into(),
@@ -421,6 +447,7 @@ pub fn scene_files() -> Vec<(String, String)> {
                 drag: BEETSTRA,
                 walls: "particle",
                 tc_s: TC_S,
+                size_law: false,
             });
         }
         if matches!(criterion, "equal-number" | "equal-volume") {
@@ -441,6 +468,7 @@ pub fn scene_files() -> Vec<(String, String)> {
         drag: BEETSTRA,
         walls: "particle",
         tc_s: TC_S,
+        size_law: false,
     });
     runs.iter()
         .map(|r| (format!("{}.toml", r.name), render(r)))
@@ -475,6 +503,7 @@ fn aggregation_run(bed: Geometry, criterion: &'static str, k: u32) -> Run<'stati
         drag: BEETSTRA,
         walls: "particle",
         tc_s: TC_S,
+        size_law: false,
     }
 }
 
