@@ -243,39 +243,8 @@ fn the_results_tables_are_their_csv_rows() {
 /// interval are the script's to the printed digit.
 #[test]
 fn the_size_efficiency_table_is_the_scripts_reading_of_the_recording() {
-    let out = std::process::Command::new("python3")
-        .arg(repo().join("scripts/size-efficiency.py"))
-        .arg(repo().join("docs/results/study/aggregation-p3d-equal-number"))
-        .args(["--at", "10,20,30"])
-        .output()
-        .expect("python3");
-    let made = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "scripts/size-efficiency.py failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
-    let at = text
-        .find("## Where PBE and DPM part")
-        .expect("the size-efficiency section");
-    let section = &text[at..];
-    let printed: Vec<String> = section
-        .lines()
-        .skip_while(|l| !l.starts_with("| t | kernel"))
-        .take_while(|l| l.starts_with('|'))
-        .map(|l| l.replace('−', "-"))
-        .collect();
-    assert_eq!(printed.len(), 14, "header, rule and 12 rows");
-    let made_rows: Vec<&str> = made
-        .lines()
-        .skip_while(|l| !l.starts_with("| t | kernel"))
-        .take_while(|l| l.starts_with('|'))
-        .collect();
-    assert_eq!(
-        made_rows, printed,
-        "the README's table against the script's"
-    );
+    let (made, section) =
+        script_against_readme("aggregation-p3d-equal-number", "## Where PBE and DPM part");
     let fit = made
         .lines()
         .find(|l| l.starts_with("E(v) ="))
@@ -315,4 +284,52 @@ fn the_size_efficiency_table_is_the_scripts_reading_of_the_recording() {
         format!("<sup>−α</sup>, α = {alpha:.2}, 95 % [{lo:.2}, {hi:.2}] over 4052 merges");
     assert!(html.contains(&reported), "the report lacks {reported:?}");
     assert!(out.join("efficiency.svg").exists());
+}
+
+/// `scripts/size-efficiency.py` of the committed recording in
+/// docs/results/study/`run`, and the README's text from `anchor` on,
+/// whose first kernel table must be the script's, row by row.
+fn script_against_readme(run: &str, anchor: &str) -> (String, String) {
+    let out = std::process::Command::new("python3")
+        .arg(repo().join("scripts/size-efficiency.py"))
+        .arg(repo().join("docs/results/study").join(run))
+        .args(["--at", "10,20,30"])
+        .output()
+        .expect("python3");
+    assert!(
+        out.status.success(),
+        "scripts/size-efficiency.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let made = String::from_utf8_lossy(&out.stdout).into_owned();
+    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
+    let at = text.find(anchor).unwrap_or_else(|| panic!("no {anchor:?}"));
+    let section = text[at..].to_owned();
+    let table = |t: &str| -> Vec<String> {
+        t.lines()
+            .skip_while(|l| !l.starts_with("| t | kernel"))
+            .take_while(|l| l.starts_with('|'))
+            .map(|l| l.replace('−', "-"))
+            .collect()
+    };
+    let printed = table(&section);
+    assert_eq!(printed.len(), 14, "{run}: header, rule and 12 rows");
+    assert_eq!(
+        table(&made),
+        printed,
+        "{run}: the README's table against the script's"
+    );
+    (made, section)
+}
+
+/// The equal-volume run's table in the same section is the script's too,
+/// and its α the one the text gives.
+#[test]
+fn the_equal_volume_size_efficiency_table_is_the_scripts() {
+    let (made, section) = script_against_readme(
+        "aggregation-p3d-equal-volume",
+        "Equal volume (`scripts/size-efficiency.py",
+    );
+    assert!(made.contains("alpha 95 % [1.150, 1.231]"), "{made}");
+    assert!(section.contains("α = 1.19 [1.15,\n1.23]"));
 }
