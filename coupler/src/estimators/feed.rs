@@ -121,10 +121,10 @@ impl Feeder {
 
     /// The efficiency's size law over the merges since aggregation began:
     /// α from each merged volume's merges per collision counted (the DPM's
-    /// own law, as `coupler report` fits it: against the collisions the
-    /// kernel predicts, α would also take up the exposure estimate's error
-    /// for the classes merging makes, whose numbers change within a
-    /// window), then E1 such that the fed kernel expects the merges counted
+    /// own law, as `coupler report` fits it; against the collisions the
+    /// kernel predicts, α would also take up the shear shape's misfit and
+    /// any error of the exposure estimate), then E1 such that the fed
+    /// kernel expects the merges counted
     /// (as K0 is defined: α = 0 gives the cumulative K0). `None` when the
     /// scene feeds one K0, or until merges at two merged volumes determine α.
     fn size_law(&self, eta: &EtaFit) -> Option<SizeLaw> {
