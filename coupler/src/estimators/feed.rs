@@ -257,9 +257,9 @@ impl Feeder {
         };
         // the size law, when the scene asks for it and the merges so far
         // determine one: K0 is then the efficiency at V0
-        let (k0, k0_size_exponent) = match self.size_law(&eta) {
-            Some(law) if on => (K0Model::constant(law.e1), law.alpha),
-            _ => (k0, 0.0),
+        let (k0, k0_size_exponent) = match on.then(|| self.size_law(&eta)).flatten() {
+            Some(law) => (K0Model::constant(law.e1), law.alpha),
+            None => (k0, 0.0),
         };
         let update = KernelUpdate {
             window: w.window,
