@@ -67,6 +67,47 @@ fn warn_of_enduring_contacts(
     rec.log("coupler", schemas::foxglove::WARNING, &text)
 }
 
+/// The estimates after a window, as the closing summary prints them: η
+/// with its interval and least squares, the cumulative K0 with its
+/// interval, and what was fed when that is not the cumulative K0 (a
+/// window's K0, the rate fit's K0(t) at the window's end, or the size
+/// law's E1 and α, whose E1 is the efficiency at V0, not a K0 for every
+/// pair).
+fn estimates_line(
+    update: &KernelUpdate,
+    cumulative: &coupler::estimators::efficiency::Efficiency,
+) -> String {
+    use schemas::messages::K0Feed;
+    let mut line = format!(
+        "η = {:.4} 1/s (95 % [{:.4}, {:.4}]; least squares {:.4}), K0 = {:.4e} (95 % [{:.4e}, {:.4e}]) over {} collisions and {} aggregations",
+        update.eta_per_s,
+        update.eta_ci95.lo,
+        update.eta_ci95.hi,
+        update.eta_ls_per_s,
+        cumulative.k0,
+        cumulative.ci95.lo,
+        cumulative.ci95.hi,
+        update.collisions,
+        update.aggregations
+    );
+    if update.k0_size_exponent != 0.0 {
+        line += &format!(
+            "; fed the size law E(v) = E1 (v/V0)^-α with E1 = {:.4e} (the efficiency at V0), α = {:.4}",
+            update.k0.at(update.t1_s),
+            update.k0_size_exponent
+        );
+    } else if update.k0.at(update.t1_s) != cumulative.k0 {
+        // a fitted feed falls back to the cumulative K0 until its fit has
+        // enough windows: then there is nothing else to say
+        let what = match update.k0_feed {
+            K0Feed::Latest => "the last window's K0",
+            _ => "the rate fit's K0(t) at the end",
+        };
+        line += &format!("; fed {what}, {:.4e}", update.k0.at(update.t1_s));
+    }
+    line
+}
+
 pub(super) fn handle(
     topic: &str,
     sent: &Sent,
@@ -92,19 +133,8 @@ pub(super) fn handle(
             &schemas::foxglove::collision_grid(&w, sent.header.log_time_ns),
         )?;
         warn_of_enduring_contacts(state, rec, &w, scene)?;
-        let (update, _) = feeder.window(&w);
-        state.last_estimates = Some(format!(
-            "η = {:.4} 1/s (95 % [{:.4}, {:.4}]; least squares {:.4}), K0 = {:.4e} (95 % [{:.4e}, {:.4e}]) over {} collisions and {} aggregations",
-            update.eta_per_s,
-            update.eta_ci95.lo,
-            update.eta_ci95.hi,
-            update.eta_ls_per_s,
-            update.k0.at(update.t1_s),
-            update.k0_ci95.lo,
-            update.k0_ci95.hi,
-            update.collisions,
-            update.aggregations
-        ));
+        let (update, estimates) = feeder.window(&w);
+        state.last_estimates = Some(estimates_line(&update, &estimates.efficiency));
         if feeding {
             if state.bursts.is_some() {
                 let exposures = feeder.window_exposures();
@@ -252,5 +282,69 @@ pub(super) fn carry_on(
         state
             .pending_kernel
             .push_back((schemas::sim_time_ns(u.t1_s), u));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use coupler::synthetic::{Scale, window};
+    use schemas::messages::{K0Feed, RateFitChoice};
+    use schemas::scene::K0Size;
+
+    const V0: f64 = 1e-9;
+
+    /// The closing line names the cumulative K0 as K0 in every mode, and
+    /// says what was fed where that differs: the size law's E1 and α,
+    /// or a window's K0; a cumulative feed adds nothing.
+    #[test]
+    fn the_closing_line_says_what_was_fed() {
+        let scale = Scale {
+            classes: 6,
+            collisions: 200_000,
+            aggregations: 300,
+        };
+        let line = |feed: K0Feed, size: K0Size| {
+            let mut f =
+                Feeder::with_options(V0, 0.0, feed, 5.0, RateFitChoice::Aicc).with_k0_size(size);
+            let mut out = None;
+            for k in 0..4 {
+                let (u, e) = f.window(&window(k, scale, V0, 1e-3));
+                out = Some((estimates_line(&u, &e.efficiency), u, e.efficiency));
+            }
+            out.expect("four windows")
+        };
+        let (plain, _, cumulative) = line(K0Feed::Cumulative, K0Size::Constant);
+        assert!(
+            plain.contains(&format!("K0 = {:.4e}", cumulative.k0)),
+            "{plain}"
+        );
+        assert!(!plain.contains("fed"), "{plain}");
+
+        let (sized, u, same) = line(K0Feed::Cumulative, K0Size::PowerLaw);
+        assert_eq!(
+            same.k0, cumulative.k0,
+            "the size law leaves the cumulative K0"
+        );
+        assert!(u.k0_size_exponent != 0.0);
+        assert!(
+            sized.contains(&format!("K0 = {:.4e}", cumulative.k0)),
+            "{sized}"
+        );
+        assert!(
+            sized.contains(&format!("E1 = {:.4e}", u.k0.at(u.t1_s)))
+                && sized.contains(&format!("α = {:.4}", u.k0_size_exponent)),
+            "{sized}"
+        );
+
+        let (latest, u, _) = line(K0Feed::Latest, K0Size::Constant);
+        assert_ne!(u.k0.at(u.t1_s), cumulative.k0);
+        assert!(
+            latest.contains(&format!(
+                "fed the last window's K0, {:.4e}",
+                u.k0.at(u.t1_s)
+            )),
+            "{latest}"
+        );
     }
 }
