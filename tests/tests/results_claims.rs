@@ -333,3 +333,72 @@ fn the_equal_volume_size_efficiency_table_is_the_scripts() {
     assert!(made.contains("alpha 95 % [1.150, 1.231]"), "{made}");
     assert!(section.contains("α = 1.19 [1.15,\n1.23]"));
 }
+
+/// docs/results/study/README.md, "The log-normal start": its table's two
+/// rows are the CSV rows (least squares and its relative error, the ML η
+/// and its batch-means interval, the collisions, the solids volume, the
+/// mean height, to the printed digit), and the log-normal η is 29 % below
+/// the equal-number one, outside both batch-means intervals.
+#[test]
+fn the_lognormal_row_is_its_csv_row() {
+    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
+    let at = text.find("## The log-normal start").expect("the section");
+    let section = &text[at..];
+    let line_of = |label: &str| -> Vec<String> {
+        section
+            .lines()
+            .find(|l| l.starts_with(&format!("| {label}")))
+            .unwrap_or_else(|| panic!("no row {label:?}"))
+            .split('|')
+            .map(|c| c.trim().to_string())
+            .collect()
+    };
+    let lognormal = &table("docs/results/study/lognormal/eta-table.csv")[0];
+    let equal = table("docs/results/study/walls-and-remedies/eta-table.csv")
+        .into_iter()
+        .find(|r| r["scene"] == "pseudo3d-n15000-i10-equal-number")
+        .expect("the base row");
+    for (label, row, collisions) in [
+        ("log-normal", lognormal, true),
+        ("equal number", &equal, false),
+    ] {
+        let cells = line_of(label);
+        assert_eq!(
+            cells[2],
+            format!(
+                "{:.2} 1/s ({:.3})",
+                num(row, "eta_ls_per_s"),
+                num(row, "eta_ls_rel_err")
+            ),
+            "{label}"
+        );
+        assert_eq!(
+            cells[3],
+            format!(
+                "{:.2} [{:.2}, {:.2}]",
+                num(row, "eta_ml_per_s"),
+                num(row, "eta_batch_lo"),
+                num(row, "eta_batch_hi")
+            ),
+            "{label}"
+        );
+        if collisions {
+            assert_eq!(cells[4].replace(' ', ""), row["collisions"], "{label}");
+        }
+        assert_eq!(
+            cells[5],
+            format!("{:.3e} m³", num(row, "solids_volume_m3")),
+            "{label}"
+        );
+        assert_eq!(
+            cells[6],
+            format!("{:.2} cm", 100.0 * num(row, "mean_bed_height_m")),
+            "{label}"
+        );
+    }
+    let (a, b) = (num(lognormal, "eta_ml_per_s"), num(&equal, "eta_ml_per_s"));
+    assert_eq!(format!("{:.0}", 100.0 * (1.0 - a / b)), "29");
+    assert!(section.contains("29 % lower, outside both intervals"));
+    assert!(num(lognormal, "eta_batch_hi") < num(&equal, "eta_batch_lo"));
+    assert!(b > num(lognormal, "eta_batch_hi"));
+}
