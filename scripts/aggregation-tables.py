@@ -3,6 +3,11 @@
 merges and refusals by merged volume, and DPM against PBE at chosen times.
 
     scripts/aggregation-tables.py RUN_FOLDER_OR_MCAP [--at 10,20,30]
+    scripts/aggregation-tables.py RUN --against OTHER_RUN [--at 10,20,30]
+
+With --against, the two runs must share their micro side (the same scene
+and seed with another feed): the script checks that every statistics
+window is the same in both, then sets their PBEs side by side.
 
 Reads the recording's JSON channels (/micro/stats, /macro/psd,
 /coupler/comparison, /coupler/kernel) with the Python `mcap` package
@@ -112,17 +117,66 @@ def summary(msgs):
           f"μ2 {m2(c0)} → {m2(c1)} V0²")
 
 
+MICRO_KEYS = ["t0_s", "t1_s", "counts_t0", "pairs", "merges", "counts_t1", "pressure_drop_pa", "events"]
+
+
+def side_by_side(msgs, other, times):
+    """The PBE of `msgs` beside that of `other`, whose micro side is the same."""
+    a, b = msgs["/micro/stats"], other["/micro/stats"]
+    if len(a) > len(b):
+        raise SystemExit(f"the runs have {len(a)} and {len(b)} statistics windows")
+    for wa, wb in zip(a, b):
+        for k in MICRO_KEYS:
+            if wa[k] != wb[k]:
+                raise SystemExit(f"window {wa['window']}: the micro sides differ in {k}")
+    print(f"the micro side is the same in both: {len(a)} windows (of {len(b)}), "
+          f"{sum(p['collisions'] for w in a for p in w['pairs'])} collisions, "
+          f"{sum(len(w['merges']) for w in a)} merges")
+    classes = max(c["class"] for c in a[0]["counts_t0"])
+    def at(m, t):
+        comp = {round(c["t_s"], 9): c for c in m["/coupler/comparison"]}
+        psd = {round(s["t_s"], 9): s for s in m["/macro/psd"]}
+        key = min(comp, key=lambda k: abs(k - t))
+        return key, comp[key], psd[key]
+    def alpha(m, t):
+        fed = [k for k in m["/coupler/kernel"] if k["t1_s"] <= t + 1e-9]
+        return fed[-1].get("k0_size_exponent", 0.0) if fed else 0.0
+    stats = {round(w["t1_s"], 9): w for w in a}
+    print(f"| t | α fed | μ2: {A}, {B} | L1 / Poisson: {A}, {B} | class 1: DPM, {A}, {B} | class {classes}: DPM, {A}, {B} |")
+    print("|---|---|---|---|---|---|")
+    for t in times:
+        key, ca, pa = at(other, t)
+        _, cb, pb = at(msgs, t)
+        w = stats[key]
+        n = lambda s, k: s["numbers"][k - 1]
+        print(
+            f"| {key:g} s | {alpha(msgs, key):.2f} | {100 * ca['rel_diff_mu2']:+.1f} %, {100 * cb['rel_diff_mu2']:+.1f} % | "
+            f"{ca['l1_over_poisson']:.1f}, {cb['l1_over_poisson']:.1f} | "
+            f"{count(w['counts_t1'], 1)}, {n(pa, 1):.0f}, {n(pb, 1):.0f} | "
+            f"{count(w['counts_t1'], classes)}, {n(pa, classes):.0f}, {n(pb, classes):.0f} |"
+        )
+
+
+# the column labels of the side-by-side table: the other run, this one
+A, B = "one K0", "size law"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("recording")
     ap.add_argument("--at", default="10,20,30")
+    ap.add_argument("--against", help="a run with the same micro side, whose PBE goes beside this one's")
     a = ap.parse_args()
     msgs = messages(a.recording)
+    times = [float(t) for t in a.at.split(",")]
+    if a.against:
+        side_by_side(msgs, messages(a.against), times)
+        return
     summary(msgs)
     print()
     refusals(msgs["/micro/stats"])
     print()
-    versus(msgs, [float(t) for t in a.at.split(",")])
+    versus(msgs, times)
 
 
 if __name__ == "__main__":
