@@ -212,31 +212,23 @@ fn run(
     let life = Rc::new(RefCell::new(
         LifecyclePublisher::new(&bus, schemas::VERSION)?.for_scene(&source.text),
     ));
-    let mut run_pub = bus.publisher(RUN)?;
-    let mut stats_pub = bus.publisher(STATS)?;
-    let snapshots = scene.bed.as_ref().is_some_and(|b| b.snapshot_every_s > 0.0);
-    let mut particles_pub = if snapshots {
-        Some((bus.publisher(PARTICLES)?, bus.publisher(GAS)?))
-    } else {
-        None
-    };
+    let mut channels = Channels::open(&bus, scene)?;
     // one deadline for the three waits (they were 30 s each, one after another)
     let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
     life.borrow()
         .publisher()
         .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    run_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    stats_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
+    channels
+        .run
+        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
+    channels
+        .stats
+        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
     // a resumed run's channels go on where the checkpoint left them
     let started_from = ckpt.resumed_from.clone();
     if let Some(h) = &resumed {
         let at = |topic: &str| h.published_on(topic);
-        run_pub.resume_at(at(RUN.name));
-        stats_pub.resume_at(at(STATS.name));
-        if let Some((p, g)) = particles_pub.as_mut() {
-            p.resume_at(at(PARTICLES.name));
-            g.resume_at(at(GAS.name));
-        }
+        channels.resume_at(at);
         let life_topic = life.borrow().publisher().topic();
         life.borrow_mut().resume_at(at(life_topic));
     }
@@ -266,74 +258,10 @@ fn run(
             scene.time.end_s
         );
     }
-    // a bed shows a bar of its own when started by hand on a terminal
-    // (`coupler live` shows one for the whole run), and tells the coupler
-    // its sim time once a second (Heartbeat) so that the coupler's bar
-    // moves within long windows
-    use std::io::IsTerminal;
-    let bar_shown = by_hand && std::io::stderr().is_terminal();
-    let bar = sim.bed_mut().map(|bed| {
-        let (bar, mut draw) = micro_dpm::bed::progress::bar(scene.time.end_s, !bar_shown);
-        let life = life.clone();
-        let mut last = std::time::Instant::now();
-        bed.on_progress = Some(Box::new(move |p| {
-            draw(p);
-            if last.elapsed() >= std::time::Duration::from_secs(1) {
-                last = std::time::Instant::now();
-                let _ = life
-                    .borrow_mut()
-                    .send(LifecycleEvent::Heartbeat, p.t_s, "", vec![]);
-            }
-        }));
-        bar
-    });
-
-    let description = RunDescription {
-        run_id: run_id.to_owned(),
-        scene_name: scene.scene.name.clone(),
-        model: scene.scene.model.name().to_owned(),
-        seed: scene.scene.seed,
-        v0_m3: scene.v0_m3(),
-        bed: sim.geometry(),
-        initial: sim.class_counts(),
-        statistics_from_s: scene.time.statistics_from_s,
-        aggregation_from_s: scene.time.aggregation_from_s,
-        end_s: scene.time.end_s,
-        window_s: scene.time.window_s,
-        windows: scene.windows(),
-    };
+    let bar = progress(&mut sim, &life, by_hand, scene.time.end_s);
     if resumed.is_none() {
-        run_pub.send(0, &description)?;
+        channels.run.send(0, &describe(&sim, scene, run_id))?;
     }
-
-    let counts = |run_pub: &schemas::bus::Publisher<_>,
-                  stats_pub: &schemas::bus::Publisher<_>,
-                  particles_pub: &Option<(
-        schemas::bus::Publisher<schemas::foxglove::PointCloud>,
-        schemas::bus::Publisher<schemas::foxglove::Grid>,
-    )>| {
-        let mut c = vec![
-            TopicCount {
-                topic: run_pub.topic().into(),
-                count: run_pub.published(),
-            },
-            TopicCount {
-                topic: stats_pub.topic().into(),
-                count: stats_pub.published(),
-            },
-        ];
-        if let Some((p, g)) = particles_pub {
-            c.push(TopicCount {
-                topic: p.topic().into(),
-                count: p.published(),
-            });
-            c.push(TopicCount {
-                topic: g.topic().into(),
-                count: g.published(),
-            });
-        }
-        c
-    };
 
     // What stops the run, asked between windows and after every flow step
     // (every CHECK_EVERY events of the well-mixed sampler) inside them:
@@ -347,112 +275,32 @@ fn run(
         *halt.borrow_mut() = Some(h);
         Some(why)
     };
-    let published = |life: &LifecyclePublisher, run_pub: &_, stats_pub: &_, particles_pub: &_| {
-        let mut c = counts(run_pub, stats_pub, particles_pub);
-        c.push(TopicCount {
-            topic: life.publisher().topic().into(),
-            count: life.publisher().published(),
-        });
-        c
-    };
-    // warm-up before the statistics start: simulate, publish nothing but
-    // snapshots; checkpoints at the multiples of the interval
     let mut result = Ok(());
     if windows_done == 0 {
-        for t in scene.warm_up_checkpoints_s() {
-            if result.is_err() || sim.time_s() >= t {
-                continue;
-            }
-            result = sim.warm_up_checked(t, &mut check);
-            if result.is_ok() {
-                // the checkpoint first, holding the snapshots not yet
-                // sent: everything it counts as published went out an
-                // interval ago, so the recording has it whenever the run
-                // dies (a resumed run sends the held ones)
-                let c = published(&life.borrow(), &run_pub, &stats_pub, &particles_pub);
-                ckpt.write(0, sim.time_s(), c, &sim);
-                publish_snapshots(&mut sim, &mut particles_pub)?;
-            }
-        }
-        if result.is_ok() && scene.time.statistics_from_s > 0.0 {
-            result = sim.warm_up_checked(scene.time.statistics_from_s, &mut check);
-        }
-        if result.is_ok() {
-            publish_snapshots(&mut sim, &mut particles_pub)?;
-        }
+        result = warm_up(&mut sim, scene, &mut ckpt, &mut channels, &life, &mut check)?;
     }
-    let awaits_verdicts = scene.coupler.micro_policy.awaits_verdicts();
     let mut k = windows_done;
-    while result.is_ok() && k < scene.windows() {
-        if let Some(why) = check(sim.time_s()) {
-            result = Err(micro_dpm::bed::BedError::Stopped {
-                t_s: sim.time_s(),
-                reason: why,
-            });
-            break;
-        }
-        let t1 = scene.window_start_s(k + 1);
-        let aggregate = scene.window_start_s(k) >= scene.time.aggregation_from_s;
-        match sim.run_window_checked(k, t1, aggregate, &mut check) {
-            Ok(window) => {
-                publish_snapshots(&mut sim, &mut particles_pub)?;
-                stats_pub.send(schemas::sim_time_ns(t1), &window)?;
-                // the coupler's verdict before anything else: the checkpoint
-                // after it is of a run that goes on
-                if awaits_verdicts {
-                    match await_verdict(t1, &verdicts, &mut check) {
-                        Ok(false) => {}
-                        Ok(true) => break,
-                        Err(why) => {
-                            result = Err(micro_dpm::bed::BedError::Stopped {
-                                t_s: sim.time_s(),
-                                reason: why,
-                            });
-                            break;
-                        }
-                    }
-                }
-                if scene.checkpoint_after_window(k) {
-                    let c = published(&life.borrow(), &run_pub, &stats_pub, &particles_pub);
-                    ckpt.write(k + 1, sim.time_s(), c, &sim);
-                }
-            }
-            Err(e) => result = Err(e),
-        }
-        k += 1;
+    if result.is_ok() {
+        (result, k) = run_windows(
+            &mut sim,
+            scene,
+            windows_done,
+            &mut ckpt,
+            &mut channels,
+            &life,
+            &verdicts,
+            &mut check,
+        )?;
     }
     if let Err(e) = result {
-        let counts = counts(&run_pub, &stats_pub, &particles_pub);
-        let t_s = match &e {
-            micro_dpm::bed::BedError::Stopped { t_s, .. } => *t_s,
-            _ => sim.time_s(),
-        };
-        return match halt.take() {
-            Some(Halt::Interrupted) => {
-                let last = life.borrow_mut().send(
-                    LifecycleEvent::Failed,
-                    t_s,
-                    "interrupted (Ctrl-C)",
-                    counts,
-                )?;
-                schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
-                Ok(ExitCode::from(130))
-            }
-            Some(Halt::PeerLost(why)) => {
-                let _ = life
-                    .borrow_mut()
-                    .send(LifecycleEvent::PeerLost, t_s, &why, counts);
-                anyhow::bail!("{why}; stopping at t = {t_s} s")
-            }
-            Some(Halt::CouplerFailed(why)) => {
-                let last = life
-                    .borrow_mut()
-                    .send(LifecycleEvent::Failed, t_s, &why, counts)?;
-                schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last);
-                anyhow::bail!(why)
-            }
-            None => fail(&mut life.borrow_mut(), &coupler_life, t_s, e, counts),
-        };
+        return stopped(
+            e,
+            halt.take(),
+            &mut life.borrow_mut(),
+            &coupler_life,
+            channels.counts(),
+            sim.time_s(),
+        );
     }
     if let Some(bar) = bar {
         bar.finish_and_clear();
@@ -461,7 +309,7 @@ fn run(
         LifecycleEvent::Finished,
         sim.time_s(),
         "",
-        counts(&run_pub, &stats_pub, &particles_pub),
+        channels.counts(),
     )?;
     // finished, but with no acknowledgement the recording may lack the
     // last messages (said on stderr): not a success
@@ -482,6 +330,238 @@ fn run(
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The micro side's publishers: the run description, the statistics
+/// windows and, when the scene takes snapshots, the particles and the gas.
+struct Channels {
+    run: schemas::bus::Publisher<RunDescription>,
+    stats: schemas::bus::Publisher<schemas::messages::StatsWindow>,
+    snapshots: Option<(
+        schemas::bus::Publisher<schemas::foxglove::PointCloud>,
+        schemas::bus::Publisher<schemas::foxglove::Grid>,
+    )>,
+}
+
+impl Channels {
+    fn open(bus: &Bus, scene: &schemas::scene::Scene) -> Result<Self> {
+        let snapshots = scene.bed.as_ref().is_some_and(|b| b.snapshot_every_s > 0.0);
+        Ok(Channels {
+            run: bus.publisher(RUN)?,
+            stats: bus.publisher(STATS)?,
+            snapshots: if snapshots {
+                Some((bus.publisher(PARTICLES)?, bus.publisher(GAS)?))
+            } else {
+                None
+            },
+        })
+    }
+
+    /// Each channel goes on from what `at(topic)` says it had published.
+    fn resume_at(&mut self, at: impl Fn(&str) -> u64) {
+        self.run.resume_at(at(RUN.name));
+        self.stats.resume_at(at(STATS.name));
+        if let Some((p, g)) = self.snapshots.as_mut() {
+            p.resume_at(at(PARTICLES.name));
+            g.resume_at(at(GAS.name));
+        }
+    }
+
+    /// What each channel has published.
+    fn counts(&self) -> Vec<TopicCount> {
+        let count = |topic: &str, count: u64| TopicCount {
+            topic: topic.into(),
+            count,
+        };
+        let mut c = vec![
+            count(self.run.topic(), self.run.published()),
+            count(self.stats.topic(), self.stats.published()),
+        ];
+        if let Some((p, g)) = &self.snapshots {
+            c.push(count(p.topic(), p.published()));
+            c.push(count(g.topic(), g.published()));
+        }
+        c
+    }
+
+    /// The counts with the lifecycle channel's, as a checkpoint keeps them.
+    fn published(&self, life: &LifecyclePublisher) -> Vec<TopicCount> {
+        let mut c = self.counts();
+        c.push(TopicCount {
+            topic: life.publisher().topic().into(),
+            count: life.publisher().published(),
+        });
+        c
+    }
+}
+
+/// The run's description, the first message on its channel.
+fn describe(sim: &Micro, scene: &schemas::scene::Scene, run_id: &str) -> RunDescription {
+    RunDescription {
+        run_id: run_id.to_owned(),
+        scene_name: scene.scene.name.clone(),
+        model: scene.scene.model.name().to_owned(),
+        seed: scene.scene.seed,
+        v0_m3: scene.v0_m3(),
+        bed: sim.geometry(),
+        initial: sim.class_counts(),
+        statistics_from_s: scene.time.statistics_from_s,
+        aggregation_from_s: scene.time.aggregation_from_s,
+        end_s: scene.time.end_s,
+        window_s: scene.time.window_s,
+        windows: scene.windows(),
+    }
+}
+
+/// A bed shows a bar of its own when started by hand on a terminal
+/// (`coupler live` shows one for the whole run), and tells the coupler its
+/// sim time once a second (Heartbeat) so that the coupler's bar moves
+/// within long windows.
+fn progress(
+    sim: &mut Micro,
+    life: &Rc<RefCell<LifecyclePublisher>>,
+    by_hand: bool,
+    end_s: f64,
+) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    let bar_shown = by_hand && std::io::stderr().is_terminal();
+    sim.bed_mut().map(|bed| {
+        let (bar, mut draw) = micro_dpm::bed::progress::bar(end_s, !bar_shown);
+        let life = life.clone();
+        let mut last = std::time::Instant::now();
+        bed.on_progress = Some(Box::new(move |p| {
+            draw(p);
+            if last.elapsed() >= std::time::Duration::from_secs(1) {
+                last = std::time::Instant::now();
+                let _ = life
+                    .borrow_mut()
+                    .send(LifecycleEvent::Heartbeat, p.t_s, "", vec![]);
+            }
+        }));
+        bar
+    })
+}
+
+/// The warm-up before the statistics start: simulate, publish nothing but
+/// snapshots; checkpoints at the multiples of the interval. The outer
+/// error is a channel's, the inner the micro model's.
+fn warm_up(
+    sim: &mut Micro,
+    scene: &schemas::scene::Scene,
+    ckpt: &mut Checkpointer<Micro>,
+    channels: &mut Channels,
+    life: &RefCell<LifecyclePublisher>,
+    check: micro_dpm::bed::StopCheck,
+) -> Result<std::result::Result<(), BedError>> {
+    for t in scene.warm_up_checkpoints_s() {
+        if sim.time_s() >= t {
+            continue;
+        }
+        if let Err(e) = sim.warm_up_checked(t, check) {
+            return Ok(Err(e));
+        }
+        // the checkpoint first, holding the snapshots not yet sent:
+        // everything it counts as published went out an interval ago, so
+        // the recording has it whenever the run dies (a resumed run sends
+        // the held ones)
+        ckpt.write(0, sim.time_s(), channels.published(&life.borrow()), &*sim);
+        publish_snapshots(sim, &mut channels.snapshots)?;
+    }
+    if scene.time.statistics_from_s > 0.0
+        && let Err(e) = sim.warm_up_checked(scene.time.statistics_from_s, check)
+    {
+        return Ok(Err(e));
+    }
+    publish_snapshots(sim, &mut channels.snapshots)?;
+    Ok(Ok(()))
+}
+
+/// The statistics windows from `from`: each simulated, published, judged
+/// by the coupler when the scene's policy asks, and checkpointed. Returns
+/// the micro model's result and the windows done.
+#[allow(clippy::too_many_arguments)]
+fn run_windows(
+    sim: &mut Micro,
+    scene: &schemas::scene::Scene,
+    from: u32,
+    ckpt: &mut Checkpointer<Micro>,
+    channels: &mut Channels,
+    life: &RefCell<LifecyclePublisher>,
+    verdicts: &RefCell<Vec<(f64, bool)>>,
+    check: &mut dyn FnMut(f64) -> Option<String>,
+) -> Result<(std::result::Result<(), BedError>, u32)> {
+    let awaits_verdicts = scene.coupler.micro_policy.awaits_verdicts();
+    let stopped = |sim: &Micro, reason: String| BedError::Stopped {
+        t_s: sim.time_s(),
+        reason,
+    };
+    let mut k = from;
+    while k < scene.windows() {
+        if let Some(why) = check(sim.time_s()) {
+            return Ok((Err(stopped(sim, why)), k));
+        }
+        let t1 = scene.window_start_s(k + 1);
+        let aggregate = scene.window_start_s(k) >= scene.time.aggregation_from_s;
+        let window = match sim.run_window_checked(k, t1, aggregate, check) {
+            Ok(window) => window,
+            Err(e) => return Ok((Err(e), k + 1)),
+        };
+        publish_snapshots(sim, &mut channels.snapshots)?;
+        channels.stats.send(schemas::sim_time_ns(t1), &window)?;
+        // the coupler's verdict before anything else: the checkpoint after
+        // it is of a run that goes on
+        if awaits_verdicts {
+            match await_verdict(t1, verdicts, check) {
+                Ok(false) => {}
+                Ok(true) => return Ok((Ok(()), k + 1)),
+                Err(why) => return Ok((Err(stopped(sim, why)), k + 1)),
+            }
+        }
+        if scene.checkpoint_after_window(k) {
+            ckpt.write(
+                k + 1,
+                sim.time_s(),
+                channels.published(&life.borrow()),
+                &*sim,
+            );
+        }
+        k += 1;
+    }
+    Ok((Ok(()), k))
+}
+
+/// The run stopped before its end: by Ctrl-C (exit 130), the coupler's
+/// death or failure, or a fault of the micro model; each said on the
+/// lifecycle channel (acknowledged where the coupler is there to).
+fn stopped(
+    e: BedError,
+    halt: Option<Halt>,
+    life: &mut LifecyclePublisher,
+    coupler_life: &schemas::bus::Subscriber<schemas::messages::Lifecycle>,
+    counts: Vec<TopicCount>,
+    now_s: f64,
+) -> Result<ExitCode> {
+    let t_s = match &e {
+        BedError::Stopped { t_s, .. } => *t_s,
+        _ => now_s,
+    };
+    match halt {
+        Some(Halt::Interrupted) => {
+            let last = life.send(LifecycleEvent::Failed, t_s, "interrupted (Ctrl-C)", counts)?;
+            schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
+            Ok(ExitCode::from(130))
+        }
+        Some(Halt::PeerLost(why)) => {
+            let _ = life.send(LifecycleEvent::PeerLost, t_s, &why, counts);
+            anyhow::bail!("{why}; stopping at t = {t_s} s")
+        }
+        Some(Halt::CouplerFailed(why)) => {
+            let last = life.send(LifecycleEvent::Failed, t_s, &why, counts)?;
+            schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
+            anyhow::bail!(why)
+        }
+        None => fail(life, coupler_life, t_s, e, counts),
+    }
 }
 
 /// The micro model failed (a numerical fault): say so on the lifecycle
