@@ -402,3 +402,45 @@ fn the_lognormal_row_is_its_csv_row() {
     assert!(num(lognormal, "eta_batch_hi") < num(&equal, "eta_batch_lo"));
     assert!(b > num(lognormal, "eta_batch_hi"));
 }
+
+/// docs/results/study/README.md, "The efficiency by merged size, fed
+/// through the live loop": the two committed equal-number recordings share
+/// their micro side window by window (the script exits non-zero where they
+/// do not), and the side-by-side table is the script's, row by row.
+#[test]
+fn the_size_law_run_table_is_the_scripts() {
+    let study = repo().join("docs/results/study");
+    let out = std::process::Command::new("python3")
+        .arg(repo().join("scripts/aggregation-tables.py"))
+        .arg(study.join("aggregation-p3d-equal-number-size-law"))
+        .arg("--against")
+        .arg(study.join("aggregation-p3d-equal-number"))
+        .output()
+        .expect("python3");
+    assert!(
+        out.status.success(),
+        "scripts/aggregation-tables.py --against failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let made = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        made.starts_with(
+            "the micro side is the same in both: 27 windows (of 27), 625941825 collisions, 4052 merges"
+        ),
+        "{made}"
+    );
+    let text = std::fs::read_to_string(study.join("README.md")).unwrap();
+    let at = text
+        .find("## The efficiency by merged size, fed through the live loop")
+        .expect("the section");
+    let table = |t: &str| -> Vec<String> {
+        t.lines()
+            .skip_while(|l| !l.starts_with("| t | α fed"))
+            .take_while(|l| l.starts_with('|'))
+            .map(str::to_owned)
+            .collect()
+    };
+    let printed = table(&text[at..]);
+    assert_eq!(printed.len(), 5, "header, rule and three rows");
+    assert_eq!(table(&made), printed);
+}
