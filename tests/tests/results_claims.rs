@@ -286,22 +286,33 @@ fn the_size_efficiency_table_is_the_scripts_reading_of_the_recording() {
     assert!(out.join("efficiency.svg").exists());
 }
 
-/// `scripts/size-efficiency.py` of the committed recording in
-/// docs/results/study/`run`, and the README's text from `anchor` on,
-/// whose first kernel table must be the script's, row by row.
-fn script_against_readme(run: &str, anchor: &str) -> (String, String) {
+/// What `scripts/<name> args…` prints; it must succeed.
+fn script(name: &str, args: &[&std::ffi::OsStr]) -> String {
     let out = std::process::Command::new("python3")
-        .arg(repo().join("scripts/size-efficiency.py"))
-        .arg(repo().join("docs/results/study").join(run))
-        .args(["--at", "10,20,30"])
+        .arg(repo().join("scripts").join(name))
+        .args(args)
         .output()
         .expect("python3");
     assert!(
         out.status.success(),
-        "scripts/size-efficiency.py failed: {}",
+        "scripts/{name} failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let made = String::from_utf8_lossy(&out.stdout).into_owned();
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `scripts/size-efficiency.py` of the committed recording in
+/// docs/results/study/`run`, and the README's text from `anchor` on,
+/// whose first kernel table must be the script's, row by row.
+fn script_against_readme(run: &str, anchor: &str) -> (String, String) {
+    let made = script(
+        "size-efficiency.py",
+        &[
+            repo().join("docs/results/study").join(run).as_os_str(),
+            "--at".as_ref(),
+            "10,20,30".as_ref(),
+        ],
+    );
     let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
     let at = text.find(anchor).unwrap_or_else(|| panic!("no {anchor:?}"));
     let section = text[at..].to_owned();
@@ -410,19 +421,16 @@ fn the_lognormal_row_is_its_csv_row() {
 #[test]
 fn the_size_law_run_table_is_the_scripts() {
     let study = repo().join("docs/results/study");
-    let out = std::process::Command::new("python3")
-        .arg(repo().join("scripts/aggregation-tables.py"))
-        .arg(study.join("aggregation-p3d-equal-number-size-law"))
-        .arg("--against")
-        .arg(study.join("aggregation-p3d-equal-number"))
-        .output()
-        .expect("python3");
-    assert!(
-        out.status.success(),
-        "scripts/aggregation-tables.py --against failed: {}",
-        String::from_utf8_lossy(&out.stderr)
+    let made = script(
+        "aggregation-tables.py",
+        &[
+            study
+                .join("aggregation-p3d-equal-number-size-law")
+                .as_os_str(),
+            "--against".as_ref(),
+            study.join("aggregation-p3d-equal-number").as_os_str(),
+        ],
     );
-    let made = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
         made.starts_with(
             "the micro side is the same in both: 27 windows (of 27), 625941825 collisions, 4052 merges"
