@@ -452,3 +452,15 @@ fn the_size_law_run_table_is_the_scripts() {
     assert_eq!(printed.len(), 5, "header, rule and three rows");
     assert_eq!(table(&made), printed);
 }
+
+/// The log-normal aggregation run's kernel table is the script's too, and
+/// its α the one the text gives.
+#[test]
+fn the_lognormal_size_efficiency_table_is_the_scripts() {
+    let (made, section) = script_against_readme(
+        "aggregation-p3d-lognormal",
+        "## Aggregation through the live loop, log-normal start",
+    );
+    assert!(made.contains("alpha 95 % [1.384, 1.546]"), "{made}");
+    assert!(section.contains("**α = 1.46 [1.38, 1.55]**"));
+}
