@@ -464,3 +464,54 @@ fn the_lognormal_size_efficiency_table_is_the_scripts() {
     assert!(made.contains("alpha 95 % [1.384, 1.546]"), "{made}");
     assert!(section.contains("**α = 1.46 [1.38, 1.55]**"));
 }
+
+/// docs/results/study/README.md, "The catalogue, N0 = 15000": each row
+/// printed is its CSV row (least squares, ML η and batch means, the
+/// collisions), and the text counts the rows the CSV has.
+#[test]
+fn the_n15000_catalogue_rows_are_their_csv_rows() {
+    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
+    let at = text
+        .find("## The catalogue, N0 = 15000")
+        .expect("the section");
+    let section = &text[at..];
+    let rows = table("docs/results/study/catalogue-n15000/eta-table.csv");
+    let printed: Vec<&str> = section
+        .lines()
+        .skip_while(|l| !l.starts_with("| scene |"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .collect();
+    assert_eq!(printed.len(), rows.len(), "one printed row per CSV row");
+    let words = [
+        "One", "Two", "Three", "Four", "Five", "Six", "Seven", "Eight", "Nine", "Ten", "Eleven",
+        "Twelve",
+    ];
+    assert!(
+        section.contains(&format!("{} row", words[rows.len() - 1]))
+            || section.contains(&format!("{} rows", words[rows.len() - 1])),
+        "the text counts {} rows",
+        rows.len()
+    );
+    for (line, row) in printed.iter().zip(&rows) {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        assert_eq!(
+            cells[2],
+            format!(
+                "{:.2} 1/s ({:.3})",
+                num(row, "eta_ls_per_s"),
+                num(row, "eta_ls_rel_err")
+            )
+        );
+        assert_eq!(
+            cells[3],
+            format!(
+                "{:.2} [{:.2}, {:.2}]",
+                num(row, "eta_ml_per_s"),
+                num(row, "eta_batch_lo"),
+                num(row, "eta_batch_hi")
+            )
+        );
+        assert_eq!(cells[4].replace(' ', ""), row["collisions"]);
+    }
+}
