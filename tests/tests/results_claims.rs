@@ -345,6 +345,38 @@ fn the_equal_volume_size_efficiency_table_is_the_scripts() {
     assert!(section.contains("α = 1.19 [1.15,\n1.23]"));
 }
 
+/// A printed row's cells 2–4 (`| label | least squares (rel. error) | ML
+/// [batch means] | collisions |`) against its CSV row, to the printed digit.
+fn assert_eta_cells(
+    cells: &[String],
+    row: &BTreeMap<String, String>,
+    collisions: bool,
+    label: &str,
+) {
+    assert_eq!(
+        cells[2],
+        format!(
+            "{:.2} 1/s ({:.3})",
+            num(row, "eta_ls_per_s"),
+            num(row, "eta_ls_rel_err")
+        ),
+        "{label}"
+    );
+    assert_eq!(
+        cells[3],
+        format!(
+            "{:.2} [{:.2}, {:.2}]",
+            num(row, "eta_ml_per_s"),
+            num(row, "eta_batch_lo"),
+            num(row, "eta_batch_hi")
+        ),
+        "{label}"
+    );
+    if collisions {
+        assert_eq!(cells[4].replace(' ', ""), row["collisions"], "{label}");
+    }
+}
+
 /// docs/results/study/README.md, "The log-normal start": its table's two
 /// rows are the CSV rows (least squares and its relative error, the ML η
 /// and its batch-means interval, the collisions, the solids volume, the
@@ -374,28 +406,7 @@ fn the_lognormal_row_is_its_csv_row() {
         ("equal number", &equal, false),
     ] {
         let cells = line_of(label);
-        assert_eq!(
-            cells[2],
-            format!(
-                "{:.2} 1/s ({:.3})",
-                num(row, "eta_ls_per_s"),
-                num(row, "eta_ls_rel_err")
-            ),
-            "{label}"
-        );
-        assert_eq!(
-            cells[3],
-            format!(
-                "{:.2} [{:.2}, {:.2}]",
-                num(row, "eta_ml_per_s"),
-                num(row, "eta_batch_lo"),
-                num(row, "eta_batch_hi")
-            ),
-            "{label}"
-        );
-        if collisions {
-            assert_eq!(cells[4].replace(' ', ""), row["collisions"], "{label}");
-        }
+        assert_eta_cells(&cells, row, collisions, label);
         assert_eq!(
             cells[5],
             format!("{:.3e} m³", num(row, "solids_volume_m3")),
@@ -494,24 +505,7 @@ fn the_n15000_catalogue_rows_are_their_csv_rows() {
         rows.len()
     );
     for (line, row) in printed.iter().zip(&rows) {
-        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
-        assert_eq!(
-            cells[2],
-            format!(
-                "{:.2} 1/s ({:.3})",
-                num(row, "eta_ls_per_s"),
-                num(row, "eta_ls_rel_err")
-            )
-        );
-        assert_eq!(
-            cells[3],
-            format!(
-                "{:.2} [{:.2}, {:.2}]",
-                num(row, "eta_ml_per_s"),
-                num(row, "eta_batch_lo"),
-                num(row, "eta_batch_hi")
-            )
-        );
-        assert_eq!(cells[4].replace(' ', ""), row["collisions"]);
+        let cells: Vec<String> = line.split('|').map(|c| c.trim().to_string()).collect();
+        assert_eta_cells(&cells, row, true, &row["scene"]);
     }
 }
