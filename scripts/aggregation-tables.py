@@ -74,16 +74,22 @@ def count(counts, cls):
     return next((c["count"] for c in counts if c["class"] == cls), 0)
 
 
-def versus(msgs, times):
-    stats = {round(w["t1_s"], 9): w for w in msgs["/micro/stats"]}
-    psd = {round(s["t_s"], 9): s for s in msgs["/macro/psd"]}
+def nearest(msgs, t):
+    """The window end nearest t with a comparison, its comparison, PSD and
+    statistics window."""
     comp = {round(c["t_s"], 9): c for c in msgs.get("/coupler/comparison", [])}
+    key = min(comp, key=lambda k: abs(k - t))
+    psd = next(s for s in msgs["/macro/psd"] if round(s["t_s"], 9) == key)
+    stats = next(w for w in msgs["/micro/stats"] if round(w["t1_s"], 9) == key)
+    return key, comp[key], psd, stats
+
+
+def versus(msgs, times):
     classes = max(c["class"] for c in msgs["/micro/stats"][0]["counts_t0"])
     print(f"| t | μ0 | μ2 | L1 / Poisson | class 1: DPM, PBE | class {classes}: DPM, PBE |")
     print("|---|---|---|---|---|---|")
     for t in times:
-        key = min(comp, key=lambda k: abs(k - t))
-        c, w, s = comp[key], stats[key], psd[key]
+        key, c, s, w = nearest(msgs, t)
         pbe = lambda k: s["numbers"][k - 1]
         print(
             f"| {key:g} s | {100 * c['rel_diff_mu0']:+.2f} % | {100 * c['rel_diff_mu2']:+.1f} % | "
@@ -133,21 +139,19 @@ def side_by_side(msgs, other, times):
           f"{sum(p['collisions'] for w in a for p in w['pairs'])} collisions, "
           f"{sum(len(w['merges']) for w in a)} merges")
     classes = max(c["class"] for c in a[0]["counts_t0"])
-    def at(m, t):
-        comp = {round(c["t_s"], 9): c for c in m["/coupler/comparison"]}
-        psd = {round(s["t_s"], 9): s for s in m["/macro/psd"]}
-        key = min(comp, key=lambda k: abs(k - t))
-        return key, comp[key], psd[key]
     def alpha(m, t):
         fed = [k for k in m["/coupler/kernel"] if k["t1_s"] <= t + 1e-9]
         return fed[-1].get("k0_size_exponent", 0.0) if fed else 0.0
-    stats = {round(w["t1_s"], 9): w for w in a}
+    # each run named by what it fed
+    def label(m):
+        sized = any(k.get("k0_size_exponent", 0.0) != 0.0 for k in m["/coupler/kernel"])
+        return "size law" if sized else "one K0"
+    A, B = label(other), label(msgs)
     print(f"| t | α fed | μ2: {A}, {B} | L1 / Poisson: {A}, {B} | class 1: DPM, {A}, {B} | class {classes}: DPM, {A}, {B} |")
     print("|---|---|---|---|---|---|")
     for t in times:
-        key, ca, pa = at(other, t)
-        _, cb, pb = at(msgs, t)
-        w = stats[key]
+        key, ca, pa, w = nearest(other, t)
+        _, cb, pb, _ = nearest(msgs, t)
         n = lambda s, k: s["numbers"][k - 1]
         print(
             f"| {key:g} s | {alpha(msgs, key):.2f} | {100 * ca['rel_diff_mu2']:+.1f} %, {100 * cb['rel_diff_mu2']:+.1f} % | "
@@ -155,10 +159,6 @@ def side_by_side(msgs, other, times):
             f"{count(w['counts_t1'], 1)}, {n(pa, 1):.0f}, {n(pb, 1):.0f} | "
             f"{count(w['counts_t1'], classes)}, {n(pa, classes):.0f}, {n(pb, classes):.0f} |"
         )
-
-
-# the column labels of the side-by-side table: the other run, this one
-A, B = "one K0", "size law"
 
 
 def main():
