@@ -286,6 +286,23 @@ fn the_size_efficiency_table_is_the_scripts_reading_of_the_recording() {
     assert!(out.join("efficiency.svg").exists());
 }
 
+/// docs/results/study/README.md from `anchor` on.
+fn study_text_from(anchor: &str) -> String {
+    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
+    let at = text.find(anchor).unwrap_or_else(|| panic!("no {anchor:?}"));
+    text[at..].to_owned()
+}
+
+/// The first markdown table in `text` whose header starts with `header`:
+/// its lines, header and rule included.
+fn markdown_table(text: &str, header: &str) -> Vec<String> {
+    text.lines()
+        .skip_while(|l| !l.starts_with(header))
+        .take_while(|l| l.starts_with('|'))
+        .map(str::to_owned)
+        .collect()
+}
+
 /// What `scripts/<name> args…` prints; it must succeed.
 fn script(name: &str, args: &[&std::ffi::OsStr]) -> String {
     let out = std::process::Command::new("python3")
@@ -313,13 +330,10 @@ fn script_against_readme(run: &str, anchor: &str) -> (String, String) {
             "10,20,30".as_ref(),
         ],
     );
-    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
-    let at = text.find(anchor).unwrap_or_else(|| panic!("no {anchor:?}"));
-    let section = text[at..].to_owned();
+    let section = study_text_from(anchor);
     let table = |t: &str| -> Vec<String> {
-        t.lines()
-            .skip_while(|l| !l.starts_with("| t | kernel"))
-            .take_while(|l| l.starts_with('|'))
+        markdown_table(t, "| t | kernel")
+            .iter()
             .map(|l| l.replace('−', "-"))
             .collect()
     };
@@ -384,9 +398,7 @@ fn assert_eta_cells(
 /// the equal-number one, outside both batch-means intervals.
 #[test]
 fn the_lognormal_row_is_its_csv_row() {
-    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
-    let at = text.find("## The log-normal start").expect("the section");
-    let section = &text[at..];
+    let section = &study_text_from("## The log-normal start");
     let line_of = |label: &str| -> Vec<String> {
         section
             .lines()
@@ -448,20 +460,10 @@ fn the_size_law_run_table_is_the_scripts() {
         ),
         "{made}"
     );
-    let text = std::fs::read_to_string(study.join("README.md")).unwrap();
-    let at = text
-        .find("## The efficiency by merged size, fed through the live loop")
-        .expect("the section");
-    let table = |t: &str| -> Vec<String> {
-        t.lines()
-            .skip_while(|l| !l.starts_with("| t | α fed"))
-            .take_while(|l| l.starts_with('|'))
-            .map(str::to_owned)
-            .collect()
-    };
-    let printed = table(&text[at..]);
+    let section = study_text_from("## The efficiency by merged size, fed through the live loop");
+    let printed = markdown_table(&section, "| t | α fed");
     assert_eq!(printed.len(), 5, "header, rule and three rows");
-    assert_eq!(table(&made), printed);
+    assert_eq!(markdown_table(&made, "| t | α fed"), printed);
 }
 
 /// The log-normal aggregation run's kernel table is the script's too, and
@@ -481,26 +483,17 @@ fn the_lognormal_size_efficiency_table_is_the_scripts() {
 /// collisions), and the text counts the rows the CSV has.
 #[test]
 fn the_n15000_catalogue_rows_are_their_csv_rows() {
-    let text = std::fs::read_to_string(repo().join("docs/results/study/README.md")).unwrap();
-    let at = text
-        .find("## The catalogue, N0 = 15000")
-        .expect("the section");
-    let section = &text[at..];
+    let section = study_text_from("## The catalogue, N0 = 15000");
     let rows = table("docs/results/study/catalogue-n15000/eta-table.csv");
-    let printed: Vec<&str> = section
-        .lines()
-        .skip_while(|l| !l.starts_with("| scene |"))
-        .skip(2)
-        .take_while(|l| l.starts_with('|'))
-        .collect();
+    let printed = &markdown_table(&section, "| scene |")[2..];
     assert_eq!(printed.len(), rows.len(), "one printed row per CSV row");
     let words = [
         "One", "Two", "Three", "Four", "Five", "Six", "Seven", "Eight", "Nine", "Ten", "Eleven",
         "Twelve",
     ];
+    // "One row", "Two rows", …
     assert!(
-        section.contains(&format!("{} row", words[rows.len() - 1]))
-            || section.contains(&format!("{} rows", words[rows.len() - 1])),
+        section.contains(&format!("{} row", words[rows.len() - 1])),
         "the text counts {} rows",
         rows.len()
     );
