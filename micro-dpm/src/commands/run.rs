@@ -384,6 +384,35 @@ impl Channels {
         c
     }
 
+    /// Sends the bed's snapshots taken since the last call: particles and gas.
+    fn publish_snapshots(&mut self, sim: &mut Micro) -> Result<()> {
+        if let (Some(bed), Some((p, g))) = (sim.bed_mut(), self.snapshots.as_mut()) {
+            let grid = bed.gas.grid;
+            let depth_m = bed.spheres.size.y;
+            for s in bed.snapshots.drain(..) {
+                p.send(
+                    s.t_ns,
+                    &schemas::foxglove::particle_cloud(&s.particles, s.t_ns),
+                )?;
+                let fields: [(&str, &[f32]); 3] = [
+                    ("porosity", &s.porosity),
+                    ("gas_speed_m_s", &s.gas_speed_m_s),
+                    ("pressure_pa", &s.pressure_pa),
+                ];
+                g.send(
+                    s.t_ns,
+                    &schemas::foxglove::gas_grid(
+                        (grid.nx, grid.dx, grid.dz),
+                        depth_m,
+                        &fields,
+                        s.t_ns,
+                    ),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
     /// The counts with the lifecycle channel's, as a checkpoint keeps them.
     fn published(&self, life: &LifecyclePublisher) -> Vec<TopicCount> {
         let mut c = self.counts();
@@ -465,14 +494,14 @@ fn warm_up(
         // the recording has it whenever the run dies (a resumed run sends
         // the held ones)
         ckpt.write(0, sim.time_s(), channels.published(&life.borrow()), &*sim);
-        publish_snapshots(sim, &mut channels.snapshots)?;
+        channels.publish_snapshots(sim)?;
     }
     if scene.time.statistics_from_s > 0.0
         && let Err(e) = sim.warm_up_checked(scene.time.statistics_from_s, check)
     {
         return Ok(Err(e));
     }
-    publish_snapshots(sim, &mut channels.snapshots)?;
+    channels.publish_snapshots(sim)?;
     Ok(Ok(()))
 }
 
@@ -506,7 +535,7 @@ fn run_windows(
             Ok(window) => window,
             Err(e) => return Ok((Err(e), k + 1)),
         };
-        publish_snapshots(sim, &mut channels.snapshots)?;
+        channels.publish_snapshots(sim)?;
         channels.stats.send(schemas::sim_time_ns(t1), &window)?;
         // the coupler's verdict before anything else: the checkpoint after
         // it is of a run that goes on
@@ -578,36 +607,6 @@ fn fail(
         schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
     }
     Err(anyhow::Error::new(e).context(format!("the micro model stopped at t = {t_s:.4} s")))
-}
-
-/// Sends the bed's snapshots taken since the last call: particles and gas.
-fn publish_snapshots(
-    sim: &mut Micro,
-    publishers: &mut Option<(
-        schemas::bus::Publisher<schemas::foxglove::PointCloud>,
-        schemas::bus::Publisher<schemas::foxglove::Grid>,
-    )>,
-) -> Result<()> {
-    if let (Some(bed), Some((p, g))) = (sim.bed_mut(), publishers.as_mut()) {
-        let grid = bed.gas.grid;
-        let depth_m = bed.spheres.size.y;
-        for s in bed.snapshots.drain(..) {
-            p.send(
-                s.t_ns,
-                &schemas::foxglove::particle_cloud(&s.particles, s.t_ns),
-            )?;
-            let fields: [(&str, &[f32]); 3] = [
-                ("porosity", &s.porosity),
-                ("gas_speed_m_s", &s.gas_speed_m_s),
-                ("pressure_pa", &s.pressure_pa),
-            ];
-            g.send(
-                s.t_ns,
-                &schemas::foxglove::gas_grid((grid.nx, grid.dx, grid.dz), depth_m, &fields, s.t_ns),
-            )?;
-        }
-    }
-    Ok(())
 }
 
 /// Why a run stops before its end, other than a fault of its own.
