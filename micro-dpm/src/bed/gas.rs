@@ -109,6 +109,29 @@ impl GasGrid {
     pub fn height(&self) -> f64 {
         self.nz as f64 * self.dz
     }
+    /// 1/dx², 1/dy², 1/dz²: the Laplacian's weights, 1/m².
+    fn inverse_squares(&self) -> [f64; 3] {
+        [
+            1.0 / (self.dx * self.dx),
+            1.0 / (self.dy * self.dy),
+            1.0 / (self.dz * self.dz),
+        ]
+    }
+}
+
+/// First-order upwind difference of a face velocity along `vel`: the
+/// backward difference (centre − minus)/h when `vel` > 0, else the forward one.
+fn upwind(vel: f64, minus: f64, centre: f64, plus: f64, h: f64) -> f64 {
+    if vel > 0.0 {
+        vel * (centre - minus) / h
+    } else {
+        vel * (plus - centre) / h
+    }
+}
+
+/// A neighbour across a no-slip wall: the mirror value, so the wall sees 0.
+fn across(inside: Option<f64>, centre: f64) -> f64 {
+    inside.unwrap_or(-centre)
 }
 
 /// A failure of the gas solve, naming the step, the cell and the quantity.
@@ -369,6 +392,18 @@ impl Gas {
 
     /// Advances the gas by `dt`; `step` names the step in errors.
     pub fn step(&mut self, dt: f64, step: u64) -> Result<(), GasError> {
+        self.check_courant(dt, step)?;
+        let ustar = self.predict_u(dt);
+        let vstar = self.predict_v(dt);
+        let wstar = self.predict_w(dt);
+        self.assemble_pressure_correction(dt, &ustar, &vstar, &wstar);
+        self.solve_pressure_correction(step)?;
+        self.correct(ustar, vstar, wstar);
+        self.check_finite(step)
+    }
+
+    /// Refuses a step whose gas Courant number exceeds 1, naming the cell.
+    fn check_courant(&self, dt: f64, step: u64) -> Result<(), GasError> {
         let (courant, [i, j, k], [u, v, w]) = self.courant(dt);
         if courant > 1.0 || courant.is_nan() {
             return Err(GasError::Courant {
@@ -382,27 +417,15 @@ impl Gas {
                 courant,
             });
         }
+        Ok(())
+    }
+
+    /// Predictor on the interior u faces: u* (and a_f into `au`).
+    fn predict_u(&mut self, dt: f64) -> Vec<f64> {
         let g = self.grid;
         let (nx, ny, nz) = (g.nx, g.ny, g.nz);
-        let three_d = g.is_3d();
-        let rho = self.density_kg_m3;
-        let mu = self.viscosity_pa_s;
-        let (idx2, idy2, idz2) = (
-            1.0 / (g.dx * g.dx),
-            1.0 / (g.dy * g.dy),
-            1.0 / (g.dz * g.dz),
-        );
-        let upwind = |vel: f64, minus: f64, centre: f64, plus: f64, h: f64| {
-            if vel > 0.0 {
-                vel * (centre - minus) / h
-            } else {
-                vel * (plus - centre) / h
-            }
-        };
-        // a neighbour across a no-slip wall: the mirror value, so the wall sees 0
-        let across = |inside: Option<f64>, centre: f64| inside.unwrap_or(-centre);
-
-        // predictor: u faces (interior), into `ustar`
+        let (rho, mu) = (self.density_kg_m3, self.viscosity_pa_s);
+        let [idx2, idy2, idz2] = g.inverse_squares();
         let mut ustar = vec![0.0; g.u_faces()];
         for k in 0..nz {
             for j in 0..ny {
@@ -423,7 +446,7 @@ impl Gas {
                             + self.w[g.w_face(i, j, k + 1)]);
                     let mut conv = upwind(uc, uw, uc, ue, g.dx) + upwind(wbar, us, uc, un, g.dz);
                     let mut lap = (ue - 2.0 * uc + uw) * idx2 + (un - 2.0 * uc + us) * idz2;
-                    if three_d {
+                    if g.is_3d() {
                         let ub = across((j > 0).then(|| self.u[g.u_face(i, j - 1, k)]), uc);
                         let uf = across((j + 1 < ny).then(|| self.u[g.u_face(i, j + 1, k)]), uc);
                         let vbar = 0.25
@@ -443,51 +466,69 @@ impl Gas {
                 }
             }
         }
-        // predictor: v faces (interior; 3D only), into `vstar`
+        ustar
+    }
+
+    /// Predictor on the interior v faces (3D only; empty on a pseudo-3D
+    /// grid): v* (and a_f into `av`).
+    fn predict_v(&mut self, dt: f64) -> Vec<f64> {
+        let g = self.grid;
+        let (nx, ny, nz) = (g.nx, g.ny, g.nz);
+        let (rho, mu) = (self.density_kg_m3, self.viscosity_pa_s);
+        let [idx2, idy2, idz2] = g.inverse_squares();
         let mut vstar = vec![0.0; g.v_faces()];
-        if three_d {
-            for k in 0..nz {
-                for j in 1..ny {
-                    for i in 0..nx {
-                        let f = g.v_face(i, j, k);
-                        let vc = self.v[f];
-                        let (vf, vb) =
-                            (self.v[g.v_face(i, j + 1, k)], self.v[g.v_face(i, j - 1, k)]);
-                        let ve = across((i + 1 < nx).then(|| self.v[g.v_face(i + 1, j, k)]), vc);
-                        let vw = across((i > 0).then(|| self.v[g.v_face(i - 1, j, k)]), vc);
-                        let vs = across((k > 0).then(|| self.v[g.v_face(i, j, k - 1)]), vc);
-                        let vn = if k + 1 < nz {
-                            self.v[g.v_face(i, j, k + 1)]
-                        } else {
-                            vc
-                        };
-                        let ubar = 0.25
-                            * (self.u[g.u_face(i, j - 1, k)]
-                                + self.u[g.u_face(i + 1, j - 1, k)]
-                                + self.u[g.u_face(i, j, k)]
-                                + self.u[g.u_face(i + 1, j, k)]);
-                        let wbar = 0.25
-                            * (self.w[g.w_face(i, j - 1, k)]
-                                + self.w[g.w_face(i, j, k)]
-                                + self.w[g.w_face(i, j - 1, k + 1)]
-                                + self.w[g.w_face(i, j, k + 1)]);
-                        let conv = upwind(ubar, vw, vc, ve, g.dx)
-                            + upwind(wbar, vs, vc, vn, g.dz)
-                            + upwind(vc, vb, vc, vf, g.dy);
-                        let lap = (ve - 2.0 * vc + vw) * idx2
-                            + (vn - 2.0 * vc + vs) * idz2
-                            + (vf - 2.0 * vc + vb) * idy2;
-                        let ef = self.eps_vm[f];
-                        let dpdy = (self.p[g.cell(i, j, k)] - self.p[g.cell(i, j - 1, k)]) / g.dy;
-                        let explicit = -rho * ef * conv + mu * ef * lap - ef * dpdy + self.cv[f];
-                        let denom = rho * ef + dt * self.bv[f];
-                        vstar[f] = (rho * ef * vc + dt * explicit) / denom;
-                        self.av[f] = dt * ef / denom;
-                    }
+        if !g.is_3d() {
+            return vstar;
+        }
+        for k in 0..nz {
+            for j in 1..ny {
+                for i in 0..nx {
+                    let f = g.v_face(i, j, k);
+                    let vc = self.v[f];
+                    let (vf, vb) = (self.v[g.v_face(i, j + 1, k)], self.v[g.v_face(i, j - 1, k)]);
+                    let ve = across((i + 1 < nx).then(|| self.v[g.v_face(i + 1, j, k)]), vc);
+                    let vw = across((i > 0).then(|| self.v[g.v_face(i - 1, j, k)]), vc);
+                    let vs = across((k > 0).then(|| self.v[g.v_face(i, j, k - 1)]), vc);
+                    let vn = if k + 1 < nz {
+                        self.v[g.v_face(i, j, k + 1)]
+                    } else {
+                        vc
+                    };
+                    let ubar = 0.25
+                        * (self.u[g.u_face(i, j - 1, k)]
+                            + self.u[g.u_face(i + 1, j - 1, k)]
+                            + self.u[g.u_face(i, j, k)]
+                            + self.u[g.u_face(i + 1, j, k)]);
+                    let wbar = 0.25
+                        * (self.w[g.w_face(i, j - 1, k)]
+                            + self.w[g.w_face(i, j, k)]
+                            + self.w[g.w_face(i, j - 1, k + 1)]
+                            + self.w[g.w_face(i, j, k + 1)]);
+                    let conv = upwind(ubar, vw, vc, ve, g.dx)
+                        + upwind(wbar, vs, vc, vn, g.dz)
+                        + upwind(vc, vb, vc, vf, g.dy);
+                    let lap = (ve - 2.0 * vc + vw) * idx2
+                        + (vn - 2.0 * vc + vs) * idz2
+                        + (vf - 2.0 * vc + vb) * idy2;
+                    let ef = self.eps_vm[f];
+                    let dpdy = (self.p[g.cell(i, j, k)] - self.p[g.cell(i, j - 1, k)]) / g.dy;
+                    let explicit = -rho * ef * conv + mu * ef * lap - ef * dpdy + self.cv[f];
+                    let denom = rho * ef + dt * self.bv[f];
+                    vstar[f] = (rho * ef * vc + dt * explicit) / denom;
+                    self.av[f] = dt * ef / denom;
                 }
             }
         }
-        // predictor: w faces (interior and outlet)
+        vstar
+    }
+
+    /// Predictor on the w faces: the inflow imposed on the bottom ones,
+    /// w* on the interior and outlet ones (and a_f into `aw`).
+    fn predict_w(&mut self, dt: f64) -> Vec<f64> {
+        let g = self.grid;
+        let (nx, ny, nz) = (g.nx, g.ny, g.nz);
+        let (rho, mu) = (self.density_kg_m3, self.viscosity_pa_s);
+        let [idx2, idy2, idz2] = g.inverse_squares();
         let mut wstar = vec![0.0; g.w_faces()];
         for j in 0..ny {
             for i in 0..nx {
@@ -516,7 +557,7 @@ impl Gas {
                             + self.u[g.u_face(i + 1, j, kk)]);
                     let mut conv = upwind(ubar, ww, wc, we, g.dx) + upwind(wc, ws, wc, wn, g.dz);
                     let mut lap = (we - 2.0 * wc + ww) * idx2 + (wn - 2.0 * wc + ws) * idz2;
-                    if three_d {
+                    if g.is_3d() {
                         let wb = across((j > 0).then(|| self.w[g.w_face(i, j - 1, k)]), wc);
                         let wf = across((j + 1 < ny).then(|| self.w[g.w_face(i, j + 1, k)]), wc);
                         let vbar = 0.25
@@ -544,8 +585,21 @@ impl Gas {
                 }
             }
         }
+        wstar
+    }
 
-        // pressure correction: A p' = −(∇·(ε_f u*) + ∂ε/∂t)
+    /// The pressure-correction system A p' = −(∇·(ε_f u*) + ∂ε/∂t): the
+    /// matrix from the predictors' a_f, the right-hand side into `rhs`.
+    fn assemble_pressure_correction(
+        &mut self,
+        dt: f64,
+        ustar: &[f64],
+        vstar: &[f64],
+        wstar: &[f64],
+    ) {
+        let g = self.grid;
+        let (nx, ny, nz) = (g.nx, g.ny, g.nz);
+        let [idx2, idy2, idz2] = g.inverse_squares();
         let mut matrix = std::mem::replace(&mut self.matrix, PressureMatrix::new(0, 0, 0));
         let m = &mut matrix;
         m.diag.iter_mut().for_each(|d| *d = 0.0);
@@ -582,7 +636,7 @@ impl Gas {
                     let flux_z = self.eps_w(i, j, k + 1) * wstar[g.w_face(i, j, k + 1)]
                         - self.eps_w(i, j, k) * wstar[g.w_face(i, j, k)];
                     let mut div = flux_x / g.dx + flux_z / g.dz;
-                    if three_d {
+                    if g.is_3d() {
                         let cb = if j > 0 {
                             self.eps_v(i, j, k) * self.av[g.v_face(i, j, k)] * idy2
                         } else {
@@ -601,24 +655,31 @@ impl Gas {
                 }
             }
         }
+        self.matrix = matrix;
+    }
+
+    /// Solves the assembled system for p' into `dp` (ICCG), counting the
+    /// iterations; a solve that does not converge names its worst cell.
+    fn solve_pressure_correction(&mut self, step: u64) -> Result<(), GasError> {
+        let g = self.grid;
         self.dp.iter_mut().for_each(|x| *x = 0.0);
         let scale = self.inflow_m_s.max(1e-3) / g.dz;
-        let solved = m.solve(
+        let solved = self.matrix.solve(
             &self.rhs,
             &mut self.dp,
             1e-7,
             1e-7 * scale,
             self.max_iterations,
         );
-        self.matrix = matrix;
         match solved {
             Ok(its) => {
                 self.last_iterations = its;
                 self.total_iterations += its as u64;
+                Ok(())
             }
             Err(f) => {
                 let (i, j, k) = g.ijk(f.worst_cell);
-                return Err(GasError::PressureDiverged {
+                Err(GasError::PressureDiverged {
                     step,
                     iterations: f.iterations,
                     residual: f.relative_residual,
@@ -626,11 +687,16 @@ impl Gas {
                     j,
                     k,
                     porosity: self.eps[f.worst_cell],
-                });
+                })
             }
         }
+    }
 
-        // correct
+    /// Corrects the predicted velocities with p' (u = u* − a_f ∇p') and
+    /// the pressure (p += p'), and makes them the gas's.
+    fn correct(&mut self, mut ustar: Vec<f64>, mut vstar: Vec<f64>, mut wstar: Vec<f64>) {
+        let g = self.grid;
+        let (nx, ny, nz) = (g.nx, g.ny, g.nz);
         for k in 0..nz {
             for j in 0..ny {
                 for i in 1..nx {
@@ -641,7 +707,7 @@ impl Gas {
                 }
             }
         }
-        if three_d {
+        if g.is_3d() {
             for k in 0..nz {
                 for j in 1..ny {
                     for i in 0..nx {
@@ -673,7 +739,6 @@ impl Gas {
         self.u = ustar;
         self.v = vstar;
         self.w = wstar;
-        self.check_finite(step)
     }
 
     fn check_finite(&self, step: u64) -> Result<(), GasError> {
