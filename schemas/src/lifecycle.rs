@@ -69,6 +69,21 @@ impl LifecyclePublisher {
         };
         self.publisher.send(crate::sim_time_ns(sim_time_s), &msg)
     }
+
+    /// Sends the process's last lifecycle message (as [`Self::send`]) and
+    /// waits for the coupler to acknowledge having recorded it and every
+    /// message before it ([`await_ack`]); returns whether it did.
+    pub fn send_last(
+        &mut self,
+        event: LifecycleEvent,
+        sim_time_s: f64,
+        reason: &str,
+        published: Vec<TopicCount>,
+        coupler_life: &Subscriber<Lifecycle>,
+    ) -> Result<bool, BusError> {
+        let last = self.send(event, sim_time_s, reason, published)?;
+        Ok(await_ack(coupler_life, self.process, &last))
+    }
 }
 
 /// A scene's identity in [`Lifecycle::scene`]: 16 hex digits of the hash of its text.

@@ -305,15 +305,16 @@ fn run(
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
-    let last = life.borrow_mut().send(
+    // finished, but with no acknowledgement the recording may lack the
+    // last messages (said on stderr): not a success
+    let acknowledged = life.borrow_mut().send_last(
         LifecycleEvent::Finished,
         sim.time_s(),
         "",
         channels.counts(),
+        &coupler_life,
     )?;
-    // finished, but with no acknowledgement the recording may lack the
-    // last messages (said on stderr): not a success
-    if !schemas::lifecycle::await_ack(&coupler_life, Process::Micro, &last) {
+    if !acknowledged {
         return Ok(ExitCode::from(1));
     }
     if by_hand {
@@ -576,8 +577,13 @@ fn stopped(
     };
     match halt {
         Some(Halt::Interrupted) => {
-            let last = life.send(LifecycleEvent::Failed, t_s, "interrupted (Ctrl-C)", counts)?;
-            schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
+            life.send_last(
+                LifecycleEvent::Failed,
+                t_s,
+                "interrupted (Ctrl-C)",
+                counts,
+                coupler_life,
+            )?;
             Ok(ExitCode::from(130))
         }
         Some(Halt::PeerLost(why)) => {
@@ -585,8 +591,7 @@ fn stopped(
             anyhow::bail!("{why}; stopping at t = {t_s} s")
         }
         Some(Halt::CouplerFailed(why)) => {
-            let last = life.send(LifecycleEvent::Failed, t_s, &why, counts)?;
-            schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
+            life.send_last(LifecycleEvent::Failed, t_s, &why, counts, coupler_life)?;
             anyhow::bail!(why)
         }
         None => fail(life, coupler_life, t_s, e, counts),
@@ -603,9 +608,7 @@ fn fail(
     counts: Vec<TopicCount>,
 ) -> Result<ExitCode> {
     let why = format!("the micro model stopped at t = {t_s:.4} s: {e}");
-    if let Ok(last) = life.send(LifecycleEvent::Failed, t_s, &why, counts) {
-        schemas::lifecycle::await_ack(coupler_life, Process::Micro, &last);
-    }
+    let _ = life.send_last(LifecycleEvent::Failed, t_s, &why, counts, coupler_life);
     Err(anyhow::Error::new(e).context(format!("the micro model stopped at t = {t_s:.4} s")))
 }
 
