@@ -1,6 +1,7 @@
 use std::process::ExitCode;
 
 mod bench;
+mod live;
 mod run;
 
 fn main() -> ExitCode {
