@@ -23,51 +23,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run micro-dpm, coupler and macro-pbe together and record to DIR/run.mcap.
-    Live {
-        /// Scene file (TOML); the embedded quickstart when omitted.
-        scene: Option<PathBuf>,
-        /// Output folder [default: a fresh runs/<scene>-<UTC time>, linked as runs/latest].
-        /// An existing DIR/run.mcap is refused unless --force.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Replace an existing DIR/run.mcap (never one that a running run is writing).
-        #[arg(long)]
-        force: bool,
-        /// Run id (service-name prefix); a fresh one when omitted.
-        #[arg(long)]
-        run_id: Option<String>,
-        /// Connect to micro-dpm and macro-pbe started by hand with the same --run-id.
-        #[arg(long)]
-        attach: bool,
-        /// Go on with the killed or interrupted run in DIR from its last
-        /// complete checkpoint, with the scene DIR holds (no SCENE, --out or --force).
-        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "force"])]
-        resume: Option<PathBuf>,
-        /// Go on in a new segment (run.1.mcap, …) after this many MB of
-        /// messages (uncompressed) in the current one.
-        #[arg(long, value_name = "MB")]
-        split_size: Option<f64>,
-        /// Go on in a new segment after this much simulated time, s.
-        #[arg(long, value_name = "S")]
-        split_duration: Option<f64>,
-        /// Print nothing but errors: no progress bar, no closing summary
-        /// (η, K0, the recording's path, what to run next).
-        #[arg(long, short)]
-        quiet: bool,
-        /// How long the micro side runs, over the scene's
-        /// `coupler.micro_policy`: `full` (to the end), `until-converged`
-        /// (until η and K0 are known within --converged-within; the macro
-        /// side then goes on alone) or `bursts` (paused there, then run for
-        /// `coupler.burst_windows` every `coupler.burst_every_s`). Written
-        /// into the run's scene.toml.
-        #[arg(long, value_name = "POLICY", conflicts_with = "resume")]
-        micro_policy: Option<String>,
-        /// The relative half-width every estimate's 95 % interval must be
-        /// within under `until-converged` and `bursts` (0.1: ±10 %), over the scene's
-        /// `coupler.converged_within`.
-        #[arg(long, value_name = "FRACTION", conflicts_with = "resume")]
-        converged_within: Option<f64>,
-    },
+    Live(LiveOptions),
     /// Write an HTML report with SVG figures of a recording.
     Report {
         /// A recording, or a run's folder (its segments as one recording).
@@ -238,6 +194,139 @@ enum Command {
     },
 }
 
+/// `coupler live`'s options (see [`LiveOptions::into_args`]).
+#[derive(clap::Args)]
+struct LiveOptions {
+    /// Scene file (TOML); the embedded quickstart when omitted.
+    scene: Option<PathBuf>,
+    /// Output folder [default: a fresh runs/<scene>-<UTC time>, linked as runs/latest].
+    /// An existing DIR/run.mcap is refused unless --force.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Replace an existing DIR/run.mcap (never one that a running run is writing).
+    #[arg(long)]
+    force: bool,
+    /// Run id (service-name prefix); a fresh one when omitted.
+    #[arg(long)]
+    run_id: Option<String>,
+    /// Connect to micro-dpm and macro-pbe started by hand with the same --run-id.
+    #[arg(long)]
+    attach: bool,
+    /// Go on with the killed or interrupted run in DIR from its last
+    /// complete checkpoint, with the scene DIR holds (no SCENE, --out or --force).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "force"])]
+    resume: Option<PathBuf>,
+    /// Go on in a new segment (run.1.mcap, …) after this many MB of
+    /// messages (uncompressed) in the current one.
+    #[arg(long, value_name = "MB")]
+    split_size: Option<f64>,
+    /// Go on in a new segment after this much simulated time, s.
+    #[arg(long, value_name = "S")]
+    split_duration: Option<f64>,
+    /// Print nothing but errors: no progress bar, no closing summary
+    /// (η, K0, the recording's path, what to run next).
+    #[arg(long, short)]
+    quiet: bool,
+    /// How long the micro side runs, over the scene's
+    /// `coupler.micro_policy`: `full` (to the end), `until-converged`
+    /// (until η and K0 are known within --converged-within; the macro
+    /// side then goes on alone) or `bursts` (paused there, then run for
+    /// `coupler.burst_windows` every `coupler.burst_every_s`). Written
+    /// into the run's scene.toml.
+    #[arg(long, value_name = "POLICY", conflicts_with = "resume")]
+    micro_policy: Option<String>,
+    /// The relative half-width every estimate's 95 % interval must be
+    /// within under `until-converged` and `bursts` (0.1: ±10 %), over the scene's
+    /// `coupler.converged_within`.
+    #[arg(long, value_name = "FRACTION", conflicts_with = "resume")]
+    converged_within: Option<f64>,
+}
+
+impl LiveOptions {
+    /// The options checked (each refusal names its flag) and made into the
+    /// run's arguments: the scene (the run folder's when resuming) with the
+    /// command line's `[coupler]` keys written in, and a fresh run id.
+    fn into_args(self) -> Result<live::LiveArgs> {
+        let LiveOptions {
+            scene,
+            out,
+            force,
+            run_id,
+            attach,
+            resume,
+            split_size,
+            split_duration,
+            quiet,
+            micro_policy,
+            converged_within,
+        } = self;
+        let positive = |flag: &str, v: Option<f64>| match v {
+            Some(x) if !(x.is_finite() && x > 0.0) => {
+                anyhow::bail!("{flag} {x}: must be a number > 0")
+            }
+            _ => Ok(()),
+        };
+        positive("--split-size", split_size)?;
+        positive("--split-duration", split_duration)?;
+        let split = live::Split {
+            max_bytes: split_size.map(|mb| (mb * 1e6) as u64),
+            max_duration_ns: split_duration.map(schemas::sim_time_ns),
+        };
+        let scene = match &resume {
+            Some(dir) => {
+                let path = dir.join("scene.toml");
+                if !path.is_file() {
+                    anyhow::bail!(
+                        "--resume {}: no scene.toml there; give the folder of a run that `coupler live` wrote",
+                        dir.display()
+                    );
+                }
+                SceneSource::load(Some(&path))?
+            }
+            None => SceneSource::load(scene.as_deref())?,
+        };
+        if attach && (micro_policy.is_some() || converged_within.is_some()) {
+            anyhow::bail!(
+                "--micro-policy and --converged-within cannot go with --attach: micro-dpm started by hand reads the policy from its scene file; write `micro_policy` and `converged_within` under [coupler] in the scene and start all three with it"
+            );
+        }
+        let mut keys: Vec<(&str, toml_edit::Value)> = Vec::new();
+        if let Some(p) = &micro_policy {
+            if schemas::scene::MicroPolicy::from_name(p).is_none() {
+                anyhow::bail!("--micro-policy {p}: say `full`, `until-converged` or `bursts`");
+            }
+            keys.push(("micro_policy", p.as_str().into()));
+        }
+        if let Some(w) = converged_within {
+            keys.push(("converged_within", w.into()));
+        }
+        let scene = scene
+            .with_coupler_keys(&keys)
+            .context("setting the command line's [coupler] keys")?;
+        let run_id = match run_id {
+            Some(id) => id,
+            None if attach => {
+                anyhow::bail!("--attach needs --run-id (the one the other two were started with)")
+            }
+            None => format!(
+                "run-{}-{}",
+                std::process::id(),
+                schemas::wall_clock_ns() % 1_000_000_000
+            ),
+        };
+        Ok(live::LiveArgs {
+            scene,
+            resume,
+            out_dir: out,
+            force,
+            run_id,
+            attach,
+            quiet,
+            split,
+        })
+    }
+}
+
 fn main() -> ExitCode {
     match run() {
         Ok(code) => code,
@@ -250,91 +339,14 @@ fn main() -> ExitCode {
 
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
-    if !matches!(cli.command, Command::Live { .. } | Command::Play { .. }) {
+    if !matches!(cli.command, Command::Live(_) | Command::Play { .. }) {
         schemas::signals::quiet_on_broken_pipe();
     }
     match cli.command {
-        Command::Live {
-            scene,
-            out,
-            force,
-            run_id,
-            attach,
-            resume,
-            split_size,
-            split_duration,
-            quiet,
-            micro_policy,
-            converged_within,
-        } => {
-            let positive = |flag: &str, v: Option<f64>| match v {
-                Some(x) if !(x.is_finite() && x > 0.0) => {
-                    anyhow::bail!("{flag} {x}: must be a number > 0")
-                }
-                _ => Ok(()),
-            };
-            positive("--split-size", split_size)?;
-            positive("--split-duration", split_duration)?;
-            let split = live::Split {
-                max_bytes: split_size.map(|mb| (mb * 1e6) as u64),
-                max_duration_ns: split_duration.map(schemas::sim_time_ns),
-            };
-            let scene = match &resume {
-                Some(dir) => {
-                    let path = dir.join("scene.toml");
-                    if !path.is_file() {
-                        anyhow::bail!(
-                            "--resume {}: no scene.toml there; give the folder of a run that `coupler live` wrote",
-                            dir.display()
-                        );
-                    }
-                    SceneSource::load(Some(&path))?
-                }
-                None => SceneSource::load(scene.as_deref())?,
-            };
-            if attach && (micro_policy.is_some() || converged_within.is_some()) {
-                anyhow::bail!(
-                    "--micro-policy and --converged-within cannot go with --attach: micro-dpm started by hand reads the policy from its scene file; write `micro_policy` and `converged_within` under [coupler] in the scene and start all three with it"
-                );
-            }
-            let mut keys: Vec<(&str, toml_edit::Value)> = Vec::new();
-            if let Some(p) = &micro_policy {
-                if schemas::scene::MicroPolicy::from_name(p).is_none() {
-                    anyhow::bail!("--micro-policy {p}: say `full`, `until-converged` or `bursts`");
-                }
-                keys.push(("micro_policy", p.as_str().into()));
-            }
-            if let Some(w) = converged_within {
-                keys.push(("converged_within", w.into()));
-            }
-            let scene = scene
-                .with_coupler_keys(&keys)
-                .context("setting the command line's [coupler] keys")?;
-            let run_id = match run_id {
-                Some(id) => id,
-                None if attach => anyhow::bail!(
-                    "--attach needs --run-id (the one the other two were started with)"
-                ),
-                None => format!(
-                    "run-{}-{}",
-                    std::process::id(),
-                    schemas::wall_clock_ns() % 1_000_000_000
-                ),
-            };
+        Command::Live(options) => {
+            let args = options.into_args()?;
             let stop = schemas::signals::stop_flag().context("installing the Ctrl-C handler")?;
-            return live::live(
-                live::LiveArgs {
-                    scene,
-                    resume,
-                    out_dir: out,
-                    force,
-                    run_id,
-                    attach,
-                    quiet,
-                    split,
-                },
-                stop,
-            );
+            return live::live(args, stop);
         }
         Command::Play {
             recording,
