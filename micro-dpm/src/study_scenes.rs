@@ -236,6 +236,49 @@ freeze_after_collisions = 0"
     )
 }
 
+/// A collision-statistics run of the study's protocol (statistics over
+/// 5–15 s, no aggregation) with the study scenes' settings: the text's
+/// contact parameters, Beetstra's drag, walls with the particle
+/// parameters, the TC model at [`TC_S`]. Variants change fields of it.
+fn statistics_run(
+    name: String,
+    comment: String,
+    counts: Vec<u64>,
+    criterion: Option<&'static str>,
+    bed: Geometry,
+) -> Run<'static> {
+    Run {
+        name,
+        comment,
+        counts,
+        criterion,
+        statistics_from_s: 5.0,
+        aggregation_from_s: 15.0,
+        end_s: 15.0,
+        aggregation_probability: 0.0,
+        contact: TEXT_CONTACT,
+        bed,
+        drag: BEETSTRA,
+        walls: "particle",
+        tc_s: TC_S,
+        size_law: false,
+    }
+}
+
+/// The base scene of the variants: N0 = 15000, 10 classes, equal number,
+/// pseudo-3D, `what` (how the variant differs) said in its comment.
+fn base_variant(suffix: &str, what: &str) -> Run<'static> {
+    statistics_run(
+        format!("pseudo3d-n15000-i10-equal-number-{suffix}"),
+        format!(
+            "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, {what}."
+        ),
+        criterion_counts(15000, 10, 0),
+        Some("equal-number"),
+        Geometry::Pseudo3d,
+    )
+}
+
 /// Every scene file: (file name, text).
 pub fn scene_files() -> Vec<(String, String)> {
     let mut runs = Vec::new();
@@ -254,156 +297,92 @@ pub fn scene_files() -> Vec<(String, String)> {
                 ),
             )
         };
-        let name = format!("pseudo3d-n{}-i{}-{criterion}", row.n0, row.classes);
         let follows = counts == criterion_counts(row.n0, row.classes, row.criterion - 1);
-        runs.push(Run {
-            criterion: follows.then_some(criterion),
-            comment: format!(
+        runs.push(statistics_run(
+            format!("pseudo3d-n{}-i{}-{criterion}", row.n0, row.classes),
+            format!(
                 "Collision statistics, pseudo-3D bed: N0 = {}, {} classes, {} (criterion {}); counts from {origin}.",
                 row.n0,
                 row.classes,
                 criterion.replace('-', " "),
                 row.criterion
             ),
-            name,
             counts,
-            statistics_from_s: 5.0,
-            aggregation_from_s: 15.0,
-            end_s: 15.0,
-            aggregation_probability: 0.0,
-            contact: TEXT_CONTACT,
-            bed: Geometry::Pseudo3d,
-            drag: BEETSTRA,
-            walls: "particle",
-            tc_s: TC_S,
-            size_law: false,
-        });
+            follows.then_some(criterion),
+            Geometry::Pseudo3d,
+        ));
     }
     // the other contact parameter set, on one start
-    let base = criterion_counts(15000, 10, 0);
     runs.push(Run {
-        name: "pseudo3d-n15000-i10-equal-number-table-contact".into(),
-        comment: "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, with the contact parameters of the study's table.".into(),
-        counts: base.clone(),
-        criterion: Some("equal-number"),
-        statistics_from_s: 5.0,
-        aggregation_from_s: 15.0,
-        end_s: 15.0,
-        aggregation_probability: 0.0,
         contact: TABLE_CONTACT,
-        bed: Geometry::Pseudo3d,
-        drag: BEETSTRA,
-        walls: "particle",
-        tc_s: TC_S,
-        size_law: false,
+        ..base_variant(
+            "table-contact",
+            "with the contact parameters of the study's table",
+        )
     });
     // the drag the scenes used before (Ergun below ε = 0.8, Wen & Yu above)
     runs.push(Run {
-        name: "pseudo3d-n15000-i10-equal-number-ergun".into(),
-        comment: "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, with the Ergun / Wen–Yu drag in place of the study's Beetstra drag.".into(),
-        counts: base.clone(),
-        criterion: Some("equal-number"),
-        statistics_from_s: 5.0,
-        aggregation_from_s: 15.0,
-        end_s: 15.0,
-        aggregation_probability: 0.0,
-        contact: TEXT_CONTACT,
-        bed: Geometry::Pseudo3d,
         drag: "ergun-wen-yu",
-        walls: "particle",
-        tc_s: TC_S,
-        size_law: false,
+        ..base_variant(
+            "ergun",
+            "with the Ergun / Wen–Yu drag in place of the study's Beetstra drag",
+        )
     });
     // the study's §3.1 walls (elastic, specular), and the scene without the
     // collapse remedies, each against the base scene
-    for (suffix, walls, tc_s, what) in [
-        (
+    runs.push(Run {
+        walls: "elastic",
+        ..base_variant(
             "elastic-walls",
-            "elastic",
-            TC_S,
             "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)",
-        ),
-        (
+        )
+    });
+    runs.push(Run {
+        tc_s: 0.0,
+        ..base_variant(
             "no-remedies",
-            "particle",
-            0.0,
             "without the TC model and freezing (neither is in the study)",
-        ),
-        // does η move with the remedy's parameter? a decade either side
-        (
+        )
+    });
+    // does η move with the remedy's parameter? a decade either side
+    runs.push(Run {
+        tc_s: 1.0e-4,
+        ..base_variant(
             "tc1e-4",
-            "particle",
-            1.0e-4,
             "with the TC model's contact duration ten times the scenes' (1e-4 s)",
-        ),
-        (
+        )
+    });
+    runs.push(Run {
+        tc_s: 1.0e-6,
+        ..base_variant(
             "tc1e-6",
-            "particle",
-            1.0e-6,
             "with the TC model's contact duration a tenth of the scenes' (1e-6 s)",
-        ),
-    ] {
-        runs.push(Run {
-            name: format!("pseudo3d-n15000-i10-equal-number-{suffix}"),
-            comment: format!(
-                "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, {what}."
-            ),
-            counts: base.clone(),
-            criterion: Some("equal-number"),
-            statistics_from_s: 5.0,
-            aggregation_from_s: 15.0,
-            end_s: 15.0,
-            aggregation_probability: 0.0,
-            contact: TEXT_CONTACT,
-            bed: Geometry::Pseudo3d,
-            drag: BEETSTRA,
-            walls,
-            tc_s,
-            size_law: false,
-        });
-    }
+        )
+    });
     // shifted-volume series: classes s+1..s+5, equal number, N0 = 5000
     for shift in 0..5usize {
         let mut counts = vec![0u64; shift];
         counts.extend(criterion_counts(5000, 5, 0));
-        runs.push(Run {
-            name: format!("pseudo3d-n5000-i5-equal-number-shift{shift}"),
-            comment: format!(
+        runs.push(statistics_run(
+            format!("pseudo3d-n5000-i5-equal-number-shift{shift}"),
+            format!(
                 "Shifted-volume series: N0 = 5000 in 5 classes of equal number, volumes {}V0..{}V0 (the total particle volume grows with the shift).",
                 shift + 1,
                 shift + 5
             ),
             counts,
-            criterion: None,
-            statistics_from_s: 5.0,
-            aggregation_from_s: 15.0,
-            end_s: 15.0,
-            aggregation_probability: 0.0,
-            contact: TEXT_CONTACT,
-            bed: Geometry::Pseudo3d,
-            drag: BEETSTRA,
-            walls: "particle",
-            tc_s: TC_S,
-            size_law: false,
-        });
+            None,
+            Geometry::Pseudo3d,
+        ));
     }
     // the log-normal start over 14 classes
-    runs.push(Run {
-        name: "pseudo3d-n15000-i14-lognormal".into(),
-        comment: "Log-normal start over 14 classes: N_i ∝ exp(−(ln i − ln 4)²/(2·0.5²))/i, N0 = 15000 (the study gives no parameters; median class 4, σ = 0.5 chosen here).".into(),
-        counts: lognormal_counts(15000, 14, 4.0, 0.5),
-        criterion: None,
-        statistics_from_s: 5.0,
-        aggregation_from_s: 15.0,
-        end_s: 15.0,
-        aggregation_probability: 0.0,
-        contact: TEXT_CONTACT,
-        bed: Geometry::Pseudo3d,
-        drag: BEETSTRA,
-        walls: "particle",
-        tc_s: TC_S,
-        size_law: false,
-    });
+    runs.push(statistics_run(
+        "pseudo3d-n15000-i14-lognormal".into(),
+        "Log-normal start over 14 classes: N_i ∝ exp(−(ln i − ln 4)²/(2·0.5²))/i, N0 = 15000 (the study gives no parameters; median class 4, σ = 0.5 chosen here).".into(),
+        lognormal_counts(15000, 14, 4.0, 0.5),
+        None,
+        Geometry::Pseudo3d,
+    ));
     // aggregation runs: from 3 s to 30 s, p = 0.001
     for (criterion, k) in [("equal-number", 0), ("equal-volume", 3)] {
         runs.push(aggregation_run(Geometry::Pseudo3d, criterion, k));
@@ -429,47 +408,29 @@ pub fn scene_files() -> Vec<(String, String)> {
     for (k, criterion) in CRITERIA.iter().copied().enumerate() {
         let k = k as u32;
         for classes in [5, 10, 15] {
-            runs.push(Run {
-                name: format!("bed3d-n15000-i{classes}-{criterion}"),
-                comment: format!(
+            runs.push(statistics_run(
+                format!("bed3d-n15000-i{classes}-{criterion}"),
+                format!(
                     "Collision statistics, 3D bed (the study's §5.4 bed, gas in 3D): N0 = 15000, {classes} classes, {} (criterion {}).",
                     criterion.replace('-', " "),
                     k + 1
                 ),
-                counts: criterion_counts(15000, classes, k),
-                criterion: Some(criterion),
-                statistics_from_s: 5.0,
-                aggregation_from_s: 15.0,
-                end_s: 15.0,
-                aggregation_probability: 0.0,
-                contact: TEXT_CONTACT,
-                bed: Geometry::Bed3d,
-                drag: BEETSTRA,
-                walls: "particle",
-                tc_s: TC_S,
-                size_law: false,
-            });
+                criterion_counts(15000, classes, k),
+                Some(criterion),
+                Geometry::Bed3d,
+            ));
         }
         if matches!(criterion, "equal-number" | "equal-volume") {
             runs.push(aggregation_run(Geometry::Bed3d, criterion, k));
         }
     }
-    runs.push(Run {
-        name: "bed3d-appendix-n15000-i10-equal-number".into(),
-        comment: "Collision statistics, the parameter appendix's 3D bed (10 × 10 × 30 cm, d0 = 1.8 mm; a variant: its volumes do not match the study's 3D table): N0 = 15000, 10 classes, equal number.".into(),
-        counts: criterion_counts(15000, 10, 0),
-        criterion: Some("equal-number"),
-        statistics_from_s: 5.0,
-        aggregation_from_s: 15.0,
-        end_s: 15.0,
-        aggregation_probability: 0.0,
-        contact: TEXT_CONTACT,
-        bed: Geometry::Bed3dAppendix,
-        drag: BEETSTRA,
-        walls: "particle",
-        tc_s: TC_S,
-        size_law: false,
-    });
+    runs.push(statistics_run(
+        "bed3d-appendix-n15000-i10-equal-number".into(),
+        "Collision statistics, the parameter appendix's 3D bed (10 × 10 × 30 cm, d0 = 1.8 mm; a variant: its volumes do not match the study's 3D table): N0 = 15000, 10 classes, equal number.".into(),
+        criterion_counts(15000, 10, 0),
+        Some("equal-number"),
+        Geometry::Bed3dAppendix,
+    ));
     runs.iter()
         .map(|r| (format!("{}.toml", r.name), render(r)))
         .collect()
@@ -487,23 +448,20 @@ fn aggregation_run(bed: Geometry, criterion: &'static str, k: u32) -> Run<'stati
         ),
     };
     Run {
-        name: format!("{prefix}-aggregation-n15000-i10-{criterion}"),
-        comment: format!(
-            "Aggregation run{label}: N0 = 15000, 10 classes, {}; random coalescence with p = 0.001 from 3 s to 30 s{note} (docs/model.md §2.5).",
-            criterion.replace('-', " ")
-        ),
-        counts: criterion_counts(15000, 10, k),
-        criterion: Some(criterion),
         statistics_from_s: 3.0,
         aggregation_from_s: 3.0,
         end_s: 30.0,
         aggregation_probability: 0.001,
-        contact: TEXT_CONTACT,
-        bed,
-        drag: BEETSTRA,
-        walls: "particle",
-        tc_s: TC_S,
-        size_law: false,
+        ..statistics_run(
+            format!("{prefix}-aggregation-n15000-i10-{criterion}"),
+            format!(
+                "Aggregation run{label}: N0 = 15000, 10 classes, {}; random coalescence with p = 0.001 from 3 s to 30 s{note} (docs/model.md §2.5).",
+                criterion.replace('-', " ")
+            ),
+            criterion_counts(15000, 10, k),
+            Some(criterion),
+            bed,
+        )
     }
 }
 
