@@ -24,9 +24,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
-use schemas::bus::Bus;
+use schemas::bus::{Bus, Publisher, Subscriber};
 use schemas::lifecycle::LifecyclePublisher;
-use schemas::messages::{KernelUpdate, LifecycleEvent, PsdSnapshot, RunDescription, TopicCount};
+use schemas::messages::{
+    KernelUpdate, Lifecycle, LifecycleEvent, PsdSnapshot, RunDescription, TopicCount,
+};
 use schemas::reader::Recording;
 use schemas::topics::{COUPLER_LIFECYCLE, KERNEL, MACRO_LIFECYCLE, PSD, Process, RUN};
 
@@ -143,11 +145,7 @@ struct MacroSide {
 }
 
 impl MacroSide {
-    fn drain(
-        &mut self,
-        psd: &schemas::bus::Subscriber<PsdSnapshot>,
-        life: &schemas::bus::Subscriber<schemas::messages::Lifecycle>,
-    ) -> Result<()> {
+    fn drain(&mut self, psd: &Subscriber<PsdSnapshot>, life: &Subscriber<Lifecycle>) -> Result<()> {
         while let Some(m) = psd.try_recv()? {
             self.received.push(m.message);
         }
@@ -165,6 +163,174 @@ impl MacroSide {
     }
 }
 
+/// The player's seats on the bus: it speaks as the micro side (the run
+/// description) and as the coupler (the kernel updates, its lifecycle),
+/// and listens as the coupler to the macro side.
+struct Stage {
+    run_pub: Publisher<RunDescription>,
+    kernel_pub: Publisher<KernelUpdate>,
+    life: LifecyclePublisher,
+    psd_sub: Subscriber<PsdSnapshot>,
+    macro_life: Subscriber<Lifecycle>,
+    /// The coupler's seat on /micro/run and the micro side's on the
+    /// coupler's lifecycle, which the macro side expects to find taken.
+    _echoes: (Subscriber<RunDescription>, Subscriber<Lifecycle>),
+    /// The two nodes, dropped after their ports.
+    _buses: (Bus, Bus),
+}
+
+impl Stage {
+    fn open(run_id: &str, stop: &Arc<AtomicBool>) -> Result<Self> {
+        let micro = Bus::new(Process::Micro, run_id, stop.clone())?;
+        let coupler = Bus::new(Process::Coupler, run_id, stop.clone())?;
+        Ok(Stage {
+            run_pub: micro.publisher(RUN)?,
+            kernel_pub: coupler.publisher(KERNEL)?,
+            life: LifecyclePublisher::new(&coupler, schemas::VERSION)?,
+            psd_sub: coupler.subscriber(PSD)?,
+            macro_life: coupler.subscriber(MACRO_LIFECYCLE)?,
+            _echoes: (
+                coupler.subscriber(RUN)?,
+                micro.subscriber(COUPLER_LIFECYCLE)?,
+            ),
+            _buses: (micro, coupler),
+        })
+    }
+
+    /// Waits for the macro side on the three channels it reads (one
+    /// deadline, each wait given up on its own error), then says started.
+    fn wait_for_macro(&mut self, stop: &AtomicBool) -> Result<()> {
+        let deadline = Instant::now() + schemas::bus::CONNECT_TIMEOUT;
+        self.run_pub
+            .wait_for_subscribers_by(stop, deadline, &mut || None)?;
+        self.kernel_pub
+            .wait_for_subscribers_by(stop, deadline, &mut || None)?;
+        self.life
+            .publisher()
+            .wait_for_subscribers_by(stop, deadline, &mut || None)?;
+        self.life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
+        Ok(())
+    }
+
+    fn send(&mut self, t_ns: u64, item: &Item) -> Result<()> {
+        match item {
+            Item::Run(m) => self.run_pub.send(t_ns, m)?,
+            Item::Kernel(m) => self.kernel_pub.send(t_ns, m)?,
+        };
+        Ok(())
+    }
+
+    fn hear(&self, macro_side: &mut MacroSide) -> Result<()> {
+        macro_side.drain(&self.psd_sub, &self.macro_life)
+    }
+
+    /// Says the coupler's last word (finished, or interrupted), lets the
+    /// macro side answer the last update and say finished (30 s at most),
+    /// and acknowledges what arrived, so that macro-pbe exits at once.
+    fn finish(&mut self, macro_side: &mut MacroSide, interrupted: bool) -> Result<()> {
+        let counts = vec![TopicCount {
+            topic: KERNEL.name.into(),
+            count: self.kernel_pub.published(),
+        }];
+        if interrupted {
+            self.life
+                .send(LifecycleEvent::Failed, 0.0, "interrupted (Ctrl-C)", counts)?;
+        } else {
+            self.life.send(LifecycleEvent::Finished, 0.0, "", counts)?;
+        }
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while !macro_side.done && macro_side.failed.is_none() && Instant::now() < deadline {
+            self.hear(macro_side)?;
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        self.hear(macro_side)?;
+        let _ = self.life.send(
+            LifecycleEvent::Ack,
+            0.0,
+            Process::Macro.name(),
+            vec![
+                TopicCount {
+                    topic: PSD.name.into(),
+                    count: macro_side.received.len() as u64,
+                },
+                TopicCount {
+                    topic: MACRO_LIFECYCLE.name.into(),
+                    count: macro_side.lifecycle_seen,
+                },
+            ],
+        );
+        Ok(())
+    }
+}
+
+/// The playback's clock: messages fall due at their recorded times from
+/// `t_from`, scaled by the rate, and a pause moves every later one on.
+struct Pacing {
+    t_from_ns: u64,
+    rate: f64,
+    clock: Instant,
+    paused_for: Duration,
+}
+
+impl Pacing {
+    /// Waits until the message of `t_ns` is due, hearing the macro side
+    /// meanwhile and holding while paused; false when stopped.
+    fn wait_for(
+        &mut self,
+        t_ns: u64,
+        stage: &Stage,
+        macro_side: &mut MacroSide,
+        paused: &AtomicBool,
+        stop: &AtomicBool,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<bool> {
+        let due =
+            Duration::from_secs_f64(t_ns.saturating_sub(self.t_from_ns) as f64 * 1e-9 / self.rate);
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                return Ok(false);
+            }
+            stage.hear(macro_side)?;
+            if let Some(why) = &macro_side.failed {
+                bail!("macro-pbe failed while playing: {why}");
+            }
+            if paused.load(Ordering::Relaxed) {
+                bar.set_message("paused (space: go on)");
+                let pause_began = Instant::now();
+                while paused.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                self.paused_for += pause_began.elapsed();
+                continue;
+            }
+            let now = self.clock.elapsed();
+            if now >= due + self.paused_for {
+                return Ok(true);
+            }
+            std::thread::sleep((due + self.paused_for - now).min(Duration::from_millis(5)));
+        }
+    }
+}
+
+/// The largest difference of any class number between the macro side's
+/// snapshots and the recorded ones of the same window (infinite where the
+/// grids differ), and how many windows were compared.
+fn largest_difference(received: &[PsdSnapshot], recorded: &[PsdSnapshot]) -> (f64, usize) {
+    let (mut max_abs, mut compared) = (0.0f64, 0usize);
+    for s in received {
+        if let Some(r) = recorded.iter().find(|r| r.window == s.window) {
+            compared += 1;
+            for (a, b) in r.numbers.iter().zip(&s.numbers) {
+                max_abs = max_abs.max((a - b).abs());
+            }
+            if r.numbers.len() != s.numbers.len() {
+                max_abs = f64::INFINITY;
+            }
+        }
+    }
+    (max_abs, compared)
+}
+
 pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     if !(args.rate.is_finite() && args.rate > 0.0) {
         bail!("--rate {}: must be a number > 0", args.rate);
@@ -178,16 +344,7 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         );
     }
     let recorded: Vec<PsdSnapshot> = rec.payloads(PSD)?;
-
-    let micro = Bus::new(Process::Micro, &args.run_id, stop.clone())?;
-    let coupler = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
-    let mut run_pub = micro.publisher(RUN)?;
-    let _run_echo = coupler.subscriber(RUN)?; // the coupler's seat on /micro/run
-    let mut kernel_pub = coupler.publisher(KERNEL)?;
-    let mut life = LifecyclePublisher::new(&coupler, schemas::VERSION)?;
-    let _life_echo = micro.subscriber(COUPLER_LIFECYCLE)?; // the micro side's seat
-    let psd_sub = coupler.subscriber(PSD)?;
-    let macro_life = coupler.subscriber(MACRO_LIFECYCLE)?;
+    let mut stage = Stage::open(&args.run_id, &stop)?;
     eprintln!(
         "coupler: playing {} on run id {} at {}× (start `macro-pbe run <scene> --run-id {}`)",
         args.recording.display(),
@@ -195,71 +352,40 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         args.rate,
         args.run_id
     );
-    // one deadline for the three waits, each given up on its own error
-    let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
-    run_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    kernel_pub.wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    life.publisher()
-        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    life.send(LifecycleEvent::Started, 0.0, "", vec![])?;
+    stage.wait_for_macro(&stop)?;
 
     let paused = Arc::new(AtomicBool::new(false));
     let _terminal = watch_space(paused.clone());
     let mut macro_side = MacroSide::default();
     let started = Instant::now();
     // pacing from --start (the seek) or from the first message
-    let t_from = args
+    let t_from_ns = args
         .start_s
         .map_or(items[0].0, |s| schemas::sim_time_ns(s).max(items[0].0));
     let seeking = items
         .iter()
-        .filter(|(t, i)| *t < t_from && matches!(i, Item::Kernel(_)))
+        .filter(|(t, i)| *t < t_from_ns && matches!(i, Item::Kernel(_)))
         .count();
     if seeking > 0 {
         eprintln!(
             "coupler: seeking: the {seeking} kernel updates before {} s go out at once",
-            t_from as f64 * 1e-9
+            t_from_ns as f64 * 1e-9
         );
     }
+    let mut pacing = Pacing {
+        t_from_ns,
+        rate: args.rate,
+        clock: Instant::now(),
+        paused_for: Duration::ZERO,
+    };
     let mut sent = 0u64;
-    let clock = Instant::now();
-    let mut offset = Duration::ZERO;
     // the position, on a terminal
-    let end_ns = items.last().map_or(0, |(t, _)| *t);
-    let bar = position_bar(end_ns);
-    'play: for (t_ns, item) in &items {
-        let due = Duration::from_secs_f64(t_ns.saturating_sub(t_from) as f64 * 1e-9 / args.rate);
-        loop {
-            if stop.load(Ordering::Relaxed) {
-                break 'play;
-            }
-            macro_side.drain(&psd_sub, &macro_life)?;
-            if let Some(why) = &macro_side.failed {
-                bail!("macro-pbe failed while playing: {why}");
-            }
-            if paused.load(Ordering::Relaxed) {
-                bar.set_message("paused (space: go on)");
-                let pause_began = Instant::now();
-                while paused.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
-                    std::thread::sleep(Duration::from_millis(20));
-                }
-                offset += pause_began.elapsed();
-                continue;
-            }
-            let now = clock.elapsed();
-            if now >= due + offset {
-                break;
-            }
-            std::thread::sleep((due + offset - now).min(Duration::from_millis(5)));
+    let bar = position_bar(items.last().map_or(0, |(t, _)| *t));
+    for (t_ns, item) in &items {
+        if !pacing.wait_for(*t_ns, &stage, &mut macro_side, &paused, &stop, &bar)? {
+            break;
         }
-        match item {
-            Item::Run(m) => {
-                run_pub.send(*t_ns, m)?;
-            }
-            Item::Kernel(m) => {
-                kernel_pub.send(*t_ns, m)?;
-            }
-        }
+        stage.send(*t_ns, item)?;
         sent += 1;
         bar.set_position(*t_ns / 1_000_000);
         bar.set_message(format!(
@@ -269,39 +395,8 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         ));
     }
     bar.finish_and_clear();
-    let counts = vec![TopicCount {
-        topic: KERNEL.name.into(),
-        count: kernel_pub.published(),
-    }];
     let interrupted = stop.load(Ordering::Relaxed);
-    if interrupted {
-        life.send(LifecycleEvent::Failed, 0.0, "interrupted (Ctrl-C)", counts)?;
-    } else {
-        life.send(LifecycleEvent::Finished, 0.0, "", counts)?;
-    }
-    // the macro side answers the last update, then says finished
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while !macro_side.done && macro_side.failed.is_none() && Instant::now() < deadline {
-        macro_side.drain(&psd_sub, &macro_life)?;
-        std::thread::sleep(Duration::from_micros(500));
-    }
-    macro_side.drain(&psd_sub, &macro_life)?;
-    // acknowledge what arrived, so that macro-pbe exits at once
-    let _ = life.send(
-        LifecycleEvent::Ack,
-        0.0,
-        Process::Macro.name(),
-        vec![
-            TopicCount {
-                topic: PSD.name.into(),
-                count: macro_side.received.len() as u64,
-            },
-            TopicCount {
-                topic: MACRO_LIFECYCLE.name.into(),
-                count: macro_side.lifecycle_seen,
-            },
-        ],
-    );
+    stage.finish(&mut macro_side, interrupted)?;
     if interrupted {
         eprintln!("coupler: playback interrupted after {sent} messages");
         return Ok(ExitCode::from(130));
@@ -310,18 +405,7 @@ pub fn play(args: PlayArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         bail!("macro-pbe failed: {why}");
     }
 
-    let (mut max_abs, mut compared) = (0.0f64, 0usize);
-    for s in &macro_side.received {
-        if let Some(r) = recorded.iter().find(|r| r.window == s.window) {
-            compared += 1;
-            for (a, b) in r.numbers.iter().zip(&s.numbers) {
-                max_abs = max_abs.max((a - b).abs());
-            }
-            if r.numbers.len() != s.numbers.len() {
-                max_abs = f64::INFINITY;
-            }
-        }
-    }
+    let (max_abs, compared) = largest_difference(&macro_side.received, &recorded);
     println!(
         "played {sent} messages of {} in {:.3} s at {}×; macro-pbe answered {} snapshots ({compared} compared with the recording): max_abs_diff = {max_abs:e}",
         args.recording.display(),
