@@ -75,6 +75,68 @@ struct Coupling<'a> {
     lost_peer: Option<Process>,
 }
 
+/// The peers, started as children (or, `--attach`, the command each
+/// waits to be started with, said on stderr).
+fn start_peers(
+    args: &LiveArgs,
+    scene_path: &Path,
+    checkpoint_args: &[std::ffi::OsString],
+) -> Result<Vec<Peer>> {
+    let mut peers = Vec::new();
+    if !args.attach {
+        for p in [Process::Macro, Process::Micro] {
+            peers.push(spawn(
+                p,
+                &args.scene,
+                &args.run_id,
+                scene_path,
+                checkpoint_args,
+            )?);
+        }
+    } else if !args.quiet {
+        let extra: Vec<String> = checkpoint_args
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect();
+        eprintln!(
+            "coupler: waiting for micro-dpm and macro-pbe, each started as `<it> run {} --run-id {} {}` (see README: three terminals)",
+            scene_path.display(),
+            args.run_id,
+            extra.join(" ")
+        );
+    }
+    Ok(peers)
+}
+
+/// The fits and the feed, as the scene's `[coupler]` asks.
+fn feeder_for(scene: &schemas::scene::Scene) -> Feeder {
+    Feeder::with_options(
+        scene.v0_m3(),
+        scene.time.aggregation_from_s,
+        scene.coupler.k0_feed,
+        scene.coupler.eta_sliding_s,
+        scene.coupler.rate_fit_choice,
+    )
+    .with_k0_size(scene.coupler.k0_size)
+}
+
+/// A new run's state: the convergence test where the micro policy awaits
+/// its verdicts, and the coupler's version.
+fn fresh_state(scene: &schemas::scene::Scene) -> RunState {
+    let mut state = RunState::default();
+    if scene.coupler.micro_policy.awaits_verdicts() {
+        state.convergence = Some(coupler::estimators::convergence::Convergence::new(
+            scene.coupler.converged_within,
+            scene.time.aggregation_from_s,
+            scene.time.end_s,
+        ));
+    }
+    state
+        .versions
+        .insert("coupler".into(), schemas::VERSION.into());
+    state
+}
+
 impl<'a> Coupling<'a> {
     /// Opens the coupler's channels, starts the peers (or waits for them,
     /// `--attach`), waits for them to connect, and restores a resumed
@@ -113,29 +175,7 @@ impl<'a> Coupling<'a> {
         let mut kernel_pub = bus.publisher(KERNEL)?;
         let mut comparison_pub = bus.publisher(COMPARISON)?;
 
-        let mut peers = Vec::new();
-        if !args.attach {
-            for p in [Process::Macro, Process::Micro] {
-                peers.push(spawn(
-                    p,
-                    &args.scene,
-                    &args.run_id,
-                    scene_path,
-                    &checkpoint_args,
-                )?);
-            }
-        } else if !args.quiet {
-            let extra: Vec<String> = checkpoint_args
-                .iter()
-                .map(|a| a.to_string_lossy().into_owned())
-                .collect();
-            eprintln!(
-                "coupler: waiting for micro-dpm and macro-pbe, each started as `<it> run {} --run-id {} {}` (see README: three terminals)",
-                scene_path.display(),
-                args.run_id,
-                extra.join(" ")
-            );
-        }
+        let mut peers = start_peers(args, scene_path, &checkpoint_args)?;
         let mut acks = Acks::for_scene(&args.scene.text);
         // a peer that exits before subscribing (bad scene, no room for its
         // particles) ends the wait at once
@@ -157,25 +197,8 @@ impl<'a> Coupling<'a> {
             abandon(&mut peers, &subs, rec, &mut acks, &mut life)?;
             return Err(e.into());
         }
-        let mut feeder = Feeder::with_options(
-            scene.v0_m3(),
-            scene.time.aggregation_from_s,
-            scene.coupler.k0_feed,
-            scene.coupler.eta_sliding_s,
-            scene.coupler.rate_fit_choice,
-        )
-        .with_k0_size(scene.coupler.k0_size);
-        let mut state = RunState::default();
-        if scene.coupler.micro_policy.awaits_verdicts() {
-            state.convergence = Some(coupler::estimators::convergence::Convergence::new(
-                scene.coupler.converged_within,
-                scene.time.aggregation_from_s,
-                scene.time.end_s,
-            ));
-        }
-        state
-            .versions
-            .insert("coupler".into(), schemas::VERSION.into());
+        let mut feeder = feeder_for(scene);
+        let mut state = fresh_state(scene);
         // a resumed run: the estimators and counters of the checkpoint, every
         // channel's sequence going on from the cut
         let resumed = resume.is_some();
