@@ -4,6 +4,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use micro_dpm::bed::phase_times::PhaseTimes;
 use micro_dpm::bed::{Bed, BedParams};
 use schemas::scene::SceneSource;
 
@@ -41,6 +42,56 @@ impl Counts {
     }
 }
 
+/// What one bench measured: the timed run's speed, where its time went,
+/// and the bed's force budget over its second half.
+struct Measured {
+    particles: usize,
+    from_s: f64,
+    sim_s: f64,
+    steps: u64,
+    wall_s: f64,
+    setup_s: f64,
+    threads: usize,
+    /// Differences over the timed run.
+    counts: Counts,
+    phases: PhaseTimes,
+    /// Wall time outside the phases, s.
+    other_s: f64,
+    neighbours_per_particle: f64,
+    /// The events' serial floor, µs per pair or wall collision (hard spheres).
+    events_us_per_collision: f64,
+    checkpoint_bytes: u64,
+    checkpoint_write_s: f64,
+    /// Soft spheres: substeps per flow step.
+    substeps: Option<u64>,
+    dt_s: f64,
+    half: SecondHalf,
+}
+
+/// The bed's vertical momentum budget over the second half of the timed
+/// run, Pa (per unit cross-section).
+struct SecondHalf {
+    pressure_drop_pa: f64,
+    momentum_flux_pa: f64,
+    weight_pa: f64,
+    wall_support_pa: f64,
+    /// Drag, pressure and gravity on the particles.
+    budget_pa: [f64; 3],
+}
+
+impl Counts {
+    /// The counts since `then`.
+    fn since(self, then: Counts) -> Counts {
+        Counts {
+            collisions: self.collisions - then.collisions,
+            wall_collisions: self.wall_collisions - then.wall_collisions,
+            builds: self.builds - then.builds,
+            events: self.events - then.events,
+            iterations: self.iterations - then.iterations,
+        }
+    }
+}
+
 pub fn bench(scene: &Path, from: Option<&Path>, until: Until, json: bool) -> Result<()> {
     let source = SceneSource::load(Some(scene))?;
     let Some(params) = BedParams::from_scene(&source.scene) else {
@@ -67,8 +118,20 @@ pub fn bench(scene: &Path, from: Option<&Path>, until: Until, json: bool) -> Res
     let (bar, hook) = micro_dpm::bed::progress::bar(sim_s, json);
     bed.on_progress = Some(hook);
     let setup_s = started.elapsed().as_secs_f64();
-    let particles = bed.particles();
-    let counts0 = Counts::of(&bed);
+    let m = timed_run(&mut bed, sim_s, setup_s)?;
+    bar.finish_and_clear();
+    if json {
+        print_json(&m);
+    } else {
+        print_text(&m, from.is_some());
+    }
+    Ok(())
+}
+
+/// Runs the bed for `sim_s` without aggregation and measures it.
+fn timed_run(bed: &mut Bed, sim_s: f64, setup_s: f64) -> Result<Measured> {
+    let from_s = bed.time_s();
+    let counts0 = Counts::of(bed);
     let t0 = Instant::now();
     let (mut dp_sum, mut dp_n, mut flux_sum) = (0.0, 0u64, 0.0);
     let steps = (sim_s / bed.params.dt_s).round() as u64;
@@ -93,117 +156,167 @@ pub fn bench(scene: &Path, from: Option<&Path>, until: Until, json: bool) -> Res
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
-    bar.finish_and_clear();
-    let (checkpoint_bytes, checkpoint_write_s) = checkpoint_cost(&bed)?;
-    let checkpoint_share = checkpoint_write_s / (wall_s / sim_s) * 100.0;
+    let (checkpoint_bytes, checkpoint_write_s) = checkpoint_cost(bed)?;
     let phases = bed.phase_times();
-    let other_s = (wall_s - phases.total_s()).max(0.0);
-    let now = Counts::of(&bed);
-    let collisions = now.collisions - counts0.collisions;
-    let wall_collisions = now.wall_collisions - counts0.wall_collisions;
-    let builds = now.builds - counts0.builds;
-    let events = now.events - counts0.events;
-    let iterations = now.iterations - counts0.iterations;
-    let threads = rayon_threads();
-    let particle_steps = particles as f64 * steps as f64;
-    let dp = dp_sum / dp_n.max(1) as f64;
-    let flux = flux_sum / dp_n.max(1) as f64;
-    let weight = bed.weight_per_area_pa();
+    let counts = Counts::of(bed).since(counts0);
     let area = bed.params.size.x * bed.params.size.y;
-    let wall_support = (bed.spheres.wall_impulse.iter().map(|j| j.z).sum::<f64>() - wall0)
-        / (dp_n.max(1) as f64 * bed.params.dt_s * area);
     let per_pa = |now: f64, then: f64| (now - then) / (dp_n.max(1) as f64 * bed.params.dt_s * area);
-    let budget = [
-        per_pa(bed.impulse_drag_z, budget0[0]),
-        per_pa(bed.impulse_pressure_z, budget0[1]),
-        per_pa(bed.impulse_gravity_z, budget0[2]),
-    ];
+    let half = SecondHalf {
+        pressure_drop_pa: dp_sum / dp_n.max(1) as f64,
+        momentum_flux_pa: flux_sum / dp_n.max(1) as f64,
+        weight_pa: bed.weight_per_area_pa(),
+        wall_support_pa: per_pa(
+            bed.spheres.wall_impulse.iter().map(|j| j.z).sum::<f64>(),
+            wall0,
+        ),
+        budget_pa: [
+            per_pa(bed.impulse_drag_z, budget0[0]),
+            per_pa(bed.impulse_pressure_z, budget0[1]),
+            per_pa(bed.impulse_gravity_z, budget0[2]),
+        ],
+    };
     // hard spheres: the events are processed one at a time, so their time
     // per simulated second is a floor no number of threads goes below
-    let all_collisions = collisions + wall_collisions;
+    let all_collisions = counts.collisions + counts.wall_collisions;
     let events_us_per_collision = if bed.soft.is_none() && all_collisions > 0 {
         1e6 * phases.events_s / all_collisions as f64
     } else {
         0.0
     };
-    if json {
-        println!(
-            "{{\"particles\": {particles}, \"from_s\": {t_start}, \"sim_s\": {sim_s}, \"wall_s\": {wall_s:.3}, \"setup_s\": {setup_s:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {threads}, \"collisions\": {collisions}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {events_us_per_collision:.4}, \"pressure_drop_pa\": {dp:.2}, \"checkpoint_bytes\": {checkpoint_bytes}, \"checkpoint_write_s\": {checkpoint_write_s:.4}, \"wall_support_pa\": {wall_support:.2}, \"weight_pa\": {weight:.2}, \"phases_s\": {{{}, \"other\": {other_s:.3}}}}}",
-            particle_steps / wall_s,
-            collisions as f64 / wall_s,
-            wall_collisions,
-            builds,
-            events,
-            bed.spheres.neighbours_per_particle(),
-            phases
-                .rows()
-                .iter()
-                .map(|(name, t)| format!("\"{name}\": {t:.3}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-        );
-    } else {
-        println!("particles            {particles}");
-        if from.is_some() {
-            println!("from                 t = {t_start} s (the checkpoint's bed)");
-        }
-        println!("sim_s                {sim_s}");
-        println!("wall_s               {wall_s:.3}   (set-up {setup_s:.3} s)");
-        println!("particle_steps_per_s {:.4e}", particle_steps / wall_s);
-        println!(
-            "collisions_per_s     {:.4e}   ({collisions} pair, {} wall collisions; {} list builds)",
-            collisions as f64 / wall_s,
-            wall_collisions,
-            builds
-        );
-        println!("threads              {threads}");
-        let share = |t: f64| 100.0 * t / wall_s.max(f64::MIN_POSITIVE);
-        let split: Vec<String> = phases
+    Ok(Measured {
+        particles: bed.particles(),
+        from_s,
+        sim_s,
+        steps,
+        wall_s,
+        setup_s,
+        threads: rayon::current_num_threads(),
+        counts,
+        phases,
+        other_s: (wall_s - phases.total_s()).max(0.0),
+        neighbours_per_particle: bed.spheres.neighbours_per_particle(),
+        events_us_per_collision,
+        checkpoint_bytes,
+        checkpoint_write_s,
+        substeps: bed.soft.as_ref().map(|s| s.substeps_per(bed.params.dt_s)),
+        dt_s: bed.params.dt_s,
+        half,
+    })
+}
+
+/// One JSON object on stdout (the form `scripts/bench-scaling` reads).
+fn print_json(m: &Measured) {
+    let c = &m.counts;
+    let particle_steps = m.particles as f64 * m.steps as f64;
+    println!(
+        "{{\"particles\": {}, \"from_s\": {}, \"sim_s\": {}, \"wall_s\": {:.3}, \"setup_s\": {:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {}, \"collisions\": {}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {:.4}, \"pressure_drop_pa\": {:.2}, \"checkpoint_bytes\": {}, \"checkpoint_write_s\": {:.4}, \"wall_support_pa\": {:.2}, \"weight_pa\": {:.2}, \"phases_s\": {{{}, \"other\": {:.3}}}}}",
+        m.particles,
+        m.from_s,
+        m.sim_s,
+        m.wall_s,
+        m.setup_s,
+        particle_steps / m.wall_s,
+        c.collisions as f64 / m.wall_s,
+        m.threads,
+        c.collisions,
+        c.wall_collisions,
+        c.builds,
+        c.events,
+        m.neighbours_per_particle,
+        m.events_us_per_collision,
+        m.half.pressure_drop_pa,
+        m.checkpoint_bytes,
+        m.checkpoint_write_s,
+        m.half.wall_support_pa,
+        m.half.weight_pa,
+        m.phases
             .rows()
             .iter()
-            .chain(&[("other", other_s)])
-            .map(|(name, t)| format!("{name} {t:.2} s ({:.0} %)", share(*t)))
-            .collect();
-        println!("wall time by phase   {}", split.join(", "));
-        if events_us_per_collision > 0.0 {
-            println!(
-                "events               {:.2} popped per collision (stale ones included), {:.1} listed neighbours per particle at the end",
-                events as f64 / all_collisions as f64,
-                bed.spheres.neighbours_per_particle()
-            );
-            println!(
-                "serial floor         events {events_us_per_collision:.2} µs per collision, one at a time: {:.1} s of wall per simulated s at any thread count",
-                phases.events_s / sim_s
-            );
-        }
+            .map(|(name, t)| format!("\"{name}\": {t:.3}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        m.other_s,
+    );
+}
+
+/// The figures as lines for a reader.
+fn print_text(m: &Measured, from_checkpoint: bool) {
+    let c = &m.counts;
+    let wall_s = m.wall_s;
+    println!("particles            {}", m.particles);
+    if from_checkpoint {
         println!(
-            "checkpoint           {:.2} MB written in {:.1} ms: {checkpoint_share:.3} % of the wall time of a simulated second (time.checkpoint_every_s = 1)",
-            checkpoint_bytes as f64 / 1e6,
-            checkpoint_write_s * 1e3
-        );
-        println!(
-            "pressure solve       {:.1} iterations per step",
-            iterations as f64 / steps.max(1) as f64
-        );
-        if let Some(soft) = &bed.soft {
-            println!(
-                "soft spheres         {} substeps of {:.3e} s per flow step",
-                soft.substeps_per(bed.params.dt_s),
-                bed.params.dt_s / soft.substeps_per(bed.params.dt_s) as f64
-            );
-        }
-        println!(
-            "particle budget      drag {:.1} + pressure {:.1} + gravity {:.1} + walls {wall_support:.1} = {:.1} Pa (second half)",
-            budget[0],
-            budget[1],
-            budget[2],
-            budget.iter().sum::<f64>() + wall_support
-        );
-        println!(
-            "pressure drop        {dp:.1} Pa over the second half, wall support {wall_support:.1} Pa, gas momentum flux {flux:.1} Pa, weight/area {weight:.1} Pa"
+            "from                 t = {} s (the checkpoint's bed)",
+            m.from_s
         );
     }
-    Ok(())
+    println!("sim_s                {}", m.sim_s);
+    println!(
+        "wall_s               {wall_s:.3}   (set-up {:.3} s)",
+        m.setup_s
+    );
+    println!(
+        "particle_steps_per_s {:.4e}",
+        m.particles as f64 * m.steps as f64 / wall_s
+    );
+    println!(
+        "collisions_per_s     {:.4e}   ({} pair, {} wall collisions; {} list builds)",
+        c.collisions as f64 / wall_s,
+        c.collisions,
+        c.wall_collisions,
+        c.builds
+    );
+    println!("threads              {}", m.threads);
+    let share = |t: f64| 100.0 * t / wall_s.max(f64::MIN_POSITIVE);
+    let split: Vec<String> = m
+        .phases
+        .rows()
+        .iter()
+        .chain(&[("other", m.other_s)])
+        .map(|(name, t)| format!("{name} {t:.2} s ({:.0} %)", share(*t)))
+        .collect();
+    println!("wall time by phase   {}", split.join(", "));
+    if m.events_us_per_collision > 0.0 {
+        println!(
+            "events               {:.2} popped per collision (stale ones included), {:.1} listed neighbours per particle at the end",
+            c.events as f64 / (c.collisions + c.wall_collisions) as f64,
+            m.neighbours_per_particle
+        );
+        println!(
+            "serial floor         events {:.2} µs per collision, one at a time: {:.1} s of wall per simulated s at any thread count",
+            m.events_us_per_collision,
+            m.phases.events_s / m.sim_s
+        );
+    }
+    println!(
+        "checkpoint           {:.2} MB written in {:.1} ms: {:.3} % of the wall time of a simulated second (time.checkpoint_every_s = 1)",
+        m.checkpoint_bytes as f64 / 1e6,
+        m.checkpoint_write_s * 1e3,
+        m.checkpoint_write_s / (wall_s / m.sim_s) * 100.0
+    );
+    println!(
+        "pressure solve       {:.1} iterations per step",
+        c.iterations as f64 / m.steps.max(1) as f64
+    );
+    if let Some(n) = m.substeps {
+        println!(
+            "soft spheres         {n} substeps of {:.3e} s per flow step",
+            m.dt_s / n as f64
+        );
+    }
+    let h = &m.half;
+    println!(
+        "particle budget      drag {:.1} + pressure {:.1} + gravity {:.1} + walls {:.1} = {:.1} Pa (second half)",
+        h.budget_pa[0],
+        h.budget_pa[1],
+        h.budget_pa[2],
+        h.wall_support_pa,
+        h.budget_pa.iter().sum::<f64>() + h.wall_support_pa
+    );
+    println!(
+        "pressure drop        {:.1} Pa over the second half, wall support {:.1} Pa, gas momentum flux {:.1} Pa, weight/area {:.1} Pa",
+        h.pressure_drop_pa, h.wall_support_pa, h.momentum_flux_pa, h.weight_pa
+    );
 }
 
 /// The size of the bed's checkpoint and the time to write it (serialise,
@@ -229,8 +342,4 @@ fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64)> {
     let _ = std::fs::remove_dir_all(&dir);
     times.sort_by(f64::total_cmp);
     Ok((bytes, times[2]))
-}
-
-fn rayon_threads() -> usize {
-    rayon::current_num_threads()
 }
