@@ -30,15 +30,18 @@ pub struct MacroState {
     solver: SolverState,
 }
 
-/// The solver configuration for a run, from the `[macro]` settings.
-fn config_for(spec: &MacroSpec, run: &RunDescription) -> SolverConfig {
-    let classes = run
-        .initial
+/// The largest class of a run's start (the classes the grid must hold).
+pub fn classes(run: &RunDescription) -> usize {
+    run.initial
         .iter()
         .map(|c| c.class as usize)
         .max()
-        .unwrap_or(1);
-    SolverConfig::from_spec(spec, classes)
+        .unwrap_or(1)
+}
+
+/// The solver configuration for a run, from the `[macro]` settings.
+fn config_for(spec: &MacroSpec, run: &RunDescription) -> SolverConfig {
+    SolverConfig::from_spec(spec, classes(run))
 }
 
 /// The solver for a run, from the `[macro]` settings and the run's start.

@@ -199,12 +199,7 @@ fn replay(
     let recorded = rec.messages(PSD)?;
     let mut spec = scene.macro_solver.clone();
     overrides(&mut spec);
-    let classes = run
-        .initial
-        .iter()
-        .map(|c| c.class as usize)
-        .max()
-        .unwrap_or(1);
+    let classes = crate::live::classes(&run);
     spec.validate(classes)
         .map_err(|e| anyhow::anyhow!("replay options: {e}"))?;
     let same_grid = spec.grid == scene.macro_solver.grid
