@@ -85,21 +85,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     // the run id first (a second run with it fails here), then the folder:
     // nothing is written before both are known good
     let bus = Bus::new(Process::Coupler, &args.run_id, stop.clone())?;
-    let (out, resume) = match &args.resume {
-        Some(dir) => {
-            let out = crate::commands::out_dir::OutDir::existing(dir)?;
-            let r = crate::commands::resume::prepare(&out.path, &args.scene.text)?;
-            (out, Some(r))
-        }
-        None => (
-            crate::commands::out_dir::OutDir::prepare(
-                args.out_dir.as_deref(),
-                args.force,
-                &args.scene.scene.scene.name,
-            )?,
-            None,
-        ),
-    };
+    let (out, resume) = run_folder(&args)?;
     let segment = resume.as_ref().map_or(0, |r| r.segment);
     let mcap_path = schemas::recording::segment_path(&out.path, segment);
     // the children read the same scene text, so write it where they can
@@ -120,32 +106,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             mcap_path.display()
         );
     }
-
-    let scene = &args.scene.scene;
-    let mut run_meta = BTreeMap::new();
-    run_meta.insert("run_id".into(), args.run_id.clone());
-    run_meta.insert("scene_name".into(), scene.scene.name.clone());
-    run_meta.insert("scene_file".into(), args.scene.display_name());
-    run_meta.insert("scene".into(), args.scene.text.clone());
-    run_meta.insert("seed".into(), scene.scene.seed.to_string());
-    run_meta.insert("coupler_version".into(), schemas::VERSION.into());
-    if let Some(r) = &resume {
-        run_meta.insert("resumed_from".into(), r.name.clone());
-    }
-    let mut segments = Segments {
-        split: args.split,
-        dir: out.path.clone(),
-        index: segment,
-        run_meta,
-        scene_text: args.scene.text.clone(),
-        bytes: 0,
-        start_ns: None,
-    };
-    let mut rec = Recorder::new(segments.open(segment)?);
-    if args.split.max_bytes.is_some() || args.split.max_duration_ns.is_some() {
-        rec.segments = Some(segments);
-    }
-
+    let mut rec = open_recorder(&args, &out.path, segment, resume.as_ref())?;
     let checkpoints = (args.scene.scene.time.checkpoint_every_s > 0.0 || resume.is_some())
         .then(|| out.path.join(schemas::checkpoint::DIR_NAME));
     let result = run_loop(
@@ -162,57 +123,11 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     {
         schemas::checkpoint::remove_unfinished(dir);
     }
-
     let (code, state) = match result {
         Ok((code, state)) => (Ok(code), Some(state)),
         Err(e) => (schemas::signals::unless_interrupted(Err(e), &stop), None),
     };
-    let mut summary = BTreeMap::new();
-    summary.insert(
-        "wall_s".into(),
-        format!("{:.3}", wall.elapsed().as_secs_f64()),
-    );
-    for (topic, n) in &rec.counts {
-        summary.insert(format!("recorded{topic}"), n.to_string());
-    }
-    if let Some(mut s) = state {
-        for (p, v) in &s.versions {
-            summary.insert(format!("{p}_version"), v.clone());
-        }
-        let p50 = percentile(&mut s.stats_latency_ns, 50.0);
-        let p99 = percentile(&mut s.stats_latency_ns, 99.0);
-        summary.insert(
-            "stats_latency_p50_us".into(),
-            format!("{:.1}", p50 as f64 / 1e3),
-        );
-        summary.insert(
-            "stats_latency_p99_us".into(),
-            format!("{:.1}", p99 as f64 / 1e3),
-        );
-        let (own_cpu, children_cpu) = (schemas::cpu_time::own_s(), schemas::cpu_time::children_s());
-        summary.insert("coupler_cpu_s".into(), format!("{own_cpu:.3}"));
-        summary.insert("children_cpu_s".into(), format!("{children_cpu:.3}"));
-        if !args.quiet {
-            eprintln!(
-                "coupler: {} windows to t = {} s in {:.3} s wall; statistics-window latency p50 {:.1} µs, p99 {:.1} µs",
-                s.windows_seen,
-                s.sim_time_s,
-                wall.elapsed().as_secs_f64(),
-                p50 as f64 / 1e3,
-                p99 as f64 / 1e3
-            );
-            eprintln!(
-                "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
-            );
-            if let Some(e) = &s.last_estimates {
-                eprintln!("coupler: at the end: {e}");
-            }
-            let dir = out.path.display();
-            eprintln!(
-                "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with docs/foxglove/layout.json"
-            );
-        }
-    }
+    let summary = summarise(&args, &rec, state, wall, &out.path);
     rec.sink.metadata("summary", summary)?;
     rec.sink.finish()?;
     if !args.quiet {
@@ -227,6 +142,127 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         }
     }
     code
+}
+
+/// The run's folder: the one resumed (its recording cut back to the
+/// checkpoint), or a new one (refused if it holds a recording, unless
+/// `--force`).
+fn run_folder(
+    args: &LiveArgs,
+) -> Result<(
+    crate::commands::out_dir::OutDir,
+    Option<crate::commands::resume::Resume>,
+)> {
+    Ok(match &args.resume {
+        Some(dir) => {
+            let out = crate::commands::out_dir::OutDir::existing(dir)?;
+            let r = crate::commands::resume::prepare(&out.path, &args.scene.text)?;
+            (out, Some(r))
+        }
+        None => (
+            crate::commands::out_dir::OutDir::prepare(
+                args.out_dir.as_deref(),
+                args.force,
+                &args.scene.scene.scene.name,
+            )?,
+            None,
+        ),
+    })
+}
+
+/// The recorder on the run's first (or, resumed, next) segment, with the
+/// run's metadata; split into segments if the options ask for it.
+fn open_recorder(
+    args: &LiveArgs,
+    dir: &Path,
+    segment: usize,
+    resume: Option<&crate::commands::resume::Resume>,
+) -> Result<Recorder> {
+    let scene = &args.scene.scene;
+    let mut run_meta = BTreeMap::new();
+    run_meta.insert("run_id".into(), args.run_id.clone());
+    run_meta.insert("scene_name".into(), scene.scene.name.clone());
+    run_meta.insert("scene_file".into(), args.scene.display_name());
+    run_meta.insert("scene".into(), args.scene.text.clone());
+    run_meta.insert("seed".into(), scene.scene.seed.to_string());
+    run_meta.insert("coupler_version".into(), schemas::VERSION.into());
+    if let Some(r) = resume {
+        run_meta.insert("resumed_from".into(), r.name.clone());
+    }
+    let mut segments = Segments {
+        split: args.split,
+        dir: dir.to_path_buf(),
+        index: segment,
+        run_meta,
+        scene_text: args.scene.text.clone(),
+        bytes: 0,
+        start_ns: None,
+    };
+    let mut rec = Recorder::new(segments.open(segment)?);
+    if args.split.max_bytes.is_some() || args.split.max_duration_ns.is_some() {
+        rec.segments = Some(segments);
+    }
+    Ok(rec)
+}
+
+/// The recording's closing `summary` metadata (wall time, counts per
+/// channel, versions, latency, CPU), said on stderr as the closing lines
+/// unless `--quiet`.
+fn summarise(
+    args: &LiveArgs,
+    rec: &Recorder,
+    state: Option<RunState>,
+    wall: Instant,
+    dir: &Path,
+) -> BTreeMap<String, String> {
+    let mut summary = BTreeMap::new();
+    summary.insert(
+        "wall_s".into(),
+        format!("{:.3}", wall.elapsed().as_secs_f64()),
+    );
+    for (topic, n) in &rec.counts {
+        summary.insert(format!("recorded{topic}"), n.to_string());
+    }
+    let Some(mut s) = state else {
+        return summary;
+    };
+    for (p, v) in &s.versions {
+        summary.insert(format!("{p}_version"), v.clone());
+    }
+    let p50 = percentile(&mut s.stats_latency_ns, 50.0);
+    let p99 = percentile(&mut s.stats_latency_ns, 99.0);
+    summary.insert(
+        "stats_latency_p50_us".into(),
+        format!("{:.1}", p50 as f64 / 1e3),
+    );
+    summary.insert(
+        "stats_latency_p99_us".into(),
+        format!("{:.1}", p99 as f64 / 1e3),
+    );
+    let (own_cpu, children_cpu) = (schemas::cpu_time::own_s(), schemas::cpu_time::children_s());
+    summary.insert("coupler_cpu_s".into(), format!("{own_cpu:.3}"));
+    summary.insert("children_cpu_s".into(), format!("{children_cpu:.3}"));
+    if !args.quiet {
+        eprintln!(
+            "coupler: {} windows to t = {} s in {:.3} s wall; statistics-window latency p50 {:.1} µs, p99 {:.1} µs",
+            s.windows_seen,
+            s.sim_time_s,
+            wall.elapsed().as_secs_f64(),
+            p50 as f64 / 1e3,
+            p99 as f64 / 1e3
+        );
+        eprintln!(
+            "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
+        );
+        if let Some(e) = &s.last_estimates {
+            eprintln!("coupler: at the end: {e}");
+        }
+        let dir = dir.display();
+        eprintln!(
+            "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with docs/foxglove/layout.json"
+        );
+    }
+    summary
 }
 
 /// The run's progress line: it fits 80 columns (see the test).
