@@ -213,32 +213,13 @@ fn run(
         LifecyclePublisher::new(&bus, schemas::VERSION)?.for_scene(&source.text),
     ));
     let mut channels = Channels::open(&bus, scene)?;
-    // one deadline for the three waits (they were 30 s each, one after another)
-    let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
-    life.borrow()
-        .publisher()
-        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    channels
-        .run
-        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    channels
-        .stats
-        .wait_for_subscribers_by(&stop, deadline, &mut || None)?;
-    // a resumed run's channels go on where the checkpoint left them
-    let started_from = ckpt.resumed_from.clone();
-    if let Some(h) = &resumed {
-        let at = |topic: &str| h.published_on(topic);
-        channels.resume_at(at);
-        let life_topic = life.borrow().publisher().topic();
-        life.borrow_mut().resume_at(at(life_topic));
-    }
-    life.borrow_mut().send(
-        LifecycleEvent::Started,
+    announce(
+        &life,
+        &mut channels,
+        &stop,
+        resumed.as_ref(),
+        ckpt.resumed_from.clone(),
         sim.time_s(),
-        &started_from
-            .map(|w| format!("resumed from checkpoint {w}"))
-            .unwrap_or_default(),
-        vec![],
     )?;
     // started by hand, it says what it waits for and, at the end, what it did
     let by_hand = schemas::lifecycle::started_by_hand();
@@ -305,25 +286,53 @@ fn run(
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
-    // finished, but with no acknowledgement the recording may lack the
-    // last messages (said on stderr): not a success
+    finish(
+        &life,
+        &coupler_life,
+        &channels,
+        sim.time_s(),
+        by_hand.then(|| Done {
+            windows: k - windows_done,
+            wall_s: wall.elapsed().as_secs_f64(),
+            stopped_early: k < scene.windows(),
+        }),
+    )
+}
+
+/// What a run started by hand says it did at the end.
+struct Done {
+    windows: u32,
+    wall_s: f64,
+    /// The coupler's policy stopped the micro side before the scene's end.
+    stopped_early: bool,
+}
+
+/// Says Finished and waits for the coupler's acknowledgement: without it
+/// the recording may lack the last messages (said on stderr), which is not
+/// a success.
+fn finish(
+    life: &RefCell<LifecyclePublisher>,
+    coupler_life: &schemas::bus::Subscriber<schemas::messages::Lifecycle>,
+    channels: &Channels,
+    t_s: f64,
+    by_hand: Option<Done>,
+) -> Result<ExitCode> {
     let acknowledged = life.borrow_mut().send_last(
         LifecycleEvent::Finished,
-        sim.time_s(),
+        t_s,
         "",
         channels.counts(),
-        &coupler_life,
+        coupler_life,
     )?;
     if !acknowledged {
         return Ok(ExitCode::from(1));
     }
-    if by_hand {
+    if let Some(done) = by_hand {
         eprintln!(
-            "micro-dpm: finished: {} windows to t = {} s in {:.1} s{}",
-            k - windows_done,
-            sim.time_s(),
-            wall.elapsed().as_secs_f64(),
-            if k < scene.windows() {
+            "micro-dpm: finished: {} windows to t = {t_s} s in {:.1} s{}",
+            done.windows,
+            done.wall_s,
+            if done.stopped_early {
                 " (the coupler's policy stopped the micro side)"
             } else {
                 ""
@@ -331,6 +340,46 @@ fn run(
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Waits (one deadline for the three) until the coupler subscribes to the
+/// lifecycle, run and statistics channels, sets a resumed run's channels to
+/// go on where its checkpoint left them, and says Started.
+fn announce(
+    life: &RefCell<LifecyclePublisher>,
+    channels: &mut Channels,
+    stop: &Arc<AtomicBool>,
+    resumed: Option<&schemas::checkpoint::Header>,
+    started_from: Option<String>,
+    t_s: f64,
+) -> Result<()> {
+    // one deadline for the three waits (they were 30 s each, one after another)
+    let deadline = std::time::Instant::now() + schemas::bus::CONNECT_TIMEOUT;
+    life.borrow()
+        .publisher()
+        .wait_for_subscribers_by(stop, deadline, &mut || None)?;
+    channels
+        .run
+        .wait_for_subscribers_by(stop, deadline, &mut || None)?;
+    channels
+        .stats
+        .wait_for_subscribers_by(stop, deadline, &mut || None)?;
+    // a resumed run's channels go on where the checkpoint left them
+    if let Some(h) = resumed {
+        let at = |topic: &str| h.published_on(topic);
+        channels.resume_at(at);
+        let life_topic = life.borrow().publisher().topic();
+        life.borrow_mut().resume_at(at(life_topic));
+    }
+    life.borrow_mut().send(
+        LifecycleEvent::Started,
+        t_s,
+        &started_from
+            .map(|w| format!("resumed from checkpoint {w}"))
+            .unwrap_or_default(),
+        vec![],
+    )?;
+    Ok(())
 }
 
 /// The micro side's publishers: the run description, the statistics
