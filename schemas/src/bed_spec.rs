@@ -179,13 +179,7 @@ impl BedSpec {
         largest_class: usize,
         gas_3d: bool,
     ) -> Result<(), String> {
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("`bed.{key}` = {v}: must be a finite number > 0"))
-            }
-        };
+        let positive = |key: &str, v: f64| crate::scene::positive(&format!("bed.{key}"), v);
         positive("width_m", self.width_m)?;
         positive("height_m", self.height_m)?;
         positive("depth_m", self.depth_m)?;

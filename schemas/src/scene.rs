@@ -445,14 +445,20 @@ pub const MAX_WELL_MIXED_VOLUME_UNITS: u64 = 50_000_000;
 /// The most particles of a bed (~1 kB each with their neighbour lists).
 pub const MAX_BED_PARTICLES: u64 = 2_000_000;
 
+/// A key whose value must be a finite number > 0; the message names it.
+pub(crate) fn positive(key: &str, v: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("`{key}` = {v}: must be a finite number > 0"))
+    }
+}
+
 impl MacroSpec {
     /// Checks the combination; the message names the key.
     pub fn validate(&self, initial_classes: usize) -> Result<(), String> {
-        for (key, v) in [("macro.rtol", self.rtol), ("macro.atol", self.atol)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("`{key}` = {v}: must be a finite number > 0"));
-            }
-        }
+        positive("macro.rtol", self.rtol)?;
+        positive("macro.atol", self.atol)?;
         if !(self.max_lost_volume_fraction > 0.0 && self.max_lost_volume_fraction <= 1.0) {
             return Err(format!(
                 "`macro.max_lost_volume_fraction` = {}: must be in (0, 1]",
@@ -519,13 +525,17 @@ impl Scene {
     /// Checks a scene (done by [`Scene::from_toml`]; again after a
     /// program edits one); the message names the key.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("`{key}` = {v}: must be a finite number > 0"))
-            }
-        };
+        self.validate_time()?;
+        self.validate_particles()?;
+        self.validate_model_tables()?;
+        self.macro_solver
+            .validate(self.particles.initial_counts.len())?;
+        self.validate_coupler()
+    }
+
+    /// `[time]`: the span, the windows, when statistics and aggregation
+    /// start and how often to checkpoint.
+    fn validate_time(&self) -> Result<(), String> {
         let t = &self.time;
         positive("time.end_s", t.end_s)?;
         positive("time.window_s", t.window_s)?;
@@ -564,6 +574,12 @@ impl Scene {
                 t.end_s, t.window_s
             ));
         }
+        Ok(())
+    }
+
+    /// `[particles]`: the smallest size, the density and the counts, within
+    /// what the scene's micro model can hold.
+    fn validate_particles(&self) -> Result<(), String> {
         let p = &self.particles;
         positive("particles.smallest_diameter_m", p.smallest_diameter_m)?;
         let v0 = self.v0_m3();
@@ -604,6 +620,13 @@ impl Scene {
             }
             _ => {}
         }
+        Ok(())
+    }
+
+    /// The model's own table (`[well_mixed]`, or `[bed]` and `[contact]`),
+    /// and no table the model does not read.
+    fn validate_model_tables(&self) -> Result<(), String> {
+        let p = &self.particles;
         match self.scene.model {
             MicroModel::WellMixed => {
                 let w = self.well_mixed.as_ref().ok_or(
@@ -647,7 +670,12 @@ impl Scene {
                 self.scene.model.name()
             ));
         }
-        self.macro_solver.validate(p.initial_counts.len())?;
+        Ok(())
+    }
+
+    /// `[coupler]`: the sliding η span, the K0 feed and size law, the
+    /// convergence target and the bursts.
+    fn validate_coupler(&self) -> Result<(), String> {
         positive("coupler.eta_sliding_s", self.coupler.eta_sliding_s)?;
         if self.coupler.k0_size == K0Size::PowerLaw
             && self.coupler.k0_feed != crate::messages::K0Feed::Cumulative
