@@ -218,7 +218,7 @@ fn run(
         &mut channels,
         &stop,
         resumed.as_ref(),
-        ckpt.resumed_from.clone(),
+        ckpt.resumed_from.as_deref(),
         sim.time_s(),
     )?;
     // started by hand, it says what it waits for and, at the end, what it did
@@ -350,7 +350,7 @@ fn announce(
     channels: &mut Channels,
     stop: &Arc<AtomicBool>,
     resumed: Option<&schemas::checkpoint::Header>,
-    started_from: Option<String>,
+    started_from: Option<&str>,
     t_s: f64,
 ) -> Result<()> {
     // one deadline for the three waits (they were 30 s each, one after another)
