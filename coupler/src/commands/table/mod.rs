@@ -651,11 +651,58 @@ fn draw_key(
     Ok(())
 }
 
-/// η against the particles' total volume, coloured by criterion.
+/// The marks that tell the N0 of a row apart in η against volume, when
+/// the rows hold more than one N0 (a hollow shape around each point).
+#[derive(Clone, Copy)]
+enum N0Mark {
+    Ring,
+    Triangle,
+    Square,
+    Cross,
+}
+
+const N0_MARKS: [N0Mark; 4] = [
+    N0Mark::Ring,
+    N0Mark::Triangle,
+    N0Mark::Square,
+    N0Mark::Cross,
+];
+
+impl N0Mark {
+    /// The mark's outline, pixel offsets from its centre (one path each,
+    /// hollow, so the criterion's coloured point shows through).
+    fn outline(self) -> Vec<(i32, i32)> {
+        match self {
+            N0Mark::Ring => (0..=20)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / 20.0;
+                    (
+                        (7.0 * a.cos()).round() as i32,
+                        (7.0 * a.sin()).round() as i32,
+                    )
+                })
+                .collect(),
+            N0Mark::Triangle => vec![(0, -9), (8, 5), (-8, 5), (0, -9)],
+            N0Mark::Square => vec![(-6, -6), (6, -6), (6, 6), (-6, 6), (-6, -6)],
+            N0Mark::Cross => vec![(-6, -6), (6, 6), (0, 0), (6, -6), (-6, 6)],
+        }
+    }
+}
+
+/// η against the particles' total volume, coloured by criterion; with rows
+/// of several N0, each N0 marked by its own shape (keyed below).
 fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
     crate::commands::report::font()?;
     let crits = criteria(rows);
-    let key_h = key_height(crits.len(), 560);
+    let n0s: Vec<u64> = rows
+        .iter()
+        .map(|r| r.n0)
+        .collect::<BTreeSet<u64>>()
+        .into_iter()
+        .collect();
+    let marked = n0s.len() > 1;
+    let n0_key_h = if marked { 24 } else { 0 };
+    let key_h = key_height(crits.len(), 560) + n0_key_h;
     let root = SVGBackend::new(path, (560, 420 + key_h)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plot, key) = root.split_vertically(420);
@@ -691,7 +738,32 @@ fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
             )
         }))?;
     }
-    draw_key(&key, &crits, Swatch::Point)?;
+    if marked {
+        for (k, n0) in n0s.iter().enumerate() {
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.n0 == *n0)
+                .map(|r| (r.solids_volume_m3 * 1e6, r.eta_ml_per_s))
+                .collect();
+            let mark = N0_MARKS[k % N0_MARKS.len()];
+            chart.draw_series(pts.iter().map(|&p| {
+                EmptyElement::at(p) + PathElement::new(mark.outline(), BLACK.stroke_width(1))
+            }))?;
+        }
+    }
+    let (key_crits, key_n0) = key.split_vertically(key_h - n0_key_h);
+    draw_key(&key_crits, &crits, Swatch::Point)?;
+    if marked {
+        let font = ("sans-serif", 13).into_font();
+        for (k, n0) in n0s.iter().enumerate() {
+            let x = 20 + k as i32 * 130;
+            let mark = N0_MARKS[k % N0_MARKS.len()].outline();
+            key_n0.draw(
+                &(EmptyElement::at((x + 11, 8)) + PathElement::new(mark, BLACK.stroke_width(1))),
+            )?;
+            key_n0.draw(&Text::new(format!("N0 = {n0}"), (x + 28, 1), font.clone()))?;
+        }
+    }
     root.present()?;
     Ok(())
 }
@@ -756,5 +828,66 @@ mod tests {
             ..r
         };
         assert!(packed.collisions_per_particle_step(1e-4) > 5.0 * ENDURING_CONTACTS);
+    }
+
+    fn row(scene: &str, n0: u64, eta: f64) -> Row {
+        Row {
+            scene: scene.into(),
+            n0,
+            classes: 5,
+            criterion: criterion_of(scene),
+            solids_volume_m3: 1e-5 * n0 as f64 / 5000.0,
+            statistics_from_s: 5.0,
+            end_s: 15.0,
+            windows: 10,
+            collisions: 1000,
+            eta_ml_per_s: eta,
+            eta_ml_lo: eta - 1.0,
+            eta_ml_hi: eta + 1.0,
+            eta_batch_lo: eta - 10.0,
+            eta_batch_hi: eta + 10.0,
+            eta_ls_per_s: eta,
+            eta_ls_rel_err: 0.1,
+            mean_bed_height_m: 0.05,
+            wall_s: 1.0,
+        }
+    }
+
+    /// η against volume marks each N0 by a shape of its own, keyed, when
+    /// the rows hold more than one N0, and draws no N0 key for one N0.
+    #[test]
+    fn the_volume_figure_tells_the_n0_apart() {
+        let dir = std::env::temp_dir().join(format!("coupler-n0-marks-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let one = dir.join("one.svg");
+        let three = dir.join("three.svg");
+        let a = row("pseudo3d-n5000-i5-equal-number", 5000, 140.0);
+        let b = row("pseudo3d-n10000-i5-equal-number", 10000, 260.0);
+        let c = row("pseudo3d-n15000-i5-equal-number", 15000, 400.0);
+        plot_vs_volume(std::slice::from_ref(&a), &one).unwrap();
+        plot_vs_volume(&[a, b, c], &three).unwrap();
+        let one = std::fs::read_to_string(&one).unwrap();
+        let three = std::fs::read_to_string(&three).unwrap();
+        assert!(!one.contains("N0 = "), "one N0 needs no N0 key");
+        for n0 in ["N0 = 5000", "N0 = 10000", "N0 = 15000"] {
+            assert!(three.contains(n0), "{n0} missing from the key");
+        }
+        // three marks on the points and three in the key, each one path of
+        // four or more points (axes, ticks and bars are two-point lines)
+        let marks = |svg: &str| {
+            svg.split("<polyline")
+                .skip(1)
+                .filter(|e| {
+                    let pts = e
+                        .split("points=\"")
+                        .nth(1)
+                        .and_then(|p| p.split('"').next());
+                    pts.is_some_and(|p| p.split_whitespace().count() >= 4)
+                })
+                .count()
+        };
+        assert_eq!(marks(&one), 0, "one N0 needs no marks");
+        assert_eq!(marks(&three), 6, "one mark per row and per key entry");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
