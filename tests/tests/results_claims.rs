@@ -502,3 +502,76 @@ fn the_n15000_catalogue_rows_are_their_csv_rows() {
         assert_eta_cells(&cells, row, true, &row["scene"]);
     }
 }
+
+/// docs/results/study/README.md, "The catalogue, three N0 together": the
+/// joined table the figures are drawn from (`scripts/catalogue-panel`) holds
+/// every row of the two catalogues, as they are, and nothing else: a row
+/// landed in one of them and not joined again fails here.
+#[test]
+fn the_three_n0_panel_is_both_catalogues() {
+    let key = |rows: Vec<BTreeMap<String, String>>| -> BTreeMap<String, BTreeMap<String, String>> {
+        rows.into_iter().map(|r| (r["scene"].clone(), r)).collect()
+    };
+    let mut both = key(table(CATALOGUE));
+    let n15000 = key(table("docs/results/study/catalogue-n15000/eta-table.csv"));
+    let n = both.len() + n15000.len();
+    both.extend(n15000);
+    assert_eq!(both.len(), n, "a scene in both catalogues");
+    let panel = key(table("docs/results/study/catalogue-panel/eta-table.csv"));
+    assert_eq!(
+        panel.keys().collect::<Vec<_>>(),
+        both.keys().collect::<Vec<_>>(),
+        "the panel's scenes are the catalogues' (run scripts/catalogue-panel again)"
+    );
+    for (scene, row) in &both {
+        assert_eq!(
+            &panel[scene], row,
+            "{scene}: the panel's row is not the catalogue's"
+        );
+    }
+    let section = study_text_from("## The catalogue, three N0 together");
+    assert!(
+        section.contains(&format!("{} rows", panel.len())),
+        "the text counts the panel's {} rows",
+        panel.len()
+    );
+}
+
+/// docs/results/study/README.md, the 3D aggregation runs: each run's table
+/// of DPM against PBE at 10, 20 and 30 s is what
+/// `scripts/aggregation-tables.py` reads from its committed recording.
+#[test]
+fn the_3d_moment_tables_are_the_scripts() {
+    for (run, anchor) in [
+        (
+            "aggregation-3d-equal-number",
+            "**At 30 s**: 27 windows, 7.25",
+        ),
+        (
+            "aggregation-3d-equal-volume",
+            "**At 30 s**: 27 windows, 1.38",
+        ),
+    ] {
+        let made = script(
+            "aggregation-tables.py",
+            &[
+                repo().join("docs/results/study").join(run).as_os_str(),
+                "--at".as_ref(),
+                "10,20,30".as_ref(),
+            ],
+        );
+        let table = |t: &str| -> Vec<String> {
+            markdown_table(t, "| t | μ0")
+                .iter()
+                .map(|l| l.replace('−', "-"))
+                .collect()
+        };
+        let printed = table(&study_text_from(anchor));
+        assert_eq!(printed.len(), 5, "{run}: header, rule and 3 rows");
+        assert_eq!(
+            table(&made),
+            printed,
+            "{run}: the README's table against the script's"
+        );
+    }
+}
