@@ -478,15 +478,18 @@ fn the_lognormal_size_efficiency_table_is_the_scripts() {
     assert!(section.contains("**α = 1.46 [1.38, 1.55]**"));
 }
 
-/// docs/results/study/README.md, "The catalogue, N0 = 15000": each row
-/// printed is its CSV row (least squares, ML η and batch means, the
-/// collisions), and the text counts the rows the CSV has.
-#[test]
-fn the_n15000_catalogue_rows_are_their_csv_rows() {
-    let section = study_text_from("## The catalogue, N0 = 15000");
-    let rows = table("docs/results/study/catalogue-n15000/eta-table.csv");
+/// The README's section from `anchor` on prints the rows of `csv` (least
+/// squares, ML η and batch means, the collisions) in its first table, one
+/// printed row per CSV row, and counts them in words ("Ten rows", "One row").
+fn check_rows_section(anchor: &str, csv: &str) {
+    let section = study_text_from(anchor);
+    let rows = table(csv);
     let printed = &markdown_table(&section, "| scene |")[2..];
-    assert_eq!(printed.len(), rows.len(), "one printed row per CSV row");
+    assert_eq!(
+        printed.len(),
+        rows.len(),
+        "{csv}: one printed row per CSV row"
+    );
     let words = [
         "One", "Two", "Three", "Four", "Five", "Six", "Seven", "Eight", "Nine", "Ten", "Eleven",
         "Twelve",
@@ -494,13 +497,32 @@ fn the_n15000_catalogue_rows_are_their_csv_rows() {
     // "One row", "Two rows", …
     assert!(
         section.contains(&format!("{} row", words[rows.len() - 1])),
-        "the text counts {} rows",
+        "the text counts {} rows of {csv}",
         rows.len()
     );
     for (line, row) in printed.iter().zip(&rows) {
         let cells: Vec<String> = line.split('|').map(|c| c.trim().to_string()).collect();
         assert_eta_cells(&cells, row, true, &row["scene"]);
     }
+}
+
+/// docs/results/study/README.md, "The catalogue, N0 = 15000": each row
+/// printed is its CSV row, and the text counts the rows the CSV has.
+#[test]
+fn the_n15000_catalogue_rows_are_their_csv_rows() {
+    check_rows_section(
+        "## The catalogue, N0 = 15000",
+        "docs/results/study/catalogue-n15000/eta-table.csv",
+    );
+}
+
+/// docs/results/study/README.md, "The 3D catalogue": the same for its rows.
+#[test]
+fn the_3d_catalogue_rows_are_their_csv_rows() {
+    check_rows_section(
+        "## The 3D catalogue",
+        "docs/results/study/catalogue-3d/eta-table.csv",
+    );
 }
 
 /// docs/results/study/README.md, "The catalogue, three N0 together": the
