@@ -1,9 +1,9 @@
 //! `coupler table`: the study's bed-parameter table. Runs each scene's
 //! micro side in this process (no bus, no macro solver), fits η to its
 //! windows with both estimators, and writes one CSV row per scene as it
-//! finishes, then the figures: η against the number of classes, one line
-//! per criterion and a panel per N0 (the study's figure), and η against
-//! the total particle volume.
+//! finishes, then the figures (in `figures`): η against the number of
+//! classes, one line per criterion and a panel per N0 (the study's
+//! figure), and η against the total particle volume.
 //!
 //! The times can be shortened from the scenes' own (the study: statistics
 //! over 5–15 s); the intervals say what a shorter run costs. Aggregation
@@ -18,11 +18,13 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use coupler::estimators::feed::Feeder;
 use micro_dpm::Micro;
-use plotters::prelude::*;
-use schemas::scene::{MicroModel, SceneSource};
+use schemas::scene::SceneSource;
 
+mod figures;
 pub mod jobs;
 mod scene_checkpoint;
+
+use figures::bed_label;
 
 use scene_checkpoint::SceneCheckpoint;
 
@@ -484,287 +486,11 @@ pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result
         return Ok(());
     }
     let svg = out.join("eta-vs-classes.svg");
-    plot_vs_classes(&plotted, &beds, &svg)?;
+    figures::plot_vs_classes(&plotted, &beds, &svg)?;
     let svg2 = out.join("eta-vs-volume.svg");
-    plot_vs_volume(&plotted, &svg2)?;
+    figures::plot_vs_volume(&plotted, &svg2)?;
     println!("{}", svg.display());
     println!("{}", svg2.display());
-    Ok(())
-}
-
-/// Ten distinguishable colours (the tab10 palette): the study's table has
-/// nine criteria (four, and the shifted-volume series), each its own.
-const COLOURS: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(23, 190, 207),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-];
-
-fn criteria(rows: &[Row]) -> Vec<String> {
-    let set: BTreeSet<&str> = rows.iter().map(|r| r.criterion.as_str()).collect();
-    set.into_iter().map(String::from).collect()
-}
-
-/// The η axis over `rows`, padded by 8 %; (0, 1) for no rows.
-fn eta_range(rows: &[&Row]) -> (f64, f64) {
-    if rows.is_empty() {
-        return (0.0, 1.0);
-    }
-    let lo = rows
-        .iter()
-        .map(|r| r.eta_batch_lo.min(r.eta_ml_lo))
-        .fold(f64::INFINITY, f64::min);
-    let hi = rows
-        .iter()
-        .map(|r| r.eta_batch_hi.max(r.eta_ml_hi))
-        .fold(0.0, f64::max);
-    let pad = 0.08 * (hi - lo).max(1e-9 * hi.abs().max(1.0));
-    ((lo - pad).max(0.0), hi + pad)
-}
-
-/// The bed a scene's model runs, as the figures' panels name it.
-pub fn bed_label(model: MicroModel) -> &'static str {
-    match model {
-        MicroModel::Bed3d => "3D bed",
-        MicroModel::Pseudo3dBed => "pseudo-3D",
-        MicroModel::WellMixed => "well-mixed",
-    }
-}
-
-/// η (ML, batch-means bars) against the number of classes: a panel per bed
-/// (`beds`: scene name → bed) and N0, a line per criterion [the study's
-/// figure].
-fn plot_vs_classes(rows: &[Row], beds: &BTreeMap<String, &'static str>, path: &Path) -> Result<()> {
-    crate::commands::report::font()?;
-    let bed_of = |r: &Row| beds.get(&r.scene).copied().unwrap_or("");
-    let n0s: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(r), r.n0)).collect();
-    let panels = n0s.len().max(1);
-    let crits = criteria(rows);
-    let width = 420 * panels as u32;
-    let key_h = key_height(crits.len(), width);
-    let root = SVGBackend::new(path, (width, 400 + key_h)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (plots, key) = root.split_vertically(400);
-    let areas = plots.split_evenly((1, panels));
-    for (area, (bed, n0)) in areas.iter().zip(&n0s) {
-        let mine: Vec<&Row> = rows
-            .iter()
-            .filter(|r| r.n0 == *n0 && bed_of(r) == *bed)
-            .collect();
-        let (lo, hi) = eta_range(&mine);
-        let (cmin, cmax) = mine.iter().fold((usize::MAX, 0), |a, r| {
-            (a.0.min(r.classes), a.1.max(r.classes))
-        });
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("{bed}, N0 = {n0}"), ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(55)
-            .build_cartesian_2d((cmin as f64 - 1.0)..(cmax as f64 + 1.0), lo..hi)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(238, 238, 238))
-            .x_desc("number of classes I")
-            .y_desc("η (1/s)")
-            .draw()?;
-        for (c, crit) in crits.iter().enumerate() {
-            let colour = COLOURS[c % COLOURS.len()];
-            let mut pts: Vec<&Row> = mine
-                .iter()
-                .copied()
-                .filter(|r| &r.criterion == crit)
-                .collect();
-            pts.sort_by_key(|r| r.classes);
-            if pts.is_empty() {
-                continue;
-            }
-            // a small offset per criterion keeps the bars apart
-            let dx = (c as f64 - 0.5 * (crits.len() as f64 - 1.0)) * 0.12;
-            chart.draw_series(LineSeries::new(
-                pts.iter().map(|r| (r.classes as f64 + dx, r.eta_ml_per_s)),
-                colour.stroke_width(2),
-            ))?;
-            chart.draw_series(pts.iter().map(|r| {
-                ErrorBar::new_vertical(
-                    r.classes as f64 + dx,
-                    r.eta_batch_lo,
-                    r.eta_ml_per_s,
-                    r.eta_batch_hi,
-                    colour.filled(),
-                    6,
-                )
-            }))?;
-        }
-    }
-    draw_key(&key, &crits, Swatch::Line)?;
-    root.present()?;
-    Ok(())
-}
-
-/// How a criterion is marked in the key: by its line (η against classes)
-/// or its point (η against volume).
-#[derive(Clone, Copy)]
-enum Swatch {
-    Line,
-    Point,
-}
-
-/// One key entry's width, px: a swatch and the longest criterion name.
-const KEY_ENTRY_PX: u32 = 210;
-
-/// The height of the key strip below a figure `width` px wide.
-fn key_height(entries: usize, width: u32) -> u32 {
-    let per_row = (width.saturating_sub(20) / KEY_ENTRY_PX).max(1) as usize;
-    16 + 20 * entries.div_ceil(per_row) as u32
-}
-
-/// The criteria's key, in a strip of its own below the panels so that it
-/// covers no data (inside a panel it hid the shifted series' points).
-fn draw_key(
-    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
-    crits: &[String],
-    swatch: Swatch,
-) -> Result<()> {
-    let (width, _) = area.dim_in_pixel();
-    let per_row = (width.saturating_sub(20) / KEY_ENTRY_PX).max(1) as usize;
-    let font = ("sans-serif", 13).into_font();
-    for (c, crit) in crits.iter().enumerate() {
-        let colour = COLOURS[c % COLOURS.len()];
-        let x = 20 + (c % per_row) as i32 * KEY_ENTRY_PX as i32;
-        let y = 10 + (c / per_row) as i32 * 20;
-        match swatch {
-            Swatch::Line => area.draw(&PathElement::new(
-                vec![(x, y), (x + 22, y)],
-                colour.stroke_width(2),
-            ))?,
-            Swatch::Point => area.draw(&Circle::new((x + 11, y), 4, colour.filled()))?,
-        }
-        area.draw(&Text::new(crit.clone(), (x + 28, y - 7), font.clone()))?;
-    }
-    Ok(())
-}
-
-/// The marks that tell the N0 of a row apart in η against volume, when
-/// the rows hold more than one N0 (a hollow shape around each point).
-#[derive(Clone, Copy)]
-enum N0Mark {
-    Ring,
-    Triangle,
-    Square,
-    Cross,
-}
-
-const N0_MARKS: [N0Mark; 4] = [
-    N0Mark::Ring,
-    N0Mark::Triangle,
-    N0Mark::Square,
-    N0Mark::Cross,
-];
-
-impl N0Mark {
-    /// The mark's outline, pixel offsets from its centre (one path each,
-    /// hollow, so the criterion's coloured point shows through).
-    fn outline(self) -> Vec<(i32, i32)> {
-        match self {
-            N0Mark::Ring => (0..=20)
-                .map(|k| {
-                    let a = std::f64::consts::TAU * k as f64 / 20.0;
-                    (
-                        (7.0 * a.cos()).round() as i32,
-                        (7.0 * a.sin()).round() as i32,
-                    )
-                })
-                .collect(),
-            N0Mark::Triangle => vec![(0, -9), (8, 5), (-8, 5), (0, -9)],
-            N0Mark::Square => vec![(-6, -6), (6, -6), (6, 6), (-6, 6), (-6, -6)],
-            N0Mark::Cross => vec![(-6, -6), (6, 6), (0, 0), (6, -6), (-6, 6)],
-        }
-    }
-}
-
-/// η against the particles' total volume, coloured by criterion; with rows
-/// of several N0, each N0 marked by its own shape (keyed below).
-fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
-    crate::commands::report::font()?;
-    let crits = criteria(rows);
-    let n0s: Vec<u64> = rows
-        .iter()
-        .map(|r| r.n0)
-        .collect::<BTreeSet<u64>>()
-        .into_iter()
-        .collect();
-    let marked = n0s.len() > 1;
-    let n0_key_h = if marked { 24 } else { 0 };
-    let key_h = key_height(crits.len(), 560) + n0_key_h;
-    let root = SVGBackend::new(path, (560, 420 + key_h)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (plot, key) = root.split_vertically(420);
-    let all: Vec<&Row> = rows.iter().collect();
-    let (lo, hi) = eta_range(&all);
-    let vmax = rows
-        .iter()
-        .map(|r| r.solids_volume_m3 * 1e6)
-        .fold(0.0, f64::max);
-    let mut chart = ChartBuilder::on(&plot)
-        .caption("η against the particles' total volume", ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0.0..vmax * 1.1 + 1e-12, lo..hi)?;
-    chart
-        .configure_mesh()
-        .light_line_style(RGBColor(238, 238, 238))
-        .x_desc("total particle volume (cm³)")
-        .y_desc("η (1/s)")
-        .draw()?;
-    for (c, crit) in crits.iter().enumerate() {
-        let colour = COLOURS[c % COLOURS.len()];
-        let pts: Vec<&Row> = rows.iter().filter(|r| &r.criterion == crit).collect();
-        chart.draw_series(pts.iter().map(|r| {
-            ErrorBar::new_vertical(
-                r.solids_volume_m3 * 1e6,
-                r.eta_batch_lo,
-                r.eta_ml_per_s,
-                r.eta_batch_hi,
-                colour.filled(),
-                6,
-            )
-        }))?;
-    }
-    if marked {
-        for (k, n0) in n0s.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = rows
-                .iter()
-                .filter(|r| r.n0 == *n0)
-                .map(|r| (r.solids_volume_m3 * 1e6, r.eta_ml_per_s))
-                .collect();
-            let mark = N0_MARKS[k % N0_MARKS.len()];
-            chart.draw_series(pts.iter().map(|&p| {
-                EmptyElement::at(p) + PathElement::new(mark.outline(), BLACK.stroke_width(1))
-            }))?;
-        }
-    }
-    let (key_crits, key_n0) = key.split_vertically(key_h - n0_key_h);
-    draw_key(&key_crits, &crits, Swatch::Point)?;
-    if marked {
-        let font = ("sans-serif", 13).into_font();
-        for (k, n0) in n0s.iter().enumerate() {
-            let x = 20 + k as i32 * 130;
-            let mark = N0_MARKS[k % N0_MARKS.len()].outline();
-            key_n0.draw(
-                &(EmptyElement::at((x + 11, 8)) + PathElement::new(mark, BLACK.stroke_width(1))),
-            )?;
-            key_n0.draw(&Text::new(format!("N0 = {n0}"), (x + 28, 1), font.clone()))?;
-        }
-    }
-    root.present()?;
     Ok(())
 }
 
@@ -772,14 +498,7 @@ fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
 mod tests {
     use super::*;
     use crate::commands::enduring_contacts::ENDURING_CONTACTS;
-
-    /// With no rows the η axis still has a finite range (an infinite one
-    /// kept plotters' tick search running without end).
-    #[test]
-    fn the_eta_axis_of_no_rows_is_finite() {
-        let (lo, hi) = eta_range(&[]);
-        assert!(lo.is_finite() && hi.is_finite() && lo < hi, "{lo} {hi}");
-    }
+    use schemas::scene::MicroModel;
 
     #[test]
     fn criteria_come_from_the_study_names() {
@@ -828,66 +547,5 @@ mod tests {
             ..r
         };
         assert!(packed.collisions_per_particle_step(1e-4) > 5.0 * ENDURING_CONTACTS);
-    }
-
-    fn row(scene: &str, n0: u64, eta: f64) -> Row {
-        Row {
-            scene: scene.into(),
-            n0,
-            classes: 5,
-            criterion: criterion_of(scene),
-            solids_volume_m3: 1e-5 * n0 as f64 / 5000.0,
-            statistics_from_s: 5.0,
-            end_s: 15.0,
-            windows: 10,
-            collisions: 1000,
-            eta_ml_per_s: eta,
-            eta_ml_lo: eta - 1.0,
-            eta_ml_hi: eta + 1.0,
-            eta_batch_lo: eta - 10.0,
-            eta_batch_hi: eta + 10.0,
-            eta_ls_per_s: eta,
-            eta_ls_rel_err: 0.1,
-            mean_bed_height_m: 0.05,
-            wall_s: 1.0,
-        }
-    }
-
-    /// η against volume marks each N0 by a shape of its own, keyed, when
-    /// the rows hold more than one N0, and draws no N0 key for one N0.
-    #[test]
-    fn the_volume_figure_tells_the_n0_apart() {
-        let dir = std::env::temp_dir().join(format!("coupler-n0-marks-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let one = dir.join("one.svg");
-        let three = dir.join("three.svg");
-        let a = row("pseudo3d-n5000-i5-equal-number", 5000, 140.0);
-        let b = row("pseudo3d-n10000-i5-equal-number", 10000, 260.0);
-        let c = row("pseudo3d-n15000-i5-equal-number", 15000, 400.0);
-        plot_vs_volume(std::slice::from_ref(&a), &one).unwrap();
-        plot_vs_volume(&[a, b, c], &three).unwrap();
-        let one = std::fs::read_to_string(&one).unwrap();
-        let three = std::fs::read_to_string(&three).unwrap();
-        assert!(!one.contains("N0 = "), "one N0 needs no N0 key");
-        for n0 in ["N0 = 5000", "N0 = 10000", "N0 = 15000"] {
-            assert!(three.contains(n0), "{n0} missing from the key");
-        }
-        // three marks on the points and three in the key, each one path of
-        // four or more points (axes, ticks and bars are two-point lines)
-        let marks = |svg: &str| {
-            svg.split("<polyline")
-                .skip(1)
-                .filter(|e| {
-                    let pts = e
-                        .split("points=\"")
-                        .nth(1)
-                        .and_then(|p| p.split('"').next());
-                    pts.is_some_and(|p| p.split_whitespace().count() >= 4)
-                })
-                .count()
-        };
-        assert_eq!(marks(&one), 0, "one N0 needs no marks");
-        assert_eq!(marks(&three), 6, "one mark per row and per key entry");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
