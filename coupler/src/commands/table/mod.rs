@@ -25,7 +25,6 @@ pub mod jobs;
 mod scene_checkpoint;
 
 use figures::bed_label;
-
 use scene_checkpoint::SceneCheckpoint;
 
 /// What the command was asked.
