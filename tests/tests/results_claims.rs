@@ -525,33 +525,41 @@ fn the_3d_catalogue_rows_are_their_csv_rows() {
     );
 }
 
-/// docs/results/study/README.md, "The catalogue, three N0 together": the
-/// joined table the figures are drawn from (`scripts/catalogue-panel`) holds
-/// every row of the two catalogues, as they are, and nothing else: a row
-/// landed in one of them and not joined again fails here.
+/// docs/results/study/README.md, "The catalogues together": the joined
+/// table the figures are drawn from (`scripts/catalogue-panel`) holds every
+/// row of the three catalogues (pseudo-3D N0 = 5000 and 10000, N0 = 15000,
+/// the 3D bed), as they are, and nothing else: a row landed in one of them
+/// and not joined again fails here.
 #[test]
-fn the_three_n0_panel_is_both_catalogues() {
+fn the_panel_is_the_three_catalogues() {
     let key = |rows: Vec<BTreeMap<String, String>>| -> BTreeMap<String, BTreeMap<String, String>> {
         rows.into_iter().map(|r| (r["scene"].clone(), r)).collect()
     };
-    let mut both = key(table(CATALOGUE));
-    let n15000 = key(table("docs/results/study/catalogue-n15000/eta-table.csv"));
-    let n = both.len() + n15000.len();
-    both.extend(n15000);
-    assert_eq!(both.len(), n, "a scene in both catalogues");
+    let mut all = BTreeMap::new();
+    let mut n = 0;
+    for csv in [
+        CATALOGUE,
+        "docs/results/study/catalogue-n15000/eta-table.csv",
+        "docs/results/study/catalogue-3d/eta-table.csv",
+    ] {
+        let rows = key(table(csv));
+        n += rows.len();
+        all.extend(rows);
+    }
+    assert_eq!(all.len(), n, "a scene in two catalogues");
     let panel = key(table("docs/results/study/catalogue-panel/eta-table.csv"));
     assert_eq!(
         panel.keys().collect::<Vec<_>>(),
-        both.keys().collect::<Vec<_>>(),
+        all.keys().collect::<Vec<_>>(),
         "the panel's scenes are the catalogues' (run scripts/catalogue-panel again)"
     );
-    for (scene, row) in &both {
+    for (scene, row) in &all {
         assert_eq!(
             &panel[scene], row,
             "{scene}: the panel's row is not the catalogue's"
         );
     }
-    let section = study_text_from("## The catalogue, three N0 together");
+    let section = study_text_from("## The catalogues together");
     assert!(
         section.contains(&format!("{} rows", panel.len())),
         "the text counts the panel's {} rows",

@@ -6,6 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use anyhow::Result;
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use schemas::scene::MicroModel;
 
@@ -174,29 +176,31 @@ fn draw_key(
     Ok(())
 }
 
-/// The marks that tell the N0 of a row apart in η against volume, when
-/// the rows hold more than one N0 (a hollow shape around each point).
+/// The marks that tell a row's bed and N0 apart in η against volume, when
+/// the rows hold more than one (a hollow shape around each point).
 #[derive(Clone, Copy)]
-enum N0Mark {
+enum GroupMark {
     Ring,
     Triangle,
     Square,
     Cross,
+    Diamond,
 }
 
-const N0_MARKS: [N0Mark; 4] = [
-    N0Mark::Ring,
-    N0Mark::Triangle,
-    N0Mark::Square,
-    N0Mark::Cross,
+const GROUP_MARKS: [GroupMark; 5] = [
+    GroupMark::Ring,
+    GroupMark::Triangle,
+    GroupMark::Square,
+    GroupMark::Cross,
+    GroupMark::Diamond,
 ];
 
-impl N0Mark {
+impl GroupMark {
     /// The mark's outline, pixel offsets from its centre (one path each,
     /// hollow, so the criterion's coloured point shows through).
     fn outline(self) -> Vec<(i32, i32)> {
         match self {
-            N0Mark::Ring => (0..=20)
+            GroupMark::Ring => (0..=20)
                 .map(|k| {
                     let a = std::f64::consts::TAU * k as f64 / 20.0;
                     (
@@ -205,46 +209,149 @@ impl N0Mark {
                     )
                 })
                 .collect(),
-            N0Mark::Triangle => vec![(0, -9), (8, 5), (-8, 5), (0, -9)],
-            N0Mark::Square => vec![(-6, -6), (6, -6), (6, 6), (-6, 6), (-6, -6)],
-            N0Mark::Cross => vec![(-6, -6), (6, 6), (0, 0), (6, -6), (-6, 6)],
+            GroupMark::Triangle => vec![(0, -9), (8, 5), (-8, 5), (0, -9)],
+            GroupMark::Square => vec![(-6, -6), (6, -6), (6, 6), (-6, 6), (-6, -6)],
+            GroupMark::Cross => vec![(-6, -6), (6, 6), (0, 0), (6, -6), (-6, 6)],
+            GroupMark::Diamond => vec![(0, -8), (8, 0), (0, 8), (-8, 0), (0, -8)],
         }
     }
 }
 
-/// η against the particles' total volume, coloured by criterion; with rows
-/// of several N0, each N0 marked by its own shape (keyed below).
-pub(super) fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
-    crate::commands::report::font()?;
-    let crits = criteria(rows);
-    let n0s: Vec<u64> = rows
-        .iter()
-        .map(|r| r.n0)
-        .collect::<BTreeSet<u64>>()
+/// Above this ratio of the largest solids volume to the smallest the
+/// volume axis is logarithmic: on a linear one every row below 1/30 of the
+/// largest would sit within ~15 px of the axis, one blot (the 3D bed holds
+/// ~10 times the pseudo-3D bed's solids; the pseudo-3D catalogue alone
+/// spans 11 times and keeps its linear axis).
+const LOG_VOLUME_SPAN: f64 = 30.0;
+
+/// The (bed, N0) groups of `rows`, in order, each with its key label: the
+/// N0 alone when every row runs one bed, "bed, N0 = …" otherwise.
+fn volume_groups<'a>(
+    rows: &[Row],
+    bed_of: &dyn Fn(&Row) -> &'a str,
+) -> Vec<((&'a str, u64), String)> {
+    let groups: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(r), r.n0)).collect();
+    let one_bed = groups.iter().map(|g| g.0).collect::<BTreeSet<_>>().len() <= 1;
+    groups
         .into_iter()
-        .collect();
-    let marked = n0s.len() > 1;
-    let n0_key_h = if marked { 24 } else { 0 };
-    let key_h = key_height(crits.len(), 560) + n0_key_h;
+        .map(|(bed, n0)| {
+            let label = if one_bed {
+                format!("N0 = {n0}")
+            } else {
+                format!("{bed}, N0 = {n0}")
+            };
+            ((bed, n0), label)
+        })
+        .collect()
+}
+
+/// η against the particles' total volume, coloured by criterion; with rows
+/// of several beds or N0 (`beds`: scene name → bed), each (bed, N0) marked
+/// by its own shape (keyed below); the volume axis logarithmic when the
+/// rows span more than [`LOG_VOLUME_SPAN`].
+pub(super) fn plot_vs_volume(
+    rows: &[Row],
+    beds: &BTreeMap<String, &'static str>,
+    path: &Path,
+) -> Result<()> {
+    crate::commands::report::font()?;
+    let bed_of = |r: &Row| beds.get(&r.scene).copied().unwrap_or("");
+    let crits = criteria(rows);
+    let groups = volume_groups(rows, &bed_of);
+    let marked = groups.len() > 1;
+    // a key entry wide enough for its label, as many to a row as fit
+    let entry_px = if groups.iter().any(|g| g.1.contains(',')) {
+        200
+    } else {
+        130
+    };
+    let per_row = (540 / entry_px).max(1);
+    let group_key_h = if marked {
+        24 * groups.len().div_ceil(per_row) as u32
+    } else {
+        0
+    };
+    let key_h = key_height(crits.len(), 560) + group_key_h;
     let root = SVGBackend::new(path, (560, 420 + key_h)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plot, key) = root.split_vertically(420);
     let all: Vec<&Row> = rows.iter().collect();
     let (lo, hi) = eta_range(&all);
-    let vmax = rows
-        .iter()
-        .map(|r| r.solids_volume_m3 * 1e6)
-        .fold(0.0, f64::max);
-    let mut chart = ChartBuilder::on(&plot)
-        .caption("η against the particles' total volume", ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0.0..vmax * 1.1 + 1e-12, lo..hi)?;
+    let volumes = || rows.iter().map(|r| r.solids_volume_m3 * 1e6);
+    let vmax = volumes().fold(0.0, f64::max);
+    let vmin = volumes().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+    let marks: Vec<(GroupMark, Vec<(f64, f64)>)> = if marked {
+        groups
+            .iter()
+            .enumerate()
+            .map(|(k, (group, _))| {
+                let pts = rows
+                    .iter()
+                    .filter(|r| (bed_of(r), r.n0) == *group)
+                    .map(|r| (r.solids_volume_m3 * 1e6, r.eta_ml_per_s))
+                    .collect();
+                (GROUP_MARKS[k % GROUP_MARKS.len()], pts)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let caption = ("η against the particles' total volume", ("sans-serif", 18));
+    let builder = || {
+        let mut b = ChartBuilder::on(&plot);
+        b.caption(caption.0, caption.1)
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(55);
+        b
+    };
+    if vmin.is_finite() && vmax / vmin > LOG_VOLUME_SPAN {
+        let chart = builder().build_cartesian_2d((vmin / 1.3..vmax * 1.3).log_scale(), lo..hi)?;
+        draw_volume_points(
+            chart,
+            "total particle volume (cm³, log scale)",
+            rows,
+            &crits,
+            &marks,
+        )?;
+    } else {
+        let chart = builder().build_cartesian_2d(0.0..vmax * 1.1 + 1e-12, lo..hi)?;
+        draw_volume_points(chart, "total particle volume (cm³)", rows, &crits, &marks)?;
+    }
+    let (key_crits, key_groups) = key.split_vertically(key_h - group_key_h);
+    draw_key(&key_crits, &crits, Swatch::Point)?;
+    if marked {
+        let font = ("sans-serif", 13).into_font();
+        for (k, (_, label)) in groups.iter().enumerate() {
+            let x = 20 + (k % per_row) as i32 * entry_px as i32;
+            let y = 8 + (k / per_row) as i32 * 24;
+            let mark = GROUP_MARKS[k % GROUP_MARKS.len()].outline();
+            key_groups.draw(
+                &(EmptyElement::at((x + 11, y)) + PathElement::new(mark, BLACK.stroke_width(1))),
+            )?;
+            key_groups.draw(&Text::new(label.clone(), (x + 28, y - 7), font.clone()))?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// The volume figure's mesh, its bars (a colour per criterion) and the
+/// group marks, on a linear or a logarithmic volume axis.
+fn draw_volume_points<X>(
+    mut chart: ChartContext<'_, SVGBackend<'_>, Cartesian2d<X, RangedCoordf64>>,
+    x_desc: &str,
+    rows: &[Row],
+    crits: &[String],
+    marks: &[(GroupMark, Vec<(f64, f64)>)],
+) -> Result<()>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
     chart
         .configure_mesh()
         .light_line_style(RGBColor(238, 238, 238))
-        .x_desc("total particle volume (cm³)")
+        .x_desc(x_desc)
         .y_desc("η (1/s)")
         .draw()?;
     for (c, crit) in crits.iter().enumerate() {
@@ -261,33 +368,11 @@ pub(super) fn plot_vs_volume(rows: &[Row], path: &Path) -> Result<()> {
             )
         }))?;
     }
-    if marked {
-        for (k, n0) in n0s.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = rows
-                .iter()
-                .filter(|r| r.n0 == *n0)
-                .map(|r| (r.solids_volume_m3 * 1e6, r.eta_ml_per_s))
-                .collect();
-            let mark = N0_MARKS[k % N0_MARKS.len()];
-            chart.draw_series(pts.iter().map(|&p| {
-                EmptyElement::at(p) + PathElement::new(mark.outline(), BLACK.stroke_width(1))
-            }))?;
-        }
+    for (mark, pts) in marks {
+        chart.draw_series(pts.iter().map(|&p| {
+            EmptyElement::at(p) + PathElement::new(mark.outline(), BLACK.stroke_width(1))
+        }))?;
     }
-    let (key_crits, key_n0) = key.split_vertically(key_h - n0_key_h);
-    draw_key(&key_crits, &crits, Swatch::Point)?;
-    if marked {
-        let font = ("sans-serif", 13).into_font();
-        for (k, n0) in n0s.iter().enumerate() {
-            let x = 20 + k as i32 * 130;
-            let mark = N0_MARKS[k % N0_MARKS.len()].outline();
-            key_n0.draw(
-                &(EmptyElement::at((x + 11, 8)) + PathElement::new(mark, BLACK.stroke_width(1))),
-            )?;
-            key_n0.draw(&Text::new(format!("N0 = {n0}"), (x + 28, 1), font.clone()))?;
-        }
-    }
-    root.present()?;
     Ok(())
 }
 
@@ -338,30 +423,63 @@ mod tests {
         let a = row("pseudo3d-n5000-i5-equal-number", 5000, 140.0);
         let b = row("pseudo3d-n10000-i5-equal-number", 10000, 260.0);
         let c = row("pseudo3d-n15000-i5-equal-number", 15000, 400.0);
-        plot_vs_volume(std::slice::from_ref(&a), &one).unwrap();
-        plot_vs_volume(&[a, b, c], &three).unwrap();
+        let beds = BTreeMap::new();
+        plot_vs_volume(std::slice::from_ref(&a), &beds, &one).unwrap();
+        plot_vs_volume(&[a, b, c], &beds, &three).unwrap();
         let one = std::fs::read_to_string(&one).unwrap();
         let three = std::fs::read_to_string(&three).unwrap();
         assert!(!one.contains("N0 = "), "one N0 needs no N0 key");
         for n0 in ["N0 = 5000", "N0 = 10000", "N0 = 15000"] {
             assert!(three.contains(n0), "{n0} missing from the key");
         }
-        // three marks on the points and three in the key, each one path of
-        // four or more points (axes, ticks and bars are two-point lines)
-        let marks = |svg: &str| {
-            svg.split("<polyline")
-                .skip(1)
-                .filter(|e| {
-                    let pts = e
-                        .split("points=\"")
-                        .nth(1)
-                        .and_then(|p| p.split('"').next());
-                    pts.is_some_and(|p| p.split_whitespace().count() >= 4)
-                })
-                .count()
-        };
+        assert!(
+            !three.contains("log scale"),
+            "a 3x span keeps a linear axis"
+        );
         assert_eq!(marks(&one), 0, "one N0 needs no marks");
+        // three marks on the points and three in the key
         assert_eq!(marks(&three), 6, "one mark per row and per key entry");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The marks on the points and in the key of an SVG figure: paths of
+    /// four or more points (axes, ticks and bars are two-point lines).
+    fn marks(svg: &str) -> usize {
+        svg.split("<polyline")
+            .skip(1)
+            .filter(|e| {
+                let pts = e
+                    .split("points=\"")
+                    .nth(1)
+                    .and_then(|p| p.split('"').next());
+                pts.is_some_and(|p| p.split_whitespace().count() >= 4)
+            })
+            .count()
+    }
+
+    /// Rows of two beds at one N0 are told apart by bed in the key, and a
+    /// volume span above LOG_VOLUME_SPAN (the 3D bed's solids beside the
+    /// pseudo-3D bed's) puts the volume on a logarithmic axis.
+    #[test]
+    fn the_volume_figure_tells_the_beds_apart() {
+        let dir = std::env::temp_dir().join(format!("coupler-bed-marks-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("beds.svg");
+        let flat = row("pseudo3d-n15000-i5-equal-number", 15000, 400.0);
+        let mut deep = row("bed3d-n15000-i5-equal-number", 15000, 500.0);
+        deep.solids_volume_m3 = 40.0 * flat.solids_volume_m3;
+        let beds: BTreeMap<String, &'static str> = [
+            (flat.scene.clone(), bed_label(MicroModel::Pseudo3dBed)),
+            (deep.scene.clone(), bed_label(MicroModel::Bed3d)),
+        ]
+        .into();
+        plot_vs_volume(&[flat, deep], &beds, &path).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        for label in ["3D bed, N0 = 15000", "pseudo-3D, N0 = 15000"] {
+            assert!(svg.contains(label), "{label} missing from the key");
+        }
+        assert_eq!(marks(&svg), 4, "one mark per row and per key entry");
+        assert!(svg.contains("log scale"), "a 40x span wants a log axis");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

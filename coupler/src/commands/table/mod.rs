@@ -487,7 +487,7 @@ pub fn finish(out: &Path, sources: &[SceneSource], mut rows: Vec<Row>) -> Result
     let svg = out.join("eta-vs-classes.svg");
     figures::plot_vs_classes(&plotted, &beds, &svg)?;
     let svg2 = out.join("eta-vs-volume.svg");
-    figures::plot_vs_volume(&plotted, &svg2)?;
+    figures::plot_vs_volume(&plotted, &beds, &svg2)?;
     println!("{}", svg.display());
     println!("{}", svg2.display());
     Ok(())
