@@ -220,7 +220,7 @@ impl GroupMark {
 /// Above this ratio of the largest solids volume to the smallest the
 /// volume axis is logarithmic: on a linear one every row below 1/30 of the
 /// largest would sit within ~15 px of the axis, one blot (the 3D bed holds
-/// ~10 times the pseudo-3D bed's solids; the pseudo-3D catalogue alone
+/// ~16 times the pseudo-3D bed's solids; the pseudo-3D catalogue alone
 /// spans 11 times and keeps its linear axis).
 const LOG_VOLUME_SPAN: f64 = 30.0;
 
