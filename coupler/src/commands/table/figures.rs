@@ -50,6 +50,11 @@ fn eta_range(rows: &[&Row]) -> (f64, f64) {
     ((lo - pad).max(0.0), hi + pad)
 }
 
+/// The bed of a row's scene (`beds`: scene name → bed), "" if unknown.
+fn bed_of(beds: &BTreeMap<String, &'static str>, r: &Row) -> &'static str {
+    beds.get(&r.scene).copied().unwrap_or("")
+}
+
 /// The bed a scene's model runs, as the figures' panels name it.
 pub(super) fn bed_label(model: MicroModel) -> &'static str {
     match model {
@@ -68,7 +73,7 @@ pub(super) fn plot_vs_classes(
     path: &Path,
 ) -> Result<()> {
     crate::commands::report::font()?;
-    let bed_of = |r: &Row| beds.get(&r.scene).copied().unwrap_or("");
+    let bed_of = |r: &Row| bed_of(beds, r);
     let n0s: BTreeSet<(&str, u64)> = rows.iter().map(|r| (bed_of(r), r.n0)).collect();
     let panels = n0s.len().max(1);
     let crits = criteria(rows);
@@ -255,7 +260,7 @@ pub(super) fn plot_vs_volume(
     path: &Path,
 ) -> Result<()> {
     crate::commands::report::font()?;
-    let bed_of = |r: &Row| beds.get(&r.scene).copied().unwrap_or("");
+    let bed_of = |r: &Row| bed_of(beds, r);
     let crits = criteria(rows);
     let groups = volume_groups(rows, &bed_of);
     let marked = groups.len() > 1;
@@ -296,10 +301,9 @@ pub(super) fn plot_vs_volume(
     } else {
         Vec::new()
     };
-    let caption = ("η against the particles' total volume", ("sans-serif", 18));
     let builder = || {
         let mut b = ChartBuilder::on(&plot);
-        b.caption(caption.0, caption.1)
+        b.caption("η against the particles' total volume", ("sans-serif", 18))
             .margin(10)
             .x_label_area_size(35)
             .y_label_area_size(55);
