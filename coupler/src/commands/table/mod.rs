@@ -346,8 +346,9 @@ pub fn table(args: TableArgs) -> Result<()> {
         .filter(|s| !done.contains(&s.scene.scene.name))
         .collect();
     eprintln!(
-        "coupler table: {} scenes to run ({} already in {})",
+        "coupler table: {} scene{} to run ({} already in {})",
         todo.len(),
+        if todo.len() == 1 { "" } else { "s" },
         sources.len() - todo.len(),
         csv.display()
     );
