@@ -133,6 +133,29 @@ const TABLE_CONTACT: (&str, f64, f64, f64) = (
     0.1,
 );
 
+/// The set-up screen's variants of a start: (name suffix, what it changes,
+/// `contact.wall`, contact parameters).
+const SCREEN_VARIANTS: [(&str, &str, &str, (&str, f64, f64, f64)); 3] = [
+    (
+        "elastic-walls",
+        "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)",
+        "elastic",
+        TEXT_CONTACT,
+    ),
+    (
+        "table-contact",
+        "with the contact parameters of the study's table",
+        "particle",
+        TABLE_CONTACT,
+    ),
+    (
+        "elastic-walls-table-contact",
+        "with elastic, specular walls (the study's §3.1) and the contact parameters of the study's table",
+        "elastic",
+        TABLE_CONTACT,
+    ),
+];
+
 fn render(r: &Run) -> String {
     let counts = r
         .counts
@@ -312,14 +335,39 @@ pub fn scene_files() -> Vec<(String, String)> {
             Geometry::Pseudo3d,
         ));
     }
-    // the other contact parameter set, on one start
-    runs.push(Run {
-        contact: TABLE_CONTACT,
-        ..base_variant(
-            "table-contact",
-            "with the contact parameters of the study's table",
-        )
-    });
+    // the set-up screen (docs/results/study/setup-screen): the study's two
+    // wall statements × its two contact sets, on the corners N0 = 5000 and
+    // 15000 × equal number and equal volume at 10 classes; the base scene
+    // (walls with the particle parameters, the text's contact) is the
+    // catalogue's own row
+    for n0 in [5000u64, 15000] {
+        for criterion in ["equal-number", "equal-volume"] {
+            // the base row's start (the study's own rounding), so that only
+            // the walls and the contact differ
+            let base = format!("pseudo3d-n{n0}-i10-{criterion}");
+            let (counts, follows) = runs
+                .iter()
+                .find(|r| r.name == base)
+                .map(|r| (r.counts.clone(), r.criterion))
+                .expect("the catalogue's row of every screen corner");
+            for (suffix, what, walls, contact) in SCREEN_VARIANTS {
+                runs.push(Run {
+                    walls,
+                    contact,
+                    ..statistics_run(
+                        format!("{base}-{suffix}"),
+                        format!(
+                            "Set-up screen, pseudo-3D bed: N0 = {n0}, 10 classes, {}, {what}.",
+                            criterion.replace('-', " ")
+                        ),
+                        counts.clone(),
+                        follows,
+                        Geometry::Pseudo3d,
+                    )
+                });
+            }
+        }
+    }
     // the drag the scenes used before (Ergun below ε = 0.8, Wen & Yu above)
     runs.push(Run {
         drag: "ergun-wen-yu",
@@ -328,15 +376,7 @@ pub fn scene_files() -> Vec<(String, String)> {
             "with the Ergun / Wen–Yu drag in place of the study's Beetstra drag",
         )
     });
-    // the study's §3.1 walls (elastic, specular), and the scene without the
-    // collapse remedies, each against the base scene
-    runs.push(Run {
-        walls: "elastic",
-        ..base_variant(
-            "elastic-walls",
-            "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)",
-        )
-    });
+    // the scene without the collapse remedies, against the base scene
     runs.push(Run {
         tc_s: 0.0,
         ..base_variant(
