@@ -21,7 +21,13 @@
 //! A file holds the [`Checkpoint`] header (format, scene hash, boundary,
 //! the messages published so far on each channel: where the recording is
 //! cut and the sequence numbers go on) and the process's own state, in
-//! postcard.
+//! postcard, behind the length and CRC-32 of the two (crc32fast). A file
+//! whose length or checksum does not match is damaged: refused by name,
+//! never decoded, and a resume falls back to an earlier boundary.
+//!
+//! ```text
+//! "FBAGGCK\0"  format (postcard varint)  length (u64 LE)  CRC-32 (u32 LE)  header + state
+//! ```
 
 use std::path::{Path, PathBuf};
 
@@ -35,8 +41,9 @@ use crate::topics::Process;
 /// refused, not misread. 2: the bed keeps position, velocity, local time
 /// and radius together per particle. 3: the coupler keeps its
 /// `until-converged` test. 4: kernel updates carry the efficiency's size
-/// exponent, and the coupler its `k0_size` choice.
-pub const FORMAT: u32 = 4;
+/// exponent, and the coupler its `k0_size` choice. 5: every file carries
+/// the length and CRC-32 of its contents.
+pub const FORMAT: u32 = 5;
 const MAGIC: &[u8; 8] = b"FBAGGCK\0";
 /// The folder of a run's checkpoints, inside the run's folder.
 pub const DIR_NAME: &str = "checkpoints";
@@ -97,6 +104,10 @@ pub enum CheckpointError {
     NoComplete { dir: PathBuf },
     #[error("{path}: {detail}")]
     Mismatch { path: PathBuf, detail: String },
+    #[error(
+        "{path}: damaged checkpoint ({detail}); it is not used: a resume takes an earlier boundary, or start the run again"
+    )]
+    Damaged { path: PathBuf, detail: String },
 }
 
 /// FNV-1a of the scene text: a resumed run must read the scene it began with.
@@ -163,9 +174,7 @@ pub fn write_file<T: Serialize + ?Sized>(
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
     let path = path.to_owned();
-    let mut bytes = MAGIC.to_vec();
-    bytes.extend(postcard::to_stdvec(header).map_err(|e| io(&path, e))?);
-    bytes.extend(postcard::to_stdvec(state).map_err(|e| io(&path, e))?);
+    let bytes = encode_file(header, state).map_err(|e| io(&path, e))?;
     let mut f = std::fs::File::create(&tmp).map_err(|e| io(&tmp, e))?;
     // tests stretch the write to kill a process inside it
     let stall_ms: u64 = std::env::var("FBAGG_TEST_CHECKPOINT_STALL_MS")
@@ -184,6 +193,86 @@ pub fn write_file<T: Serialize + ?Sized>(
     std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
     if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// The bytes of a checkpoint file: magic, the header's format, the length and CRC-32 of
+/// the contents, then the contents (header and state in postcard).
+fn encode_file<T: Serialize + ?Sized>(
+    header: &Header,
+    state: &T,
+) -> Result<Vec<u8>, postcard::Error> {
+    let mut body = postcard::to_stdvec(header)?;
+    body.extend(postcard::to_stdvec(state)?);
+    let mut bytes = MAGIC.to_vec();
+    bytes.extend(postcard::to_stdvec(&header.format)?);
+    bytes.extend((body.len() as u64).to_le_bytes());
+    bytes.extend(crc32fast::hash(&body).to_le_bytes());
+    bytes.extend(body);
+    Ok(bytes)
+}
+
+/// The contents of a checkpoint file's bytes, checked: magic, format,
+/// length and checksum. Nothing of the contents is decoded before the
+/// checksum holds, so a damaged file cannot make a decoder allocate a
+/// length it read, or misread.
+fn checked_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a [u8], CheckpointError> {
+    let format = |detail: String| CheckpointError::Format {
+        path: path.to_owned(),
+        detail,
+    };
+    let damaged = |detail: String| CheckpointError::Damaged {
+        path: path.to_owned(),
+        detail,
+    };
+    let rest = bytes
+        .strip_prefix(MAGIC.as_slice())
+        .ok_or_else(|| format("no checkpoint magic at the start".into()))?;
+    // the format comes first, so that another layout is named as such
+    let (version, rest) =
+        postcard::take_from_bytes::<u32>(rest).map_err(|e| format(e.to_string()))?;
+    if version != FORMAT {
+        return Err(format(format!(
+            "format {version}, this version reads {FORMAT}"
+        )));
+    }
+    if rest.len() < 12 {
+        return Err(damaged(format!(
+            "cut short: {} bytes, not even its length and checksum",
+            bytes.len()
+        )));
+    }
+    let (len, rest) = rest.split_at(8);
+    let (crc, body) = rest.split_at(4);
+    let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
+    let crc = u32::from_le_bytes(crc.try_into().expect("4 bytes"));
+    if body.len() as u64 != len {
+        return Err(damaged(format!(
+            "its contents are {} bytes, its header says {len}{}",
+            body.len(),
+            if (body.len() as u64) < len {
+                ": cut short"
+            } else {
+                ""
+            }
+        )));
+    }
+    let actual = crc32fast::hash(body);
+    if actual != crc {
+        return Err(damaged(format!(
+            "CRC-32 {actual:08x} of its contents, {crc:08x} written"
+        )));
+    }
+    Ok(body)
+}
+
+/// Checks that the three files of the boundary folder `boundary` are whole
+/// (length and checksum) and of the scene `scene_hash`, decoding their
+/// headers only. The first that is not is named.
+pub fn verify(boundary: &Path, scene_hash: u64) -> Result<(), CheckpointError> {
+    for p in Process::ALL {
+        read_parts(boundary, p, scene_hash)?;
     }
     Ok(())
 }
@@ -207,21 +296,11 @@ fn read_file_parts(
 ) -> Result<(Header, Vec<u8>, PathBuf), CheckpointError> {
     let path = path.to_owned();
     let bytes = crate::read_input_file(&path).map_err(|e| io(&path, e))?;
+    let body = checked_body(&path, &bytes)?;
     let format = |detail: String| CheckpointError::Format {
         path: path.clone(),
         detail,
     };
-    let body = bytes
-        .strip_prefix(MAGIC.as_slice())
-        .ok_or_else(|| format("no checkpoint magic at the start".into()))?;
-    // the header's first field is the format: read it alone first, so a
-    // newer layout is named as such rather than failing to decode
-    let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(|e| format(e.to_string()))?;
-    if version != FORMAT {
-        return Err(format(format!(
-            "format {version}, this version reads {FORMAT}"
-        )));
-    }
     let (header, rest) =
         postcard::take_from_bytes::<Header>(body).map_err(|e| format(e.to_string()))?;
     if scene_hash.is_some_and(|h| h != header.scene_hash) {
@@ -500,6 +579,69 @@ mod tests {
                 "format {}, this version reads {FORMAT}",
                 FORMAT + 1
             )),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// Every single-bit flip of a checkpoint file, at every byte, and every
+    /// cut of it short, is refused (damaged, or another format or scene),
+    /// never decoded into another state and never a panic.
+    #[test]
+    fn every_flipped_bit_and_every_cut_is_refused() {
+        let d = scratch("damage");
+        // a state with lengths inside (vectors of vectors, a string): the
+        // fields a damaged file could make a decoder allocate from
+        let state: (Vec<Vec<f64>>, String, u64) = (
+            vec![vec![0.25, -1.5], vec![], vec![3.0; 7]],
+            "bed".into(),
+            u64::MAX - 3,
+        );
+        write(&d, Process::Micro, &header(5), &state).unwrap();
+        let path = boundary_dir(&d, 5).join(file_name(Process::Micro));
+        let good = std::fs::read(&path).unwrap();
+        let back: Checkpoint<(Vec<Vec<f64>>, String, u64)> =
+            read(&boundary_dir(&d, 5), Process::Micro, 7).unwrap();
+        assert_eq!(back.state, state);
+        let refused = |bytes: &[u8], what: &str| {
+            std::fs::write(&path, bytes).unwrap();
+            let r = std::panic::catch_unwind(|| {
+                read::<(Vec<Vec<f64>>, String, u64)>(&boundary_dir(&d, 5), Process::Micro, 7)
+                    .map(|_| ())
+            });
+            match r {
+                Ok(Err(
+                    CheckpointError::Damaged { .. }
+                    | CheckpointError::Format { .. }
+                    | CheckpointError::Mismatch { .. },
+                )) => {}
+                Ok(Err(e)) => panic!("{what}: refused as {e}"),
+                Ok(Ok(())) => panic!("{what}: read as a checkpoint"),
+                Err(_) => panic!("{what}: panicked"),
+            }
+        };
+        for at in 0..good.len() {
+            for bit in 0..8 {
+                let mut bad = good.clone();
+                bad[at] ^= 1 << bit;
+                refused(&bad, &format!("bit {bit} of byte {at}"));
+            }
+        }
+        for len in 0..good.len() {
+            refused(&good[..len], &format!("cut to {len} bytes"));
+        }
+        // and one byte too many
+        let mut long = good.clone();
+        long.push(0);
+        refused(&long, "one byte appended");
+        // the damage is named as such
+        let mut bad = good.clone();
+        *bad.last_mut().unwrap() ^= 0x10;
+        std::fs::write(&path, &bad).unwrap();
+        let e = read::<(Vec<Vec<f64>>, String, u64)>(&boundary_dir(&d, 5), Process::Micro, 7)
+            .unwrap_err();
+        assert!(
+            matches!(e, CheckpointError::Damaged { .. }) && e.to_string().contains("CRC-32"),
             "{e}"
         );
         std::fs::remove_dir_all(&d).unwrap();

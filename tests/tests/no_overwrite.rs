@@ -4,6 +4,7 @@
 //! use is refused at once, and without `--out` every run gets a fresh folder
 //! with `runs/latest` pointing at the newest.
 
+use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -60,23 +61,32 @@ fn an_existing_recording_survives_bad_arguments_and_a_second_run() {
 #[test]
 fn a_folder_being_written_and_a_run_id_in_use_are_refused_at_once() {
     let dir = scratch("busy");
-    // a run long enough to be running while the second one starts
+    // a run that cannot end by itself while the test runs (600 s of sim
+    // time at ~1 s of wall per sim second): it is running while the second
+    // one starts, whatever the machine's load, and is stopped by Ctrl-C
     let text = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
     let scene = dir.join("slow.toml");
     std::fs::write(
         &scene,
         text.replace("eta_true_per_s = 400.0", "eta_true_per_s = 1.0e5")
-            .replace("end_s = 6.0", "end_s = 1.5")
+            .replace("end_s = 6.0", "end_s = 600.0")
             .replace("success_probability = 0.001", "success_probability = 1e-7"),
     )
     .unwrap();
     let out = dir.join("first");
     let id = format!("dup-{}", std::process::id());
-    let first = live_command(&scene, &out, &id)
+    let mut first = live_command(&scene, &out, &id);
+    let first = first
+        .process_group(0)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    let started = std::time::Instant::now();
     while !out.join("run.mcap").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the first run wrote no recording in 60 s"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
     // the same folder, another run id, even with --force
@@ -91,10 +101,13 @@ fn a_folder_being_written_and_a_run_id_in_use_are_refused_at_once() {
         !dir.join("second").join("run.mcap").exists(),
         "the refused run wrote a recording"
     );
-    // the first finishes untouched
+    // the first was still running (it cannot have reached its end), is
+    // stopped as by a terminal's Ctrl-C, and leaves its recording finished
+    common::ctrl_c_group(&first);
     let first = first.wait_with_output().unwrap();
-    assert!(
-        first.status.success(),
+    assert_eq!(
+        first.status.code(),
+        Some(130),
         "first run: {}\n{}",
         first.status,
         String::from_utf8_lossy(&first.stderr)

@@ -11,6 +11,7 @@ use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use common::{bin, live, run_ok, scratch};
+use schemas::checkpoint;
 use schemas::reader::Recording;
 
 /// `src` with `time.checkpoint_every_s = every`, written into `dir`.
@@ -61,6 +62,20 @@ fn boundaries(run: &Path) -> (Vec<u32>, Vec<u32>) {
     (done, writing)
 }
 
+/// Whether a boundary after `windows` has a folder in `run/checkpoints`
+/// (some process has begun to write it).
+fn begun_after(run: &Path, windows: u32) -> bool {
+    std::fs::read_dir(run.join(checkpoint::DIR_NAME)).is_ok_and(|entries| {
+        entries.filter_map(|e| e.ok()).any(|e| {
+            e.file_name()
+                .to_str()
+                .and_then(|n| n.strip_prefix('w'))
+                .and_then(|d| d.parse::<u32>().ok())
+                .is_some_and(|w| w > windows)
+        })
+    })
+}
+
 fn spawn_in_group(mut cmd: Command) -> Child {
     use std::os::unix::process::CommandExt;
     cmd.process_group(0).spawn().unwrap()
@@ -86,13 +101,59 @@ fn wait_for(what: &str, mut ok: impl FnMut() -> bool) {
     }
 }
 
-/// A pseudo-random fraction in [0, 1) from the clock, printed so that a
-/// failure can be told apart from its moment.
-fn random_fraction(what: &str) -> f64 {
-    let ns = schemas::wall_clock_ns();
-    let x = (ns.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11) as f64 / (1u64 << 53) as f64;
-    eprintln!("{what}: random fraction {x:.4}");
-    x
+/// The seed of a test's kill moments: `FBAGG_TEST_SEED` replays one,
+/// else one from the clock. Printed, so that a failure names it.
+fn seed(what: &str) -> u64 {
+    let s = std::env::var("FBAGG_TEST_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(schemas::wall_clock_ns);
+    eprintln!("{what}: seed {s} (FBAGG_TEST_SEED={s} replays its kill moments)");
+    s
+}
+
+/// splitmix64: the next pseudo-random number of `state`.
+fn next(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Where in the run's own progress a kill falls: once the boundary after
+/// `windows` windows is complete, either at once or once the next boundary
+/// has begun to be written (a process inside its checkpoint, or past it).
+#[derive(Debug, Clone, Copy)]
+struct KillPoint {
+    windows: u32,
+    inside_next: bool,
+}
+
+/// `kills` kill points, in order, among the boundaries before `last` (the
+/// whole run's last boundary), each at least two boundaries before it, so
+/// that the run cannot end before its kill.
+fn kill_points(seed: u64, kills: usize, first: u32, last: u32, step: u32) -> Vec<KillPoint> {
+    let mut state = seed;
+    let mut points = Vec::new();
+    let mut lo = first;
+    for k in 0..kills {
+        // leave room for the kills after this one
+        let left = (kills - 1 - k) as u32;
+        let hi = last.saturating_sub(step * (left + 2));
+        assert!(
+            hi >= lo,
+            "{kills} kills do not fit between boundaries {first} and {last}"
+        );
+        let n = (hi - lo) / step + 1;
+        let windows = lo + step * (next(&mut state) % u64::from(n)) as u32;
+        points.push(KillPoint {
+            windows,
+            inside_next: next(&mut state) % 2 == 1,
+        });
+        lo = windows + step;
+    }
+    points
 }
 
 fn resume(run: &Path, run_id: &str, extra: &[&str]) -> Command {
@@ -162,35 +223,50 @@ fn whole_run(name: &str, scene: &Path, every: f64) -> (PathBuf, PathBuf, PathBuf
 /// split of the recording); the two recordings must agree. Returns the
 /// folders of the whole run and of the resumed one.
 fn kill_and_resume(name: &str, scene: &Path, kills: usize, extra: &[&str]) -> (PathBuf, PathBuf) {
-    let started = Instant::now();
     let (scene, whole, cut) = whole_run(name, scene, checkpoint_every(scene));
-    let wall = started.elapsed();
+    // the whole run's boundaries: the two newest are kept, so their spacing
+    // is the checkpoint step and the newest is the last
+    let (done, _) = boundaries(&whole);
+    let (last, step) = match done[..] {
+        [.., a, b] => (b, b - a),
+        _ => panic!("{name}: the whole run left fewer than two checkpoints: {done:?}"),
+    };
+    let seed = seed(name);
+    let points = kill_points(seed, kills, step, last, step);
+    eprintln!("{name}: kill points {points:?} (boundaries every {step} windows to {last})");
     let mut first = common::live_command(&scene, &cut, &format!("{name}-cut"));
     first.args(extra);
     let mut child = spawn_in_group(first);
-    for attempt in 0..kills {
-        let seen = boundaries(&cut).0.last().copied();
-        wait_for("a new complete checkpoint", || {
-            boundaries(&cut).0.last().copied() > seen
+    for (attempt, point) in points.iter().enumerate() {
+        let newest = || boundaries(&cut).0.last().copied().unwrap_or(0);
+        wait_for("the chosen complete checkpoint", || {
+            newest() >= point.windows
         });
-        let delay = wall.mul_f64(0.3 * random_fraction(name));
-        std::thread::sleep(delay);
+        if point.inside_next {
+            let reached = newest();
+            wait_for("the next boundary begun, or the run's end", || {
+                begun_after(&cut, reached) || child.try_wait().unwrap().is_some()
+            });
+        }
         assert!(
             child.try_wait().unwrap().is_none(),
-            "{name}: the run ended before the kill (attempt {attempt})"
+            "{name}: the run ended before the kill (attempt {attempt}, {point:?}, seed {seed})"
         );
         kill_group(&mut child);
         child = spawn_in_group(resume(&cut, &format!("{name}-r{attempt}"), extra));
     }
     let status = child.wait().unwrap();
-    assert!(status.success(), "{name}: the last resume failed: {status}");
+    assert!(
+        status.success(),
+        "{name}: the last resume failed: {status} (seed {seed})"
+    );
     let a = Recording::open(&whole).unwrap();
     let b = Recording::open(&cut).unwrap();
     if extra.is_empty() {
         assert_eq!(
             schemas::recording::segments(&cut).len(),
             kills + 1,
-            "{name}: one segment per resume"
+            "{name}: one segment per resume (seed {seed})"
         );
     }
     assert_same_data(&a, &b);

@@ -57,18 +57,31 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let coupler: Checkpoint<CouplerState> =
-            checkpoint::read(&boundary, Process::Coupler, hash)?;
-        let mut cut = BTreeMap::new();
-        for h in [
-            checkpoint::read_header(&boundary, Process::Micro, hash)?,
-            checkpoint::read_header(&boundary, Process::Macro, hash)?,
-            coupler.header.clone(),
-        ] {
-            for c in h.published {
-                cut.insert(c.topic, c.count);
+        // a damaged file (its length or checksum off) refuses its boundary
+        // alone: the one before it may be whole
+        let read = || -> Result<_, checkpoint::CheckpointError> {
+            checkpoint::verify(&boundary, hash)?;
+            let coupler: Checkpoint<CouplerState> =
+                checkpoint::read(&boundary, Process::Coupler, hash)?;
+            let mut cut = BTreeMap::new();
+            for h in [
+                checkpoint::read_header(&boundary, Process::Micro, hash)?,
+                checkpoint::read_header(&boundary, Process::Macro, hash)?,
+                coupler.header.clone(),
+            ] {
+                for c in h.published {
+                    cut.insert(c.topic, c.count);
+                }
             }
-        }
+            Ok((coupler, cut))
+        };
+        let (coupler, cut) = match read() {
+            Ok(read) => read,
+            Err(why) => {
+                refusals.push(format!("checkpoint {name} not used: {why}"));
+                continue;
+            }
+        };
         match cut_recording(dir, &cut) {
             Ok(segment) => {
                 for r in &refusals {
