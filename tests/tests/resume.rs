@@ -403,6 +403,83 @@ fn a_killed_split_bed_run_resumes_identically() {
     );
 }
 
+/// Killed after a checkpoint, whose newest boundary is then damaged (one
+/// bit of its micro.ckpt flipped, or its macro.ckpt cut short): the resume
+/// names the damaged file, takes the boundary before it, and ends as the
+/// uninterrupted run does.
+#[test]
+fn a_damaged_checkpoint_is_refused_and_the_one_before_used() {
+    let name = "resume-damaged";
+    let (scene, whole, _) = whole_run(name, &common::repo().join("scenes/well-mixed.toml"), 1.0);
+    let a = Recording::open(&whole).unwrap();
+    let seed = seed(name);
+    let mut state = seed;
+    for (k, damage) in ["flip", "cut"].into_iter().enumerate() {
+        let cut = scratch(&format!("{name}-{damage}"));
+        let mut child = spawn_in_group(common::live_command(
+            &scene,
+            &cut,
+            &format!("{name}-{damage}-cut"),
+        ));
+        // a boundary between 5 and 20 windows, two complete by then
+        let at = 5 + (next(&mut state) % 16) as u32;
+        wait_for("the chosen complete checkpoint", || {
+            boundaries(&cut).0.last().copied().unwrap_or(0) >= at
+        });
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{name}: the run ended before the kill (seed {seed})"
+        );
+        kill_group(&mut child);
+        let done = checkpoint::complete(&cut.join(checkpoint::DIR_NAME));
+        let [.., (before, _), (newest, newest_dir)] = &done[..] else {
+            panic!("{name}: fewer than two complete boundaries: {done:?}");
+        };
+        let file = if k == 0 {
+            let f = newest_dir.join("micro.ckpt");
+            let mut bytes = std::fs::read(&f).unwrap();
+            let at = (next(&mut state) as usize) % bytes.len();
+            bytes[at] ^= 1 << (next(&mut state) % 8);
+            std::fs::write(&f, bytes).unwrap();
+            f
+        } else {
+            let f = newest_dir.join("macro.ckpt");
+            let bytes = std::fs::read(&f).unwrap();
+            std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+            f
+        };
+        let out = resume(&cut, &format!("{name}-{damage}-r"), &[])
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.success(),
+            "{name} ({damage}, seed {seed}): the resume failed: {err}"
+        );
+        assert!(
+            err.contains(&format!("checkpoint w{newest:06} not used"))
+                && err.contains(&file.display().to_string())
+                && err.contains("damaged"),
+            "{name} ({damage}, seed {seed}): the damaged file is not named: {err}"
+        );
+        let b = Recording::open(&cut).unwrap();
+        let resumed_from = b
+            .metadata
+            .get("run")
+            .and_then(|m| m.get("resumed_from"))
+            .cloned()
+            .unwrap_or_default();
+        assert_eq!(
+            resumed_from,
+            format!("w{before:06}"),
+            "{damage}, seed {seed}"
+        );
+        assert_same_data(&a, &b);
+        common::assert_gapless(&b, name);
+    }
+}
+
 /// Killed while a checkpoint is being written (each write stretched to
 /// 1.5 s): that boundary is incomplete and never used; the resume takes
 /// the one before and still ends identically.
