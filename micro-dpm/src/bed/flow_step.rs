@@ -28,6 +28,7 @@ use crate::bed::coupling::{self, EPS_FLOOR};
 use crate::bed::drag::{GasProps, drag_per_slip};
 use crate::bed::gas::{Gas, GasError, GasGrid};
 use crate::bed::hard_sphere_step::{Body, Collapse, CollisionRecord, HardSpheres, Outcome};
+use crate::bed::kinetic_state;
 use crate::bed::phase_times::PhaseTimes;
 use crate::bed::placement::{PlacementError, place};
 use crate::bed::soft_sphere_step::{SoftBlowUp, SoftContact, SoftSpheres};
@@ -167,6 +168,8 @@ struct WindowSums {
     steps: u64,
     mean_height: f64,
     pressure_drop: f64,
+    /// The bed's kinetic state, every [`kinetic_state::SAMPLE_EVERY_STEPS`].
+    kinetic: kinetic_state::KineticSums,
 }
 
 /// The bed at one instant, for Foxglove: particles and gas fields.
@@ -606,6 +609,11 @@ impl Bed {
         self.sums.steps += 1;
         self.sums.mean_height += zsum / n.max(1) as f64;
         self.sums.pressure_drop += self.gas.bottom_pressure();
+        if self.step.is_multiple_of(kinetic_state::SAMPLE_EVERY_STEPS) {
+            let sample =
+                kinetic_state::sample(&self.gas.grid, &self.spheres, self.params.density_kg_m3);
+            self.sums.kinetic.add(&sample);
+        }
         if self.snapshot_every_steps > 0 && self.step.is_multiple_of(self.snapshot_every_steps) {
             let snapshot = self.snapshot();
             self.snapshots.push(snapshot);
@@ -755,6 +763,12 @@ impl Bed {
             wall_s: started.elapsed().as_secs_f64(),
             cpu_s: schemas::cpu_time::own_s() - cpu0,
         })
+    }
+
+    /// The bed's kinetic state averaged over the samples of the window run
+    /// last (none before a window has taken one).
+    pub fn window_kinetics(&self) -> Option<kinetic_state::KineticSample> {
+        self.sums.kinetic.mean()
     }
 
     /// Weight of the particles and the gas over the cross-section, Pa:

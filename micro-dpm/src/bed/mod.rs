@@ -15,6 +15,7 @@ pub mod drag;
 pub mod flow_step;
 pub mod gas;
 pub mod hard_sphere_step;
+pub mod kinetic_state;
 pub mod neighbours;
 pub mod particle;
 pub mod phase_times;

@@ -413,6 +413,7 @@ mod tests {
             eta_ls_rel_err: 0.1,
             mean_bed_height_m: 0.05,
             wall_s: 1.0,
+            kinetics: None,
         }
     }
 

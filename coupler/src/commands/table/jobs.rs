@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use schemas::scene::SceneSource;
 
-use super::{HEADER, Row, TableArgs};
+use super::{Row, TableArgs, header};
 
 /// The scheduler a job list is written for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -157,7 +157,7 @@ pub fn write_row(out: &Path, row: &Row) -> Result<()> {
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let path = row_path(out, &row.scene);
     let tmp = path.with_extension("csv.tmp");
-    std::fs::write(&tmp, format!("{HEADER}\n{}\n", row.csv()))
+    std::fs::write(&tmp, format!("{}\n{}\n", header(), row.csv()))
         .and_then(|()| std::fs::rename(&tmp, &path))
         .with_context(|| format!("writing {}", path.display()))
 }

@@ -83,15 +83,99 @@ pub struct Row {
     pub eta_ls_rel_err: f64,
     pub mean_bed_height_m: f64,
     pub wall_s: f64,
+    /// Whether the row's collisions are a granular gas's: none in a row
+    /// of a table written before they were measured.
+    pub kinetics: Option<RowKinetics>,
 }
 
-const HEADER: &str = "scene,n0,classes,criterion,solids_volume_m3,statistics_from_s,end_s,windows,collisions,eta_ml_per_s,eta_ml_lo,eta_ml_hi,eta_batch_lo,eta_batch_hi,eta_ls_per_s,eta_ls_rel_err,mean_bed_height_m,wall_s";
+/// A row's bed against kinetic theory, over the statistics windows
+/// (micro_dpm::bed::kinetic_state; docs/model.md §2.6).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowKinetics {
+    /// Mass-weighted granular temperature, m²/s².
+    pub granular_temperature_m2_s2: f64,
+    /// Solids fraction of a particle's gas cell, over the particles.
+    pub solids_fraction: f64,
+    /// Particles in jammed cells, left out of the prediction.
+    pub jammed_fraction: f64,
+    /// Particle–particle collisions per second that Enskog's theory gives.
+    pub enskog_collisions_per_s: f64,
+    /// [`Verdict`], as written.
+    pub verdict: Verdict,
+}
+
+/// Whether a row's η is a shear collision rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict {
+    /// Counted and predicted collision rates within a factor
+    /// [`THEORY_FACTOR`] of each other, and no chatter.
+    Physical,
+    /// More than one collision per particle per flow step: enduring
+    /// contacts, no shear rate.
+    Chatters,
+    /// The counted rate more than [`THEORY_FACTOR`] from the prediction.
+    OffTheory,
+}
+
+/// How far the counted collision rate may part from kinetic theory's
+/// before a row says so: the bed is not homogeneous inside a gas cell, and
+/// the theory's Maxwellian and equipartition are approximations.
+pub const THEORY_FACTOR: f64 = 2.0;
+
+impl Verdict {
+    fn name(self) -> &'static str {
+        match self {
+            Verdict::Physical => "physical",
+            Verdict::Chatters => "chatters",
+            Verdict::OffTheory => "off-theory",
+        }
+    }
+
+    fn parse(s: &str) -> Option<Self> {
+        [Verdict::Physical, Verdict::Chatters, Verdict::OffTheory]
+            .into_iter()
+            .find(|v| v.name() == s)
+    }
+
+    /// From the collisions per particle per flow step and the counted over
+    /// the predicted rate.
+    pub fn of(per_particle_step: f64, counted_over_enskog: f64) -> Self {
+        if crate::commands::enduring_contacts::warning_if(per_particle_step).is_some() {
+            Verdict::Chatters
+        } else if !(1.0 / THEORY_FACTOR..=THEORY_FACTOR).contains(&counted_over_enskog) {
+            Verdict::OffTheory
+        } else {
+            Verdict::Physical
+        }
+    }
+}
+
+/// The table's columns before the kinetic ones were measured: such a table
+/// is read (its rows without them) and written with the new header.
+const LEGACY_HEADER: &str = "scene,n0,classes,criterion,solids_volume_m3,statistics_from_s,end_s,windows,collisions,eta_ml_per_s,eta_ml_lo,eta_ml_hi,eta_batch_lo,eta_batch_hi,eta_ls_per_s,eta_ls_rel_err,mean_bed_height_m,wall_s";
+const KINETIC_COLUMNS: &str = "granular_temperature_m2_s2,solids_fraction,jammed_fraction,collisions_per_particle_per_s,enskog_collisions_per_s,counted_over_enskog,verdict";
+
+pub(super) fn header() -> String {
+    format!("{LEGACY_HEADER},{KINETIC_COLUMNS}")
+}
 
 impl Row {
     /// Collisions per particle per flow step `dt_s` over the statistics.
     pub fn collisions_per_particle_step(&self, dt_s: f64) -> f64 {
         let steps = (self.end_s - self.statistics_from_s) / dt_s;
         self.collisions as f64 / (self.n0 as f64 * steps.max(1.0))
+    }
+
+    /// Collisions per second counted over the statistics.
+    pub fn collisions_per_s(&self) -> f64 {
+        self.collisions as f64 / (self.end_s - self.statistics_from_s).max(f64::MIN_POSITIVE)
+    }
+
+    /// The counted collision rate over the one kinetic theory predicts.
+    pub fn counted_over_enskog(&self) -> Option<f64> {
+        self.kinetics
+            .as_ref()
+            .map(|k| self.collisions_per_s() / k.enskog_collisions_per_s)
     }
 
     fn csv(&self) -> String {
@@ -115,17 +199,33 @@ impl Row {
             self.eta_ls_rel_err,
             self.mean_bed_height_m,
             self.wall_s
-        )
+        ) + &match &self.kinetics {
+            Some(k) => format!(
+                ",{:.6e},{:.6},{:.6},{:.6e},{:.6e},{:.4},{}",
+                k.granular_temperature_m2_s2,
+                k.solids_fraction,
+                k.jammed_fraction,
+                self.collisions_per_s() / self.n0 as f64,
+                k.enskog_collisions_per_s,
+                self.counted_over_enskog().unwrap_or(f64::NAN),
+                k.verdict.name()
+            ),
+            None => ",".repeat(KINETIC_COLUMNS.split(',').count()),
+        }
     }
 
     fn parse(line: &str, file: &Path, number: usize) -> Result<Self> {
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() != HEADER.split(',').count() {
+        let (legacy, all) = (
+            LEGACY_HEADER.split(',').count(),
+            header().split(',').count(),
+        );
+        if f.len() != legacy && f.len() != all {
             bail!(
-                "{} line {number}: {} fields, expected {} ({HEADER}); remove the file or drop --resume",
+                "{} line {number}: {} fields, expected {all} ({}); remove the file or drop --resume",
                 file.display(),
                 f.len(),
-                HEADER.split(',').count()
+                header()
             );
         }
         let num = |k: usize| -> Result<f64> {
@@ -157,6 +257,23 @@ impl Row {
             eta_ls_rel_err: num(15)?,
             mean_bed_height_m: num(16)?,
             wall_s: num(17)?,
+            kinetics: if f.len() == legacy || f[legacy..].iter().all(|v| v.is_empty()) {
+                None
+            } else {
+                Some(RowKinetics {
+                    granular_temperature_m2_s2: num(legacy)?,
+                    solids_fraction: num(legacy + 1)?,
+                    jammed_fraction: num(legacy + 2)?,
+                    enskog_collisions_per_s: num(legacy + 4)?,
+                    verdict: Verdict::parse(f[legacy + 6]).with_context(|| {
+                        format!(
+                            "{} line {number}: verdict {:?} is none of physical, chatters, off-theory",
+                            file.display(),
+                            f[legacy + 6]
+                        )
+                    })?,
+                })
+            },
         })
     }
 }
@@ -220,6 +337,7 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
             feeder: Feeder::new(scene.v0_m3(), scene.time.aggregation_from_s),
             update: None,
             height_sum: 0.0,
+            kinetics: Default::default(),
             windows_done: 0,
             wall_s: 0.0,
         },
@@ -247,6 +365,9 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
             .run_window(k, scene.window_start_s(k + 1), false)
             .with_context(|| format!("window {k}"))?;
         s.height_sum += w.mean_bed_height_m;
+        if let Some(k) = s.micro.bed_mut().and_then(|b| b.window_kinetics()) {
+            s.kinetics.add(&k);
+        }
         s.update = Some(s.feeder.window(&w).0);
         s.windows_done = k + 1;
         if scene.checkpoint_after_window(k) {
@@ -262,7 +383,7 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
         .clone()
         .context("the scene has no statistics window")?;
     let counts = &scene.particles.initial_counts;
-    Ok(Row {
+    let mut row = Row {
         scene: scene.scene.name.clone(),
         n0: counts.iter().sum(),
         classes: counts.iter().filter(|&&n| n > 0).count(),
@@ -281,7 +402,21 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
         eta_ls_rel_err: u.eta_ls_rel_err,
         mean_bed_height_m: height_sum / windows.max(1) as f64,
         wall_s: wall(),
-    })
+        kinetics: None,
+    };
+    // a bed's kinetic state (a well-mixed scene has none)
+    if let (Some(k), Some(bed)) = (s.kinetics.mean(), scene.bed.as_ref()) {
+        let per_step = row.collisions_per_particle_step(bed.flow_step_s);
+        let ratio = row.collisions_per_s() / k.enskog_collisions_per_s;
+        row.kinetics = Some(RowKinetics {
+            granular_temperature_m2_s2: k.theta_m2_s2,
+            solids_fraction: k.solids_fraction,
+            jammed_fraction: k.jammed_fraction,
+            enskog_collisions_per_s: k.enskog_collisions_per_s,
+            verdict: Verdict::of(per_step, ratio),
+        });
+    }
+    Ok(row)
 }
 
 /// Runs one scene (resuming from its checkpoint with `--resume`), writes
@@ -301,7 +436,7 @@ fn read_rows(path: &Path) -> Result<Vec<Row>> {
     for (k, line) in BufReader::new(f).lines().enumerate() {
         let line = line.with_context(|| format!("reading {}", path.display()))?;
         if k == 0 {
-            if line != HEADER {
+            if line != header() && line != LEGACY_HEADER {
                 bail!(
                     "{}: not a table written by `coupler table` (its first line is not the header); remove it or drop --resume",
                     path.display()
@@ -422,7 +557,7 @@ pub fn table(args: TableArgs) -> Result<()> {
 /// someone else may replace (an editor, a `git checkout` of it: rows
 /// appended through an old handle went to a deleted file).
 fn write_table(csv: &Path, rows: &[Row]) -> Result<()> {
-    let mut text = format!("{HEADER}\n");
+    let mut text = format!("{}\n", header());
     for r in rows {
         text.push_str(&r.csv());
         text.push('\n');
@@ -534,9 +669,32 @@ mod tests {
             eta_ls_rel_err: 0.0625,
             mean_bed_height_m: 0.0725,
             wall_s: 61.5,
+            kinetics: None,
         };
         let back = Row::parse(&r.csv(), Path::new("t.csv"), 2).unwrap();
         assert_eq!(back, r);
+        // a row of a table written before the kinetic columns: read alike
+        let old = r.csv()[..r.csv().len() - KINETIC_COLUMNS.split(',').count()].to_owned();
+        assert_eq!(Row::parse(&old, Path::new("t.csv"), 2).unwrap(), r);
+        // and one with them: 123456 collisions over 1 s against 1.234e5
+        // predicted, a factor 1.0005
+        let measured = Row {
+            kinetics: Some(RowKinetics {
+                granular_temperature_m2_s2: 1.5e-2,
+                solids_fraction: 0.3125,
+                jammed_fraction: 0.0625,
+                enskog_collisions_per_s: 1.234e5,
+                verdict: Verdict::Physical,
+            }),
+            ..r.clone()
+        };
+        let back = Row::parse(&measured.csv(), Path::new("t.csv"), 2).unwrap();
+        assert_eq!(back, measured);
+        assert!(
+            measured.csv().ends_with(",1.0005,physical"),
+            "{}",
+            measured.csv()
+        );
         // 123456 collisions of 5000 particles over 1e4 steps: fluidized
         assert!((r.collisions_per_particle_step(1e-4) - 2.46912e-3).abs() < 1e-12);
         // the N0 = 15000, I = 15 equal-number bed of the 1-2 s table:
@@ -547,5 +705,19 @@ mod tests {
             ..r
         };
         assert!(packed.collisions_per_particle_step(1e-4) > 5.0 * ENDURING_CONTACTS);
+    }
+
+    /// Chatter first, then a counted rate more than a factor 2 from the
+    /// prediction either way; a factor 2 itself is still physical.
+    #[test]
+    fn a_row_says_whether_it_is_physical() {
+        let fluid = 0.5 * ENDURING_CONTACTS;
+        assert_eq!(Verdict::of(fluid, 1.0), Verdict::Physical);
+        assert_eq!(Verdict::of(fluid, THEORY_FACTOR), Verdict::Physical);
+        assert_eq!(Verdict::of(fluid, 1.0 / THEORY_FACTOR), Verdict::Physical);
+        assert_eq!(Verdict::of(fluid, 2.01), Verdict::OffTheory);
+        assert_eq!(Verdict::of(fluid, 0.49), Verdict::OffTheory);
+        assert_eq!(Verdict::of(fluid, f64::NAN), Verdict::OffTheory);
+        assert_eq!(Verdict::of(2.0 * ENDURING_CONTACTS, 1.0), Verdict::Chatters);
     }
 }

@@ -23,6 +23,8 @@ pub struct SceneState {
     pub update: Option<KernelUpdate>,
     /// Σ of the windows' mean bed heights, m.
     pub height_sum: f64,
+    /// The windows' mean kinetic states, summed.
+    pub kinetics: micro_dpm::bed::kinetic_state::KineticSums,
     pub windows_done: u32,
     /// Wall time spent on the scene so far, over all attempts, s.
     pub wall_s: f64,
