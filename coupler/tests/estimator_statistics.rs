@@ -212,6 +212,7 @@ fn the_batch_means_interval_covers_eta_on_poisson_counts() {
 /// half-width is 1.96 standard deviations of the estimates' own scatter
 /// to within 12 % (the sd of a sample sd over 300 runs is 4 %).
 #[test]
+#[ignore = "slow: ~75 s, whole well-mixed runs for the coverage of K0"]
 fn k0_interval_covers_p_at_its_level_over_a_whole_run() {
     let v0 = std::f64::consts::PI / 6.0 * 1e-9;
     let p = 0.001;

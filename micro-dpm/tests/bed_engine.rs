@@ -270,18 +270,21 @@ fn assert_within(label: &str, checks: [(u64, f64); 3]) {
 }
 
 #[test]
+#[ignore = "slow: ~13 s, a walled gas run to its statistics"]
 fn the_bed_engine_meets_kinetic_theory_in_a_dilute_walled_gas() {
     let checks = bulk_rates_against_kinetic_theory(0.05, 14, ELASTIC, 1e-3, 8.0, 3);
     assert_within("φ = 0.05, elastic", checks);
 }
 
 #[test]
+#[ignore = "slow: ~12 s, a walled gas run to its statistics"]
 fn the_bed_engine_meets_kinetic_theory_in_a_dense_walled_gas() {
     let checks = bulk_rates_against_kinetic_theory(0.2, 14, ELASTIC, 2e-4, 2.0, 4);
     assert_within("φ = 0.2, elastic", checks);
 }
 
 #[test]
+#[ignore = "slow: ~11 s, a cooling granular gas run down"]
 fn the_bed_engine_meets_kinetic_theory_in_a_cooling_gas() {
     // e = 0.95, smooth: the gas cools (Haff's law), each step's
     // expectation follows its temperature; the cooling state's velocity

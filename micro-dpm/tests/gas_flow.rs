@@ -129,6 +129,7 @@ fn square_duct_gradient(mu: f64, u: f64, side: f64) -> f64 {
 /// grids). Without no slip on the front and back walls the flow would be
 /// plane Poiseuille, 12 μ U/W², 2.4 times below the duct's.
 #[test]
+#[ignore = "slow: ~15 s, a 3D duct flow run to steady state"]
 fn the_3d_gas_in_a_square_duct_has_the_duct_flow_pressure_drop() {
     let analytic = square_duct_gradient(MU, U_IN, WIDTH);
     assert!(

@@ -144,6 +144,7 @@ fn assert_budgets_close(a: &Averages) -> f64 {
 /// momentum flux −2 Pa, the bed's momentum change −3.7 to +4.6 Pa of
 /// 386.8 Pa), corrected −0.44 % ± 0.17 %.
 #[test]
+#[ignore = "slow: ~340 s, the study bed simulated for seconds"]
 fn the_time_averaged_pressure_drop_equals_the_weight() {
     let mut s = scene("tests/data/pressure-drop.toml");
     s.time.end_s = 2.0;
@@ -158,6 +159,7 @@ fn the_time_averaged_pressure_drop_equals_the_weight() {
 /// and pressure force it exerts plus its own weight and momentum flux
 /// within 2 %.
 #[test]
+#[ignore = "slow: ~20 s, a bed simulated"]
 fn the_momentum_budgets_of_both_phases_close() {
     let mut s = scene("../scenes/pseudo3d-mini.toml");
     s.time.statistics_from_s = 0.5;
@@ -185,6 +187,7 @@ fn the_momentum_budgets_of_both_phases_close() {
 /// 250.6 Pa; flux −3.4 Pa, walls 5.2–5.5 Pa), corrected −1.86 % ± 0.02 %:
 /// this bed's deficit is the walls' and the jet's, the same for every seed.
 #[test]
+#[ignore = "slow: ~70 s, a 3D bed simulated for a second"]
 fn the_3d_bed_carries_its_weight_and_its_budgets_close() {
     let mut s = scene("../scenes/bed3d-mini.toml");
     s.time.statistics_from_s = 0.5;

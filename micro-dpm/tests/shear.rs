@@ -7,6 +7,7 @@
 use micro_dpm::theory::theory_checks::shear_box;
 
 #[test]
+#[ignore = "slow: ~25 s, a shear box run to its statistics"]
 fn shear_box_collision_rates_match_smoluchowski() {
     // Positions uniform and independent (contacts do not move anything).
     // y and z never change, so the count's scatter is set by the number of

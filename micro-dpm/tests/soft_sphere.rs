@@ -328,6 +328,7 @@ fn granular_gas(n: usize, side: f64, seed: u64) -> Vec<Body> {
 }
 
 #[test]
+#[ignore = "slow: ~17 s, a dilute gas with both contact models"]
 fn soft_and_hard_spheres_count_the_same_collision_rate_in_a_dilute_gas() {
     // 512 elastic spheres at solids fraction 0.1: collisions are short
     // (t_c ≈ 3.6 µs against ~1 ms between them), so contact onsets and
@@ -382,6 +383,7 @@ fn soft_and_hard_spheres_count_the_same_collision_rate_in_a_dilute_gas() {
 }
 
 #[test]
+#[ignore = "slow: ~40 s, a packed bed settling"]
 fn soft_spheres_settle_where_hard_spheres_collapse() {
     // 100 spheres poured into a narrow column with gravity and e = 0.3:
     // a dense packing at rest. Hard spheres pile up collisions without

@@ -120,6 +120,7 @@ fn umf_deviation(k: u64) -> (f64, f64) {
 /// The packings scatter far less than either tolerance: what sets them is
 /// the offset and the error guarded, not the noise.
 #[test]
+#[ignore = "slow: ~335 s, a sweep of inflows, each a bed simulated"]
 fn umf_pressure_drop_levels_off_at_the_ergun_minimum_fluidization_velocity() {
     let runs: Vec<(f64, f64)> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..3).map(|k| s.spawn(move || umf_deviation(k))).collect();

@@ -10,6 +10,7 @@ mod common;
 use common::{bin, repo, run_ok as run, scratch};
 
 #[test]
+#[ignore = "slow: ~40 s, a reference run and its variants"]
 fn speed_against_accuracy_runs_variants_and_reports_failures() {
     let dir = scratch("accuracy");
     run(Command::new(bin("coupler"))

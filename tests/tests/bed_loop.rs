@@ -198,6 +198,7 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
 /// grid on the bus is the depth-averaged front view (5 × 15 cells), and the
 /// PBE replays bit for bit.
 #[test]
+#[ignore = "slow: ~35 s, a 3D bed through the live loop"]
 fn a_3d_bed_scene_runs_through_the_coupled_loop() {
     let dir = scratch("bed3d");
     let scene_path = repo().join("scenes/bed3d-mini.toml");
@@ -300,6 +301,7 @@ fn snapshot_writes_png_pictures() {
 /// The live run warns on stderr and in the recording's log at its first
 /// window, and the report says it beside η, naming the fix.
 #[test]
+#[ignore = "slow: ~25 s, a packed bed through the live loop"]
 fn a_packed_bed_is_warned_of_as_enduring_contacts() {
     let dir = scratch("bed-packed");
     std::fs::create_dir_all(&dir).unwrap();

@@ -109,6 +109,7 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
 /// every grid length timed; `--chart-from` draws the same chart from the
 /// saved lines.
 #[test]
+#[ignore = "slow: ~16 s, every method of the PBE at several tolerances"]
 fn the_work_precision_study_reports_every_run_with_its_moments() {
     let dir = common::scratch("macro-pbe-bench");
     let out = run(Command::new(bin("macro-pbe"))
@@ -265,15 +266,6 @@ fn a_bench_from_a_checkpoint_times_the_developed_bed() {
     assert_eq!(num(&b, "sim_s"), 0.1, "{b}");
     let rec = Recording::open(&out.join("run.mcap")).unwrap();
     let stats: Vec<StatsWindow> = rec.payloads(schemas::topics::STATS).unwrap();
-    for w in &stats {
-        eprintln!(
-            "DBG window {} {}-{}: {} collisions",
-            w.window,
-            w.t0_s,
-            w.t1_s,
-            w.pairs.iter().map(|p| p.collisions).sum::<u64>()
-        );
-    }
     let last = stats.last().unwrap();
     assert_eq!((last.t0_s, last.t1_s), (0.5, 0.6));
     let particles: u64 = last.counts_t0.iter().map(|c| c.count).sum();

@@ -148,6 +148,7 @@ fn bursts_pause_and_run_again_on_the_well_mixed_scene() {
 /// (the micro side then runs on) and the stop, each with its reason, and
 /// replays bit for bit.
 #[test]
+#[ignore = "slow: ~16 s, the mini bed under bursts"]
 fn a_bed_under_bursts_pauses_runs_on_after_a_drift_and_stops() {
     let dir = scratch("bursts-bed");
     std::fs::create_dir_all(&dir).unwrap();

@@ -54,6 +54,7 @@ fn a_hostile_scene_name_is_shown_not_obeyed() {
 }
 
 #[test]
+#[ignore = "slow: ~30 s, waits out the 30 s deadline by design"]
 fn a_micro_side_without_a_coupler_gives_up_after_one_deadline() {
     let started = Instant::now();
     let out = Command::new(bin("micro-dpm"))

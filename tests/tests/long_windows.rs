@@ -45,6 +45,7 @@ fn wait_for_run(out: &std::path::Path, child: &mut std::process::Child) {
 
 #[test]
 fn ctrl_c_inside_a_long_window_stops_all_three_at_once() {
+    let _alone = common::alone();
     let dir = scratch("long-window-int");
     let scene = long_window_scene(&dir);
     let out = dir.join("run");
@@ -77,6 +78,7 @@ fn ctrl_c_inside_a_long_window_stops_all_three_at_once() {
 
 #[test]
 fn a_coupler_killed_inside_a_long_window_is_noticed_at_once() {
+    let _alone = common::alone();
     let dir = scratch("long-window-kill");
     let scene = long_window_scene(&dir);
     let out = dir.join("run");
@@ -127,6 +129,7 @@ fn a_coupler_killed_inside_a_long_window_is_noticed_at_once() {
 /// to run its warm-up or window to the end first).
 #[test]
 fn ctrl_c_inside_a_bed_window_stops_all_three_at_once() {
+    let _alone = common::alone();
     let dir = scratch("long-bed-window-int");
     let text = std::fs::read_to_string(repo().join("scenes/pseudo3d-mini.toml")).unwrap();
     let scene = dir.join("bed.toml");

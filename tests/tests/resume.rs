@@ -364,6 +364,7 @@ fn a_killed_bursts_run_resumes_identically() {
 /// every 0.1 s of sim time, killed once: the readers take the segments as
 /// one recording and say what they say of the same run unsplit.
 #[test]
+#[ignore = "slow: ~26 s, the mini bed run twice and split"]
 fn a_killed_split_bed_run_resumes_identically() {
     let (whole, cut) = kill_and_resume(
         "resume-bed",

@@ -13,6 +13,7 @@ mod common;
 use common::{repo, scratch};
 
 #[test]
+#[ignore = "slow: ~12 min, the study bed through the live loop"]
 fn the_study_aggregation_bed_runs_two_windows_through_the_live_loop() {
     let dir = scratch("study-scale");
     let text = std::fs::read_to_string(

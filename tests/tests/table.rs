@@ -132,6 +132,7 @@ fn the_eta_table_runs_fits_and_resumes() {
 /// counted more than once (chatter) or missed would move the count by far
 /// more. README quotes these figures.
 #[test]
+#[ignore = "slow: ~6 min, the mini bed with soft spheres"]
 fn soft_and_hard_spheres_count_the_same_collisions_on_the_mini_bed() {
     let dir = scratch("table-soft-hard");
     let soft = repo().join("scenes/pseudo3d-mini-soft-sphere.toml");

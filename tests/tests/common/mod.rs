@@ -201,3 +201,13 @@ pub fn particles_at_end(stats: &[schemas::messages::StatsWindow]) -> u64 {
         .map(|c| c.count)
         .sum()
 }
+
+/// Held by each timing test of a test binary, so that its timing tests run
+/// one at a time (cargo runs the binaries one after another, so none runs
+/// beside another binary's bed simulation either).
+pub fn alone() -> std::sync::MutexGuard<'static, ()> {
+    static ALONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ALONE
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
