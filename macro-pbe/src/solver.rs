@@ -273,7 +273,7 @@ impl PbeSolver {
     /// each snapshot's `solver.method` names the cells in use.
     pub fn advance_to(&mut self, t1_s: f64, rate: Rate) -> Result<SolverStats, SolveError> {
         let started = Instant::now();
-        let saved = self.y.clone();
+        let mut saved = self.y.clone();
         let mut wasted = 0u64;
         loop {
             let cells = self.scheme.cells();
@@ -295,6 +295,9 @@ impl PbeSolver {
                     wasted += stats.stats.rhs_evals;
                     self.y = saved.clone();
                     self.grow((2 * cells).min(room))?;
+                    // the interval's start on the longer grid: a second
+                    // growth inside the same interval starts from it
+                    saved = self.y.clone();
                     continue;
                 }
                 // the limit is crossed at t_stop: stop there, whatever
@@ -641,6 +644,38 @@ mod tests {
             long.volume_lost_m3
         );
         assert!(short.volume_lost_m3 < 6.0 * GROW_AT_LOST_FRACTION * short.mu1_m3);
+        for (k, (a, b)) in short.numbers.iter().zip(&long.numbers).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-5 * b.max(1.0),
+                "class {}: grown {a} against long {b}",
+                k + 1
+            );
+        }
+        assert!((short.mu0 - long.mu0).abs() < 1e-6 * long.mu0);
+    }
+
+    /// A grid that must grow more than once inside one interval (2 cells
+    /// where the window reaches past class 30) grows each time from the
+    /// interval's start on the grid it has (before, the second growth read
+    /// the first's state and indexed past it: a panic), and ends where a
+    /// long grid ends.
+    #[test]
+    fn a_grid_grows_several_times_in_one_interval() {
+        let init = [ClassCount {
+            class: 1,
+            count: 2000,
+        }];
+        let run = |cells| {
+            let c = config(Method::ExactDiscrete, GridChoice::Uniform, cells);
+            let mut s = PbeSolver::new(c, Shape::Shear, 1e-9, 0.0, &init).unwrap();
+            s.advance(&update(0, 0.0, 1.0, 0.12)).unwrap()
+        };
+        let (short, long) = (run(2), run(256));
+        assert!(
+            !short.solver.method.contains("x2/") && !short.solver.method.contains("x4/"),
+            "grew once at most: {}",
+            short.solver.method
+        );
         for (k, (a, b)) in short.numbers.iter().zip(&long.numbers).enumerate() {
             assert!(
                 (a - b).abs() < 1e-5 * b.max(1.0),
