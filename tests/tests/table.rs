@@ -59,7 +59,21 @@ fn the_eta_table_runs_scenes_in_parallel() {
     );
     // a run is a pure function of its scene: alone, the same numbers
     let alone = table(&[&mini], &dir.join("alone"), "1");
-    let strip = |l: &str| l.rsplit_once(',').unwrap().0.to_owned(); // wall_s differs
+    // every field but wall_s (the header names its column)
+    let wall = both
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "wall_s")
+        .unwrap();
+    let strip = |l: &str| -> Vec<String> {
+        l.split(',')
+            .enumerate()
+            .filter(|&(k, _)| k != wall)
+            .map(|(_, f)| f.to_owned())
+            .collect()
+    };
     assert_eq!(strip(alone.lines().nth(1).unwrap()), strip(lines[2]));
 }
 

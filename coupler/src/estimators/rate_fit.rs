@@ -180,7 +180,21 @@ pub fn fit_all(t: &[f64], y: &[f64]) -> Vec<RateFit> {
     [polynomial(t, y, 1), polynomial(t, y, 2), exponential(t, y)]
         .into_iter()
         .flatten()
+        .filter(RateFit::is_finite)
         .collect()
+}
+
+impl RateFit {
+    /// A fit whose coefficients, residual and relative error are all
+    /// finite numbers. One that is not (a singular system on windows too
+    /// short for the form) is no fit: it is left out, so that no
+    /// non-finite number is published (JSON has none: it would be
+    /// written as null, which no reader takes for a number).
+    pub fn is_finite(&self) -> bool {
+        self.model.coefficients.iter().all(|c| c.is_finite())
+            && self.rss.is_finite()
+            && self.rel_err.is_finite()
+    }
 }
 
 /// The chosen fit among `fits` (of the same data, n points).
@@ -202,6 +216,33 @@ pub fn choose(fits: &[RateFit], n: usize, rule: Choice) -> Option<RateFit> {
 
 #[cfg(test)]
 mod tests {
+    /// Degenerate windows (all at one time, at times 1e-3 s apart around
+    /// a large t, a rate of zero or of one huge value) give only finite
+    /// fits, or none.
+    #[test]
+    fn every_fit_published_is_finite() {
+        let cases: [(Vec<f64>, Vec<f64>); 5] = [
+            (vec![3.0; 6], vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+            (
+                (0..6000).map(|k| 3.0 + 1e-3 * k as f64).collect(),
+                (0..6000)
+                    .map(|k| if k % 997 == 0 { 1e3 } else { 0.0 })
+                    .collect(),
+            ),
+            (vec![1.0, 2.0, 3.0], vec![0.0; 3]),
+            (vec![1.0, 2.0, 3.0, 4.0], vec![1e300, 0.0, 1e300, 0.0]),
+            (
+                vec![1e-300, 2e-300, 3e-300, 4e-300],
+                vec![1.0, 0.0, 1.0, 0.0],
+            ),
+        ];
+        for (t, y) in &cases {
+            for f in fit_all(t, y) {
+                assert!(f.is_finite(), "{f:?} of {} points", t.len());
+            }
+        }
+    }
+
     use super::*;
 
     fn times() -> Vec<f64> {
