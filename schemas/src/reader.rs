@@ -83,8 +83,55 @@ impl Recording {
                 metadata: BTreeMap::new(),
                 attachments: BTreeMap::new(),
             };
-            for f in files {
-                let r = Self::open_file(&f)?;
+            // a segment missing with others after it: the folder is not
+            // one recording any more
+            if let Some(stray) = crate::recording::stray_segments(path).first() {
+                return Err(ReadError::Io {
+                    path: path.to_owned(),
+                    detail: format!(
+                        "segment {} is missing but {} follows it: the folder is not one whole recording (put the segment back, or read the segments one by one)",
+                        crate::recording::segment_path(path, files.len()).display(),
+                        stray.display()
+                    ),
+                });
+            }
+            let scene_of =
+                |r: &Recording| r.metadata.get("run").and_then(|m| m.get("scene")).cloned();
+            let mut first_scene = None;
+            let mut last_sequence: BTreeMap<String, (u64, PathBuf)> = BTreeMap::new();
+            for (index, f) in files.iter().enumerate() {
+                let r = Self::open_file(f)?;
+                let scene = scene_of(&r);
+                if index == 0 {
+                    first_scene = scene;
+                } else if scene.is_some() && scene != first_scene {
+                    return Err(ReadError::Io {
+                        path: f.clone(),
+                        detail: format!(
+                            "a segment of another run: its scene is not the one {} was recorded with",
+                            files[0].display()
+                        ),
+                    });
+                }
+                // every channel's sequence numbers go on from segment to
+                // segment: one that comes again is a segment copied in twice
+                for e in &r.entries {
+                    if let Some((last, at)) = last_sequence.get(&e.topic)
+                        && e.header.sequence <= *last
+                        && at != f
+                    {
+                        return Err(ReadError::Io {
+                            path: f.clone(),
+                            detail: format!(
+                                "repeats {} of {} (sequence {} again): a segment duplicated or out of order",
+                                e.topic,
+                                at.display(),
+                                e.header.sequence
+                            ),
+                        });
+                    }
+                    last_sequence.insert(e.topic.clone(), (e.header.sequence, f.clone()));
+                }
                 all.entries.extend(r.entries);
                 all.metadata.extend(r.metadata);
                 all.attachments.extend(r.attachments);

@@ -42,6 +42,30 @@ pub fn segments(dir: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
+/// Segment files of `dir` past its first missing one (`run.7.mcap` when
+/// `run.5.mcap` is missing): a folder with any is not one whole recording.
+pub fn stray_segments(dir: &Path) -> Vec<PathBuf> {
+    let whole = segments(dir).len();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut stray: Vec<(usize, PathBuf)> = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name();
+            let index = name
+                .to_str()?
+                .strip_prefix("run.")?
+                .strip_suffix(".mcap")?
+                .parse::<usize>()
+                .ok()?;
+            (index > whole).then(|| (index, e.path()))
+        })
+        .collect();
+    stray.sort();
+    stray.into_iter().map(|(_, p)| p).collect()
+}
+
 /// MCAP profile string of these recordings.
 pub const PROFILE: &str = "fbagg";
 /// Target uncompressed chunk size: a killed recorder loses at most this much.

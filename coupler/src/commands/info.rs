@@ -89,6 +89,12 @@ pub fn info(path: &Path) -> Result<()> {
 
 /// Writes what survives of a damaged recording as a finished one.
 pub fn recover(input: &Path, output: &Path) -> Result<()> {
+    if output.exists() {
+        anyhow::bail!(
+            "{} exists: a recording is never overwritten; give another --out",
+            output.display()
+        );
+    }
     let r = schemas::reader::recover(input, output)?;
     println!(
         "{} → {}: kept {} messages, {} metadata records, {} attachments; {} bytes at the end could not be used",
@@ -107,7 +113,20 @@ pub fn recover(input: &Path, output: &Path) -> Result<()> {
 /// input is not changed.
 pub fn recover_folder(input: &Path, output: &Path) -> Result<()> {
     use anyhow::Context;
-    let files = schemas::recording::segments(input);
+    // the segments in order, those after a missing one included
+    let mut files: Vec<(usize, std::path::PathBuf)> = schemas::recording::segments(input)
+        .into_iter()
+        .enumerate()
+        .collect();
+    let whole = files.len();
+    for stray in schemas::recording::stray_segments(input) {
+        let index = stray
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix("run.")?.strip_suffix(".mcap")?.parse().ok())
+            .unwrap_or(usize::MAX);
+        files.push((index, stray));
+    }
     if files.is_empty() {
         anyhow::bail!(
             "{}: a folder without run.mcap: give a recording file, or a run's folder as `coupler live` writes it",
@@ -128,11 +147,22 @@ pub fn recover_folder(input: &Path, output: &Path) -> Result<()> {
             .iter()
             .skip(1)
             .rev()
-            .take_while(|f| schemas::reader::never_written(f))
+            .take_while(|(_, f)| schemas::reader::never_written(f))
             .count();
-    for (index, f) in files.iter().enumerate() {
-        let to = schemas::recording::segment_path(output, index);
-        if index >= written {
+    // a segment that is missing or cannot be recovered is named, and the
+    // ones after it are recovered all the same
+    let mut left_out: Vec<String> = (whole..files.last().map_or(0, |(i, _)| *i))
+        .filter(|i| !files.iter().any(|(j, _)| j == i))
+        .map(|i| {
+            format!(
+                "{} (missing)",
+                schemas::recording::segment_path(input, i).display()
+            )
+        })
+        .collect();
+    for (k, (index, f)) in files.iter().enumerate() {
+        let to = schemas::recording::segment_path(output, *index);
+        if k >= written {
             println!(
                 "{}: empty (its writer was killed as it opened it): left out",
                 f.display()
@@ -143,14 +173,22 @@ pub fn recover_folder(input: &Path, output: &Path) -> Result<()> {
             std::fs::copy(f, &to)
                 .with_context(|| format!("copying {} to {}", f.display(), to.display()))?;
             println!("{} → {}: finished, copied", f.display(), to.display());
-        } else {
-            recover(f, &to)?;
+        } else if let Err(e) = recover(f, &to) {
+            eprintln!("coupler: {}: cannot be recovered: {e:#}", f.display());
+            left_out.push(format!("{} ({e:#})", f.display()));
         }
     }
     let scene = input.join("scene.toml");
     if scene.is_file() {
         std::fs::copy(&scene, output.join("scene.toml"))
             .with_context(|| format!("copying {}", scene.display()))?;
+    }
+    if !left_out.is_empty() {
+        anyhow::bail!(
+            "{}: every segment that could be recovered is there, but not {}: the folder has a gap there",
+            output.display(),
+            left_out.join(", ")
+        );
     }
     Ok(())
 }
