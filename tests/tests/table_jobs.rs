@@ -161,3 +161,87 @@ fn a_killed_table_resumes_inside_its_scene() {
     );
     assert!(!ckpt.exists(), "a finished scene's checkpoint is removed");
 }
+
+/// A path with a control character is refused before any script is
+/// written (a newline would end the job's command there and run the rest
+/// as another); one with every other shell metacharacter stays one
+/// argument in both scripts, and nothing it spells is run.
+#[test]
+fn job_scripts_keep_every_path_one_argument() {
+    let dir = scratch("table-quoting");
+    let scenes = scenes(&dir);
+    let pwned = dir.join("pwned");
+    for kind in ["parallel", "slurm"] {
+        let bad = dir.join(format!("jobs-{kind}/nl\ntouch {}\n", pwned.display()));
+        let o = table(&scenes, &bad, &["--emit-jobs", kind])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{kind}: a newline in --out was taken");
+        assert!(
+            err.contains("control character") && err.contains("--out"),
+            "{err}"
+        );
+        assert!(
+            !dir.join(format!("jobs-{kind}")).exists(),
+            "{kind}: written anyway"
+        );
+        // a scene file named with a newline, too
+        let odd = dir.join("odd\nname.toml");
+        std::fs::copy(&scenes[0], &odd).unwrap();
+        let o = table(
+            &[odd.clone()],
+            &dir.join(format!("ok-{kind}")),
+            &["--emit-jobs", kind],
+        )
+        .output()
+        .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains("the scene file"),
+            "{err}"
+        );
+        std::fs::remove_file(&odd).unwrap();
+    }
+    // every other metacharacter: one argument, as written
+    let meta = dir.join(format!(
+        "j o'b\"$(touch {p})`touch {p}`;&|<>*?[]{{}}~!#\\ %",
+        p = pwned.display()
+    ));
+    run_ok(&mut table(&scenes, &meta, &["--emit-jobs", "parallel"]));
+    let line = std::fs::read_to_string(meta.join("jobs.txt")).unwrap();
+    let first = line.lines().next().unwrap();
+    // the shell's own reading of the line's words, without running it
+    let words = run_ok(
+        Command::new("bash")
+            .arg("-c")
+            .arg("eval \"set -- $1\"; printf '%s\\0' \"$@\"")
+            .arg("_")
+            .arg(first),
+    );
+    let words: Vec<String> = String::from_utf8_lossy(&words.stdout)
+        .split('\0')
+        .filter(|w| !w.is_empty())
+        .map(String::from)
+        .collect();
+    let out_at = words.iter().position(|w| w == "--out").unwrap();
+    assert_eq!(
+        words[out_at + 1],
+        std::path::absolute(&meta).unwrap().to_string_lossy(),
+        "{first}"
+    );
+    assert_eq!(
+        words.last().unwrap(),
+        &std::path::absolute(&scenes[0])
+            .unwrap()
+            .to_string_lossy()
+            .into_owned()
+    );
+    run_ok(&mut table(&scenes, &meta, &["--emit-jobs", "slurm"]));
+    let sbatch = std::fs::read_to_string(meta.join("jobs.sbatch")).unwrap();
+    // bash reads the script (syntax only) without complaint
+    run_ok(Command::new("bash").arg("-n").arg(meta.join("jobs.sbatch")));
+    assert!(sbatch.contains("scenes=("), "{sbatch}");
+    assert!(!pwned.exists(), "a path's text was run");
+    let _ = std::fs::remove_dir_all(&dir);
+}

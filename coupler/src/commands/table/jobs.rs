@@ -32,6 +32,26 @@ fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
+/// `p` as a word of a job script, quoted; refused (naming it, escaped)
+/// when it is not UTF-8 or holds a control character: a newline would end
+/// the command (and a `#` line) there and start another, so no quoting
+/// keeps such a path one argument in a line-per-job list.
+fn script_word(p: &Path, what: &str) -> Result<String> {
+    let s = p.to_str().with_context(|| {
+        format!(
+            "{what} {} is not UTF-8: it cannot go into a job script; rename it",
+            p.display()
+        )
+    })?;
+    if s.chars().any(char::is_control) {
+        bail!(
+            "{what} {:?} holds a control character (a newline, a tab, an escape): it cannot go into a job script; rename it",
+            s
+        );
+    }
+    Ok(quote(s))
+}
+
 fn absolute(p: &Path) -> Result<PathBuf> {
     std::path::absolute(p).with_context(|| format!("resolving {}", p.display()))
 }
@@ -46,6 +66,15 @@ pub fn emit(args: &TableArgs, kind: JobKind) -> Result<()> {
         SceneSource::load(Some(p))?;
     }
     let out = absolute(&args.out)?;
+    let me = std::env::current_exe().context("locating the coupler binary")?;
+    // every path a script holds, checked before anything is written
+    let out_word = script_word(&out, "--out")?;
+    let me_word = script_word(&me, "the coupler binary")?;
+    let scene_words: Vec<String> = args
+        .scenes
+        .iter()
+        .map(|p| absolute(p).and_then(|a| script_word(&a, "the scene file")))
+        .collect::<Result<_>>()?;
     std::fs::create_dir_all(out.join("logs"))
         .with_context(|| format!("creating {}", out.join("logs").display()))?;
     let scenes: Vec<PathBuf> = args
@@ -59,32 +88,28 @@ pub fn emit(args: &TableArgs, kind: JobKind) -> Result<()> {
         .collect();
     std::fs::write(out.join(SCENES), list)
         .with_context(|| format!("writing {}", out.join(SCENES).display()))?;
-    let me = std::env::current_exe().context("locating the coupler binary")?;
     let mut task: Vec<String> = vec![
-        quote(&me.to_string_lossy()),
+        me_word,
         "table".into(),
         "--rows-only".into(),
         "--resume".into(),
         "--out".into(),
-        quote(&out.to_string_lossy()),
+        out_word,
     ];
     task.extend(args.time_options());
     let task = task.join(" ");
     let path = match kind {
         JobKind::Parallel => {
-            let text: String = scenes
+            let text: String = scene_words
                 .iter()
-                .map(|s| format!("{task} {}\n", quote(&s.to_string_lossy())))
+                .map(|s| format!("{task} {s}\n"))
                 .collect();
             let path = out.join("jobs.txt");
             std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
             path
         }
         JobKind::Slurm => {
-            let array: String = scenes
-                .iter()
-                .map(|s| format!("  {}\n", quote(&s.to_string_lossy())))
-                .collect();
+            let array: String = scene_words.iter().map(|s| format!("  {s}\n")).collect();
             let text = format!(
                 "#!/bin/bash
 # `coupler table` as a Slurm job array: one scene per task, each writing
