@@ -404,6 +404,42 @@ fn a_killed_split_bed_run_resumes_identically() {
     );
 }
 
+/// A run split every 5 s of sim time, killed and resumed without the
+/// split given again: the rest is split as the run began (the folder keeps
+/// the setting), not written into one segment.
+#[test]
+fn a_resumed_split_run_keeps_its_split() {
+    let name = "resume-keeps-split";
+    let (scene, whole, cut) = whole_run(name, &common::repo().join("scenes/well-mixed.toml"), 1.0);
+    let seed = seed(name);
+    let mut state = seed;
+    let mut first = common::live_command(&scene, &cut, &format!("{name}-cut"));
+    first.args(["--split-duration", "5"]);
+    let mut child = spawn_in_group(first);
+    // a boundary in the first third: two thirds of the run come after it
+    let at = 2 + (next(&mut state) % 8) as u32;
+    wait_for("the chosen complete checkpoint", || {
+        boundaries(&cut).0.last().copied().unwrap_or(0) >= at
+    });
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "{name}: the run ended before the kill (seed {seed})"
+    );
+    kill_group(&mut child);
+    run_ok(&mut resume(&cut, &format!("{name}-r"), &[]));
+    let segments = schemas::recording::segments(&cut);
+    // 30 s in 5 s segments, the resumed part (20 s or more) in at least 4
+    assert!(
+        segments.len() >= 6,
+        "{name}: {} segments after the resume (seed {seed})",
+        segments.len()
+    );
+    assert_same_data(
+        &Recording::open(&whole).unwrap(),
+        &Recording::open(&cut).unwrap(),
+    );
+}
+
 /// Killed after a checkpoint, whose newest boundary is then damaged (one
 /// bit of its micro.ckpt flipped, or its macro.ckpt cut short): the resume
 /// names the damaged file, takes the boundary before it, and ends as the

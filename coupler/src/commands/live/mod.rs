@@ -64,10 +64,42 @@ pub struct LiveArgs {
 /// When the recording goes on in a new segment, as rosbag2 splits a bag:
 /// after `max_bytes` of messages (their JSON, uncompressed) or
 /// `max_duration_ns` of sim time in the current one.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Split {
     pub max_bytes: Option<u64>,
     pub max_duration_ns: Option<u64>,
+}
+
+/// The run folder's file that keeps a run's split, so that `--resume`
+/// splits as the run began (as the scene keeps its policy).
+const SPLIT_FILE: &str = "split.toml";
+
+impl Split {
+    fn is_none(&self) -> bool {
+        self.max_bytes.is_none() && self.max_duration_ns.is_none()
+    }
+
+    /// The split of a run in `dir`: the command line's when it gives one
+    /// (kept in the folder for later resumes), else, when resuming, the one
+    /// the run was started with.
+    fn for_run(given: Split, dir: &Path, resuming: bool) -> Result<Split> {
+        let path = dir.join(SPLIT_FILE);
+        if given.is_none() && resuming {
+            return match std::fs::read_to_string(&path) {
+                Ok(text) => toml::from_str(&text).with_context(|| {
+                    format!("{}: not the split this run was started with; remove it to resume unsplit, or give --split-size / --split-duration", path.display())
+                }),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Split::default()),
+                Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+            };
+        }
+        if !given.is_none() {
+            let text = toml::to_string(&given).context("writing the split")?;
+            std::fs::write(&path, format!("# the recording's split (coupler live --split-size / --split-duration), kept for --resume\n{text}"))
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        Ok(given)
+    }
 }
 
 /// The p-th percentile (0..=100) of `v`, nearest rank.
@@ -106,6 +138,8 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             mcap_path.display()
         );
     }
+    let mut args = args;
+    args.split = Split::for_run(args.split, &out.path, resume.is_some())?;
     let mut rec = open_recorder(&args, &out.path, segment, resume.as_ref())?;
     let checkpoints = (args.scene.scene.time.checkpoint_every_s > 0.0 || resume.is_some())
         .then(|| out.path.join(schemas::checkpoint::DIR_NAME));
