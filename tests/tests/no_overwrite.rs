@@ -159,3 +159,49 @@ fn without_out_every_run_gets_a_fresh_folder_and_latest_follows() {
     assert!(runs.join("latest/run.mcap").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A fresh run goes only into a new folder, an empty one or a run's
+/// folder: not into one holding other files (`--out /`, a home folder),
+/// and not to a path with a control character; nothing is written.
+#[test]
+fn a_run_goes_only_into_a_new_empty_or_run_folder() {
+    let dir = scratch("not-a-run-folder");
+    let scene = repo().join("scenes/quickstart.toml");
+    let other = dir.join("papers");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("draft.txt"), b"mine").unwrap();
+    let (code, err) = stderr_of(&mut live_command(
+        &scene,
+        &other,
+        &format!("notrun-{}", std::process::id()),
+    ));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("holds other files and no run"), "{err}");
+    let names: Vec<_> = std::fs::read_dir(&other)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        names,
+        ["draft.txt"],
+        "the refused run wrote into the folder"
+    );
+    let escape = dir.join("p/esc\u{1b}[31m\u{7}");
+    let (code, err) = stderr_of(&mut live_command(
+        &scene,
+        &escape,
+        &format!("esc-{}", std::process::id()),
+    ));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("control character") && !err.contains('\u{1b}'),
+        "{err:?}"
+    );
+    assert!(!escape.exists());
+    // an empty folder is taken
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    live(&scene, &empty, &format!("empty-{}", std::process::id()));
+    assert!(empty.join("run.mcap").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -47,8 +47,21 @@ impl OutDir {
 
     fn given(dir: &Path, force: bool) -> Result<Self> {
         let mcap = dir.join("run.mcap");
+        if dir.to_string_lossy().chars().any(char::is_control) {
+            bail!(
+                "--out {:?}: the path holds a control character (a newline, an escape): give a plain folder name",
+                dir.to_string_lossy()
+            );
+        }
         if dir.exists() && !dir.is_dir() {
             bail!("--out {}: not a folder", dir.display());
+        }
+        if !is_run_folder(dir) && std::fs::read_dir(dir).is_ok_and(|mut e| e.next().is_some()) {
+            bail!(
+                "--out {}: a folder that holds other files and no run; a run goes only into a new folder, an empty one or a run's folder: give a new one (e.g. {})",
+                dir.display(),
+                dir.join("run").display()
+            );
         }
         if mcap.exists() && !force {
             bail!(
@@ -133,6 +146,18 @@ fn point_latest(runs: &Path, target: &Path) {
 }
 
 /// An exclusive lock on `dir/.lock`, with this process's pid in it.
+/// A folder a run wrote: its scene, its recording or its checkpoints.
+fn is_run_folder(dir: &Path) -> bool {
+    [
+        "scene.toml",
+        "run.mcap",
+        ".lock",
+        schemas::checkpoint::DIR_NAME,
+    ]
+    .iter()
+    .any(|f| dir.join(f).exists())
+}
+
 fn lock(dir: &Path) -> Result<File> {
     let path = dir.join(".lock");
     match schemas::lock_exclusive(&path) {
