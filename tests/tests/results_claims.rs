@@ -605,3 +605,94 @@ fn the_3d_moment_tables_are_the_scripts() {
         );
     }
 }
+
+/// docs/results/study/README.md, "The set-up screen": the base set-up's
+/// ratios to the study, their median, its N0 exponents and criterion
+/// order; the new rows' η, ratio, change against the base row and their
+/// kinetic columns, as its table prints them.
+#[test]
+fn the_set_up_screen_says_what_its_rows_give() {
+    let text = study_text_from("## The set-up screen");
+    let rows = table("docs/results/study/setup-screen/eta-table.csv");
+    let study = {
+        let t = std::fs::read_to_string(repo().join("scenes/data/study_eta_pseudo3d.csv")).unwrap();
+        let mut m = BTreeMap::new();
+        for l in t.lines().filter(|l| !l.starts_with('#')).skip(1) {
+            let f: Vec<&str> = l.split(',').collect();
+            m.insert(
+                format!("{}-{}-{}", f[1], f[2], f[3]),
+                f[4].parse::<f64>().unwrap(),
+            );
+        }
+        m
+    };
+    let ls = |scene: &str| -> f64 {
+        let r = rows
+            .iter()
+            .find(|r| r["scene"] == scene)
+            .unwrap_or_else(|| panic!("{scene} is not in the screen's table"));
+        num(r, "eta_ls_per_s")
+    };
+    let corners = [
+        (5000, "equal-number"),
+        (5000, "equal-volume"),
+        (15000, "equal-number"),
+        (15000, "equal-volume"),
+    ];
+    let ratios: Vec<f64> = corners
+        .iter()
+        .map(|(n0, c)| ls(&format!("pseudo3d-n{n0}-i10-{c}")) / study[&format!("{n0}-10-{c}")])
+        .collect();
+    let printed = format!(
+        "{:.2}, {:.2}, {:.2} and {:.2} times the study's",
+        ratios[0], ratios[1], ratios[2], ratios[3]
+    );
+    assert!(text.contains(&printed), "{printed}");
+    let mut sorted = ratios.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = format!("median {:.2}", (sorted[1] + sorted[2]) / 2.0);
+    assert!(text.contains(&median), "{median}");
+    let exponent = |eta: &dyn Fn(u32) -> f64| (eta(15000) / eta(5000)).ln() / 3f64.ln();
+    for c in ["equal-number", "equal-volume"] {
+        let ours = exponent(&|n0| ls(&format!("pseudo3d-n{n0}-i10-{c}")));
+        let theirs = exponent(&|n0| study[&format!("{n0}-10-{c}")]);
+        for a in [ours, theirs] {
+            let p = format!("N0^{a:.2}");
+            assert!(text.contains(&p), "{c}: {p}");
+        }
+    }
+    for n0 in [5000, 15000] {
+        assert!(
+            ls(&format!("pseudo3d-n{n0}-i10-equal-volume"))
+                < ls(&format!("pseudo3d-n{n0}-i10-equal-number")),
+            "equal volume below equal number at N0 = {n0}"
+        );
+    }
+    // the new rows' line in the table
+    let base = ls("pseudo3d-n5000-i10-equal-number");
+    for (suffix, label) in [
+        ("table-contact", "particle walls, table contact"),
+        ("elastic-walls", "elastic walls, text contact"),
+    ] {
+        let r = rows
+            .iter()
+            .find(|r| r["scene"] == format!("pseudo3d-n5000-i10-equal-number-{suffix}"))
+            .unwrap();
+        let eta = num(r, "eta_ls_per_s");
+        let line = format!(
+            "| {label} | {eta:.2} ({:.3}) | {:.2} [{:.2}, {:.2}] | {:.2} | {} % | {:.2e} | {:.3} | {:.1} % | {:.2} | {} |",
+            num(r, "eta_ls_rel_err"),
+            num(r, "eta_ml_per_s"),
+            num(r, "eta_ml_lo"),
+            num(r, "eta_ml_hi"),
+            eta / study["5000-10-equal-number"],
+            format!("{:.1}", 100.0 * (eta / base - 1.0)).replace('-', "−"),
+            num(r, "granular_temperature_m2_s2"),
+            num(r, "solids_fraction"),
+            100.0 * num(r, "jammed_fraction"),
+            num(r, "counted_over_enskog"),
+            r["verdict"]
+        );
+        assert!(text.contains(&line), "{line}");
+    }
+}
