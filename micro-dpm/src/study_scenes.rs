@@ -125,8 +125,11 @@ impl Geometry {
     }
 }
 
-const TEXT_CONTACT: (&str, f64, f64, f64) = ("the study's text", 0.97, 0.3, 0.1);
-const TABLE_CONTACT: (&str, f64, f64, f64) = (
+/// A contact parameter set: where it comes from, e, μ_f, β0.
+type ContactSet = (&'static str, f64, f64, f64);
+
+const TEXT_CONTACT: ContactSet = ("the study's text", 0.97, 0.3, 0.1);
+const TABLE_CONTACT: ContactSet = (
     "the study's parameter table (e, friction; its spring constant 5e5 N/m is for a soft-sphere model and unused here; β0 from the text)",
     0.98,
     0.09,
@@ -135,7 +138,7 @@ const TABLE_CONTACT: (&str, f64, f64, f64) = (
 
 /// The set-up screen's variants of a start: (name suffix, what it changes,
 /// `contact.wall`, contact parameters).
-const SCREEN_VARIANTS: [(&str, &str, &str, (&str, f64, f64, f64)); 3] = [
+const SCREEN_VARIANTS: [(&str, &str, &str, ContactSet); 3] = [
     (
         "elastic-walls",
         "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)",

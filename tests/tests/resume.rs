@@ -62,6 +62,19 @@ fn boundaries(run: &Path) -> (Vec<u32>, Vec<u32>) {
     (done, writing)
 }
 
+/// Kills `child`'s group once the boundary after `at` windows (or a later
+/// one) of `run` is complete; it must still be running then.
+fn kill_after_boundary(child: &mut Child, run: &Path, at: u32, what: &str) {
+    wait_for("the chosen complete checkpoint", || {
+        boundaries(run).0.last().copied().unwrap_or(0) >= at
+    });
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "{what}: the run ended before the kill"
+    );
+    kill_group(child);
+}
+
 /// Whether a boundary after `windows` has a folder in `run/checkpoints`
 /// (some process has begun to write it).
 fn begun_after(run: &Path, windows: u32) -> bool {
@@ -418,14 +431,7 @@ fn a_resumed_split_run_keeps_its_split() {
     let mut child = spawn_in_group(first);
     // a boundary in the first third: two thirds of the run come after it
     let at = 2 + (next(&mut state) % 8) as u32;
-    wait_for("the chosen complete checkpoint", || {
-        boundaries(&cut).0.last().copied().unwrap_or(0) >= at
-    });
-    assert!(
-        child.try_wait().unwrap().is_none(),
-        "{name}: the run ended before the kill (seed {seed})"
-    );
-    kill_group(&mut child);
+    kill_after_boundary(&mut child, &cut, at, &format!("{name} (seed {seed})"));
     run_ok(&mut resume(&cut, &format!("{name}-r"), &[]));
     let segments = schemas::recording::segments(&cut);
     // 30 s in 5 s segments, the resumed part (20 s or more) in at least 4
@@ -460,14 +466,7 @@ fn a_damaged_checkpoint_is_refused_and_the_one_before_used() {
         ));
         // a boundary between 5 and 20 windows, two complete by then
         let at = 5 + (next(&mut state) % 16) as u32;
-        wait_for("the chosen complete checkpoint", || {
-            boundaries(&cut).0.last().copied().unwrap_or(0) >= at
-        });
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "{name}: the run ended before the kill (seed {seed})"
-        );
-        kill_group(&mut child);
+        kill_after_boundary(&mut child, &cut, at, &format!("{name} (seed {seed})"));
         let done = checkpoint::complete(&cut.join(checkpoint::DIR_NAME));
         let [.., (before, _), (newest, newest_dir)] = &done[..] else {
             panic!("{name}: fewer than two complete boundaries: {done:?}");

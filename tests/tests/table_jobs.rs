@@ -190,7 +190,7 @@ fn job_scripts_keep_every_path_one_argument() {
         let odd = dir.join("odd\nname.toml");
         std::fs::copy(&scenes[0], &odd).unwrap();
         let o = table(
-            &[odd.clone()],
+            std::slice::from_ref(&odd),
             &dir.join(format!("ok-{kind}")),
             &["--emit-jobs", kind],
         )
