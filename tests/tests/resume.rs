@@ -62,6 +62,15 @@ fn boundaries(run: &Path) -> (Vec<u32>, Vec<u32>) {
     (done, writing)
 }
 
+/// The boundary a resumed recording says it went on from (`w000012`).
+fn resumed_from(rec: &Recording) -> String {
+    rec.metadata
+        .get("run")
+        .and_then(|m| m.get("resumed_from"))
+        .cloned()
+        .unwrap_or_default()
+}
+
 /// Kills `child`'s group once the boundary after `at` windows (or a later
 /// one) of `run` is complete; it must still be running then.
 fn kill_after_boundary(child: &mut Child, run: &Path, at: u32, what: &str) {
@@ -500,14 +509,8 @@ fn a_damaged_checkpoint_is_refused_and_the_one_before_used() {
             "{name} ({damage}, seed {seed}): the damaged file is not named: {err}"
         );
         let b = Recording::open(&cut).unwrap();
-        let resumed_from = b
-            .metadata
-            .get("run")
-            .and_then(|m| m.get("resumed_from"))
-            .cloned()
-            .unwrap_or_default();
         assert_eq!(
-            resumed_from,
+            resumed_from(&b),
             format!("w{before:06}"),
             "{damage}, seed {seed}"
         );
@@ -544,14 +547,8 @@ fn a_checkpoint_cut_short_is_never_used() {
     run_ok(&mut resume(&cut, &format!("{name}-r"), &[]));
     let a = Recording::open(&whole).unwrap();
     let b = Recording::open(&cut).unwrap();
-    let resumed_from = b
-        .metadata
-        .get("run")
-        .and_then(|m| m.get("resumed_from"))
-        .cloned()
-        .unwrap_or_default();
     assert_eq!(
-        resumed_from,
+        resumed_from(&b),
         format!("w{last:06}"),
         "the torn w{torn} must not be used"
     );
