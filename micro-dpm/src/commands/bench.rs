@@ -62,6 +62,9 @@ struct Measured {
     events_us_per_collision: f64,
     checkpoint_bytes: u64,
     checkpoint_write_s: f64,
+    /// CRC-32 of the bed's checkpoint at the end: two binaries that ran the
+    /// same bed bit for bit print the same digest.
+    state_crc32: u32,
     /// Soft spheres: substeps per flow step.
     substeps: Option<u64>,
     dt_s: f64,
@@ -156,7 +159,7 @@ fn timed_run(bed: &mut Bed, sim_s: f64, setup_s: f64) -> Result<Measured> {
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
-    let (checkpoint_bytes, checkpoint_write_s) = checkpoint_cost(bed)?;
+    let (checkpoint_bytes, checkpoint_write_s, state_crc32) = checkpoint_cost(bed)?;
     let phases = bed.phase_times();
     let counts = Counts::of(bed).since(counts0);
     let area = bed.params.size.x * bed.params.size.y;
@@ -198,6 +201,7 @@ fn timed_run(bed: &mut Bed, sim_s: f64, setup_s: f64) -> Result<Measured> {
         events_us_per_collision,
         checkpoint_bytes,
         checkpoint_write_s,
+        state_crc32,
         substeps: bed.soft.as_ref().map(|s| s.substeps_per(bed.params.dt_s)),
         dt_s: bed.params.dt_s,
         half,
@@ -209,7 +213,7 @@ fn print_json(m: &Measured) {
     let c = &m.counts;
     let particle_steps = m.particles as f64 * m.steps as f64;
     println!(
-        "{{\"particles\": {}, \"from_s\": {}, \"sim_s\": {}, \"wall_s\": {:.3}, \"setup_s\": {:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {}, \"collisions\": {}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {:.4}, \"pressure_drop_pa\": {:.2}, \"checkpoint_bytes\": {}, \"checkpoint_write_s\": {:.4}, \"wall_support_pa\": {:.2}, \"weight_pa\": {:.2}, \"phases_s\": {{{}, \"other\": {:.3}}}}}",
+        "{{\"particles\": {}, \"from_s\": {}, \"sim_s\": {}, \"wall_s\": {:.3}, \"setup_s\": {:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {}, \"collisions\": {}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {:.4}, \"pressure_drop_pa\": {:.2}, \"checkpoint_bytes\": {}, \"checkpoint_write_s\": {:.4}, \"state_crc32\": \"{:08x}\", \"wall_support_pa\": {:.2}, \"weight_pa\": {:.2}, \"phases_s\": {{{}, \"other\": {:.3}}}}}",
         m.particles,
         m.from_s,
         m.sim_s,
@@ -227,6 +231,7 @@ fn print_json(m: &Measured) {
         m.half.pressure_drop_pa,
         m.checkpoint_bytes,
         m.checkpoint_write_s,
+        m.state_crc32,
         m.half.wall_support_pa,
         m.half.weight_pa,
         m.phases
@@ -295,6 +300,10 @@ fn print_text(m: &Measured, from_checkpoint: bool) {
         m.checkpoint_write_s / (wall_s / m.sim_s) * 100.0
     );
     println!(
+        "state                {:08x} (CRC-32 of the bed's checkpoint at the end: equal for binaries that ran the same bed bit for bit)",
+        m.state_crc32
+    );
+    println!(
         "pressure solve       {:.1} iterations per step",
         c.iterations as f64 / m.steps.max(1) as f64
     );
@@ -320,8 +329,10 @@ fn print_text(m: &Measured, from_checkpoint: bool) {
 }
 
 /// The size of the bed's checkpoint and the time to write it (serialise,
-/// write, sync, rename), the median of five writes into a scratch folder.
-fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64)> {
+/// write, sync, rename), the median of five writes into a scratch folder,
+/// and the CRC-32 of the file written (the whole bed state: positions,
+/// velocities, gas, counters and random generator).
+fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64, u32)> {
     let dir = std::env::temp_dir().join(format!("fbagg-bench-ckpt-{}", std::process::id()));
     let header = schemas::checkpoint::Header {
         format: schemas::checkpoint::FORMAT,
@@ -333,13 +344,16 @@ fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64)> {
     };
     let mut times = Vec::new();
     let mut bytes = 0;
+    let mut crc = 0;
     for _ in 0..5 {
         let t = Instant::now();
         let path = schemas::checkpoint::write(&dir, schemas::topics::Process::Micro, &header, bed)?;
         times.push(t.elapsed().as_secs_f64());
-        bytes = std::fs::metadata(&path)?.len();
+        let file = std::fs::read(&path)?;
+        bytes = file.len() as u64;
+        crc = crc32fast::hash(&file);
     }
     let _ = std::fs::remove_dir_all(&dir);
     times.sort_by(f64::total_cmp);
-    Ok((bytes, times[2]))
+    Ok((bytes, times[2], crc))
 }
