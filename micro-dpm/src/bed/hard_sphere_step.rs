@@ -164,6 +164,10 @@ pub struct HardSpheres {
     nbr_start: Vec<usize>,
     nbr: Vec<u32>,
     x_built: Vec<Vec3>,
+    /// The list's pairs once each (j > i, in the list's order), for the
+    /// step's first pass: derived from the list, so not saved.
+    #[serde(skip)]
+    ahead: NeighbourList,
     skin: f64,
     /// Merged particles since the last build (their lists are incomplete).
     grown: Vec<u32>,
@@ -234,6 +238,7 @@ impl HardSpheres {
             nbr_start: vec![0; n + 1],
             nbr: Vec::new(),
             x_built: Vec::new(),
+            ahead: NeighbourList::default(),
             skin: 0.2 * d_min,
             grown: Vec::new(),
             outrun: vec![false; n],
@@ -290,6 +295,7 @@ impl HardSpheres {
             .max(0.3 * d_min)
             .max(6.0 * v_max_dt);
         let list = crate::bed::neighbours::build(&self.kin, &self.alive, self.size, self.skin);
+        self.ahead = list.ahead();
         (self.nbr_start, self.nbr) = (list.start, list.nbr);
         self.x_built = self.kin.iter().map(|k| k.x).collect();
         self.grown.clear();
@@ -564,10 +570,9 @@ impl HardSpheres {
                 let mut out = Vec::new();
                 for i in (c * CHUNK..((c + 1) * CHUNK).min(n)).filter(|&i| self.alive[i]) {
                     let a = mover(i);
-                    for &j in &self.nbr[self.nbr_start[i]..self.nbr_start[i + 1]] {
+                    for &j in &self.ahead.nbr[self.ahead.start[i]..self.ahead.start[i + 1]] {
                         let j = j as usize;
-                        if j > i
-                            && self.alive[j]
+                        if self.alive[j]
                             && let Some(tau) = self.time_to(&a, j, 0.0, dt)
                             && tau <= dt
                         {
@@ -697,6 +702,14 @@ impl HardSpheres {
     ) -> Result<(), Collapse> {
         let mut clock = Instant::now();
         self.cover_pairs(dt);
+        if self.ahead.start.len() != self.len() + 1 {
+            // a bed read from a checkpoint: its list's pairs once each
+            self.ahead = NeighbourList {
+                start: self.nbr_start.clone(),
+                nbr: self.nbr.clone(),
+            }
+            .ahead();
+        }
         PhaseTimes::lap(&mut self.times.list_build_s, &mut clock);
         let first = self.first_events(dt);
         self.queue = BinaryHeap::from(first);

@@ -23,6 +23,24 @@ impl NeighbourList {
         let (start, nbr) = bucket(n, entries);
         NeighbourList { start, nbr }
     }
+
+    /// Each listed pair once: the neighbours j > i of every i, in the
+    /// order they have in this list.
+    pub fn ahead(&self) -> Self {
+        let n = self.start.len().saturating_sub(1);
+        let mut start = Vec::with_capacity(n + 1);
+        let mut nbr = Vec::with_capacity(self.nbr.len() / 2 + 1);
+        start.push(0);
+        for i in 0..n {
+            nbr.extend(
+                self.nbr[self.start[i]..self.start[i + 1]]
+                    .iter()
+                    .filter(|&&j| j as usize > i),
+            );
+            start.push(nbr.len());
+        }
+        NeighbourList { start, nbr }
+    }
 }
 
 /// A counting sort: the values of `entries` (bin, value) grouped by bin
@@ -247,6 +265,21 @@ mod tests {
                 .map(|j| j as u32)
                 .collect();
             assert_eq!(got, want, "neighbours of {i}");
+        }
+        // each pair once, from its lower index, in the list's order
+        let ahead = list.ahead();
+        assert_eq!(ahead.nbr.len() * 2, list.nbr.len());
+        for i in 0..n {
+            let want: Vec<u32> = list.nbr[list.start[i]..list.start[i + 1]]
+                .iter()
+                .copied()
+                .filter(|&j| j as usize > i)
+                .collect();
+            assert_eq!(
+                ahead.nbr[ahead.start[i]..ahead.start[i + 1]],
+                want[..],
+                "pairs ahead of {i}"
+            );
         }
     }
 }
