@@ -407,14 +407,14 @@ impl HardSpheres {
         let dx = a.x - self.position(j, now);
         let dv = a.v - self.kin[j].v;
         let b = dx.dot(&dv);
-        if b >= 0.0 {
-            return None;
-        }
         let sigma = a.radius + self.kin[j].radius;
         let c = dx.norm_squared() - sigma * sigma;
-        // the root is ≥ c / (−2b): most listed pairs are out of reach
-        // within the step, and need no square root
-        if c > -2.0 * b * horizon {
+        // receding (b ≥ 0), or out of reach within the horizon (the root is
+        // ≥ c / (−2b)): most listed pairs, and they need no square root.
+        // One branch, not two: each test alone is a coin flip for the
+        // branch predictor, and the optimiser splits a plain `|` of the two
+        // back into two branches unless the result is hidden from it.
+        if std::hint::black_box((b >= 0.0) | (c > -2.0 * b * horizon)) {
             return None;
         }
         let vv = dv.norm_squared();
