@@ -31,26 +31,15 @@
 //! below a small normal impact speed) and the TC model of Luding &
 //! McNamara (restitution 1 for a particle that collided less than t_c ago).
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::time::Instant;
 
 use rayon::prelude::*;
 
+use crate::bed::event_queue::{Event, EventQueue};
 use crate::bed::neighbours::{CellGrid, NeighbourList, largest_live_radius};
 use crate::bed::particle::Kin;
 use crate::bed::phase_times::PhaseTimes;
 use crate::collision::{Contact, Sphere, Vec3, collide, collide_wall};
-
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
-struct Event {
-    t: f64,
-    i: u32,
-    /// Partner, or `WALL + 2·axis + side` for a wall.
-    j: u32,
-    ci: u32,
-    cj: u32,
-}
 
 const WALL: u32 = u32::MAX - 8;
 /// No partner (above the wall codes).
@@ -59,22 +48,6 @@ const NO_PARTNER: u32 = u32::MAX;
 /// The list is rebuilt when more than one live particle in this many has
 /// outrun it.
 const OUTRUN_SHARE: usize = 50;
-
-impl Eq for Event {}
-impl Ord for Event {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .t
-            .total_cmp(&self.t)
-            .then_with(|| other.i.cmp(&self.i))
-            .then_with(|| other.j.cmp(&self.j))
-    }
-}
-impl PartialOrd for Event {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
 
 /// A sphere whose partners are being looked for: its position at the time
 /// of the search, velocity and radius.
@@ -181,7 +154,7 @@ pub struct HardSpheres {
     /// that covers the fastest particle, so no cell search is needed.
     pub always_rebuild: bool,
     extra: NeighbourList,
-    queue: BinaryHeap<Event>,
+    queue: EventQueue,
     /// Impulse the walls gave the spheres, per wall (x−, x+, y−, y+, z−, z+), N s.
     pub wall_impulse: [Vec3; 6],
     /// Totals: particle–particle and wall collisions, events popped, list builds.
@@ -245,7 +218,7 @@ impl HardSpheres {
             outrun_searches: 0,
             always_rebuild: false,
             extra: NeighbourList::from_entries(n, std::iter::empty()),
-            queue: BinaryHeap::new(),
+            queue: EventQueue::default(),
             wall_impulse: [Vec3::zeros(); 6],
             collisions: 0,
             wall_collisions: 0,
@@ -712,7 +685,8 @@ impl HardSpheres {
         }
         PhaseTimes::lap(&mut self.times.list_build_s, &mut clock);
         let first = self.first_events(dt);
-        self.queue = BinaryHeap::from(first);
+        let expected = first.len();
+        self.queue.start(dt, expected, first);
         PhaseTimes::lap(&mut self.times.prediction_s, &mut clock);
         while let Some(e) = self.queue.pop() {
             self.events += 1;

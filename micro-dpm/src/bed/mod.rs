@@ -1,7 +1,7 @@
 //! The fluidized beds: the flow step and what it is made of.
 //!
 //! * [`flow_step`]: the bed, one flow step at a time, and its statistics windows.
-//! * [`hard_sphere_step`]: a flow step's collisions in time order (the bed's particle store).
+//! * [`hard_sphere_step`]: a flow step's collisions in time order (the bed's particle store); [`event_queue`]: its calendar of events.
 //! * [`soft_sphere_step`]: the linear spring–dashpot alternative, in substeps.
 //! * [`particle`]: what the event loop reads of a particle, in one cache line.
 //! * [`neighbours`]: Verlet lists from a cell list.
@@ -12,6 +12,7 @@
 
 pub mod coupling;
 pub mod drag;
+pub mod event_queue;
 pub mod flow_step;
 pub mod gas;
 pub mod hard_sphere_step;
