@@ -96,19 +96,26 @@ pub enum BusError {
 }
 
 /// A process's hold on its run id: an exclusive `flock` on
-/// `$TMPDIR/fbagg-runs/<run id>.<process>.lock` for as long as it lives, so
+/// `/tmp/fbagg-runs/<run id>.<process>.lock` for as long as it lives, so
 /// that a second process of the same name and run id fails at once
 /// instead of talking to the first one's peers. The lock goes with the
-/// process, however it ends.
+/// process, however it ends. The folder is [`CLAIMS_DIR`], fixed, not
+/// `$TMPDIR`: iceoryx2's service names are the machine's (its state lives
+/// under the fixed `/tmp/iceoryx2/`), so two runs with one id collide
+/// whatever their `TMPDIR`s, and the lock must see both.
 #[derive(Debug)]
 pub struct RunClaim {
     _file: std::fs::File,
 }
 
+/// Where the run-id locks are: one folder for the whole machine, as the
+/// bus's service names are (see [`RunClaim`]).
+pub const CLAIMS_DIR: &str = "/tmp/fbagg-runs";
+
 /// Claims `run_id` for `process` (see [`RunClaim`]).
 pub fn claim_run_id(process: Process, run_id: &str) -> Result<RunClaim, BusError> {
     validate_run_id(run_id)?;
-    let dir = std::env::temp_dir().join("fbagg-runs");
+    let dir = std::path::Path::new(CLAIMS_DIR);
     let path = dir.join(format!("{run_id}.{}.lock", process.name()));
     let claim_err = |source| BusError::Claim {
         run_id: run_id.to_owned(),

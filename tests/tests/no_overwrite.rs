@@ -101,6 +101,14 @@ fn a_folder_being_written_and_a_run_id_in_use_are_refused_at_once() {
         !dir.join("second").join("run.mcap").exists(),
         "the refused run wrote a recording"
     );
+    // the same run id from a shell with another TMPDIR: the bus's names are
+    // the machine's, so the claim is too
+    let other_tmp = dir.join("other-tmp");
+    std::fs::create_dir_all(&other_tmp).unwrap();
+    let (code, err) =
+        stderr_of(live_command(&scene, &dir.join("third"), &id).env("TMPDIR", &other_tmp));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains(&format!("run id {id} is in use")), "{err}");
     // the first was still running (it cannot have reached its end), is
     // stopped as by a terminal's Ctrl-C, and leaves its recording finished
     common::ctrl_c_group(&first);
