@@ -245,3 +245,106 @@ fn job_scripts_keep_every_path_one_argument() {
     assert!(!pwned.exists(), "a path's text was run");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn fails(c: &mut Command) -> String {
+    let out = c.output().unwrap();
+    assert!(!out.status.success(), "succeeded: {c:?}");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A job array keeps to the times it was emitted with: emitted again into
+/// its folder with other times, a task run with other times and a merge
+/// held to other times are refused, naming the row and both times; a scene
+/// given twice is one task, and two scenes of one name are refused.
+#[test]
+fn a_job_array_keeps_to_its_times_and_runs_a_scene_once() {
+    let dir = scratch("table-array-times");
+    let scenes = scenes(&dir);
+    let out = dir.join("array");
+    // the first scene twice (by two spellings of its path): one task
+    let twice = [
+        scenes[0].clone(),
+        scenes[1].clone(),
+        scenes[0]
+            .parent()
+            .unwrap()
+            .join(".")
+            .join(scenes[0].file_name().unwrap()),
+    ];
+    run_ok(&mut table(&twice, &out, &["--emit-jobs", "parallel"]));
+    let jobs = std::fs::read_to_string(out.join("jobs.txt")).unwrap();
+    assert_eq!(jobs.lines().count(), 2, "{jobs}");
+    for line in jobs.lines() {
+        run_ok(Command::new("bash").arg("-c").arg(line));
+    }
+    let made = "statistics from 0 s, end 12 s, 12 windows";
+    // emitted again with another end: refused, nothing rewritten
+    let err = fails(
+        Command::new(bin("coupler"))
+            .arg("table")
+            .args(&scenes)
+            .args(["--end", "10", "--emit-jobs", "parallel", "--out"])
+            .arg(&out),
+    );
+    assert!(
+        err.contains("well-mixed.csv") && err.contains(made),
+        "{err}"
+    );
+    assert!(err.contains("end 10 s"), "{err}");
+    assert_eq!(std::fs::read_to_string(out.join("jobs.txt")).unwrap(), jobs);
+    // a task with another end does not call the row done
+    let err = fails(
+        Command::new(bin("coupler"))
+            .args(["table", "--rows-only", "--resume", "--end", "10", "--out"])
+            .arg(&out)
+            .arg(&scenes[1]),
+    );
+    assert!(
+        err.contains("well-mixed-b.csv") && err.contains(made),
+        "{err}"
+    );
+    // the merge holds every row to the array's times
+    run_ok(
+        Command::new(bin("coupler"))
+            .args(["table", "--merge"])
+            .arg(&out),
+    );
+    // and a table resumed over the merged one keeps its rows only if they
+    // are what it would make
+    let err = fails(
+        Command::new(bin("coupler"))
+            .arg("table")
+            .args(&scenes)
+            .args(["--resume", "--end", "10", "--out"])
+            .arg(&out),
+    );
+    assert!(err.contains("eta-table.csv") && err.contains(made), "{err}");
+    std::fs::write(out.join("times.txt"), "end_s = 10\n").unwrap();
+    let err = fails(
+        Command::new(bin("coupler"))
+            .args(["table", "--merge"])
+            .arg(&out),
+    );
+    assert!(err.contains(made) && err.contains("end 10 s"), "{err}");
+    // two scenes of one name: refused, naming both files
+    let clash = dir.join("clash.toml");
+    std::fs::write(
+        &clash,
+        std::fs::read_to_string(&scenes[1]).unwrap().replacen(
+            "name = \"well-mixed-b\"",
+            "name = \"well-mixed\"",
+            1,
+        ),
+    )
+    .unwrap();
+    let err = fails(&mut table(
+        &[scenes[0].clone(), clash.clone()],
+        &dir.join("clash"),
+        &[],
+    ));
+    assert!(
+        err.contains("well-mixed.toml") && err.contains("clash.toml") && err.contains("rename one"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use schemas::scene::SceneSource;
 
-use super::{Row, TableArgs, header};
+use super::{Row, TableArgs, TableTimes, header};
 
 /// The scheduler a job list is written for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -22,6 +22,74 @@ pub enum JobKind {
 
 /// The scene list of an emitted job array, in the table's order.
 const SCENES: &str = "scenes.txt";
+
+/// The time options of an emitted job array (`name = value` lines, none
+/// for a scene's own): `--merge` holds every row to them.
+const TIMES: &str = "times.txt";
+
+fn write_times(out: &Path, t: &TableTimes) -> Result<()> {
+    let mut text = String::new();
+    for (name, v) in [
+        ("statistics_from_s", t.statistics_from_s),
+        ("end_s", t.end_s),
+        ("window_s", t.window_s),
+    ] {
+        if let Some(v) = v {
+            text.push_str(&format!("{name} = {v}\n"));
+        }
+    }
+    let path = out.join(TIMES);
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The time options an emitted array was written with; `None` for a
+/// folder emitted before they were kept.
+fn read_times(out: &Path) -> Result<Option<TableTimes>> {
+    let path = out.join(TIMES);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut t = TableTimes::default();
+    for (k, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let bad = || {
+            anyhow::anyhow!(
+                "{} line {}: {line:?} is not `name = seconds` (statistics_from_s, end_s, window_s); emit the jobs again",
+                path.display(),
+                k + 1
+            )
+        };
+        let (name, value) = line.split_once('=').ok_or_else(bad)?;
+        let v: f64 = value.trim().parse().map_err(|_| bad())?;
+        match name.trim() {
+            "statistics_from_s" => t.statistics_from_s = Some(v),
+            "end_s" => t.end_s = Some(v),
+            "window_s" => t.window_s = Some(v),
+            _ => return Err(bad()),
+        }
+    }
+    Ok(Some(t))
+}
+
+/// The row of `source` already in `DIR/rows/`, if any, held to `times`.
+fn existing_row(out: &Path, source: &SceneSource, times: &TableTimes) -> Result<Option<Row>> {
+    let path = row_path(out, &source.scene.scene.name);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let mut r = super::read_rows(&path)?;
+    if r.len() != 1 {
+        bail!("{}: {} rows, expected one", path.display(), r.len());
+    }
+    let row = r.remove(0);
+    times.check(&row, source, &path)?;
+    Ok(Some(row))
+}
 
 fn rows_dir(out: &Path) -> PathBuf {
     out.join("rows")
@@ -61,27 +129,42 @@ pub fn emit(args: &TableArgs, kind: JobKind) -> Result<()> {
     if args.scenes.is_empty() {
         bail!("--emit-jobs: no scene files given");
     }
-    // every scene read now: a typo fails here, not on the cluster
-    for p in &args.scenes {
-        SceneSource::load(Some(p))?;
-    }
+    // every scene read now: a typo fails here, not on the cluster; one
+    // task a scene
+    let sources = super::unique_scenes(
+        args.scenes
+            .iter()
+            .map(|p| SceneSource::load(Some(p)).map_err(anyhow::Error::from))
+            .collect::<Result<_>>()?,
+    )?;
     let out = absolute(&args.out)?;
+    // rows already there were made with these times, or nothing is written
+    for s in &sources {
+        existing_row(&out, s, &args.times())?;
+    }
+    let scene_files: Vec<PathBuf> = sources
+        .iter()
+        .map(|s| {
+            s.path
+                .clone()
+                .context("a scene of a job array must be a file")
+        })
+        .collect::<Result<_>>()?;
     let me = std::env::current_exe().context("locating the coupler binary")?;
     // every path a script holds, checked before anything is written
     let out_word = script_word(&out, "--out")?;
     let me_word = script_word(&me, "the coupler binary")?;
-    let scene_words: Vec<String> = args
-        .scenes
+    let scene_words: Vec<String> = scene_files
         .iter()
         .map(|p| absolute(p).and_then(|a| script_word(&a, "the scene file")))
         .collect::<Result<_>>()?;
     std::fs::create_dir_all(out.join("logs"))
         .with_context(|| format!("creating {}", out.join("logs").display()))?;
-    let scenes: Vec<PathBuf> = args
-        .scenes
+    let scenes: Vec<PathBuf> = scene_files
         .iter()
         .map(|p| absolute(p))
         .collect::<Result<_>>()?;
+    write_times(&out, &args.times())?;
     let list: String = scenes
         .iter()
         .map(|p| format!("{}\n", p.display()))
@@ -156,12 +239,11 @@ exec {task} \"${{scenes[$SLURM_ARRAY_TASK_ID]}}\"
 /// A task: each scene whose row is not in `DIR/rows/` yet, one after another.
 pub fn run_tasks(sources: &[SceneSource], args: &TableArgs) -> Result<()> {
     for s in sources {
-        let row_file = row_path(&args.out, &s.scene.scene.name);
-        if row_file.is_file() {
+        if existing_row(&args.out, s, &args.times())?.is_some() {
             eprintln!(
                 "coupler table: {} is done ({})",
                 s.display_name(),
-                row_file.display()
+                row_path(&args.out, &s.scene.scene.name).display()
             );
             continue;
         }
@@ -202,6 +284,13 @@ pub fn merge(out: &Path) -> Result<()> {
         .filter(|l| !l.trim().is_empty())
         .map(|l| SceneSource::load(Some(Path::new(l))).map_err(anyhow::Error::from))
         .collect::<Result<_>>()?;
+    let times = read_times(out)?;
+    if times.is_none() {
+        eprintln!(
+            "coupler table: {} has no {TIMES} (emitted by an older coupler): the rows are not checked against the array's times",
+            out.display()
+        );
+    }
     let mut rows = Vec::new();
     let mut missing = Vec::new();
     for (k, s) in sources.iter().enumerate() {
@@ -214,7 +303,11 @@ pub fn merge(out: &Path) -> Result<()> {
         if r.len() != 1 {
             bail!("{}: {} rows, expected one", path.display(), r.len());
         }
-        rows.push(r.remove(0));
+        let row = r.remove(0);
+        if let Some(t) = &times {
+            t.check(&row, s, &path)?;
+        }
+        rows.push(row);
     }
     if !missing.is_empty() {
         bail!(

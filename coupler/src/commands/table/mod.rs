@@ -45,6 +45,14 @@ pub struct TableArgs {
 }
 
 impl TableArgs {
+    pub fn times(&self) -> TableTimes {
+        TableTimes {
+            statistics_from_s: self.statistics_from_s,
+            end_s: self.end_s,
+            window_s: self.window_s,
+        }
+    }
+
     /// The options that change a row, as a command line would give them.
     pub fn time_options(&self) -> Vec<String> {
         let mut o = Vec::new();
@@ -60,6 +68,107 @@ impl TableArgs {
         }
         o
     }
+}
+
+/// What a row's numbers depend on besides its scene: the statistics
+/// start, the end and the number of windows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowTimes {
+    pub statistics_from_s: f64,
+    pub end_s: f64,
+    pub windows: u32,
+}
+
+impl std::fmt::Display for RowTimes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "statistics from {} s, end {} s, {} windows",
+            self.statistics_from_s, self.end_s, self.windows
+        )
+    }
+}
+
+/// The table's time options (each `None`: the scene's own).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TableTimes {
+    pub statistics_from_s: Option<f64>,
+    pub end_s: Option<f64>,
+    pub window_s: Option<f64>,
+}
+
+impl TableTimes {
+    /// The scene with these times, checked: what its row is made with.
+    pub fn apply(&self, source: &SceneSource) -> Result<schemas::scene::Scene> {
+        let mut scene = source.scene.clone();
+        let t = &mut scene.time;
+        if let Some(v) = self.statistics_from_s {
+            t.statistics_from_s = v;
+        }
+        if let Some(v) = self.end_s {
+            t.end_s = v;
+        }
+        if let Some(v) = self.window_s {
+            t.window_s = v;
+        }
+        t.aggregation_from_s = t.end_s;
+        scene.validate().map_err(|e| {
+            anyhow::anyhow!("{} with the table's times: {e}", source.display_name())
+        })?;
+        Ok(scene)
+    }
+
+    /// The times a row of `source` made with these options has.
+    pub fn row_times(&self, source: &SceneSource) -> Result<RowTimes> {
+        let scene = self.apply(source)?;
+        Ok(RowTimes {
+            statistics_from_s: scene.time.statistics_from_s,
+            end_s: scene.time.end_s,
+            windows: scene.windows(),
+        })
+    }
+
+    /// Refuses `row` (read from `file`) unless it was made with these times.
+    pub fn check(&self, row: &Row, source: &SceneSource, file: &Path) -> Result<()> {
+        let want = self.row_times(source)?;
+        let have = row.times();
+        if have != want {
+            bail!(
+                "{}: the row of {} was made with {have}, and this table asks {want}: give the options it was made with, or remove the row (and the folder's checkpoints) or use another --out",
+                file.display(),
+                row.scene
+            );
+        }
+        Ok(())
+    }
+}
+
+/// The scenes once each: a scene file given twice (or two files of one
+/// scene text) runs once; two different scenes of one name are refused,
+/// since a table keeps one row and one checkpoint per name.
+pub fn unique_scenes(sources: Vec<SceneSource>) -> Result<Vec<SceneSource>> {
+    let mut kept: Vec<SceneSource> = Vec::with_capacity(sources.len());
+    for s in sources {
+        match kept
+            .iter()
+            .find(|k| k.scene.scene.name == s.scene.scene.name)
+        {
+            Some(k) if k.text == s.text => {
+                eprintln!(
+                    "coupler table: {} is given twice; it runs once",
+                    s.display_name()
+                );
+            }
+            Some(k) => bail!(
+                "{} and {} are two scenes named {:?}: a table keeps one row per scene name; rename one (scene.name)",
+                k.display_name(),
+                s.display_name(),
+                s.scene.scene.name
+            ),
+            None => kept.push(s),
+        }
+    }
+    Ok(kept)
 }
 
 /// One scene's row.
@@ -160,6 +269,15 @@ pub(super) fn header() -> String {
 }
 
 impl Row {
+    /// What the row was made with (see [`RowTimes`]).
+    pub fn times(&self) -> RowTimes {
+        RowTimes {
+            statistics_from_s: self.statistics_from_s,
+            end_s: self.end_s,
+            windows: self.windows,
+        }
+    }
+
     /// Collisions per particle per flow step `dt_s` over the statistics.
     pub fn collisions_per_particle_step(&self, dt_s: f64) -> f64 {
         let steps = (self.end_s - self.statistics_from_s) / dt_s;
@@ -291,21 +409,7 @@ pub fn criterion_of(name: &str) -> String {
 
 /// Runs one scene and fits its η.
 pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
-    let mut scene = source.scene.clone();
-    let t = &mut scene.time;
-    if let Some(v) = args.statistics_from_s {
-        t.statistics_from_s = v;
-    }
-    if let Some(v) = args.end_s {
-        t.end_s = v;
-    }
-    if let Some(v) = args.window_s {
-        t.window_s = v;
-    }
-    t.aggregation_from_s = t.end_s;
-    scene
-        .validate()
-        .map_err(|e| anyhow::anyhow!("{} with the table's times: {e}", source.display_name()))?;
+    let scene = args.times().apply(source)?;
     if scene.windows() < coupler::estimators::batch_means::MIN_WINDOWS as u32 {
         bail!(
             "{}: {} statistics windows; the batch-means interval needs at least {}: shorten the window or run longer",
@@ -463,6 +567,7 @@ pub fn table(args: TableArgs) -> Result<()> {
         .iter()
         .map(|p| SceneSource::load(Some(p)).map_err(anyhow::Error::from))
         .collect::<Result<_>>()?;
+    let sources = unique_scenes(sources)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     if args.rows_only {
@@ -474,6 +579,12 @@ pub fn table(args: TableArgs) -> Result<()> {
     } else {
         Vec::new()
     };
+    // a kept row must be what this table would make of its scene
+    for r in &rows {
+        if let Some(s) = sources.iter().find(|s| s.scene.scene.name == r.scene) {
+            args.times().check(r, s, &csv)?;
+        }
+    }
     let done: BTreeSet<String> = rows.iter().map(|r| r.scene.clone()).collect();
     write_table(&csv, &rows)?;
     let todo: Vec<&SceneSource> = sources
