@@ -668,24 +668,32 @@ fn the_set_up_screen_says_what_its_rows_give() {
             "equal volume below equal number at N0 = {n0}"
         );
     }
-    // the new rows' line in the table
-    let base = ls("pseudo3d-n5000-i10-equal-number");
-    for (suffix, label) in [
-        ("table-contact", "particle walls, table contact"),
-        ("elastic-walls", "elastic walls, text contact"),
-    ] {
-        let r = rows
+    // every new row (those with the kinetic columns) has its line in the
+    // table, beside its corner's base row and the study's value
+    let mut new_rows = 0;
+    for r in rows.iter().filter(|r| !r["verdict"].is_empty()) {
+        let scene = &r["scene"];
+        let (corner, suffix) = ["equal-number", "equal-volume"]
             .iter()
-            .find(|r| r["scene"] == format!("pseudo3d-n5000-i10-equal-number-{suffix}"))
-            .unwrap();
+            .find_map(|c| scene.split_once(&format!("-{c}-")).map(|(_, s)| (*c, s)))
+            .unwrap_or_else(|| panic!("{scene}: not a screen variant"));
+        let label = match suffix {
+            "table-contact" => "particle walls, table contact",
+            "elastic-walls" => "elastic walls, text contact",
+            "elastic-walls-table-contact" => "elastic walls, table contact",
+            other => panic!("{scene}: unknown variant {other}"),
+        };
+        let n0 = &r["n0"];
+        let base = ls(&format!("pseudo3d-n{n0}-i10-{corner}"));
         let eta = num(r, "eta_ls_per_s");
         let line = format!(
-            "| {label} | {eta:.2} ({:.3}) | {:.2} [{:.2}, {:.2}] | {:.2} | {} % | {:.2e} | {:.3} | {:.1} % | {:.2} | {} |",
+            "| {n0}, {} | {label} | {eta:.2} ({:.3}) | {:.2} [{:.2}, {:.2}] | {:.2} | {} % | {:.2e} | {:.3} | {:.1} % | {:.2} | {} |",
+            corner.trim_start_matches("equal-"),
             num(r, "eta_ls_rel_err"),
             num(r, "eta_ml_per_s"),
             num(r, "eta_ml_lo"),
             num(r, "eta_ml_hi"),
-            eta / study["5000-10-equal-number"],
+            eta / study[&format!("{n0}-10-{corner}")],
             format!("{:.1}", 100.0 * (eta / base - 1.0)).replace('-', "−"),
             num(r, "granular_temperature_m2_s2"),
             num(r, "solids_fraction"),
@@ -694,5 +702,18 @@ fn the_set_up_screen_says_what_its_rows_give() {
             r["verdict"]
         );
         assert!(text.contains(&line), "{line}");
+        new_rows += 1;
+    }
+    assert!(new_rows >= 6, "{new_rows} new rows");
+    // the criterion order at N0 = 5000 with either contact set (prose: its
+    // line breaks read as spaces)
+    let prose = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    for (contact, suffix) in [("table", "-table-contact"), ("text", "")] {
+        let said = format!(
+            "{:.2} against {:.2} with the {contact}'s",
+            ls(&format!("pseudo3d-n5000-i10-equal-volume{suffix}")),
+            ls(&format!("pseudo3d-n5000-i10-equal-number{suffix}"))
+        );
+        assert!(prose.contains(&said), "{said}");
     }
 }
