@@ -27,11 +27,12 @@ fn committed_scenes_match_the_generator_and_parse() {
     }
 }
 
-/// The study's 3D bed is its §5.4 bed (10 × 5 × 60 cm) with the diameter
-/// its 3D table's solids volumes fit: N0 = 15000 in 5 classes of equal
-/// number hold 3.68e-4 m³ of glass (Σ i N_i V0, V0 = π d0³/6, d0 = 2.5 mm);
-/// every criterion and class count is there, and the appendix bed is a
-/// variant of its own.
+/// The study's 3D bed is its §5.4 bed as its text gives it (10 × 5 × 60
+/// cm, d0 = 1 mm); the diameter its 3D table's solids volumes fit is the
+/// variant `-d2.5mm` (N0 = 15000 in 5 classes of equal number hold 3.68e-4
+/// m³ of glass: Σ i N_i V0, V0 = π d0³/6, d0 = 2.5 mm); every criterion and
+/// class count is there in both, differing in d0 alone; the appendix bed
+/// is a variant of its own.
 #[test]
 fn the_3d_bed_is_the_studys_section_5_4_bed() {
     let files: std::collections::BTreeMap<String, String> = scene_files().into_iter().collect();
@@ -41,17 +42,20 @@ fn the_3d_bed_is_the_studys_section_5_4_bed() {
             .unwrap_or_else(|| panic!("{name}.toml is not generated"));
         Scene::from_toml(name, text).unwrap()
     };
-    let s = scene("bed3d-n15000-i5-equal-number");
-    let bed = s.bed.as_ref().unwrap();
-    assert_eq!((bed.width_m, bed.depth_m, bed.height_m), (0.10, 0.05, 0.60));
-    let solids: f64 = s
-        .particles
-        .initial_counts
-        .iter()
-        .enumerate()
-        .map(|(k, &n)| n as f64 * (k + 1) as f64 * s.v0_m3())
-        .sum();
-    assert!((solids / 3.68e-4 - 1.0).abs() < 1e-3, "{solids:e} m³");
+    let solids = |s: &Scene| -> f64 {
+        s.particles
+            .initial_counts
+            .iter()
+            .enumerate()
+            .map(|(k, &n)| n as f64 * (k + 1) as f64 * s.v0_m3())
+            .sum()
+    };
+    let variant = scene("bed3d-n15000-i5-equal-number-d2.5mm");
+    assert!(
+        (solids(&variant) / 3.68e-4 - 1.0).abs() < 1e-3,
+        "{:e} m³",
+        solids(&variant)
+    );
     for criterion in [
         "equal-number",
         "equal-length",
@@ -59,13 +63,70 @@ fn the_3d_bed_is_the_studys_section_5_4_bed() {
         "equal-volume",
     ] {
         for classes in [5, 10, 15] {
-            let s = scene(&format!("bed3d-n15000-i{classes}-{criterion}"));
-            assert_eq!(s.particles.initial_counts.iter().sum::<u64>(), 15000);
-            assert_eq!(s.particles.smallest_diameter_m, 2.5e-3);
+            let name = format!("bed3d-n15000-i{classes}-{criterion}");
+            let (s, v) = (scene(&name), scene(&format!("{name}-d2.5mm")));
+            for (s, d0) in [(&s, 1.0e-3), (&v, 2.5e-3)] {
+                let bed = s.bed.as_ref().unwrap();
+                assert_eq!((bed.width_m, bed.depth_m, bed.height_m), (0.10, 0.05, 0.60));
+                assert_eq!(s.particles.initial_counts.iter().sum::<u64>(), 15000);
+                assert_eq!(s.particles.smallest_diameter_m, d0, "{name}");
+            }
+            // the same start and bed but the diameter
+            assert_eq!(s.particles.initial_counts, v.particles.initial_counts);
+            assert_eq!(s.bed, v.bed);
+            assert_eq!(s.contact, v.contact);
         }
     }
     let a = scene("bed3d-appendix-n15000-i10-equal-number");
     let bed = a.bed.as_ref().unwrap();
     assert_eq!((bed.width_m, bed.depth_m, bed.height_m), (0.10, 0.10, 0.30));
     assert_eq!(a.particles.smallest_diameter_m, 1.8e-3);
+}
+
+/// The diameter series is one start with the smallest diameter raised
+/// (the study's §5.3), its solids volumes 1.147e-5 m³ × (d0 / 1 mm)³ as
+/// the study prints them (to half a unit in the printed value's fourth
+/// digit, 4.4e-4 of it); the 1 mm row is the catalogue's.
+#[test]
+fn the_diameter_series_raises_the_diameter_of_one_start() {
+    let files: std::collections::BTreeMap<String, String> = scene_files().into_iter().collect();
+    let scene = |name: &str| {
+        let text = files
+            .get(&format!("{name}.toml"))
+            .unwrap_or_else(|| panic!("{name}.toml is not generated"));
+        Scene::from_toml(name, text).unwrap()
+    };
+    let base = scene("pseudo3d-n10000-i5-equal-volume");
+    for (tag, d0_mm) in [
+        ("", 1.0),
+        ("-d1.2mm", 1.2),
+        ("-d1.4mm", 1.4),
+        ("-d1.6mm", 1.6),
+        ("-d1.8mm", 1.8),
+        ("-d2.0mm", 2.0),
+    ] {
+        let s = scene(&format!("pseudo3d-n10000-i5-equal-volume{tag}"));
+        assert_eq!(
+            s.particles.initial_counts, base.particles.initial_counts,
+            "{tag}"
+        );
+        assert_eq!(s.bed, base.bed, "{tag}");
+        assert!(
+            (s.particles.smallest_diameter_m - d0_mm * 1e-3).abs() < 1e-15,
+            "{tag}: {}",
+            s.particles.smallest_diameter_m
+        );
+        let solids: f64 = s
+            .particles
+            .initial_counts
+            .iter()
+            .enumerate()
+            .map(|(k, &n)| n as f64 * (k + 1) as f64 * s.v0_m3())
+            .sum();
+        let printed = 1.147e-5 * d0_mm * d0_mm * d0_mm;
+        assert!(
+            (solids / printed - 1.0).abs() < 0.0005 / 1.147,
+            "{tag}: {solids:e} against {printed:e}"
+        );
+    }
 }
