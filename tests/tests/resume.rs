@@ -8,9 +8,11 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use common::{bin, live, run_ok, scratch};
+use common::{
+    begun_after, bin, boundaries, kill_points, live, next, run_ok, scratch, seed, wait_for,
+};
 use schemas::checkpoint;
 use schemas::reader::Recording;
 
@@ -26,40 +28,6 @@ fn with_checkpoints(src: &Path, every: f64, dir: &Path) -> PathBuf {
     let path = dir.join("scene.toml");
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// Boundaries in `run/checkpoints`: (complete ones, ones with a
-/// temporary file), by windows done.
-fn boundaries(run: &Path) -> (Vec<u32>, Vec<u32>) {
-    let (mut done, mut writing) = (Vec::new(), Vec::new());
-    let Ok(entries) = std::fs::read_dir(run.join("checkpoints")) else {
-        return (done, writing);
-    };
-    for e in entries.filter_map(|e| e.ok()) {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let Some(w) = name.strip_prefix('w').and_then(|d| d.parse().ok()) else {
-            continue;
-        };
-        let files: Vec<String> = std::fs::read_dir(e.path())
-            .map(|r| {
-                r.filter_map(|f| f.ok())
-                    .map(|f| f.file_name().to_string_lossy().into_owned())
-                    .collect()
-            })
-            .unwrap_or_default();
-        if ["micro.ckpt", "macro.ckpt", "coupler.ckpt"]
-            .iter()
-            .all(|f| files.iter().any(|g| g == f))
-        {
-            done.push(w);
-        }
-        if files.iter().any(|f| f.ends_with(".tmp")) {
-            writing.push(w);
-        }
-    }
-    done.sort();
-    writing.sort();
-    (done, writing)
 }
 
 /// The boundary a resumed recording says it went on from (`w000012`).
@@ -84,20 +52,6 @@ fn kill_after_boundary(child: &mut Child, run: &Path, at: u32, what: &str) {
     kill_group(child);
 }
 
-/// Whether a boundary after `windows` has a folder in `run/checkpoints`
-/// (some process has begun to write it).
-fn begun_after(run: &Path, windows: u32) -> bool {
-    std::fs::read_dir(run.join(checkpoint::DIR_NAME)).is_ok_and(|entries| {
-        entries.filter_map(|e| e.ok()).any(|e| {
-            e.file_name()
-                .to_str()
-                .and_then(|n| n.strip_prefix('w'))
-                .and_then(|d| d.parse::<u32>().ok())
-                .is_some_and(|w| w > windows)
-        })
-    })
-}
-
 fn spawn_in_group(mut cmd: Command) -> Child {
     use std::os::unix::process::CommandExt;
     cmd.process_group(0).spawn().unwrap()
@@ -112,70 +66,6 @@ fn kill_group(child: &mut Child) {
     let _ = child.wait();
     // the peers are not our children: give them a moment to be gone
     std::thread::sleep(Duration::from_millis(200));
-}
-
-/// Polls `what` every 2 ms for up to 120 s.
-fn wait_for(what: &str, mut ok: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !ok() {
-        assert!(start.elapsed() < Duration::from_secs(120), "{what}: never");
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-/// The seed of a test's kill moments: `FBAGG_TEST_SEED` replays one,
-/// else one from the clock. Printed, so that a failure names it.
-fn seed(what: &str) -> u64 {
-    let s = std::env::var("FBAGG_TEST_SEED")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(schemas::wall_clock_ns);
-    eprintln!("{what}: seed {s} (FBAGG_TEST_SEED={s} replays its kill moments)");
-    s
-}
-
-/// splitmix64: the next pseudo-random number of `state`.
-fn next(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// Where in the run's own progress a kill falls: once the boundary after
-/// `windows` windows is complete, either at once or once the next boundary
-/// has begun to be written (a process inside its checkpoint, or past it).
-#[derive(Debug, Clone, Copy)]
-struct KillPoint {
-    windows: u32,
-    inside_next: bool,
-}
-
-/// `kills` kill points, in order, among the boundaries before `last` (the
-/// whole run's last boundary), each at least two boundaries before it, so
-/// that the run cannot end before its kill.
-fn kill_points(seed: u64, kills: usize, first: u32, last: u32, step: u32) -> Vec<KillPoint> {
-    let mut state = seed;
-    let mut points = Vec::new();
-    let mut lo = first;
-    for k in 0..kills {
-        // leave room for the kills after this one
-        let left = (kills - 1 - k) as u32;
-        let hi = last.saturating_sub(step * (left + 2));
-        assert!(
-            hi >= lo,
-            "{kills} kills do not fit between boundaries {first} and {last}"
-        );
-        let n = (hi - lo) / step + 1;
-        let windows = lo + step * (next(&mut state) % u64::from(n)) as u32;
-        points.push(KillPoint {
-            windows,
-            inside_next: next(&mut state) % 2 == 1,
-        });
-        lo = windows + step;
-    }
-    points
 }
 
 fn resume(run: &Path, run_id: &str, extra: &[&str]) -> Command {

@@ -211,3 +211,120 @@ pub fn alone() -> std::sync::MutexGuard<'static, ()> {
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
+
+// ---- moments from a run's own progress (its checkpoint boundaries) ----
+
+/// Boundaries in `run/checkpoints`: (complete ones, ones with a
+/// temporary file), by windows done.
+pub fn boundaries(run: &Path) -> (Vec<u32>, Vec<u32>) {
+    let (mut done, mut writing) = (Vec::new(), Vec::new());
+    let Ok(entries) = std::fs::read_dir(run.join("checkpoints")) else {
+        return (done, writing);
+    };
+    for e in entries.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(w) = name.strip_prefix('w').and_then(|d| d.parse().ok()) else {
+            continue;
+        };
+        let files: Vec<String> = std::fs::read_dir(e.path())
+            .map(|r| {
+                r.filter_map(|f| f.ok())
+                    .map(|f| f.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        if ["micro.ckpt", "macro.ckpt", "coupler.ckpt"]
+            .iter()
+            .all(|f| files.iter().any(|g| g == f))
+        {
+            done.push(w);
+        }
+        if files.iter().any(|f| f.ends_with(".tmp")) {
+            writing.push(w);
+        }
+    }
+    done.sort();
+    writing.sort();
+    (done, writing)
+}
+
+/// Whether a boundary after `windows` has a folder in `run/checkpoints`
+/// (some process has begun to write it).
+pub fn begun_after(run: &Path, windows: u32) -> bool {
+    std::fs::read_dir(run.join(schemas::checkpoint::DIR_NAME)).is_ok_and(|entries| {
+        entries.filter_map(|e| e.ok()).any(|e| {
+            e.file_name()
+                .to_str()
+                .and_then(|n| n.strip_prefix('w'))
+                .and_then(|d| d.parse::<u32>().ok())
+                .is_some_and(|w| w > windows)
+        })
+    })
+}
+
+/// Polls `what` every 2 ms for up to 120 s.
+pub fn wait_for(what: &str, mut ok: impl FnMut() -> bool) {
+    let start = std::time::Instant::now();
+    while !ok() {
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(120),
+            "{what}: never"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
+/// The seed of a test's kill moments: `FBAGG_TEST_SEED` replays one,
+/// else one from the clock. Printed, so that a failure names it.
+pub fn seed(what: &str) -> u64 {
+    let s = std::env::var("FBAGG_TEST_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(schemas::wall_clock_ns);
+    eprintln!("{what}: seed {s} (FBAGG_TEST_SEED={s} replays its kill moments)");
+    s
+}
+
+/// splitmix64: the next pseudo-random number of `state`.
+pub fn next(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Where in the run's own progress a kill falls: once the boundary after
+/// `windows` windows is complete, either at once or once the next boundary
+/// has begun to be written (a process inside its checkpoint, or past it).
+#[derive(Debug, Clone, Copy)]
+pub struct KillPoint {
+    pub windows: u32,
+    pub inside_next: bool,
+}
+
+/// `kills` kill points, in order, among the boundaries before `last` (the
+/// whole run's last boundary), each at least two boundaries before it, so
+/// that the run cannot end before its kill.
+pub fn kill_points(seed: u64, kills: usize, first: u32, last: u32, step: u32) -> Vec<KillPoint> {
+    let mut state = seed;
+    let mut points = Vec::new();
+    let mut lo = first;
+    for k in 0..kills {
+        // leave room for the kills after this one
+        let left = (kills - 1 - k) as u32;
+        let hi = last.saturating_sub(step * (left + 2));
+        assert!(
+            hi >= lo,
+            "{kills} kills do not fit between boundaries {first} and {last}"
+        );
+        let n = (hi - lo) / step + 1;
+        let windows = lo + step * (next(&mut state) % u64::from(n)) as u32;
+        points.push(KillPoint {
+            windows,
+            inside_next: next(&mut state) % 2 == 1,
+        });
+        lo = windows + step;
+    }
+    points
+}
