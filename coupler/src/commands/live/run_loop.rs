@@ -513,13 +513,19 @@ impl<'a> Coupling<'a> {
         Ok(())
     }
 
-    /// A child that exited unsuccessfully.
+    /// A child that exited unsuccessfully. One that had said it finished
+    /// and whose last messages never arrived (a stopped or frozen coupler:
+    /// it gave up waiting for their acknowledgement) fails the run through
+    /// [`Self::notice_missing_messages`] instead, which names them.
     fn notice_crashed_peer(&mut self) -> Result<()> {
         let mut lost = None;
         for p in self.peers.iter_mut() {
             if let Ok(Some(status)) = p.child.try_wait()
                 && !status.success()
             {
+                if missing_from_exited(&self.state, &[p.process], self.rec).is_some() {
+                    continue;
+                }
                 lost = Some(format!("({status})"));
                 self.lost_peer = Some(p.process);
                 break;
