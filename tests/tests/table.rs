@@ -217,8 +217,10 @@ fn a_table_with_no_row_to_draw_finishes_and_says_so() {
     let dir = scratch("table-nothing-to-draw");
     std::fs::create_dir_all(&dir).unwrap();
     let header = "scene,n0,classes,criterion,solids_volume_m3,statistics_from_s,end_s,windows,collisions,eta_ml_per_s,eta_ml_lo,eta_ml_hi,eta_batch_lo,eta_batch_hi,eta_ls_per_s,eta_ls_rel_err,mean_bed_height_m,wall_s";
-    // 0.1 s at 1e-4 s: 1000 steps of 1500 particles; 6.6e7 collisions → 44
-    let row = "pseudo3d-mini,1500,3,pseudo3d-mini,1.5e-6,0.1,0.2,4,66000000,40000,39990,40010,39000,41000,39500,0.1,0.01,60.0";
+    // the scene's own times (statistics 0.2–0.6 s, 4 windows: a kept row
+    // must be what the table would make): 0.4 s at 1e-4 s, 4000 steps of
+    // 1500 particles; 2.64e8 collisions → 44
+    let row = "pseudo3d-mini,1500,3,pseudo3d-mini,1.5e-6,0.2,0.6,4,264000000,40000,39990,40010,39000,41000,39500,0.1,0.01,60.0";
     std::fs::write(dir.join("eta-table.csv"), format!("{header}\n{row}\n")).unwrap();
     let mut child = Command::new(bin("coupler"))
         .arg("table")
