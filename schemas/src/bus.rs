@@ -122,7 +122,7 @@ pub fn claim_run_id(process: Process, run_id: &str) -> Result<RunClaim, BusError
         path: path.display().to_string(),
         source,
     };
-    std::fs::create_dir_all(&dir).map_err(claim_err)?;
+    std::fs::create_dir_all(dir).map_err(claim_err)?;
     match crate::lock_exclusive(&path) {
         Ok(file) => Ok(RunClaim { _file: file }),
         Err(crate::LockError::Held(pid)) => Err(BusError::RunIdInUse {

@@ -43,9 +43,10 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
     let mut state = seed;
     let (mut times, mut counted) = (Vec::new(), 0);
     for rep in 0..20 {
-        let pick = common::next(&mut state);
+        // 0: at the start, 1: after boundary k, 2: inside boundary k + 1
+        let kind = common::next(&mut state) % 3;
         let k = 1 + (common::next(&mut state) % 60) as u32;
-        let moment = match pick % 3 {
+        let moment = match kind {
             0 => "at the start".to_owned(),
             1 => format!("after boundary {k}"),
             _ => format!("inside boundary {}", k + 1),
@@ -56,13 +57,14 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
             .process_group(0)
             .spawn()
             .unwrap();
-        common::wait_for(&format!("rep {rep}: {moment} (seed {seed})"), || {
-            match pick % 3 {
+        common::wait_for(
+            &format!("rep {rep}: {moment} (seed {seed})"),
+            || match kind {
                 0 => out.join("run.mcap").exists(),
                 1 => common::boundaries(&out).0.contains(&k),
                 _ => common::begun_after(&out, k),
-            }
-        });
+            },
+        );
         assert!(
             child.try_wait().unwrap().is_none(),
             "rep {rep} ({moment}, seed {seed}): the run ended before the signal"
@@ -126,7 +128,7 @@ fn ctrl_c_at_any_time_leaves_a_finished_recording_and_nothing_else() {
             }
         }
         // past the start, both peers have published and their counts hold
-        if pick % 3 != 0 {
+        if kind != 0 {
             assert_eq!(
                 counted - counted_before,
                 2,
