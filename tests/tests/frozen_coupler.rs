@@ -98,14 +98,39 @@ fn a_frozen_coupler_finishes_saying_what_never_arrived() {
         "micro-dpm did not say its end went unacknowledged:\n{err}"
     );
     // the micro side's samples that the frozen recorder never mapped are
-    // gone with it: the coupler names them; when none were lost, it names
-    // the micro side's failed exit
-    assert!(
-        (err.contains("never arrived") && err.contains("/micro/stats"))
-            || err.contains("coupler: the run failed: micro-dpm"),
-        "the coupler did not say what happened:\n{err}"
-    );
-    // the recording is finished, with what did arrive
-    Recording::open(&out.join("run.mcap")).unwrap();
+    // gone with it: the coupler names them, topic by topic; only when none
+    // were lost does it name the micro side's failed exit alone
+    let rec = Recording::open(&out.join("run.mcap")).unwrap();
+    if err.contains("never arrived") {
+        assert!(
+            err.contains("coupler: the run failed: micro-dpm exited, but")
+                && err.contains("on /micro/stats"),
+            "the lost messages are not named topic by topic:\n{err}"
+        );
+    } else {
+        assert!(
+            err.contains("coupler: the run failed: micro-dpm"),
+            "the coupler did not say what happened:\n{err}"
+        );
+        // then nothing was lost: the recording holds all micro-dpm says
+        // it published
+        let lives: Vec<schemas::messages::Lifecycle> =
+            rec.payloads(schemas::topics::MICRO_LIFECYCLE).unwrap();
+        let last = lives.last().expect("micro-dpm's lifecycle");
+        for p in last
+            .published
+            .iter()
+            .filter(|p| !p.topic.ends_with("/lifecycle"))
+        {
+            let recorded = rec.entries.iter().filter(|e| e.topic == p.topic).count() as u64;
+            assert_eq!(
+                recorded,
+                p.count,
+                "{} lost on {} and not named:\n{err}",
+                p.count - recorded.min(p.count),
+                p.topic
+            );
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -39,20 +39,6 @@ fn processes(run_id: &str) -> Vec<(u32, String)> {
     found
 }
 
-/// CPU time (user + system) process `pid` has used so far, s (0 if gone).
-fn cpu_s(pid: u32) -> f64 {
-    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-        return 0.0;
-    };
-    // the fields after the command name (which may hold spaces) in parentheses
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11).and_then(|v| v.parse().ok()).unwrap_or(0.0)
-        + f.get(12).and_then(|v| v.parse().ok()).unwrap_or(0.0);
-    // SAFETY: sysconf(3) has no preconditions.
-    ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
-}
-
 #[test]
 fn a_killed_peer_is_noticed_named_and_recorded() {
     let dir = scratch("peer-death");
@@ -159,66 +145,5 @@ fn a_killed_peer_is_noticed_named_and_recorded() {
             assert!(lives.iter().any(|l| l.event == LifecycleEvent::Failed));
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// A coupler stopped (SIGSTOP) while the micro side finishes: micro-dpm
-/// gives up waiting for the acknowledgement of its last messages and
-/// exits; once the coupler goes on (SIGCONT) it fails the run naming what
-/// never arrived, topic by topic, not only micro-dpm's exit status. The
-/// freeze lasts until micro-dpm has exited, whatever the machine's speed.
-#[test]
-fn a_frozen_coupler_names_what_never_arrived() {
-    let dir = scratch("frozen-coupler");
-    let out = dir.join("run");
-    let run_id = format!("frozen-{}", std::process::id());
-    // the mini bed over 1.2 s: ~10 s of micro-dpm's CPU
-    let scene = dir.join("mini.toml");
-    let text = std::fs::read_to_string(repo().join("scenes/pseudo3d-mini.toml")).unwrap();
-    assert!(text.contains("end_s = 0.6"));
-    std::fs::write(&scene, text.replace("end_s = 0.6", "end_s = 1.2")).unwrap();
-    let mut coupler = common::live_command(&scene, &out, &run_id)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // the moment from micro-dpm's own progress: once it has spent 1 s of
-    // CPU on the bed, the run is under way (the start-up handshake is
-    // done) and far from its end
-    common::wait_for("micro-dpm under way", || {
-        processes(&run_id)
-            .iter()
-            .find(|(_, n)| n == "micro-dpm")
-            .is_some_and(|&(pid, _)| cpu_s(pid) >= 1.0)
-    });
-    // SAFETY: kill(2) on the coupler this test started.
-    unsafe {
-        libc::kill(coupler.id() as libc::pid_t, libc::SIGSTOP);
-    }
-    common::wait_for("micro-dpm giving up on the stopped coupler", || {
-        !processes(&run_id).iter().any(|(_, n)| n == "micro-dpm")
-    });
-    // SAFETY: as above.
-    unsafe {
-        libc::kill(coupler.id() as libc::pid_t, libc::SIGCONT);
-    }
-    let status = coupler.wait().unwrap();
-    let mut err = String::new();
-    coupler
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
-    assert!(!status.success(), "{status}\n{err}");
-    assert!(
-        err.contains("micro-dpm: the coupler did not acknowledge"),
-        "micro-dpm did not say why it stopped:\n{err}"
-    );
-    assert!(
-        err.contains("coupler: the run failed: micro-dpm exited, but")
-            && err.contains("on /micro/stats")
-            && err.contains("never arrived"),
-        "the lost messages are not named:\n{err}"
-    );
     let _ = std::fs::remove_dir_all(&dir);
 }
