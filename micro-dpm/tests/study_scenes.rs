@@ -27,6 +27,19 @@ fn committed_scenes_match_the_generator_and_parse() {
     }
 }
 
+/// The generated scene files, by file name.
+fn generated() -> std::collections::BTreeMap<String, String> {
+    scene_files().into_iter().collect()
+}
+
+/// The generated scene `name`, parsed.
+fn scene_of(files: &std::collections::BTreeMap<String, String>, name: &str) -> Scene {
+    let text = files
+        .get(&format!("{name}.toml"))
+        .unwrap_or_else(|| panic!("{name}.toml is not generated"));
+    Scene::from_toml(name, text).unwrap()
+}
+
 /// The study's 3D bed is its §5.4 bed as its text gives it (10 × 5 × 60
 /// cm, d0 = 1 mm); the diameter its 3D table's solids volumes fit is the
 /// variant `-d2.5mm` (N0 = 15000 in 5 classes of equal number hold 3.68e-4
@@ -35,13 +48,8 @@ fn committed_scenes_match_the_generator_and_parse() {
 /// is a variant of its own.
 #[test]
 fn the_3d_bed_is_the_studys_section_5_4_bed() {
-    let files: std::collections::BTreeMap<String, String> = scene_files().into_iter().collect();
-    let scene = |name: &str| {
-        let text = files
-            .get(&format!("{name}.toml"))
-            .unwrap_or_else(|| panic!("{name}.toml is not generated"));
-        Scene::from_toml(name, text).unwrap()
-    };
+    let files = generated();
+    let scene = |name: &str| scene_of(&files, name);
     let solids = |s: &Scene| -> f64 {
         s.particles
             .initial_counts
@@ -89,13 +97,8 @@ fn the_3d_bed_is_the_studys_section_5_4_bed() {
 /// digit, 4.4e-4 of it); the 1 mm row is the catalogue's.
 #[test]
 fn the_diameter_series_raises_the_diameter_of_one_start() {
-    let files: std::collections::BTreeMap<String, String> = scene_files().into_iter().collect();
-    let scene = |name: &str| {
-        let text = files
-            .get(&format!("{name}.toml"))
-            .unwrap_or_else(|| panic!("{name}.toml is not generated"));
-        Scene::from_toml(name, text).unwrap()
-    };
+    let files = generated();
+    let scene = |name: &str| scene_of(&files, name);
     let base = scene("pseudo3d-n10000-i5-equal-volume");
     for (tag, d0_mm) in [
         ("", 1.0),
