@@ -77,6 +77,22 @@ pub fn read_input_file(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
 /// ", with N MB free on the disk holding PATH" for a write error's message
 /// (a full disk says only "No space left on device"), or nothing when the
 /// disk cannot be asked.
+/// An error and its causes, joined by ": " (mcap's and zstd's errors hide
+/// the one that matters, "No space left on device", in their sources).
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let c_text = c.to_string();
+        if !text.contains(&c_text) {
+            text.push_str(": ");
+            text.push_str(&c_text);
+        }
+        cause = c.source();
+    }
+    text
+}
+
 pub fn disk_space_note(path: &std::path::Path) -> String {
     let dir = path
         .parent()

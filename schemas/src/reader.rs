@@ -472,9 +472,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         path: input.to_owned(),
         detail: e.to_string(),
     };
-    let io = |p: &Path, e: &dyn std::fmt::Display| ReadError::Write {
+    let io = |p: &Path, e: &dyn std::error::Error| ReadError::Write {
         path: p.to_owned(),
-        detail: format!("{e}{}", crate::disk_space_note(p)),
+        detail: format!("{}{}", crate::error_chain(e), crate::disk_space_note(p)),
     };
     let (salvaged, skipped) = salvage(&bytes).map_err(|e| format(&e))?;
     let good = &salvaged[..];

@@ -182,14 +182,7 @@ impl McapFile {
     /// [`McapFile::io`] for an error with causes: mcap's I/O error hides
     /// the one that matters ("No space left on device") in its source.
     fn io_chain(&self, e: &dyn std::error::Error) -> RecordError {
-        let mut text = e.to_string();
-        let mut cause = e.source();
-        while let Some(c) = cause {
-            text.push_str(": ");
-            text.push_str(&c.to_string());
-            cause = c.source();
-        }
-        self.io(text)
+        self.io(crate::error_chain(e))
     }
 
     fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, RecordError> {

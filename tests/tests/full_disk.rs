@@ -39,3 +39,81 @@ fn a_full_disk_is_named_with_its_free_space() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A resume on a full disk (a 3 MiB tmpfs filled after the run was
+/// killed at its third checkpoint boundary) says the disk is the cause,
+/// with the space left, not that no checkpoint matches; with room made,
+/// the same resume goes on and ends the run, gapless.
+#[test]
+fn a_resume_on_a_full_disk_names_the_disk_and_goes_on_once_there_is_room() {
+    use std::os::unix::process::CommandExt;
+    let dir = scratch("full-disk-resume");
+    let small = dir.join("small");
+    std::fs::create_dir_all(&small).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=3m", "tmpfs"])
+        .arg(&small)
+        .status()
+        .unwrap();
+    assert!(
+        mounted.success(),
+        "mount a 3 MiB tmpfs (the tests need root, as in CI)"
+    );
+    let text = std::fs::read_to_string(repo().join("scenes/pseudo3d-mini.toml")).unwrap();
+    assert!(text.contains("end_s = 0.6\n"));
+    let scene = dir.join("mini.toml");
+    std::fs::write(
+        &scene,
+        text.replace("end_s = 0.6\n", "end_s = 0.6\ncheckpoint_every_s = 0.1\n"),
+    )
+    .unwrap();
+    let run = small.join("run");
+    let run_id = format!("full-resume-{}", std::process::id());
+    let mut child = live_command(&scene, &run, &run_id)
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    common::wait_for("the third boundary", || {
+        common::boundaries(&run).0.contains(&3)
+    });
+    // SAFETY: kill(2) on the process group this test made.
+    unsafe {
+        libc::kill(-(child.id() as libc::pid_t), libc::SIGKILL);
+    }
+    let _ = child.wait();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // fill the disk
+    {
+        use std::io::Write;
+        let mut f = std::fs::File::create(small.join("fill")).unwrap();
+        let block = vec![0u8; 64 * 1024];
+        while f.write_all(&block).and_then(|()| f.flush()).is_ok() {}
+    }
+    let resume = || {
+        Command::new(common::bin("coupler"))
+            .args(["live", "--resume"])
+            .arg(&run)
+            .arg("--quiet")
+            .output()
+            .unwrap()
+    };
+    let full = resume();
+    let err = String::from_utf8_lossy(&full.stderr).into_owned();
+    let fill_removed = std::fs::remove_file(small.join("fill"));
+    let again = resume();
+    let err_again = String::from_utf8_lossy(&again.stderr).into_owned();
+    let rec = schemas::reader::Recording::open(&run);
+    let _ = Command::new("umount").arg(&small).status();
+    fill_removed.unwrap();
+    assert_eq!(full.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("cannot resume")
+            && err.contains("No space left on device")
+            && err.contains("MB free on the disk holding")
+            && !err.contains("no checkpoint"),
+        "{err}"
+    );
+    assert!(again.status.success(), "with room: {err_again}");
+    common::assert_gapless(&rec.unwrap(), "the resumed run");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -95,6 +95,18 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
                     segment,
                 });
             }
+            // a disk that cannot take the cut recording is no checkpoint's
+            // fault: an older one would fail the same way
+            Err(why)
+                if why
+                    .downcast_ref::<schemas::reader::ReadError>()
+                    .is_some_and(|e| matches!(e, schemas::reader::ReadError::Write { .. })) =>
+            {
+                bail!(
+                    "cannot resume {}: {why}; free some space and resume again",
+                    dir.display()
+                )
+            }
             Err(why) => refusals.push(format!("checkpoint {name} not used: {why}")),
         }
     }
@@ -136,7 +148,11 @@ fn read_segment(dir: &Path, path: &Path) -> Result<(Recording, bool)> {
         Ok(r) => Ok((r, false)),
         Err(_) => {
             let salvaged = dir.join(".resume-salvaged.mcap");
-            schemas::reader::recover(path, &salvaged)?;
+            if let Err(e) = schemas::reader::recover(path, &salvaged) {
+                // a partial copy (a full disk) takes no space
+                let _ = std::fs::remove_file(&salvaged);
+                return Err(e.into());
+            }
             let r = Recording::open(&salvaged);
             let _ = std::fs::remove_file(&salvaged);
             Ok((r?, true))
