@@ -43,7 +43,8 @@ fn a_full_disk_is_named_with_its_free_space() {
 /// A resume on a full disk (a 3 MiB tmpfs filled after the run was
 /// killed at its third checkpoint boundary) says the disk is the cause,
 /// with the space left, not that no checkpoint matches; with room made,
-/// the same resume goes on and ends the run, gapless.
+/// the same resume goes on and ends the run, gapless; a report onto the
+/// disk filled again names the figure it was writing and the space left.
 #[test]
 fn a_resume_on_a_full_disk_names_the_disk_and_goes_on_once_there_is_room() {
     use std::os::unix::process::CommandExt;
@@ -103,6 +104,21 @@ fn a_resume_on_a_full_disk_names_the_disk_and_goes_on_once_there_is_room() {
     let again = resume();
     let err_again = String::from_utf8_lossy(&again.stderr).into_owned();
     let rec = schemas::reader::Recording::open(&run);
+    // and a report onto the disk filled again names the file and the space
+    {
+        use std::io::Write;
+        let mut f = std::fs::File::create(small.join("fill")).unwrap();
+        let block = vec![0u8; 64 * 1024];
+        while f.write_all(&block).and_then(|()| f.flush()).is_ok() {}
+    }
+    let report = Command::new(common::bin("coupler"))
+        .arg("report")
+        .arg(&run)
+        .arg("--out")
+        .arg(small.join("report"))
+        .output()
+        .unwrap();
+    let report_err = String::from_utf8_lossy(&report.stderr).into_owned();
     let _ = Command::new("umount").arg(&small).status();
     fill_removed.unwrap();
     assert_eq!(full.status.code(), Some(2), "{err}");
@@ -115,5 +131,13 @@ fn a_resume_on_a_full_disk_names_the_disk_and_goes_on_once_there_is_room() {
     );
     assert!(again.status.success(), "with room: {err_again}");
     common::assert_gapless(&rec.unwrap(), "the resumed run");
+    assert!(!report.status.success(), "{report_err}");
+    assert!(
+        report_err.contains("writing ")
+            && report_err.contains(".svg")
+            && report_err.contains("No space left on device")
+            && report_err.contains("MB free on the disk holding"),
+        "{report_err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

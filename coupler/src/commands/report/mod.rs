@@ -99,7 +99,15 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
     }
     let mut html = page_head(&d, enduring.as_deref());
     for figure in &FIGURES {
-        draw_figure(&d, out, figure)?;
+        // a failure names the file and, for a write, the disk's free space
+        let path = out.join(figure.file);
+        draw_figure(&d, out, figure).with_context(|| {
+            format!(
+                "writing {}{}",
+                path.display(),
+                schemas::disk_space_note(&path)
+            )
+        })?;
         let (file, caption) = (figure.file, figure.caption);
         let _ = write!(
             html,
@@ -107,8 +115,14 @@ pub fn report(recording: &Path, out: &Path, at: &[f64]) -> Result<()> {
         );
     }
     html.push_str("</body></html>\n");
-    std::fs::write(out.join("index.html"), html)
-        .with_context(|| format!("writing {}/index.html", out.display()))?;
+    let index = out.join("index.html");
+    std::fs::write(&index, html).with_context(|| {
+        format!(
+            "writing {}{}",
+            index.display(),
+            schemas::disk_space_note(&index)
+        )
+    })?;
     Ok(())
 }
 
