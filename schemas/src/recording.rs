@@ -268,17 +268,31 @@ enum Command {
 pub struct FileSink {
     tx: Option<mpsc::Sender<Command>>,
     thread: Option<JoinHandle<Result<(), RecordError>>>,
+    /// The writer's first error, as soon as it happens: the next call
+    /// returns it, so a run stops at a full disk instead of going on
+    /// unrecorded.
+    failed: std::sync::Arc<std::sync::Mutex<Option<RecordError>>>,
 }
 
 impl FileSink {
     pub fn create(path: &Path) -> Result<Self, RecordError> {
         let mut file = McapFile::create(path)?;
         let (tx, rx) = mpsc::channel::<Command>();
+        let failed = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let seen = failed.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {
-                // The first error stops writing; it is reported on finish.
+                // The first error stops writing; it is told at once (the
+                // next call returns it) and again on finish.
                 let mut result = Ok(());
+                let note = |r: &Result<(), RecordError>| {
+                    if let Err(e) = r
+                        && let Ok(mut f) = seen.lock()
+                    {
+                        f.get_or_insert_with(|| e.clone());
+                    }
+                };
                 for cmd in rx {
                     match cmd {
                         Command::Finish(reply) => {
@@ -298,6 +312,7 @@ impl FileSink {
                         Command::Metadata(n, e) => result = file.metadata(&n, e),
                         Command::Attachment(n, t, d) => result = file.attachment(&n, &t, d),
                     }
+                    note(&result);
                 }
                 // Sender dropped without finish (a panic upstream): still close the file.
                 result.and_then(|()| file.finish())
@@ -306,10 +321,18 @@ impl FileSink {
         Ok(FileSink {
             tx: Some(tx),
             thread: Some(thread),
+            failed,
         })
     }
 
     fn send(&self, cmd: Command) -> Result<(), RecordError> {
+        // a write after the writer failed is refused with its error (flush
+        // and finish go through: they report it themselves)
+        if !matches!(cmd, Command::Finish(_) | Command::Flush(_))
+            && let Some(e) = self.failed.lock().ok().and_then(|f| f.clone())
+        {
+            return Err(e);
+        }
         self.tx
             .as_ref()
             .ok_or_else(|| RecordError::WriterGone("finished".into()))?

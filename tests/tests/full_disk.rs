@@ -1,6 +1,7 @@
-//! A disk that fills during `coupler live` (a 200 KiB tmpfs; the tests run
+//! A disk that fills during `coupler live` (a 100 KiB tmpfs; the tests run
 //! as root, as CI does): the run stops with exit 2 and a message that
-//! names the file, the cause and the space left, not only "I/O error".
+//! names the file, the cause and the space left, not only "I/O error",
+//! as soon as the write fails (it used to run on, unrecorded, to its end).
 
 use std::process::Command;
 
@@ -13,21 +14,25 @@ fn a_full_disk_is_named_with_its_free_space() {
     let small = dir.join("small");
     std::fs::create_dir_all(&small).unwrap();
     let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=200k", "tmpfs"])
+        .args(["-t", "tmpfs", "-o", "size=100k", "tmpfs"])
         .arg(&small)
         .status()
         .unwrap();
     assert!(
         mounted.success(),
-        "mount a 200 KiB tmpfs (the tests need root, as in CI)"
+        "mount a 100 KiB tmpfs (the tests need root, as in CI)"
     );
-    let out = live_command(
-        &repo().join("scenes/pseudo3d-mini.toml"),
-        &small.join("run"),
-        &format!("full-{}", std::process::id()),
-    )
-    .output()
-    .unwrap();
+    // not --quiet: the end-of-run summary must not come, the run stops at
+    // the failed write instead of going on unrecorded
+    let out = Command::new(common::bin("coupler"))
+        .arg("live")
+        .arg(repo().join("scenes/pseudo3d-mini.toml"))
+        .arg("--out")
+        .arg(small.join("run"))
+        .arg("--run-id")
+        .arg(format!("full-{}", std::process::id()))
+        .output()
+        .unwrap();
     let _ = Command::new("umount").arg(&small).status();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
@@ -36,6 +41,10 @@ fn a_full_disk_is_named_with_its_free_space() {
             && err.contains("No space left on device")
             && err.contains("MB free on the disk holding"),
         "{err}"
+    );
+    assert!(
+        !err.contains("at the end:"),
+        "the run went on after its recording failed:\n{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
