@@ -8,20 +8,33 @@ use std::process::Command;
 mod common;
 use common::{live_command, repo, scratch};
 
-#[test]
-fn a_full_disk_is_named_with_its_free_space() {
-    let dir = scratch("full-disk");
-    let small = dir.join("small");
-    std::fs::create_dir_all(&small).unwrap();
+/// Writes `dir/fill` until the disk holding `dir` is full.
+fn fill(dir: &std::path::Path) {
+    use std::io::Write;
+    let mut f = std::fs::File::create(dir.join("fill")).unwrap();
+    let block = vec![0u8; 64 * 1024];
+    while f.write_all(&block).and_then(|()| f.flush()).is_ok() {}
+}
+
+/// A tmpfs of `size` (e.g. "100k") mounted on `dir`, made first.
+fn mount_tmpfs(dir: &std::path::Path, size: &str) {
+    std::fs::create_dir_all(dir).unwrap();
     let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=100k", "tmpfs"])
-        .arg(&small)
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(dir)
         .status()
         .unwrap();
     assert!(
         mounted.success(),
-        "mount a 100 KiB tmpfs (the tests need root, as in CI)"
+        "mount a {size} tmpfs (the tests need root, as in CI)"
     );
+}
+
+#[test]
+fn a_full_disk_is_named_with_its_free_space() {
+    let dir = scratch("full-disk");
+    let small = dir.join("small");
+    mount_tmpfs(&small, "100k");
     // not --quiet: the end-of-run summary must not come, the run stops at
     // the failed write instead of going on unrecorded
     let out = Command::new(common::bin("coupler"))
@@ -59,16 +72,7 @@ fn a_resume_on_a_full_disk_names_the_disk_and_goes_on_once_there_is_room() {
     use std::os::unix::process::CommandExt;
     let dir = scratch("full-disk-resume");
     let small = dir.join("small");
-    std::fs::create_dir_all(&small).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=3m", "tmpfs"])
-        .arg(&small)
-        .status()
-        .unwrap();
-    assert!(
-        mounted.success(),
-        "mount a 3 MiB tmpfs (the tests need root, as in CI)"
-    );
+    mount_tmpfs(&small, "3m");
     let text = std::fs::read_to_string(repo().join("scenes/pseudo3d-mini.toml")).unwrap();
     assert!(text.contains("end_s = 0.6\n"));
     let scene = dir.join("mini.toml");
@@ -93,12 +97,7 @@ fn a_resume_on_a_full_disk_names_the_disk_and_goes_on_once_there_is_room() {
     let _ = child.wait();
     std::thread::sleep(std::time::Duration::from_millis(300));
     // fill the disk
-    {
-        use std::io::Write;
-        let mut f = std::fs::File::create(small.join("fill")).unwrap();
-        let block = vec![0u8; 64 * 1024];
-        while f.write_all(&block).and_then(|()| f.flush()).is_ok() {}
-    }
+    fill(&small);
     let resume = || {
         Command::new(common::bin("coupler"))
             .args(["live", "--resume"])
@@ -114,12 +113,7 @@ fn a_resume_on_a_full_disk_names_the_disk_and_goes_on_once_there_is_room() {
     let err_again = String::from_utf8_lossy(&again.stderr).into_owned();
     let rec = schemas::reader::Recording::open(&run);
     // and a report onto the disk filled again names the file and the space
-    {
-        use std::io::Write;
-        let mut f = std::fs::File::create(small.join("fill")).unwrap();
-        let block = vec![0u8; 64 * 1024];
-        while f.write_all(&block).and_then(|()| f.flush()).is_ok() {}
-    }
+    fill(&small);
     let report = Command::new(common::bin("coupler"))
         .arg("report")
         .arg(&run)

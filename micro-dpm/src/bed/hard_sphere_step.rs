@@ -677,11 +677,7 @@ impl HardSpheres {
         self.cover_pairs(dt);
         if self.ahead.start.len() != self.len() + 1 {
             // a bed read from a checkpoint: its list's pairs once each
-            self.ahead = NeighbourList {
-                start: self.nbr_start.clone(),
-                nbr: self.nbr.clone(),
-            }
-            .ahead();
+            self.ahead = crate::bed::neighbours::ahead_of(&self.nbr_start, &self.nbr);
         }
         PhaseTimes::lap(&mut self.times.list_build_s, &mut clock);
         let first = self.first_events(dt);

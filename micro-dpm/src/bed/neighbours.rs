@@ -24,23 +24,30 @@ impl NeighbourList {
         NeighbourList { start, nbr }
     }
 
-    /// Each listed pair once: the neighbours j > i of every i, in the
-    /// order they have in this list.
+    /// Each listed pair once (see [`ahead_of`]).
     pub fn ahead(&self) -> Self {
-        let n = self.start.len().saturating_sub(1);
-        let mut start = Vec::with_capacity(n + 1);
-        let mut nbr = Vec::with_capacity(self.nbr.len() / 2 + 1);
-        start.push(0);
-        for i in 0..n {
-            nbr.extend(
-                self.nbr[self.start[i]..self.start[i + 1]]
-                    .iter()
-                    .filter(|&&j| j as usize > i),
-            );
-            start.push(nbr.len());
-        }
-        NeighbourList { start, nbr }
+        ahead_of(&self.start, &self.nbr)
     }
+}
+
+/// Each pair of the CSR list (`start`, `nbr`) once: the neighbours j > i
+/// of every i, in the order they have in the list.
+pub fn ahead_of(start: &[usize], nbr: &[u32]) -> NeighbourList {
+    let n = start.len().saturating_sub(1);
+    let mut out = NeighbourList {
+        start: Vec::with_capacity(n + 1),
+        nbr: Vec::with_capacity(nbr.len() / 2 + 1),
+    };
+    out.start.push(0);
+    for i in 0..n {
+        out.nbr.extend(
+            nbr[start[i]..start[i + 1]]
+                .iter()
+                .filter(|&&j| j as usize > i),
+        );
+        out.start.push(out.nbr.len());
+    }
+    out
 }
 
 /// A counting sort: the values of `entries` (bin, value) grouped by bin
