@@ -331,7 +331,7 @@ fn main() -> ExitCode {
     match run() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("coupler: {e:#}");
+            eprintln!("coupler: {}", schemas::terminal::message(&format!("{e:#}")));
             ExitCode::from(2)
         }
     }

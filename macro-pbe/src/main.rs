@@ -8,7 +8,10 @@ fn main() -> ExitCode {
     match run::main() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("macro-pbe: {e:#}");
+            eprintln!(
+                "macro-pbe: {}",
+                schemas::terminal::message(&format!("{e:#}"))
+            );
             ExitCode::from(2)
         }
     }

@@ -6,7 +6,10 @@ fn main() -> ExitCode {
     match commands::run::main() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("micro-dpm: {e:#}");
+            eprintln!(
+                "micro-dpm: {}",
+                schemas::terminal::message(&format!("{e:#}"))
+            );
             ExitCode::from(2)
         }
     }

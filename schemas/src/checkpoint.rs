@@ -99,6 +99,10 @@ pub enum CheckpointError {
     )]
     Format { path: PathBuf, detail: String },
     #[error(
+        "{path}: not a checkpoint (it does not begin as one: another kind of file, or its first bytes damaged): give a checkpoint file (a boundary's micro.ckpt, a table's <scene>.ckpt), a boundary folder or a run's folder"
+    )]
+    NotCheckpoint { path: PathBuf },
+    #[error(
         "{dir}: no complete checkpoint (a boundary with micro.ckpt, macro.ckpt and coupler.ckpt); nothing to resume from: start the run again"
     )]
     NoComplete { dir: PathBuf },
@@ -226,9 +230,12 @@ fn checked_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a [u8], Checkpoint
         path: path.to_owned(),
         detail,
     };
-    let rest = bytes
-        .strip_prefix(MAGIC.as_slice())
-        .ok_or_else(|| format("no checkpoint magic at the start".into()))?;
+    let rest =
+        bytes
+            .strip_prefix(MAGIC.as_slice())
+            .ok_or_else(|| CheckpointError::NotCheckpoint {
+                path: path.to_owned(),
+            })?;
     // the format comes first, so that another layout is named as such
     let (version, rest) =
         postcard::take_from_bytes::<u32>(rest).map_err(|e| format(e.to_string()))?;
@@ -612,6 +619,7 @@ mod tests {
             match r {
                 Ok(Err(
                     CheckpointError::Damaged { .. }
+                    | CheckpointError::NotCheckpoint { .. }
                     | CheckpointError::Format { .. }
                     | CheckpointError::Mismatch { .. },
                 )) => {}

@@ -11,6 +11,7 @@
 //! * [`scene`]: the scene file every process reads.
 //! * [`checkpoint`]: the state files a killed run resumes from.
 //! * [`exposure`]: the pair exposures ∫N_i N_j dt reconstructed from a window.
+//! * [`terminal`]: paths and messages with their control characters escaped.
 
 pub mod bed_spec;
 pub mod bus;
@@ -28,6 +29,7 @@ pub mod reader;
 pub mod recording;
 pub mod scene;
 pub mod signals;
+pub mod terminal;
 pub mod topics;
 
 /// The version and the build's git commit, e.g. `0.1.0 (commit 3d84c22a1b2c)`:
@@ -74,9 +76,6 @@ pub fn read_input_file(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// ", with N MB free on the disk holding PATH" for a write error's message
-/// (a full disk says only "No space left on device"), or nothing when the
-/// disk cannot be asked.
 /// An error and its causes, joined by ": " (mcap's and zstd's errors hide
 /// the one that matters, "No space left on device", in their sources).
 pub fn error_chain(e: &dyn std::error::Error) -> String {
@@ -93,6 +92,9 @@ pub fn error_chain(e: &dyn std::error::Error) -> String {
     text
 }
 
+/// ", with N MB free on the disk holding PATH" for a write error's message
+/// (a full disk says only "No space left on device"), or nothing when the
+/// disk cannot be asked.
 pub fn disk_space_note(path: &std::path::Path) -> String {
     let dir = path
         .parent()

@@ -817,7 +817,7 @@ impl SceneSource {
     pub fn display_name(&self) -> String {
         self.path
             .as_ref()
-            .map(|p| p.display().to_string())
+            .map(|p| crate::terminal::shown_path(p))
             .unwrap_or_else(|| "<embedded quickstart>".into())
     }
 

@@ -61,6 +61,16 @@ fn fails_cleanly(
     {
         problems.push("it panicked".into());
     }
+    // a path or a recorded string may hold escape sequences: the terminal
+    // gets them escaped, never raw (line ends and tabs are the program's own)
+    if let Some(c) = err
+        .chars()
+        .find(|c| c.is_control() && *c != '\n' && *c != '\t')
+    {
+        problems.push(format!(
+            "a raw control character {c:?} reached the terminal"
+        ));
+    }
     for e in expect {
         if !err.contains(e.as_str()) {
             problems.push(format!("message lacks {e:?}"));

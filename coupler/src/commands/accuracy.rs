@@ -163,7 +163,10 @@ pub fn accuracy(args: AccuracyArgs) -> Result<()> {
         let row = match measured {
             Ok(row) => row,
             Err(e) => {
-                eprintln!("    failed: {e:#}");
+                eprintln!(
+                    "    failed: {}",
+                    schemas::terminal::message(&format!("{e:#}"))
+                );
                 failed.push((label, format!("{e:#}")));
                 continue;
             }

@@ -61,7 +61,7 @@ pub fn info(path: &Path) -> Result<()> {
             "coupler_version",
         ] {
             if let Some(v) = run.get(key) {
-                println!("{key}: {}", printable(v));
+                println!("{key}: {}", schemas::terminal::shown(v));
                 printed.insert(key.to_owned(), v.clone());
             }
         }
@@ -72,7 +72,11 @@ pub fn info(path: &Path) -> Result<()> {
             if !shown
                 && (k.ends_with("_version") || k == "wall_s" || k.starts_with("stats_latency"))
             {
-                println!("{}: {}", printable(k), printable(v));
+                println!(
+                    "{}: {}",
+                    schemas::terminal::shown(k),
+                    schemas::terminal::shown(v)
+                );
             }
         }
     }
@@ -165,16 +169,24 @@ pub fn recover_folder(input: &Path, output: &Path) -> Result<()> {
         if k >= written {
             println!(
                 "{}: empty (its writer was killed as it opened it): left out",
-                f.display()
+                schemas::terminal::shown_path(f)
             );
             continue;
         }
         if Recording::open(f).is_ok() {
             std::fs::copy(f, &to)
                 .with_context(|| format!("copying {} to {}", f.display(), to.display()))?;
-            println!("{} → {}: finished, copied", f.display(), to.display());
+            println!(
+                "{} → {}: finished, copied",
+                schemas::terminal::shown_path(f),
+                schemas::terminal::shown_path(&to)
+            );
         } else if let Err(e) = recover(f, &to) {
-            eprintln!("coupler: {}: cannot be recovered: {e:#}", f.display());
+            eprintln!(
+                "coupler: {}: cannot be recovered: {}",
+                schemas::terminal::shown_path(f),
+                schemas::terminal::message(&format!("{e:#}"))
+            );
             left_out.push(format!("{} ({e:#})", f.display()));
         }
     }
@@ -191,18 +203,4 @@ pub fn recover_folder(input: &Path, output: &Path) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// A recorded string for the terminal: control characters (escape
-/// sequences a file could carry) shown escaped, not sent to the terminal.
-fn printable(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_control() {
-                c.escape_default().to_string()
-            } else {
-                c.to_string()
-            }
-        })
-        .collect()
 }

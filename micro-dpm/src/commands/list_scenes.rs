@@ -73,7 +73,11 @@ pub fn list(dir: &Path) -> Result<usize> {
             }
         }
     }
-    println!("{} scene files in {}", files.len(), dir.display());
+    println!(
+        "{} scene files in {}",
+        files.len(),
+        schemas::terminal::shown_path(dir)
+    );
     Ok(bad)
 }
 

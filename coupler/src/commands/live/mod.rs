@@ -289,7 +289,10 @@ fn summarise(
             "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
         );
         if let Some(e) = &s.last_estimates {
-            eprintln!("coupler: at the end: {e}");
+            eprintln!(
+                "coupler: at the end: {}",
+                schemas::terminal::message(&e.to_string())
+            );
         }
         let dir = dir.display();
         eprintln!(
