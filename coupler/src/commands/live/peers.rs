@@ -101,6 +101,26 @@ pub(super) fn missing_from_exited(
     None
 }
 
+/// What a run whose micro side died lacks: the statistics windows that
+/// never arrived, by number and time ("" when none is missing).
+pub(super) fn micro_lacking(state: &RunState, windows: u32) -> String {
+    let Some(run) = &state.run else {
+        return String::new();
+    };
+    let want = state.micro_windows(windows);
+    let seen = state.windows_seen;
+    if seen >= want {
+        return String::new();
+    }
+    let at = |k: u32| run.statistics_from_s + f64::from(k) * run.window_s;
+    format!(
+        "; {seen} of {want} statistics windows arrived: windows {seen}–{} (t = {:.3}–{:.3} s) are not in the recording",
+        want - 1,
+        at(seen),
+        at(want)
+    )
+}
+
 /// The peers that should still be on the bus: those that have not said
 /// they finished.
 pub(super) fn expected_peers(state: &RunState) -> Vec<Process> {

@@ -546,6 +546,14 @@ impl<'a> Coupling<'a> {
             }
             return Ok((ExitCode::from(130), self.state));
         }
+        if self.lost_peer == Some(Process::Micro) {
+            // counted once every sample the dead peer left on the bus has
+            // been taken
+            let lacking = micro_lacking(&self.state, self.windows);
+            if let Some(why) = self.state.failure.as_mut() {
+                why.push_str(&lacking);
+            }
+        }
         outcome(self.state.failure.as_deref(), &self.rec.gaps)?;
         Ok((ExitCode::SUCCESS, self.state))
     }
