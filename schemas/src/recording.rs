@@ -132,7 +132,13 @@ pub trait RecordSink {
     fn flush(&mut self) -> Result<(), RecordError>;
 }
 
-/// Synchronous MCAP writer with every channel of [`CHANNELS`] declared.
+/// Synchronous MCAP writer. A channel of [`CHANNELS`] is declared with its
+/// first message, in the chunk that holds it: a chunk of declarations
+/// alone says it spans t = 0 (MCAP's bounds of a chunk without messages),
+/// and readers that take the earliest chunk's start as the file's (the
+/// indexed reader of `@mcap/core`, which Foxglove and Lichtblick use)
+/// would start a later segment's timeline at 0. A channel without messages
+/// is not in the file.
 pub struct McapFile {
     path: PathBuf,
     writer: Option<mcap::Writer<BufWriter<File>>>,
@@ -146,30 +152,37 @@ impl McapFile {
             detail: e.to_string(),
         };
         let file = File::create(path).map_err(|e| io(&e))?;
-        let mut writer = mcap::WriteOptions::new()
+        let writer = mcap::WriteOptions::new()
             .profile(PROFILE)
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(CHUNK_SIZE))
             .create(BufWriter::new(file))
             .map_err(|e| io(&e))?;
-        let mut channel_ids = BTreeMap::new();
-        for c in &CHANNELS {
-            let schema = serde_json::to_vec(&(c.json_schema)()).map_err(|e| io(&e))?;
-            let schema_id = writer
-                .add_schema(c.schema_name, "jsonschema", &schema)
-                .map_err(|e| io(&e))?;
-            let mut meta = BTreeMap::new();
-            meta.insert("publisher".to_owned(), c.publisher.name().to_owned());
-            let id = writer
-                .add_channel(schema_id, c.topic, "json", &meta)
-                .map_err(|e| io(&e))?;
-            channel_ids.insert(c.topic, id);
-        }
         Ok(McapFile {
             path: path.to_owned(),
             writer: Some(writer),
-            channel_ids,
+            channel_ids: BTreeMap::new(),
         })
+    }
+
+    /// The id of `topic`'s channel, declared (with its schema) on first use.
+    fn channel_id(&mut self, topic: &'static str) -> Result<u16, RecordError> {
+        if let Some(&id) = self.channel_ids.get(topic) {
+            return Ok(id);
+        }
+        let Some(c) = CHANNELS.iter().find(|c| c.topic == topic) else {
+            return Err(self.io(format!("{topic}: not a channel of the recording")));
+        };
+        let schema = serde_json::to_vec(&(c.json_schema)()).map_err(|e| self.io(e))?;
+        let mut meta = BTreeMap::new();
+        meta.insert("publisher".to_owned(), c.publisher.name().to_owned());
+        let w = self.writer()?;
+        let declared = w
+            .add_schema(c.schema_name, "jsonschema", &schema)
+            .and_then(|schema_id| w.add_channel(schema_id, c.topic, "json", &meta));
+        let id = declared.map_err(|e| self.io_chain(&e))?;
+        self.channel_ids.insert(topic, id);
+        Ok(id)
     }
 
     fn io(&self, e: impl std::fmt::Display) -> RecordError {
@@ -196,7 +209,7 @@ impl McapFile {
 
 impl RecordSink for McapFile {
     fn message(&mut self, msg: RecordedMessage) -> Result<(), RecordError> {
-        let channel_id = self.channel_ids[msg.topic];
+        let channel_id = self.channel_id(msg.topic)?;
         let sequence = u32::try_from(msg.header.sequence).map_err(|e| self.io(e))?;
         let header = mcap::records::MessageHeader {
             channel_id,

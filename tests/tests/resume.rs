@@ -183,6 +183,17 @@ fn kill_and_resume(name: &str, scene: &Path, kills: usize, extra: &[&str]) -> (P
     }
     assert_same_data(&a, &b);
     common::assert_gapless(&b, name);
+    // what the killed attempts recorded is kept finished: Foxglove and
+    // every reader open it
+    let kept: Vec<PathBuf> = std::fs::read_dir(cut.join("interrupted"))
+        .map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    for f in &kept {
+        if let Err(e) = Recording::open(f) {
+            panic!("{name}: {} is left unreadable: {e}", f.display());
+        }
+    }
+    common::assert_indexed_spans(&kept, name);
     (whole, cut)
 }
 

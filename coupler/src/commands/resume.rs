@@ -268,8 +268,16 @@ fn rewrite_segment(
 }
 
 /// Moves a segment of a dead run to `interrupted/` (kept, never read as
-/// part of the recording).
+/// part of the recording). One its killed writer left unfinished is kept
+/// finished (what survives of it, as `coupler recover` writes it), so that
+/// Foxglove and every reader open it; when nothing can be recovered (or
+/// there is no room for the copy) it is kept as it was.
 fn move_aside(dir: &Path, path: &Path) -> Result<()> {
+    if schemas::reader::never_written(path) && std::fs::metadata(path).is_ok_and(|m| m.len() <= 8) {
+        // opened by the killed writer and nothing more (at most its
+        // magic): there is nothing to keep
+        return std::fs::remove_file(path).with_context(|| format!("removing {}", path.display()));
+    }
     let aside = dir.join("interrupted");
     std::fs::create_dir_all(&aside).with_context(|| format!("creating {}", aside.display()))?;
     let name = path
@@ -286,6 +294,16 @@ fn move_aside(dir: &Path, path: &Path) -> Result<()> {
         })
         .find(|p| !p.exists())
         .expect("a free name");
+    if Recording::open(path).is_err() {
+        let tmp = aside.join(".recovering.mcap");
+        if schemas::reader::recover(path, &tmp).is_ok() {
+            std::fs::rename(&tmp, &kept_as)
+                .with_context(|| format!("moving {} to {}", tmp.display(), kept_as.display()))?;
+            return std::fs::remove_file(path)
+                .with_context(|| format!("removing {}", path.display()));
+        }
+        let _ = std::fs::remove_file(&tmp);
+    }
     std::fs::rename(path, &kept_as)
         .with_context(|| format!("moving {} to {}", path.display(), kept_as.display()))
 }

@@ -328,3 +328,65 @@ pub fn kill_points(seed: u64, kills: usize, first: u32, last: u32, step: u32) ->
     }
     points
 }
+
+/// What `@mcap/core`'s indexed reader (the one Foxglove and Lichtblick
+/// read files through) makes of one recording file.
+#[derive(Debug, serde::Deserialize)]
+pub struct IndexedView {
+    pub file: String,
+    /// The file's span as the apps take it: earliest chunk start, latest
+    /// chunk end, ns.
+    pub start_ns: Option<String>,
+    pub end_ns: Option<String>,
+    /// Its messages' first and last log times, ns.
+    pub first_ns: Option<String>,
+    pub last_ns: Option<String>,
+    /// Messages per channel, and the channels the file declares.
+    pub channels: std::collections::BTreeMap<String, u64>,
+    pub declared: Vec<String>,
+    /// Messages whose JSON payload did not parse.
+    pub undecoded: u64,
+}
+
+/// Each file read through `@mcap/core` (`node tests/js/check_index.mjs`;
+/// `scripts/test` installs it): panics unless every file opens and reads.
+pub fn indexed_views(files: &[PathBuf]) -> Vec<IndexedView> {
+    let script = repo().join("tests/js/check_index.mjs");
+    assert!(
+        repo().join("tests/js/node_modules/@mcap/core").exists(),
+        "@mcap/core is missing: npm ci --prefix tests/js (scripts/test does it)"
+    );
+    let out = Command::new("node")
+        .arg(&script)
+        .args(files)
+        .output()
+        .expect("node (Node.js) is needed to read recordings as Foxglove does");
+    assert!(
+        out.status.success(),
+        "@mcap/core refused {files:?}:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// Every file reads through `@mcap/core`, its timeline starting at its
+/// first message and ending at its last, every payload parsing.
+pub fn assert_indexed_spans(files: &[PathBuf], context: &str) {
+    for v in indexed_views(files) {
+        assert_eq!(
+            v.undecoded, 0,
+            "{context}: {}: payloads that do not parse",
+            v.file
+        );
+        assert!(v.first_ns.is_some(), "{context}: {}: no message", v.file);
+        assert_eq!(
+            (&v.start_ns, &v.end_ns),
+            (&v.first_ns, &v.last_ns),
+            "{context}: {}: the indexed reader's span is not its messages' (Foxglove would show an empty timeline)",
+            v.file
+        );
+    }
+}

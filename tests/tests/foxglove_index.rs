@@ -1,0 +1,70 @@
+//! Recordings as Foxglove and Lichtblick read them: through `@mcap/core`'s
+//! indexed reader, whose timeline runs from the earliest chunk's start to
+//! the latest chunk's end. Every segment of a split run must start its
+//! timeline at its first message (a chunk of channel declarations alone
+//! spans t = 0 and used to start every later segment at 0), every payload
+//! must parse, and a well-mixed run declares no bed channel.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use common::{assert_indexed_spans, indexed_views, live_command, repo, run_ok, scratch};
+use schemas::reader::Recording;
+
+#[test]
+fn every_segment_of_a_split_run_spans_its_own_messages() {
+    let dir = scratch("foxglove-index");
+    let run = dir.join("run");
+    run_ok(
+        live_command(
+            &repo().join("scenes/pseudo3d-mini.toml"),
+            &run,
+            &format!("fox-index-{}", std::process::id()),
+        )
+        .args(["--split-duration", "0.1"]),
+    );
+    let files = schemas::recording::segments(&run);
+    assert!(files.len() >= 4, "{} segments", files.len());
+    assert_indexed_spans(&files, "split mini run");
+    // every message is read by the app's reader: its counts are ours
+    let mut theirs: BTreeMap<String, u64> = BTreeMap::new();
+    for v in indexed_views(&files) {
+        for (topic, n) in v.channels {
+            *theirs.entry(topic).or_default() += n;
+        }
+    }
+    let rec = Recording::open(&run).unwrap();
+    let mut ours: BTreeMap<String, u64> = BTreeMap::new();
+    for e in &rec.entries {
+        *ours.entry(e.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(theirs, ours, "@mcap/core and the project's reader disagree");
+    for bed in ["/micro/particles", "/micro/gas"] {
+        assert!(ours.contains_key(bed), "the mini bed recorded no {bed}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_well_mixed_recording_declares_no_bed_channel() {
+    let dir = scratch("foxglove-well-mixed");
+    let run = dir.join("run");
+    run_ok(&mut live_command(
+        &repo().join("scenes/quickstart.toml"),
+        &run,
+        &format!("fox-wm-{}", std::process::id()),
+    ));
+    let file = run.join("run.mcap");
+    assert_indexed_spans(std::slice::from_ref(&file), "quickstart");
+    let v = indexed_views(&[file]).remove(0);
+    for bed in ["/micro/particles", "/micro/gas"] {
+        assert!(
+            !v.declared.iter().any(|t| t == bed),
+            "a well-mixed recording declares {bed}: {:?}",
+            v.declared
+        );
+    }
+    assert!(v.declared.iter().any(|t| t == "/micro/stats"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
