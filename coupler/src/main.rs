@@ -220,7 +220,9 @@ struct LiveOptions {
     /// messages (uncompressed) in the current one.
     #[arg(long, value_name = "MB")]
     split_size: Option<f64>,
-    /// Go on in a new segment after this much simulated time, s.
+    /// Go on in a new segment every this much simulated time, s: segments
+    /// hold whole spans from multiples of it, each message in the span its
+    /// simulated time falls in.
     #[arg(long, value_name = "S")]
     split_duration: Option<f64>,
     /// Print nothing but errors: no progress bar, no closing summary

@@ -12,7 +12,7 @@ use serde::{Serialize, de::DeserializeOwned};
 use crate::messages::*;
 
 /// The three programs of the co-simulation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Process {
     Micro,
     Coupler,

@@ -3,7 +3,8 @@
 //! the latest chunk's end. Every segment of a split run must start its
 //! timeline at its first message (a chunk of channel declarations alone
 //! spans t = 0 and used to start every later segment at 0), every payload
-//! must parse, and a well-mixed run declares no bed channel.
+//! must parse, a run split by duration holds each span in its own segment,
+//! and a well-mixed run declares no bed channel.
 
 mod common;
 
@@ -27,6 +28,28 @@ fn every_segment_of_a_split_run_spans_its_own_messages() {
     let files = schemas::recording::segments(&run);
     assert!(files.len() >= 4, "{} segments", files.len());
     assert_indexed_spans(&files, "split mini run");
+    // cut on simulated time: each segment holds whole 0.1 s spans from its
+    // first message's, and no message of the next one's (a late snapshot
+    // goes where its time says, not where it arrived)
+    let d_ns: u64 = 100_000_000;
+    let views = indexed_views(&files);
+    let ns = |x: &Option<String>| x.as_deref().unwrap().parse::<u64>().unwrap();
+    for pair in views.windows(2) {
+        let next_start = ns(&pair[1].first_ns) / d_ns * d_ns;
+        assert_eq!(
+            ns(&pair[1].first_ns) % d_ns,
+            0,
+            "{} does not begin on a 0.1 s boundary",
+            pair[1].file
+        );
+        assert!(
+            ns(&pair[0].last_ns) < next_start,
+            "{} ends at {} ns, inside {}'s span from {next_start} ns",
+            pair[0].file,
+            ns(&pair[0].last_ns),
+            pair[1].file
+        );
+    }
     // every message is read by the app's reader: its counts are ours
     let mut theirs: BTreeMap<String, u64> = BTreeMap::new();
     for v in indexed_views(&files) {

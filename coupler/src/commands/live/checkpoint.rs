@@ -69,7 +69,7 @@ pub(super) fn write_checkpoint(
     rec: &mut Recorder,
     acks: &Acks,
 ) -> Result<()> {
-    rec.sink.flush()?;
+    rec.flush()?;
     let published = CHANNELS
         .iter()
         .filter(|c| c.publisher == Process::Coupler)

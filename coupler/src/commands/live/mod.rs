@@ -162,8 +162,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         Err(e) => (schemas::signals::unless_interrupted(Err(e), &stop), None),
     };
     let summary = summarise(&args, &rec, state, wall, &out.path);
-    rec.sink.metadata("summary", summary)?;
-    rec.sink.finish()?;
+    rec.finish(summary)?;
     if !args.quiet {
         let last = rec.segments.as_ref().map_or(segment, |s| s.index);
         if last == 0 {
@@ -231,6 +230,8 @@ fn open_recorder(
         scene_text: args.scene.text.clone(),
         bytes: 0,
         start_ns: None,
+        older: Vec::new(),
+        latest_ns: BTreeMap::new(),
     };
     let mut rec = Recorder::new(segments.open(segment)?);
     if args.split.max_bytes.is_some() || args.split.max_duration_ns.is_some() {

@@ -5,31 +5,115 @@ use super::*;
 
 /// A recording split into segments: where the next one goes and what
 /// each begins with.
+///
+/// Split by size, a message goes into the segment being written and a
+/// full one is finished. Split by duration, segments cut on simulated
+/// time: a segment spans whole multiples of the duration from its first
+/// message's, and a message goes where its `log_time` says, even when it
+/// arrives late (a particle snapshot behind the coupler's lifecycle).
+/// Earlier segments are therefore kept open until every publisher has
+/// gone a duration past their end; a message older than every open
+/// segment (never seen) would go into the oldest.
 pub(super) struct Segments {
     pub(super) split: Split,
     pub(super) dir: PathBuf,
-    /// The segment being written.
+    /// The segment being written (the newest).
     pub(super) index: usize,
     pub(super) run_meta: BTreeMap<String, String>,
     pub(super) scene_text: String,
-    /// Message bytes in the segment, and its first message's sim time.
+    /// Message bytes in the newest segment, and where its span starts
+    /// (split by duration: a multiple of it; by size: its first message).
     pub(super) bytes: u64,
     pub(super) start_ns: Option<u64>,
+    /// Split by duration: earlier segments still open, oldest first, each
+    /// with its span's start.
+    pub(super) older: Vec<(u64, Box<dyn RecordSink>)>,
+    /// The latest `log_time` each process has published, ns.
+    pub(super) latest_ns: BTreeMap<Process, u64>,
+}
+
+/// Where a message goes.
+pub(super) enum Place {
+    Newest,
+    /// A new segment, the newest made older (or finished).
+    Next,
+    /// An earlier segment still open (an index into `older`).
+    Older(usize),
 }
 
 impl Segments {
-    /// Whether `json_len` bytes at `log_time_ns` go into a new segment.
-    pub(super) fn full(&self, json_len: usize, log_time_ns: u64) -> bool {
+    /// Where `json_len` bytes at `log_time_ns` go.
+    pub(super) fn place(&self, json_len: usize, log_time_ns: u64) -> Place {
         if self.bytes == 0 {
-            return false;
+            return Place::Newest;
         }
-        self.split
+        let full = self
+            .split
             .max_bytes
-            .is_some_and(|m| self.bytes + json_len as u64 > m)
-            || match (self.split.max_duration_ns, self.start_ns) {
-                (Some(d), Some(t0)) => log_time_ns >= t0.saturating_add(d),
-                _ => false,
+            .is_some_and(|m| self.bytes + json_len as u64 > m);
+        let (Some(d), Some(start)) = (self.split.max_duration_ns, self.start_ns) else {
+            return if full { Place::Next } else { Place::Newest };
+        };
+        let span = log_time_ns / d * d;
+        if span > start || (full && log_time_ns >= start) {
+            Place::Next
+        } else if log_time_ns >= start {
+            Place::Newest
+        } else {
+            let k = self
+                .older
+                .iter()
+                .rposition(|(s, _)| *s <= log_time_ns)
+                .unwrap_or(0);
+            if self.older.is_empty() {
+                Place::Newest
+            } else {
+                Place::Older(k)
             }
+        }
+    }
+
+    /// The span start of a new segment whose first message is at
+    /// `log_time_ns`.
+    fn span_start(&self, log_time_ns: u64) -> u64 {
+        match self.split.max_duration_ns {
+            Some(d) => log_time_ns / d * d,
+            None => log_time_ns,
+        }
+    }
+
+    /// Finishes the older segments that nothing more can reach: every
+    /// process a duration past their end.
+    fn finish_settled(&mut self) -> Result<()> {
+        let (Some(d), Some(newest)) = (self.split.max_duration_ns, self.start_ns) else {
+            return Ok(());
+        };
+        let watermark = Process::ALL
+            .iter()
+            .map(|p| self.latest_ns.get(p).copied().unwrap_or(0))
+            .min()
+            .unwrap_or(0);
+        while !self.older.is_empty() {
+            let end = self.older.get(1).map_or(newest, |(s, _)| *s);
+            if end.saturating_add(d) > watermark {
+                break;
+            }
+            let (_, mut sink) = self.older.remove(0);
+            sink.finish()?;
+        }
+        Ok(())
+    }
+
+    /// Every open segment, oldest first (the newest given by the caller).
+    fn finish_older(&mut self) -> Result<()> {
+        let mut first_error = Ok(());
+        for (_, mut sink) in self.older.drain(..) {
+            let r = sink.finish();
+            if first_error.is_ok() {
+                first_error = r;
+            }
+        }
+        Ok(first_error?)
     }
 
     /// Opens the segment `index` and writes its metadata and attachment.
@@ -119,16 +203,40 @@ impl Recorder {
         sent: &Sent,
     ) -> Result<()> {
         let msg = RecordedMessage::from_sent(channel, sent)?;
+        let t_ns = msg.header.log_time_ns;
+        let mut older = None;
         if let Some(seg) = self.segments.as_mut() {
-            if seg.full(msg.json.len(), msg.header.log_time_ns) {
-                self.sink.finish()?;
-                let next = seg.index + 1;
-                self.sink = seg.open(next)?;
+            match seg.place(msg.json.len(), t_ns) {
+                Place::Newest => {}
+                Place::Next => {
+                    let start = seg.start_ns.unwrap_or(0);
+                    let next = seg.index + 1;
+                    let done = std::mem::replace(&mut self.sink, seg.open(next)?);
+                    if seg.split.max_duration_ns.is_some() {
+                        seg.older.push((start, done));
+                    } else {
+                        let mut done = done;
+                        done.finish()?;
+                    }
+                }
+                Place::Older(k) => older = Some(k),
             }
-            seg.bytes += msg.json.len() as u64;
-            seg.start_ns.get_or_insert(msg.header.log_time_ns);
+            if older.is_none() {
+                seg.bytes += msg.json.len() as u64;
+                if seg.start_ns.is_none() {
+                    seg.start_ns = Some(seg.span_start(t_ns));
+                }
+            }
+            let latest = seg.latest_ns.entry(channel.publisher).or_insert(0);
+            *latest = (*latest).max(t_ns);
         }
-        self.sink.message(msg)?;
+        match (older, self.segments.as_mut()) {
+            (Some(k), Some(seg)) => seg.older[k].1.message(msg)?,
+            _ => self.sink.message(msg)?,
+        }
+        if let Some(seg) = self.segments.as_mut() {
+            seg.finish_settled()?;
+        }
         *self.counts.entry(channel.topic).or_default() += 1;
         // a message lost on the bus shows as a jump in the sequence: say so
         // at once, in the recording too, and fail the run at its end
@@ -172,6 +280,30 @@ impl Recorder {
             self.log(&l.process, level, &text)?;
         }
         Ok(())
+    }
+
+    /// Puts everything recorded so far into the files (every open
+    /// segment): what a checkpoint needs.
+    pub(super) fn flush(&mut self) -> Result<()> {
+        if let Some(seg) = self.segments.as_mut() {
+            for (_, sink) in &mut seg.older {
+                sink.flush()?;
+            }
+        }
+        Ok(self.sink.flush()?)
+    }
+
+    /// Finishes every open segment, the newest with the run's `summary`.
+    pub(super) fn finish(&mut self, summary: BTreeMap<String, String>) -> Result<()> {
+        let older = match self.segments.as_mut() {
+            Some(seg) => seg.finish_older(),
+            None => Ok(()),
+        };
+        let newest = self
+            .sink
+            .metadata("summary", summary)
+            .and_then(|()| self.sink.finish());
+        older.and(Ok(newest?))
     }
 
     pub(super) fn publish<M: Message>(
