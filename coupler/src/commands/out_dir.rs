@@ -63,6 +63,18 @@ impl OutDir {
                 dir.join("run").display()
             );
         }
+        let checkpoints = dir.join(schemas::checkpoint::DIR_NAME);
+        if mcap.exists()
+            && !force
+            && !schemas::checkpoint::complete(&checkpoints).is_empty()
+            && !crate::commands::resume::run_finished(dir)
+        {
+            bail!(
+                "{} holds a run that did not finish (interrupted or killed): go on with `coupler live --resume {}`; a new run needs another --out (--force replaces this one)",
+                dir.display(),
+                dir.display()
+            );
+        }
         if mcap.exists() && !force {
             bail!(
                 "{} exists: a recording is never overwritten; give another --out, or --force to replace it",

@@ -28,6 +28,9 @@ pub struct Resume {
     /// Its name (`w000012`).
     pub name: String,
     pub coupler: Checkpoint<CouplerState>,
+    /// The micro side's sim time at the boundary, s (where the bed goes
+    /// on; the coupler's own clock is the last window's end).
+    pub micro_t_s: f64,
     /// Messages per channel before the boundary.
     pub cut: BTreeMap<String, u64>,
     /// The segment the resumed run writes.
@@ -64,8 +67,10 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
             let coupler: Checkpoint<CouplerState> =
                 checkpoint::read(&boundary, Process::Coupler, hash)?;
             let mut cut = BTreeMap::new();
+            let micro = checkpoint::read_header(&boundary, Process::Micro, hash)?;
+            let micro_t_s = micro.t_s;
             for h in [
-                checkpoint::read_header(&boundary, Process::Micro, hash)?,
+                micro,
                 checkpoint::read_header(&boundary, Process::Macro, hash)?,
                 coupler.header.clone(),
             ] {
@@ -73,9 +78,9 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
                     cut.insert(c.topic, c.count);
                 }
             }
-            Ok((coupler, cut))
+            Ok((coupler, micro_t_s, cut))
         };
-        let (coupler, cut) = match read() {
+        let (coupler, micro_t_s, cut) = match read() {
             Ok(read) => read,
             Err(why) => {
                 refusals.push(format!("checkpoint {name} not used: {why}"));
@@ -91,6 +96,7 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
                     boundary,
                     name,
                     coupler,
+                    micro_t_s,
                     cut,
                     segment,
                 });
@@ -117,20 +123,26 @@ pub fn prepare(dir: &Path, scene_text: &str) -> Result<Resume> {
     )
 }
 
+/// Whether the run in `dir` ended: its last segment holds the coupler's
+/// `finished` (an unfinished segment, the usual case of a killed run,
+/// cannot hold it).
+pub fn run_finished(dir: &Path) -> bool {
+    let Some(last) = segments(dir).pop() else {
+        return false;
+    };
+    let Ok(rec) = Recording::open(&last) else {
+        return false;
+    };
+    rec.messages(schemas::topics::COUPLER_LIFECYCLE)
+        .is_ok_and(|m| {
+            m.iter()
+                .any(|(_, l)| l.event == schemas::messages::LifecycleEvent::Finished)
+        })
+}
+
 /// A run whose coupler said `finished` has nothing left to do.
 fn refuse_finished(dir: &Path) -> Result<()> {
-    let Some(last) = segments(dir).pop() else {
-        return Ok(());
-    };
-    // an unfinished segment (the usual case: killed) cannot hold the end
-    let Ok(rec) = Recording::open(&last) else {
-        return Ok(());
-    };
-    let finished = rec
-        .messages(schemas::topics::COUPLER_LIFECYCLE)?
-        .iter()
-        .any(|(_, l)| l.event == schemas::messages::LifecycleEvent::Finished);
-    if finished {
+    if run_finished(dir) {
         bail!(
             "{}: this run finished; there is nothing to resume (its recording is {})",
             dir.display(),

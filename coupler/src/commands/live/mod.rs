@@ -102,6 +102,22 @@ impl Split {
     }
 }
 
+/// How a run ended, for its closing lines.
+#[derive(Clone, Copy)]
+struct Ending {
+    /// Stopped by Ctrl-C or SIGTERM.
+    interrupted: bool,
+    /// A complete checkpoint is there to go on from.
+    resumable: bool,
+}
+
+/// Seconds for a message: to the microsecond, without float noise
+/// (`1.015`, not `1.0150000000000001`).
+fn seconds(t_s: f64) -> String {
+    let r = (t_s * 1e6).round() / 1e6;
+    format!("{r}")
+}
+
 /// The p-th percentile (0..=100) of `v`, nearest rank.
 fn percentile(v: &mut [u64], p: f64) -> u64 {
     if v.is_empty() {
@@ -130,10 +146,10 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         && !args.quiet
     {
         eprintln!(
-            "coupler: resuming {} from checkpoint {} (t = {} s, {} windows done); recording into {}",
+            "coupler: resuming {} from checkpoint {} (the bed at t = {} s, {} statistics windows done); recording into {}",
             out.path.display(),
             r.name,
-            r.coupler.t_s,
+            seconds(r.micro_t_s),
             r.coupler.windows_done,
             mcap_path.display()
         );
@@ -161,7 +177,13 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         Ok((code, state)) => (Ok(code), Some(state)),
         Err(e) => (schemas::signals::unless_interrupted(Err(e), &stop), None),
     };
-    let summary = summarise(&args, &rec, state, wall, &out.path);
+    let ending = Ending {
+        interrupted: stop.load(Ordering::Relaxed),
+        resumable: checkpoints
+            .as_deref()
+            .is_some_and(|d| !schemas::checkpoint::complete(d).is_empty()),
+    };
+    let summary = summarise(&args, &rec, state, wall, &out.path, ending);
     rec.finish(summary)?;
     if !args.quiet {
         let last = rec.segments.as_ref().map_or(segment, |s| s.index);
@@ -249,6 +271,7 @@ fn summarise(
     state: Option<RunState>,
     wall: Instant,
     dir: &Path,
+    ending: Ending,
 ) -> BTreeMap<String, String> {
     let mut summary = BTreeMap::new();
     summary.insert(
@@ -277,11 +300,26 @@ fn summarise(
     let (own_cpu, children_cpu) = (schemas::cpu_time::own_s(), schemas::cpu_time::children_s());
     summary.insert("coupler_cpu_s".into(), format!("{own_cpu:.3}"));
     summary.insert("children_cpu_s".into(), format!("{children_cpu:.3}"));
-    if !args.quiet {
+    if !args.quiet && ending.interrupted {
+        let d = dir.display();
+        eprintln!(
+            "coupler: interrupted at t = {} s after {} statistics windows, in {:.1} s wall; the recording is finished and holds everything published until then: {d}",
+            seconds(s.sim_time_s),
+            s.windows_seen,
+            wall.elapsed().as_secs_f64(),
+        );
+        if ending.resumable {
+            eprintln!("coupler: go on from its last checkpoint with `coupler live --resume {d}`");
+        } else {
+            eprintln!(
+                "coupler: no checkpoint was complete, so it cannot be resumed (`time.checkpoint_every_s` sets how often a run writes one); a new run goes into another folder"
+            );
+        }
+    } else if !args.quiet {
         eprintln!(
             "coupler: {} windows to t = {} s in {:.3} s wall; statistics-window latency p50 {:.1} µs, p99 {:.1} µs",
             s.windows_seen,
-            s.sim_time_s,
+            seconds(s.sim_time_s),
             wall.elapsed().as_secs_f64(),
             p50 as f64 / 1e3,
             p99 as f64 / 1e3
@@ -313,7 +351,9 @@ fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
         if quiet {
             ProgressDrawTarget::hidden()
         } else {
-            ProgressDrawTarget::stderr()
+            // a few redraws a second: 20 (the default) cost the coupler
+            // seconds of CPU over a long run
+            ProgressDrawTarget::stderr_with_hz(4)
         },
     );
     bar.set_style(

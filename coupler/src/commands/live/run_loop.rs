@@ -541,9 +541,7 @@ impl<'a> Coupling<'a> {
     fn end(mut self) -> Result<(ExitCode, RunState)> {
         reap(&mut self.peers);
         if self.stop.load(Ordering::Relaxed) {
-            if !self.args.quiet {
-                eprintln!("coupler: interrupted at t = {:.3} s", self.state.sim_time_s);
-            }
+            // the closing lines say where it stopped (`summarise`)
             return Ok((ExitCode::from(130), self.state));
         }
         if self.lost_peer == Some(Process::Micro) {
