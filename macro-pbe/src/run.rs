@@ -30,7 +30,7 @@ enum Command {
         /// Scene file (TOML); the embedded quickstart when omitted.
         scene: Option<PathBuf>,
         /// Run id (service-name prefix) of the coupler to join: the one
-        /// `coupler live --manual` or `coupler play` prints.
+        /// `coupler live --attach` or `coupler play` prints.
         #[arg(long)]
         run_id: String,
         /// Write checkpoints into DIR (`time.checkpoint_every_s` apart).
@@ -237,22 +237,26 @@ fn replay(
         }
     }
     let numbers = if same_grid {
-        format!("max_abs_diff = {max_abs:e}, max_rel_diff = {max_rel:e}")
+        format!(
+            "max_abs_diff = {}, max_rel_diff = {}",
+            sci(max_abs),
+            sci(max_rel)
+        )
     } else {
         "class numbers not compared (another grid)".to_owned()
     };
     println!(
         "replayed {} ({} snapshots compared) in {:.3} s with {}: largest difference from the live run: {numbers}",
-        path.display(),
+        schemas::terminal::shown_path(path),
         compared,
         started.elapsed().as_secs_f64(),
         spec.method.name(),
     );
     println!(
-        "largest relative difference of the moments: mu0 {:e}, mu1 {:e}, mu2 {:e}{}",
-        max_moment[0],
-        max_moment[1],
-        max_moment[2],
+        "largest relative difference of the moments: mu0 {}, mu1 {}, mu2 {}{}",
+        sci(max_moment[0]),
+        sci(max_moment[1]),
+        sci(max_moment[2]),
         if same_grid {
             ""
         } else {
@@ -273,3 +277,13 @@ fn replay(
 }
 
 schemas::every_argument_has_help!(Cli);
+
+/// A difference for the terminal: `0e0` when none (bit for bit), else to
+/// four significant digits (`4.477e-4`, not `4.4774937147526906e-4`).
+fn sci(x: f64) -> String {
+    if x == 0.0 {
+        "0e0".to_owned()
+    } else {
+        format!("{x:.3e}")
+    }
+}

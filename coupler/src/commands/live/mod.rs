@@ -324,9 +324,17 @@ fn summarise(
             p50 as f64 / 1e3,
             p99 as f64 / 1e3
         );
-        eprintln!(
-            "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
-        );
+        if args.attach {
+            // the peers are not the coupler's children: their time is
+            // their own to say
+            eprintln!(
+                "coupler: CPU time: coupler {own_cpu:.2} s (the attached peers' own is not counted here)"
+            );
+        } else {
+            eprintln!(
+                "coupler: CPU time: coupler {own_cpu:.2} s, micro-dpm and macro-pbe {children_cpu:.2} s"
+            );
+        }
         if let Some(e) = &s.last_estimates {
             eprintln!(
                 "coupler: at the end: {}",

@@ -38,7 +38,7 @@ struct Figure {
 const FIGURES: [Figure; 7] = [
     Figure {
         file: "collision-surface.svg",
-        caption: "Collision frequency per class pair: measured (exposure-corrected counts, [docs/model.md §2.4]) beside the fitted shear kernel. Grey: no exposure.",
+        caption: "Collision frequency per class pair: measured (exposure-corrected counts; the model document, docs/model.md, section 2.4) beside the fitted shear kernel. Grey: no exposure.",
         size_px: (1000, 450),
         draw: collision_surface,
     },

@@ -80,8 +80,8 @@ pub(super) fn page_head(d: &Data, enduring: Option<&str>) -> String {
         let _ = write!(
             html,
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
-<tr><th>η (least squares)</th><td>{:.5} 1/s, relative error {:.3}{}</td></tr>\
-<tr><th>K0 fed (last window)</th><td>{} ({:?}), 95 % [{:.3e}, {:.3e}]</td></tr>\
+<tr><th>η (least squares)</th><td>{:.5} 1/s; the fit's relative residual ‖K′ − ηK‖/‖K′‖ over the class pairs {:.3} (how far the measured kernel is from the shear kernel's shape, not an uncertainty of η){}</td></tr>\
+<tr><th>K0 fed (last window)</th><td>{} ({}), 95 % [{:.3e}, {:.3e}]</td></tr>\
 <tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}{}</table>",
             k.eta_per_s,
             k.eta_ci95.lo,
@@ -100,7 +100,7 @@ pub(super) fn page_head(d: &Data, enduring: Option<&str>) -> String {
                 ""
             },
             k.k0,
-            k.k0.kind,
+            format!("{:?}", k.k0.kind).to_lowercase(),
             k.k0_ci95.lo,
             k.k0_ci95.hi,
             k.collisions,

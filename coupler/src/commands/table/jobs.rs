@@ -248,7 +248,10 @@ pub fn run_tasks(sources: &[SceneSource], args: &TableArgs) -> Result<()> {
             continue;
         }
         let row = super::measure_and_forget(s, args).with_context(|| s.display_name())?;
-        eprintln!("coupler table: {}: η = {} 1/s", row.scene, row.eta_ml_per_s);
+        eprintln!(
+            "coupler table: {}: η = {:.4} 1/s",
+            row.scene, row.eta_ml_per_s
+        );
     }
     Ok(())
 }
