@@ -32,6 +32,21 @@ fn the_repository_scenes_are_listed_and_a_broken_one_is_named() {
     assert!(files > 10);
     assert!(text.contains(&format!("{files} scene files in")), "{text}");
     assert!(!text.contains("does not parse"), "{text}");
+    // the columns line up whatever the names: the model column starts at
+    // one offset on every line
+    let starts: std::collections::BTreeSet<usize> = text
+        .lines()
+        .filter(|l| l.contains(".toml "))
+        .map(|l| {
+            l.find(".toml ").unwrap() + 5 + l[l.find(".toml ").unwrap() + 5..].len()
+                - l[l.find(".toml ").unwrap() + 5..].trim_start().len()
+        })
+        .collect();
+    assert_eq!(
+        starts.len(),
+        1,
+        "the model column moves: {starts:?}\n{text}"
+    );
     let well_mixed = text
         .lines()
         .find(|l| l.starts_with("well-mixed.toml"))
@@ -61,6 +76,26 @@ fn the_repository_scenes_are_listed_and_a_broken_one_is_named() {
         text.lines()
             .any(|l| l.starts_with("a.toml") && l.contains("well-mixed")),
         "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `micro-dpm scenes` alone writes nothing unasked: it needs --out or --list.
+#[test]
+fn scenes_without_out_or_list_writes_nothing() {
+    let dir = scratch("scenes-unasked");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(bin("micro-dpm"))
+        .arg("scenes")
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--out"));
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        0,
+        "it wrote files"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

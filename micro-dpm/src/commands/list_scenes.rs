@@ -10,8 +10,9 @@ use schemas::scene::Scene;
 /// Characters of the comment shown.
 const WHAT: usize = 72;
 
-/// One scene file's line, or its error.
-pub fn line(file: &str, text: &str) -> std::result::Result<String, String> {
+/// One scene file's line (its name padded to `width` columns), or its
+/// error.
+pub fn line(file: &str, text: &str, width: usize) -> std::result::Result<String, String> {
     let s = Scene::from_toml(file, text).map_err(|e| e.to_string())?;
     let n0: u64 = s.particles.initial_counts.iter().sum();
     let aggregates = if s.time.aggregation_from_s < s.time.end_s {
@@ -37,7 +38,7 @@ pub fn line(file: &str, text: &str) -> std::result::Result<String, String> {
         what.to_owned()
     };
     Ok(format!(
-        "{file:<48} {:<13} {n0:>6} {:>3} {:>7} {:<10} {what}",
+        "{file:<width$} {:<13} {n0:>6} {:>3} {:>7} {:<10} {what}",
         s.scene.model.name(),
         s.particles.initial_counts.len(),
         s.time.end_s,
@@ -53,23 +54,35 @@ pub fn list(dir: &Path) -> Result<usize> {
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
     files.sort();
+    let names: Vec<String> = files
+        .iter()
+        .map(|p| {
+            p.file_name()
+                .map(|n| schemas::terminal::shown(&n.to_string_lossy()))
+                .unwrap_or_default()
+        })
+        .collect();
+    // the file column as wide as the longest name: the columns after it
+    // line up whatever the names
+    let width = names
+        .iter()
+        .map(|n| n.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(4);
     println!(
-        "{:<48} {:<13} {:>6} {:>3} {:>7} {:<10} what",
+        "{:<width$} {:<13} {:>6} {:>3} {:>7} {:<10} what",
         "file", "model", "N0", "I", "end (s)", "aggregates"
     );
     let mut bad = 0;
-    for p in &files {
-        let name = p
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+    for (p, name) in files.iter().zip(&names) {
         let text =
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-        match line(&name, &text) {
+        match line(name, &text, width) {
             Ok(l) => println!("{l}"),
             Err(e) => {
                 bad += 1;
-                println!("{name:<48} does not parse: {e}");
+                println!("{name:<width$} does not parse: {e}");
             }
         }
     }
@@ -88,19 +101,19 @@ mod tests {
     #[test]
     fn a_line_says_what_the_scene_sets_and_its_first_comment() {
         let text = schemas::scene::QUICKSTART;
-        let l = line("quickstart.toml", text).unwrap();
+        let l = line("quickstart.toml", text, 48).unwrap();
         let cols: Vec<&str> = l.split_whitespace().collect();
         assert_eq!(&cols[..3], ["quickstart.toml", "well-mixed", "2000"], "{l}");
         assert!(l.contains("from 1 s"), "{l}");
         let first = text.lines().next().unwrap().trim_start_matches('#').trim();
         assert!(first.chars().count() <= WHAT && l.ends_with(first), "{l}");
         let long = format!("# {}\n{text}", "word ".repeat(30));
-        let l = line("long.toml", &long).unwrap();
+        let l = line("long.toml", &long, 48).unwrap();
         assert!(
             l.ends_with("word …") && l.chars().count() < 100 + WHAT,
             "{l}"
         );
-        let e = line("bad.toml", "[scene]\nnam = 1\n").unwrap_err();
+        let e = line("bad.toml", "[scene]\nnam = 1\n", 48).unwrap_err();
         assert!(e.contains("bad.toml"), "{e}");
     }
 }

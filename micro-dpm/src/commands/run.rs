@@ -73,9 +73,10 @@ enum Command {
     /// Write the study's scene files (pseudo-3D and 3D beds, and their
     /// variants) into DIR; or, with --list, list the scenes of a folder.
     Scenes {
-        /// Output folder of the scene files.
-        #[arg(long, default_value = "scenes")]
-        out: PathBuf,
+        /// Output folder of the scene files (e.g. `scenes`; needed unless
+        /// --list: nothing is written unasked).
+        #[arg(long, required_unless_present = "list")]
+        out: Option<PathBuf>,
         /// List the scene files of DIR (default: scenes) instead, one line
         /// each: model, N0, classes, end, aggregation and the file's first
         /// comment line.
@@ -158,7 +159,10 @@ pub fn main() -> Result<ExitCode> {
                 ExitCode::from(2)
             })
         }
-        Command::Scenes { out, list: None } => {
+        Command::Scenes {
+            out: Some(out),
+            list: None,
+        } => {
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let files = micro_dpm::study_scenes::scene_files();
             for (name, text) in &files {
@@ -169,6 +173,12 @@ pub fn main() -> Result<ExitCode> {
             println!("wrote {} scene files to {}", files.len(), out.display());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Scenes {
+            out: None,
+            list: None,
+        } => anyhow::bail!(
+            "scenes: give --out DIR to write the study's scene files (e.g. --out scenes), or --list [DIR] to list a folder's"
+        ),
         Command::Bench {
             scene,
             end,
