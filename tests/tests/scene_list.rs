@@ -38,8 +38,8 @@ fn the_repository_scenes_are_listed_and_a_broken_one_is_named() {
         .lines()
         .filter(|l| l.contains(".toml "))
         .map(|l| {
-            l.find(".toml ").unwrap() + 5 + l[l.find(".toml ").unwrap() + 5..].len()
-                - l[l.find(".toml ").unwrap() + 5..].trim_start().len()
+            let after = l.find(".toml ").unwrap() + ".toml".len();
+            after + l[after..].len() - l[after..].trim_start().len()
         })
         .collect();
     assert_eq!(
