@@ -348,3 +348,35 @@ fn a_job_array_keeps_to_its_times_and_runs_a_scene_once() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A table whose windows cross no whole checkpoint interval (the mini bed
+/// from 0.2 s to 0.4 s by 0.05 s, checkpoints every 1 s) still writes a
+/// checkpoint, at the statistics' start, and the line it prints there
+/// says the scene's end and the time left at its pace.
+#[test]
+fn a_table_of_short_windows_checkpoints_at_the_statistics_start() {
+    let dir = scratch("table-short-windows");
+    let out = Command::new(bin("coupler"))
+        .arg("table")
+        .arg(repo().join("scenes/pseudo3d-mini.toml"))
+        .args([
+            "--statistics-from",
+            "0.2",
+            "--end",
+            "0.4",
+            "--window",
+            "0.05",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{said}");
+    assert!(
+        said.contains("pseudo3d-mini: t = 0.20 of 0.4 s, 0 windows done (")
+            && said.contains(" s left at this attempt's pace; checkpoint written)"),
+        "no checkpoint at the statistics' start, or no pace:\n{said}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

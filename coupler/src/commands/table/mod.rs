@@ -448,6 +448,9 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
     };
     let wall_before = s.wall_s;
     let wall = || wall_before + started.elapsed().as_secs_f64();
+    if let Some(c) = &ckpt {
+        c.begin(s.micro.time_s(), s.wall_s);
+    }
     if s.windows_done == 0 {
         for t in scene.warm_up_checkpoints_s() {
             if s.micro.time_s() < t {
@@ -458,9 +461,19 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
                 }
             }
         }
+        let at_start = s.micro.time_s() < scene.time.statistics_from_s;
         s.micro
             .warm_up(scene.time.statistics_from_s)
             .context("warming up")?;
+        // the statistics' start is a boundary too, whatever the interval:
+        // a table of short windows that cross no whole interval (from 1 s
+        // to 2 s by 0.25 s) would otherwise never checkpoint
+        if at_start && scene.time.checkpoint_every_s > 0.0 {
+            s.wall_s = wall();
+            if let Some(c) = &ckpt {
+                c.write(&s);
+            }
+        }
     }
     let windows = scene.windows();
     for k in s.windows_done..windows {
@@ -637,7 +650,7 @@ pub fn table(args: TableArgs) -> Result<()> {
                 }
             };
             eprintln!(
-                "    {}: η = {:.2} 1/s (Poisson [{:.2}, {:.2}], batch means [{:.2}, {:.2}]), least squares {:.2} (rel. error {:.3}); {} collisions, {:.0} s",
+                "    {}: η = {:.2} 1/s (Poisson [{:.2}, {:.2}], batch means [{:.2}, {:.2}]), least squares {:.2} (relative residual {:.3}); {} collisions, {:.0} s",
                 todo[k].scene.scene.name,
                 row.eta_ml_per_s,
                 row.eta_ml_lo,

@@ -37,6 +37,10 @@ pub struct SceneCheckpoint {
     /// The scene's text and the table's time options: a checkpoint of
     /// other times is another run.
     hash: u64,
+    /// The scene's end, s, and where this attempt began (sim time, wall
+    /// time so far): the pace the line at each checkpoint gives its ETA by.
+    end_s: f64,
+    begun: std::cell::Cell<(f64, f64)>,
 }
 
 impl SceneCheckpoint {
@@ -47,7 +51,28 @@ impl SceneCheckpoint {
             scene: name.clone(),
             path: out.join(checkpoint::DIR_NAME).join(format!("{name}.ckpt")),
             hash: checkpoint::scene_hash(&key),
+            end_s: args
+                .times()
+                .apply(source)
+                .map_or(source.scene.time.end_s, |s| s.time.end_s),
+            begun: std::cell::Cell::new((0.0, 0.0)),
         }
+    }
+
+    /// This attempt begins at `t_s` with `wall_s` of wall time spent on the
+    /// scene before it.
+    pub fn begin(&self, t_s: f64, wall_s: f64) {
+        self.begun.set((t_s, wall_s));
+    }
+
+    /// "about N s left", at this attempt's pace so far.
+    fn left(&self, t_s: f64, wall_s: f64) -> String {
+        let (t0, w0) = self.begun.get();
+        if t_s <= t0 || wall_s <= w0 {
+            return String::new();
+        }
+        let left = (wall_s - w0) / (t_s - t0) * (self.end_s - t_s).max(0.0);
+        format!(", about {left:.0} s left at this attempt's pace")
     }
 
     /// The scene's state from its checkpoint, if there is one. One of
@@ -86,11 +111,13 @@ impl SceneCheckpoint {
         match written {
             // a long scene says where it is at each checkpoint
             Ok(()) => eprintln!(
-                "    {}: t = {:.2} s, {} windows done ({:.0} s of wall time so far; checkpoint written)",
+                "    {}: t = {:.2} of {} s, {} windows done ({:.0} s of wall time so far{}; checkpoint written)",
                 self.scene,
                 s.micro.time_s(),
+                self.end_s,
                 s.windows_done,
-                s.wall_s
+                s.wall_s,
+                self.left(s.micro.time_s(), s.wall_s)
             ),
             Err(e) => eprintln!(
                 "coupler table: checkpoint {} not written, the run goes on: {e}",
