@@ -295,6 +295,37 @@ fn snapshot_writes_png_pictures() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `micro-dpm snapshot` aggregates as the scene says (as a live run):
+/// none before `aggregation_from_s` (0.3 s on the mini bed), merges after.
+#[test]
+fn snapshot_aggregates_as_the_scene_says() {
+    let dir = scratch("snapshots-aggregating");
+    let out = Command::new(bin("micro-dpm"))
+        .arg("snapshot")
+        .arg(repo().join("scenes/pseudo3d-mini.toml"))
+        .args(["--at", "0.25,0.6", "--px-per-mm", "2", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains(
+            "t = 0.25 s: 1500 particles (0 merges since the start; aggregation from 0.3 s)"
+        ),
+        "{err}"
+    );
+    let merges: u32 = err
+        .split("t = 0.6 s: ")
+        .nth(1)
+        .and_then(|r| r.split(" particles (").nth(1))
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no line for 0.6 s:\n{err}"));
+    assert!(merges > 0, "no merge by the end of the mini bed:\n{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A bed in enduring contacts is said to be one: the mini bed at 0.3 m/s,
 /// far below its minimum fluidization, a packing that chatters (~15
 /// collisions per particle per flow step; a fluidized bed counts ~0.2).

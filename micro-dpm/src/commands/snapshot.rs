@@ -53,8 +53,16 @@ pub fn snapshot(
     let (bar, hook) = micro_dpm::bed::progress::bar(*times.last().unwrap_or(&0.0), false);
     bed.on_progress = Some(hook);
     let mut written = Vec::new();
+    let aggregate_from = aggregation_on_s(&source.scene);
+    let start_particles = bed.points().len();
     for t in times {
-        bed.advance_to(t, false)
+        // as a live run: no aggregation before the first window that
+        // starts at or after `time.aggregation_from_s`, then in every one
+        if bed.time_s() < aggregate_from {
+            bed.advance_to(t.min(aggregate_from), false)
+                .with_context(|| format!("running to t = {t} s"))?;
+        }
+        bed.advance_to(t, true)
             .with_context(|| format!("running to t = {t} s"))?;
         bed.snapshots.clear();
         let size = bed.params.size;
@@ -73,6 +81,20 @@ pub fn snapshot(
             .context("drawing the picture")?;
         let path = out.join(format!("bed-t{:07.3}s.png", bed.time_s()));
         write_png(&path, &img).with_context(|| format!("writing {}", path.display()))?;
+        let n = bed.points().len();
+        eprintln!(
+            "micro-dpm: t = {} s: {n} particles ({} merges since the start{})",
+            bed.time_s(),
+            start_particles.saturating_sub(n),
+            if bed.time_s() < aggregate_from {
+                format!(
+                    "; aggregation from {} s",
+                    source.scene.time.aggregation_from_s
+                )
+            } else {
+                String::new()
+            }
+        );
         written.push(path);
     }
     bar.finish_and_clear();
@@ -88,4 +110,14 @@ fn write_png(path: &Path, img: &micro_dpm::bed::snapshot_image::Image) -> Result
     w.write_image_data(&img.rgb)?;
     w.finish()?;
     Ok(())
+}
+
+/// Where a live run of `scene` begins to aggregate: the start of the first
+/// statistics window at or after `time.aggregation_from_s` (infinite when
+/// none is before the end), s.
+fn aggregation_on_s(scene: &schemas::scene::Scene) -> f64 {
+    (0..scene.windows())
+        .map(|k| scene.window_start_s(k))
+        .find(|&t| t >= scene.time.aggregation_from_s)
+        .unwrap_or(f64::INFINITY)
 }
