@@ -48,9 +48,11 @@ enum Command {
         #[arg(long, value_name = "PATH")]
         resume: Option<PathBuf>,
     },
-    /// Run a bed scene and write a PNG picture of the bed at each given
-    /// time: front view by class, solids fraction through the depth, legend,
-    /// scale bar and time (needs the chart font, as `coupler report`).
+    /// Run a bed scene, aggregating as a live run does (from the first
+    /// window at or after `time.aggregation_from_s`), and write a PNG
+    /// picture of the bed at each given time: front view by class, solids
+    /// fraction through the depth, legend, scale bar and time (needs the
+    /// chart font, as `coupler report`).
     Snapshot {
         /// A bed scene file (TOML): pseudo-3D or 3D.
         scene: PathBuf,
