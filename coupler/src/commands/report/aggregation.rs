@@ -59,8 +59,11 @@ pub(super) fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
                 f.rel_err,
                 if chosen { " (chosen, AICc)" } else { "" }
             );
+            // over the windows the fits were made on: from where
+            // aggregation begins, never before it
+            let a0 = d.run.aggregation_from_s.clamp(x0, x1);
             let line = (0..=100).map(|s| {
-                let t = x0 + (x1 - x0) * s as f64 / 100.0;
+                let t = a0 + (x1 - a0) * s as f64 / 100.0;
                 (t, f.rate.at(t))
             });
             chart

@@ -118,6 +118,8 @@ pub(super) fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
     });
     let truth = d.truth.as_ref().map(|t| t.eta_true_per_s);
     let (y0, y1) = range(vals.chain(truth).filter(|v| *v < f64::MAX / 2.0));
+    // room on the right for the legend, so that it covers no data
+    let x_room = x1 + 0.45 * (x1 - x0);
     let mut chart = ChartBuilder::on(area)
         .caption(
             "bed parameter η with its 95 % intervals (Poisson; batch means, grey)",
@@ -126,7 +128,7 @@ pub(super) fn eta_over_time(d: &Data, area: &Plot) -> Result<()> {
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(55)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
+        .build_cartesian_2d(x0..x_room, y0..y1)?;
     chart
         .configure_mesh()
         .x_desc("t (s)")
