@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 use clap::Subcommand;
 use micro_dpm::theory::theory_checks::{
-    KINETIC_MODEL_TOLERANCE, PairCheck, SHEAR_MODEL_TOLERANCE, granular_gas, shear_box,
+    KINETIC_MODEL_TOLERANCE, PairCheck, SHEAR_MODEL_TOLERANCE, granular_gas, shear_box_telling,
 };
 
 #[derive(Subcommand)]
@@ -138,7 +138,24 @@ pub fn theory(check: Check) -> Result<()> {
                 );
             }
             let started = Instant::now();
-            let checks = shear_box(per_class, shear_rate, time, seed);
+            // a long count (--per-class 10000: minutes) shows how far it is
+            let bar = indicatif::ProgressBar::with_draw_target(
+                Some((time * 1000.0).round() as u64),
+                if json {
+                    indicatif::ProgressDrawTarget::hidden()
+                } else {
+                    indicatif::ProgressDrawTarget::stderr_with_hz(4)
+                },
+            );
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{bar:20} sim {pos}/{len} ms, {elapsed_precise} elapsed, ~{eta_precise} left",
+            ) {
+                bar.set_style(style);
+            }
+            let checks = shear_box_telling(per_class, shear_rate, time, seed, &mut |t| {
+                bar.set_position((t * 1000.0) as u64)
+            });
+            bar.finish_and_clear();
             let model = SHEAR_MODEL_TOLERANCE;
             let failed = print(
                 "shear",

@@ -41,6 +41,17 @@ impl ShearBox {
     /// Counts contact onsets per unordered class pair over [0, t_end) with
     /// steps of at most `dt_s`; returns (i, j, onsets) with i ≤ j.
     pub fn count_onsets(&self, t_end: f64, dt_s: f64) -> Vec<(u32, u32, u64)> {
+        self.count_onsets_telling(t_end, dt_s, &mut |_| {})
+    }
+
+    /// [`ShearBox::count_onsets`], telling `progress` the time reached
+    /// after every step (a long count shows how far it is).
+    pub fn count_onsets_telling(
+        &self,
+        t_end: f64,
+        dt_s: f64,
+        progress: &mut dyn FnMut(f64),
+    ) -> Vec<(u32, u32, u64)> {
         let n = self.tracers.len();
         let l = self.size_m;
         let g = self.shear_rate_per_s;
@@ -63,6 +74,7 @@ impl ShearBox {
         let mut grid: Vec<Vec<u32>> = vec![Vec::new(); cx * cy * cz];
         for s in 0..steps {
             let t = s as f64 * dt;
+            progress(t);
             grid.iter_mut().for_each(Vec::clear);
             let xs: Vec<f64> = (0..n).map(|i| self.x_at(i, t)).collect();
             for i in 0..n {

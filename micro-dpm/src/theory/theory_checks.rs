@@ -70,6 +70,17 @@ fn diameter(c: u32) -> f64 {
 /// The shear box: `n_per_class` tracers of classes 1 and 2 uniform in a
 /// 2 cm cube with shear rate `gamma_per_s`, counted over `t_end_s`.
 pub fn shear_box(n_per_class: usize, gamma_per_s: f64, t_end_s: f64, seed: u64) -> Vec<PairCheck> {
+    shear_box_telling(n_per_class, gamma_per_s, t_end_s, seed, &mut |_| {})
+}
+
+/// [`shear_box`], telling `progress` the simulated time reached.
+pub fn shear_box_telling(
+    n_per_class: usize,
+    gamma_per_s: f64,
+    t_end_s: f64,
+    seed: u64,
+    progress: &mut dyn FnMut(f64),
+) -> Vec<PairCheck> {
     let mut rng = Pcg64::seed_from_u64(seed);
     let size = Vec3::new(0.02, 0.02, 0.02);
     let mut tracers = Vec::new();
@@ -92,7 +103,7 @@ pub fn shear_box(n_per_class: usize, gamma_per_s: f64, t_end_s: f64, seed: u64) 
         shear_rate_per_s: gamma_per_s,
         tracers,
     };
-    let counts = b.count_onsets(t_end_s, 1e-3);
+    let counts = b.count_onsets_telling(t_end_s, 1e-3, progress);
     let v = size.x * size.y * size.z;
     let n = n_per_class as f64;
     counts
