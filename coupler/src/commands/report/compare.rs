@@ -17,8 +17,21 @@ pub fn compare(a: &Path, b: &Path, out: &Path) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let svg = out.join("compare.svg");
     {
-        let root = SVGBackend::new(&svg, (1350, 420)).into_drawing_area();
+        let root = SVGBackend::new(&svg, (1350, 450)).into_drawing_area();
         root.fill(&WHITE)?;
+        // the figure names what A and B are
+        let name = |p: &Path, d: &Data| {
+            format!(
+                "{} (scene {}, run {})",
+                schemas::terminal::shown_path(p),
+                d.run.scene_name,
+                d.run.run_id
+            )
+        };
+        let root = root.titled(
+            &format!("A: {}    B: {}", name(a, &da), name(b, &db)),
+            ("sans-serif", 14),
+        )?;
         let panels = root.split_evenly((1, 3));
         compare_moments(&da, &db, &panels[0])?;
         compare_differences(&da, &db, &panels[1])?;
@@ -149,8 +162,18 @@ pub(super) fn compare_differences(da: &Data, db: &Data, area: &Plot) -> Result<(
             .flat_map(|(a, b)| (0..3).map(move |i| rel(a, b, i)))
             .chain([0.0]),
     );
+    // identical runs differ by 0 everywhere: an axis of its own, said so
+    let identical = pairs
+        .iter()
+        .all(|(a, b)| (0..3).all(|i| rel(a, b, i) == 0.0));
+    let (y0, y1) = if identical { (-1e-9, 1e-9) } else { (y0, y1) };
+    let caption = if identical {
+        "relative difference B/A − 1: 0 at every time (identical)"
+    } else {
+        "relative difference B/A − 1"
+    };
     let mut chart = ChartBuilder::on(area)
-        .caption("relative difference B/A − 1", ("sans-serif", 16))
+        .caption(caption, ("sans-serif", 16))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(70)
