@@ -904,12 +904,12 @@ mod tests {
             let seq: Vec<u64> = rec.entries.iter().map(|e| e.header.sequence).collect();
             // exactly one contiguous run of sequence numbers is missing
             let missing: Vec<u64> = (0..n).filter(|k| seq.binary_search(k).is_err()).collect();
+            // the first chunk too holds messages (a channel is declared
+            // with its first one): its loss is one run like any other's,
+            // and the declarations come from the summary section
+            assert!(!missing.is_empty(), "chunk {victim}: nothing lost?");
             if victim == 0 {
-                // the writer's first chunk holds the schemas and channels
-                // only: read from the summary section, nothing is lost
-                assert!(missing.is_empty(), "chunk 0: lost {missing:?}");
-            } else {
-                assert!(!missing.is_empty(), "chunk {victim}: nothing lost?");
+                assert_eq!(missing[0], 0, "chunk 0: lost {missing:?}");
             }
             assert_eq!(
                 missing.last().map_or(0, |l| l - missing[0] + 1),
