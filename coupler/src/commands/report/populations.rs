@@ -5,7 +5,7 @@ use anyhow::Result;
 use plotters::prelude::*;
 use schemas::messages::{PsdSnapshot, StatsWindow};
 
-use super::plot::{Plot, legend_at, range};
+use super::plot::{Plot, legend_at, log_axis, range};
 use super::recording::{Data, at_time, last_time};
 
 /// Class numbers at the start, at the chosen times (`report --at`) and at
@@ -49,11 +49,21 @@ pub(super) fn distributions(d: &Data, area: &Plot) -> Result<()> {
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(55)
-        .build_cartesian_2d((0.8..max_class * 1.3).log_scale(), (1e-1..y1).log_scale())?;
+        // ticks at 1, 2, 5 per decade: plotters' own log ticks crowd
+        // (a doubled "10.0", minor lines dense enough to read as a band)
+        .build_cartesian_2d(log_axis(0.8, max_class * 1.3), log_axis(1e-1, y1))?;
     chart
         .configure_mesh()
         .x_desc("class (volume / V0)")
         .y_desc("N")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| {
+            if *v >= 1.0 {
+                format!("{v:.0}")
+            } else {
+                format!("{v:.1}")
+            }
+        })
         .draw()?;
     let series = |counts: &[schemas::messages::ClassCount]| -> Vec<(f64, f64)> {
         counts
