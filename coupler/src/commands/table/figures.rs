@@ -78,7 +78,8 @@ pub(super) fn plot_vs_classes(
     let panels = n0s.len().max(1);
     let crits = criteria(rows);
     let width = 420 * panels as u32;
-    let key_h = key_height(crits.len(), width);
+    // the key, and a line saying what the marks are
+    let key_h = key_height(crits.len(), width) + 36;
     let root = SVGBackend::new(path, (width, 400 + key_h)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plots, key) = root.split_vertically(400);
@@ -101,6 +102,15 @@ pub(super) fn plot_vs_classes(
         chart
             .configure_mesh()
             .light_line_style(RGBColor(238, 238, 238))
+            // a tick at every whole number of classes, and none between
+            .x_labels(cmax - cmin + 3)
+            .x_label_formatter(&|v| {
+                if (v - v.round()).abs() < 1e-9 {
+                    format!("{v:.0}")
+                } else {
+                    String::new()
+                }
+            })
             .x_desc("number of classes I")
             .y_desc("η (1/s)")
             .draw()?;
@@ -134,6 +144,20 @@ pub(super) fn plot_vs_classes(
         }
     }
     draw_key(&key, &crits, Swatch::Line)?;
+    let (_, key_px) = key.dim_in_pixel();
+    for (k, line) in [
+        "points: the Poisson ML η; bars: its batch-means 95 % interval;",
+        "each criterion a little to one side of its I, so the bars stay apart",
+    ]
+    .iter()
+    .enumerate()
+    {
+        key.draw(&Text::new(
+            *line,
+            (20, key_px as i32 - 34 + 16 * k as i32),
+            ("sans-serif", 12).into_font(),
+        ))?;
+    }
     root.present()?;
     Ok(())
 }
