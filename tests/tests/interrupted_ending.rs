@@ -14,14 +14,7 @@ use common::{bin, boundaries, repo, scratch, wait_for};
 #[test]
 fn an_interrupted_run_says_what_it_kept_and_how_to_go_on() {
     let dir = scratch("interrupted-ending");
-    let text = std::fs::read_to_string(repo().join("scenes/well-mixed.toml")).unwrap();
-    assert!(text.contains("\n[time]\n"));
-    let scene = dir.join("scene.toml");
-    std::fs::write(
-        &scene,
-        text.replacen("\n[time]\n", "\n[time]\ncheckpoint_every_s = 1.0\n", 1),
-    )
-    .unwrap();
+    let scene = common::with_checkpoints(&repo().join("scenes/well-mixed.toml"), 1.0, &dir);
     let run = dir.join("run");
     let id = format!("ending-{}", std::process::id());
     let mut child = Command::new(bin("coupler"))

@@ -12,23 +12,10 @@ use std::time::Duration;
 
 use common::{
     begun_after, bin, boundaries, kill_points, live, next, run_ok, scratch, seed, wait_for,
+    with_checkpoints,
 };
 use schemas::checkpoint;
 use schemas::reader::Recording;
-
-/// `src` with `time.checkpoint_every_s = every`, written into `dir`.
-fn with_checkpoints(src: &Path, every: f64, dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(src).unwrap();
-    assert!(text.contains("\n[time]\n"), "{}", src.display());
-    let text = text.replacen(
-        "\n[time]\n",
-        &format!("\n[time]\ncheckpoint_every_s = {every}\n"),
-        1,
-    );
-    let path = dir.join("scene.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 /// The boundary a resumed recording says it went on from (`w000012`).
 fn resumed_from(rec: &Recording) -> String {

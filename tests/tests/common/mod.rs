@@ -390,3 +390,17 @@ pub fn assert_indexed_spans(files: &[PathBuf], context: &str) {
         );
     }
 }
+
+/// `src` with `time.checkpoint_every_s = every`, written into `dir`.
+pub fn with_checkpoints(src: &Path, every: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(src).unwrap();
+    assert!(text.contains("\n[time]\n"), "{}", src.display());
+    let text = text.replacen(
+        "\n[time]\n",
+        &format!("\n[time]\ncheckpoint_every_s = {every}\n"),
+        1,
+    );
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}

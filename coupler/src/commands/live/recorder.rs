@@ -59,17 +59,16 @@ impl Segments {
             Place::Next
         } else if log_time_ns >= start {
             Place::Newest
+        } else if self.older.is_empty() {
+            Place::Newest
         } else {
+            // the newest open segment it falls in, else the oldest open
             let k = self
                 .older
                 .iter()
                 .rposition(|(s, _)| *s <= log_time_ns)
                 .unwrap_or(0);
-            if self.older.is_empty() {
-                Place::Newest
-            } else {
-                Place::Older(k)
-            }
+            Place::Older(k)
         }
     }
 
