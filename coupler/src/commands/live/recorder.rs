@@ -57,9 +57,7 @@ impl Segments {
         let span = log_time_ns / d * d;
         if span > start || (full && log_time_ns >= start) {
             Place::Next
-        } else if log_time_ns >= start {
-            Place::Newest
-        } else if self.older.is_empty() {
+        } else if log_time_ns >= start || self.older.is_empty() {
             Place::Newest
         } else {
             // the newest open segment it falls in, else the oldest open
