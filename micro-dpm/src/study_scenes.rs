@@ -66,8 +66,9 @@ struct Run<'a> {
     /// `bed.drag`: the study's code used Beetstra's polydisperse drag (its
     /// chapter 3); `ergun-wen-yu` stays as a named variant.
     drag: &'static str,
-    /// `contact.wall`: the particle–particle parameters (the study's
-    /// §3.4.1) or elastic, specular walls (its §3.1), a named variant.
+    /// `contact.wall`: elastic, specular walls (the study's §3.1, the
+    /// scenes') or the particle–particle parameters (its §3.4.1, the
+    /// screen's variants).
     walls: &'static str,
     /// The TC model's contact duration `contact.tc_s`, with freezing (not
     /// in the study: they keep hard spheres out of an inelastic collapse):
@@ -148,24 +149,42 @@ const TABLE_CONTACT: ContactSet = (
     0.1,
 );
 
-/// The set-up screen's variants of a start: (name suffix, what it changes,
-/// `contact.wall`, contact parameters).
-const SCREEN_VARIANTS: [(&str, &str, &str, ContactSet); 3] = [
+/// The study scenes' walls: elastic, specular (the study's own model states
+/// it twice, §3.1 and §3.3.1; the set-up screen measured the other reading,
+/// the particle parameters of §3.4.1's quoted passage, within a few per cent
+/// of it with the table's contact, so its tables do not choose: the text
+/// does). docs/results/study, "The set-up screen".
+const DEFAULT_WALLS: &str = "elastic";
+
+/// The study scenes' contact set: the study's parameter table, which its
+/// tables fit (scale and N0 slope) where §3.4.1's does not.
+const DEFAULT_CONTACT: ContactSet = TABLE_CONTACT;
+
+/// The set-up screen's four set-ups of a start, each named in full so that
+/// the screen stays what it measured whatever the scenes' default: (name
+/// suffix, what it is, `contact.wall`, contact parameters).
+const SCREEN_SETUPS: [(&str, &str, &str, ContactSet); 4] = [
     (
-        "elastic-walls",
-        "with elastic, specular walls (the study's §3.1) in place of walls with the particle parameters (its §3.4.1)",
+        "particle-walls-text-contact",
+        "walls with the particle parameters and the contact parameters of the study's §3.4.1 (the scenes' set-up before the screen)",
+        "particle",
+        TEXT_CONTACT,
+    ),
+    (
+        "elastic-walls-text-contact",
+        "elastic, specular walls (the study's §3.1) and the contact parameters of its §3.4.1",
         "elastic",
         TEXT_CONTACT,
     ),
     (
-        "table-contact",
-        "with the contact parameters of the study's table",
+        "particle-walls-table-contact",
+        "walls with the particle parameters (the study's §3.4.1) and the contact parameters of its table",
         "particle",
         TABLE_CONTACT,
     ),
     (
         "elastic-walls-table-contact",
-        "with elastic, specular walls (the study's §3.1) and the contact parameters of the study's table",
+        "elastic, specular walls (the study's §3.1) and the contact parameters of its table (the study scenes' set-up)",
         "elastic",
         TABLE_CONTACT,
     ),
@@ -245,10 +264,10 @@ k0_size = \"power-law\"
         mu = r.contact.2,
         b0 = r.contact.3,
         walls = if r.walls == "particle" {
-            String::new()
+            "\n# walls: the particle parameters (the study's §3.4.1, a passage it quotes from the earlier study)\nwall = \"particle\"".to_owned()
         } else {
             format!(
-                "\n# walls: {} (the study's §3.1), not the particle parameters\nwall = \"{}\"",
+                "\n# walls: {} (the study's §3.1 and §3.3.1)\nwall = \"{}\"",
                 r.walls, r.walls
             )
         },
@@ -276,9 +295,9 @@ freeze_after_collisions = 0"
 }
 
 /// A collision-statistics run of the study's protocol (statistics over
-/// 5–15 s, no aggregation) with the study scenes' settings: the text's
-/// contact parameters, Beetstra's drag, walls with the particle
-/// parameters, the TC model at [`TC_S`]. Variants change fields of it.
+/// 5–15 s, no aggregation) with the study scenes' settings: the contact
+/// parameters of the study's table, Beetstra's drag, elastic walls, the TC
+/// model at [`TC_S`]. Variants change fields of it.
 fn statistics_run(
     name: String,
     comment: String,
@@ -295,28 +314,35 @@ fn statistics_run(
         aggregation_from_s: 15.0,
         end_s: 15.0,
         aggregation_probability: 0.0,
-        contact: TEXT_CONTACT,
+        contact: DEFAULT_CONTACT,
         bed,
         drag: BEETSTRA,
-        walls: "particle",
+        walls: DEFAULT_WALLS,
         tc_s: TC_S,
         size_law: false,
         d0_m: None,
     }
 }
 
-/// The base scene of the variants: N0 = 15000, 10 classes, equal number,
-/// pseudo-3D, `what` (how the variant differs) said in its comment.
+/// The base scene of the drag and remedy variants: N0 = 15000, 10 classes,
+/// equal number, pseudo-3D, on the set-up those runs were made with
+/// (walls with the particle parameters, the contact of the study's
+/// §3.4.1: the screen's `-particle-walls-text-contact`), so that each
+/// differs from that row in the one thing `what` says.
 fn base_variant(suffix: &str, what: &str) -> Run<'static> {
-    statistics_run(
-        format!("pseudo3d-n15000-i10-equal-number-{suffix}"),
-        format!(
-            "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, {what}."
-        ),
-        criterion_counts(15000, 10, 0),
-        Some("equal-number"),
-        Geometry::Pseudo3d,
-    )
+    Run {
+        walls: "particle",
+        contact: TEXT_CONTACT,
+        ..statistics_run(
+            format!("pseudo3d-n15000-i10-equal-number-{suffix}"),
+            format!(
+                "Collision statistics, pseudo-3D bed, N0 = 15000, 10 classes, equal number, walls with the particle parameters and the contact of the study's §3.4.1 (as pseudo3d-n15000-i10-equal-number-particle-walls-text-contact), {what}."
+            ),
+            criterion_counts(15000, 10, 0),
+            Some("equal-number"),
+            Geometry::Pseudo3d,
+        )
+    }
 }
 
 /// Every scene file: (file name, text).
@@ -354,27 +380,27 @@ pub fn scene_files() -> Vec<(String, String)> {
     }
     // the set-up screen (docs/results/study/setup-screen): the study's two
     // wall statements × its two contact sets, on the corners N0 = 5000 and
-    // 15000 × equal number and equal volume at 10 classes; the base scene
-    // (walls with the particle parameters, the text's contact) is the
-    // catalogue's own row
+    // 15000 × equal number and equal volume at 10 classes, each set-up
+    // named in full (one of them is the scenes' default: the same bed as
+    // the catalogue's row but for its name and comment)
     for n0 in [5000u64, 15000] {
         for criterion in ["equal-number", "equal-volume"] {
-            // the base row's start (the study's own rounding), so that only
-            // the walls and the contact differ
+            // the catalogue row's start (the study's own rounding), so that
+            // only the walls and the contact differ
             let base = format!("pseudo3d-n{n0}-i10-{criterion}");
             let (counts, follows) = runs
                 .iter()
                 .find(|r| r.name == base)
                 .map(|r| (r.counts.clone(), r.criterion))
                 .expect("the catalogue's row of every screen corner");
-            for (suffix, what, walls, contact) in SCREEN_VARIANTS {
+            for (suffix, what, walls, contact) in SCREEN_SETUPS {
                 runs.push(Run {
                     walls,
                     contact,
                     ..statistics_run(
                         format!("{base}-{suffix}"),
                         format!(
-                            "Set-up screen, pseudo-3D bed: N0 = {n0}, 10 classes, {}, {what}.",
+                            "Set-up screen, pseudo-3D bed: N0 = {n0}, 10 classes, {}, with {what}.",
                             criterion.replace('-', " ")
                         ),
                         counts.clone(),

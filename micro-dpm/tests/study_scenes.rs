@@ -133,3 +133,71 @@ fn the_diameter_series_raises_the_diameter_of_one_start() {
         );
     }
 }
+
+/// The study scenes take the set-up the screen chose (docs/results/study,
+/// "The set-up screen"): the contact parameters of the study's table (e =
+/// 0.98, friction 0.09, β0 0.1) and elastic, specular walls. The screen's
+/// four set-ups are named in full on each of its corners and differ from
+/// the catalogue's row in the walls and the contact alone; the one that is
+/// the default is the catalogue's row but for its name and comment.
+#[test]
+fn the_study_scenes_take_the_screens_set_up() {
+    use schemas::bed_spec::WallContact;
+    let files = generated();
+    let scene = |name: &str| scene_of(&files, name);
+    let contact = |s: &Scene| {
+        let c = s.contact.as_ref().unwrap();
+        (c.restitution, c.friction, c.tangential_restitution, c.wall)
+    };
+    let table = (0.98, 0.09, 0.1);
+    let text = (0.97, 0.3, 0.1);
+    for name in [
+        "pseudo3d-n5000-i5-equal-number",
+        "pseudo3d-n15000-i15-equal-volume",
+        "pseudo3d-n10000-i5-equal-volume-d2.0mm",
+        "pseudo3d-aggregation-n15000-i10-equal-number",
+        "bed3d-n15000-i10-equal-surface",
+        "bed3d-n15000-i10-equal-surface-d2.5mm",
+    ] {
+        assert_eq!(
+            contact(&scene(name)),
+            (table.0, table.1, table.2, WallContact::Elastic),
+            "{name}"
+        );
+    }
+    for n0 in [5000, 15000] {
+        for criterion in ["equal-number", "equal-volume"] {
+            let base = format!("pseudo3d-n{n0}-i10-{criterion}");
+            let row = scene(&base);
+            for (walls, wall, contact_name, (e, mu, b0)) in [
+                ("particle", WallContact::Particle, "text", text),
+                ("elastic", WallContact::Elastic, "text", text),
+                ("particle", WallContact::Particle, "table", table),
+                ("elastic", WallContact::Elastic, "table", table),
+            ] {
+                let name = format!("{base}-{walls}-walls-{contact_name}-contact");
+                let s = scene(&name);
+                assert_eq!(contact(&s), (e, mu, b0, wall), "{name}");
+                assert_eq!(s.particles, row.particles, "{name}");
+                assert_eq!(s.bed, row.bed, "{name}");
+                assert_eq!(s.time, row.time, "{name}");
+                assert_eq!(s.scene.seed, row.scene.seed, "{name}");
+            }
+            // the default's screen scene is the row's text but for the
+            // name and the first comment line
+            let strip = |t: &str, name: &str| {
+                t.lines()
+                    .skip(1)
+                    .map(|l| l.replace(name, "NAME"))
+                    .collect::<Vec<_>>()
+                    .join("\n")
+            };
+            let chosen = format!("{base}-elastic-walls-table-contact");
+            assert_eq!(
+                strip(&files[&format!("{chosen}.toml")], &chosen),
+                strip(&files[&format!("{base}.toml")], &base),
+                "{chosen}"
+            );
+        }
+    }
+}

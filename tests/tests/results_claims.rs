@@ -8,15 +8,30 @@ use std::collections::BTreeMap;
 mod common;
 use common::repo;
 
+/// A CSV line's cells: commas inside double quotes do not split (the
+/// scripts quote labels that hold one); no cell here holds a quote.
+fn cells(line: &str) -> Vec<String> {
+    let mut out = vec![String::new()];
+    let mut quoted = false;
+    for ch in line.chars() {
+        match ch {
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(String::new()),
+            c => out.last_mut().unwrap().push(c),
+        }
+    }
+    out
+}
+
 /// The rows of a `coupler table` CSV, each a column → value map.
 fn table(path: &str) -> Vec<BTreeMap<String, String>> {
     let text = std::fs::read_to_string(repo().join(path)).unwrap();
     let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let header = cells(lines.next().unwrap());
     lines
         .filter(|l| !l.trim().is_empty())
         .map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
+            let cells = cells(l);
             assert_eq!(cells.len(), header.len(), "{path}: {l}");
             header
                 .iter()
@@ -411,7 +426,7 @@ fn the_lognormal_row_is_its_csv_row() {
     let lognormal = &table("docs/results/study/lognormal/eta-table.csv")[0];
     let equal = table("docs/results/study/walls-and-remedies/eta-table.csv")
         .into_iter()
-        .find(|r| r["scene"] == "pseudo3d-n15000-i10-equal-number")
+        .find(|r| r["scene"] == "pseudo3d-n15000-i10-equal-number-particle-walls-text-contact")
         .expect("the base row");
     for (label, row, collisions) in [
         ("log-normal", lognormal, true),
@@ -612,6 +627,9 @@ fn the_3d_moment_tables_are_the_scripts() {
 /// kinetic columns, as its table prints them.
 #[test]
 fn the_set_up_screen_says_what_its_rows_give() {
+    // the scenes' set-up before the screen, the one the others are set
+    // beside
+    const BASE: &str = "-particle-walls-text-contact";
     let text = study_text_from("## The set-up screen");
     let rows = table("docs/results/study/setup-screen/eta-table.csv");
     let study = {
@@ -641,7 +659,9 @@ fn the_set_up_screen_says_what_its_rows_give() {
     ];
     let ratios: Vec<f64> = corners
         .iter()
-        .map(|(n0, c)| ls(&format!("pseudo3d-n{n0}-i10-{c}")) / study[&format!("{n0}-10-{c}")])
+        .map(|(n0, c)| {
+            ls(&format!("pseudo3d-n{n0}-i10-{c}{BASE}")) / study[&format!("{n0}-10-{c}")]
+        })
         .collect();
     let printed = format!(
         "{:.2}, {:.2}, {:.2} and {:.2} times the study's",
@@ -654,7 +674,7 @@ fn the_set_up_screen_says_what_its_rows_give() {
     assert!(text.contains(&median), "{median}");
     let exponent = |eta: &dyn Fn(u32) -> f64| (eta(15000) / eta(5000)).ln() / 3f64.ln();
     for c in ["equal-number", "equal-volume"] {
-        let ours = exponent(&|n0| ls(&format!("pseudo3d-n{n0}-i10-{c}")));
+        let ours = exponent(&|n0| ls(&format!("pseudo3d-n{n0}-i10-{c}{BASE}")));
         let theirs = exponent(&|n0| study[&format!("{n0}-10-{c}")]);
         for a in [ours, theirs] {
             let p = format!("N0^{a:.2}");
@@ -663,8 +683,8 @@ fn the_set_up_screen_says_what_its_rows_give() {
     }
     for n0 in [5000, 15000] {
         assert!(
-            ls(&format!("pseudo3d-n{n0}-i10-equal-volume"))
-                < ls(&format!("pseudo3d-n{n0}-i10-equal-number")),
+            ls(&format!("pseudo3d-n{n0}-i10-equal-volume{BASE}"))
+                < ls(&format!("pseudo3d-n{n0}-i10-equal-number{BASE}")),
             "equal volume below equal number at N0 = {n0}"
         );
     }
@@ -678,13 +698,13 @@ fn the_set_up_screen_says_what_its_rows_give() {
             .find_map(|c| scene.split_once(&format!("-{c}-")).map(|(_, s)| (*c, s)))
             .unwrap_or_else(|| panic!("{scene}: not a screen variant"));
         let label = match suffix {
-            "table-contact" => "particle walls, table contact",
-            "elastic-walls" => "elastic walls, text contact",
+            "particle-walls-table-contact" => "particle walls, table contact",
+            "elastic-walls-text-contact" => "elastic walls, text contact",
             "elastic-walls-table-contact" => "elastic walls, table contact",
             other => panic!("{scene}: unknown variant {other}"),
         };
         let n0 = &r["n0"];
-        let base = ls(&format!("pseudo3d-n{n0}-i10-{corner}"));
+        let base = ls(&format!("pseudo3d-n{n0}-i10-{corner}{BASE}"));
         let eta = num(r, "eta_ls_per_s");
         let line = format!(
             "| {n0}, {} | {label} | {eta:.2} ({:.3}) | {:.2} [{:.2}, {:.2}] | {:.2} | {} % | {:.2e} | {:.3} | {:.1} % | {:.2} | {} |",
@@ -705,15 +725,114 @@ fn the_set_up_screen_says_what_its_rows_give() {
         new_rows += 1;
     }
     assert!(new_rows >= 6, "{new_rows} new rows");
+    // the per-set-up table is scripts/study-compare's summary, every set-up
+    // with its four corners
+    let summary = table("docs/results/study/setup-screen/screen-summary.csv");
+    assert_eq!(summary.len(), 4, "a summary row per set-up");
+    for r in &summary {
+        let f = |k: &str| format!("{:.2}", num(r, k));
+        let line = format!(
+            " | {} | {} | {} | {} | {} | {}–{} | {} ({}) | {} ({}) | {}, {} |",
+            f("ratio_n5000_equal-number"),
+            f("ratio_n5000_equal-volume"),
+            f("ratio_n15000_equal-number"),
+            f("ratio_n15000_equal-volume"),
+            f("ratio_median"),
+            f("ratio_min"),
+            f("ratio_max"),
+            f("n0_exponent_equal_number"),
+            f("n0_exponent_equal_number_study"),
+            f("n0_exponent_equal_volume"),
+            f("n0_exponent_equal_volume_study"),
+            r["volume_above_number_n5000"],
+            r["volume_above_number_n15000"],
+        );
+        assert!(
+            text.lines()
+                .any(|l| l.starts_with(&format!("| {}", r["label"])) && l.ends_with(&line)),
+            "{}{line}",
+            r["label"]
+        );
+    }
     // the criterion order at N0 = 5000 with either contact set (prose: its
     // line breaks read as spaces)
     let prose = text.split_whitespace().collect::<Vec<_>>().join(" ");
-    for (contact, suffix) in [("table", "-table-contact"), ("text", "")] {
+    for (contact, suffix) in [("table", "-particle-walls-table-contact"), ("text", BASE)] {
         let said = format!(
             "{:.2} against {:.2} with the {contact}'s",
             ls(&format!("pseudo3d-n5000-i10-equal-volume{suffix}")),
             ls(&format!("pseudo3d-n5000-i10-equal-number{suffix}"))
         );
         assert!(prose.contains(&said), "{said}");
+    }
+}
+
+/// docs/results/study/README.md, "The pseudo-3D catalogue on the study's
+/// set-up": each folder's comparison.csv is its eta-table.csv set beside
+/// the study's tables (every catalogue row of the table there, its ratio
+/// the two least-squares η), and the text's line of ratios is the
+/// comparison's (scripts/study-compare catalogue's own summary line).
+#[test]
+fn the_catalogue_comparisons_are_their_tables_beside_the_studys() {
+    let text = study_text_from("## The pseudo-3D catalogue on the study's set-up");
+    let prose = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let study: BTreeMap<String, f64> = {
+        let t = std::fs::read_to_string(repo().join("scenes/data/study_eta_pseudo3d.csv")).unwrap();
+        t.lines()
+            .filter(|l| !l.starts_with('#'))
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (
+                    format!("pseudo3d-n{}-i{}-{}", f[1], f[2], f[3]),
+                    f[4].parse::<f64>().unwrap(),
+                )
+            })
+            .collect()
+    };
+    for dir in ["pseudo3d", "catalogue-panel"] {
+        let rows = table(&format!("docs/results/study/{dir}/eta-table.csv"));
+        let compared = table(&format!("docs/results/study/{dir}/comparison.csv"));
+        let catalogue: Vec<_> = rows
+            .iter()
+            .filter(|r| study.contains_key(&r["scene"]))
+            .collect();
+        assert_eq!(
+            compared.len(),
+            catalogue.len(),
+            "{dir}: a comparison row per catalogue row (run scripts/study-compare catalogue)"
+        );
+        let mut ratios = Vec::new();
+        for c in &compared {
+            let r = catalogue
+                .iter()
+                .find(|r| r["scene"] == c["scene"])
+                .unwrap_or_else(|| panic!("{dir}: {} is not in its table", c["scene"]));
+            let ratio = num(r, "eta_ls_per_s") / study[&c["scene"]];
+            assert!(
+                (num(c, "ratio") - ratio).abs() < 5e-4,
+                "{dir}: {}: {} against {ratio}",
+                c["scene"],
+                c["ratio"]
+            );
+            ratios.push(num(c, "ratio"));
+        }
+        ratios.sort_by(f64::total_cmp);
+        let n = ratios.len();
+        let median = if n % 2 == 1 {
+            ratios[n / 2]
+        } else {
+            (ratios[n / 2 - 1] + ratios[n / 2]) / 2.0
+        };
+        let within = ratios
+            .iter()
+            .filter(|&&x| (1.0 / 1.3..=1.3).contains(&x))
+            .count();
+        let line = format!(
+            "ratio to the study: median {median:.2}, range {:.2}–{:.2}; {within} of {n} rows within a factor 1.3",
+            ratios[0],
+            ratios[n - 1]
+        );
+        assert!(prose.contains(&line), "{dir}: {line}");
     }
 }
