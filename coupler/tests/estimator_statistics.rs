@@ -89,8 +89,10 @@ fn sample(seed: u64) -> Sample {
     }
 }
 
-fn samples() -> Vec<Sample> {
-    (0..SEEDS).map(|s| sample(1000 + s)).collect()
+/// The seeds' samples, made once for the tests that share them.
+fn samples() -> &'static [Sample] {
+    static SAMPLES: std::sync::OnceLock<Vec<Sample>> = std::sync::OnceLock::new();
+    SAMPLES.get_or_init(|| (0..SEEDS).map(|s| sample(1000 + s)).collect())
 }
 
 fn rate(v: &[Sample], f: impl Fn(&Sample) -> bool) -> f64 {
@@ -161,11 +163,21 @@ fn least_squares_and_maximum_likelihood_agree_within_their_errors() {
         "half-width {half} vs 1.96 σ {}",
         1.96 * ml_sd
     );
-    // LS and ML differ by less than their combined scatter, on average and per seed
-    let combined = (ml_sd.powi(2) + ls_sd.powi(2)).sqrt();
-    assert!(d_mean.abs() < 2.0 * combined, "mean LS − ML {d_mean}");
-    let within = rate(&v, |s| (s.ls - s.ml).abs() < 2.0 * combined);
-    assert!(within > 0.95, "LS within 2σ of ML in {within}");
+    // LS and ML are two estimates from the same counts: held to the
+    // scatter of their difference over the seeds (measured 1.94, against
+    // ML's 0.34 and LS's 1.97), not to a combined σ that assumes them
+    // independent. The difference averages 0 to its standard error, and
+    // ML, the efficient estimator for Poisson counts, scatters less than LS
+    assert!(
+        d_mean.abs() < 4.0 * d_sd / (SEEDS as f64).sqrt(),
+        "mean LS − ML {d_mean} ± {d_sd}"
+    );
+    assert!(
+        ml_sd < ls_sd,
+        "ML scatters {ml_sd}, LS {ls_sd}: the maximum likelihood should be the tighter"
+    );
+    let within = rate(v, |s| (s.ls - s.ml - d_mean).abs() < 3.0 * d_sd);
+    assert!(within > 0.99, "LS − ML within 3σ of its mean in {within}");
 }
 
 /// The batch-means interval of η (from the window-to-window scatter) on

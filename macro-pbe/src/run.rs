@@ -227,6 +227,11 @@ fn replay(
             if !same_grid {
                 continue;
             }
+            if live.numbers.len() != snap.numbers.len() {
+                // cells the other run lacks differ by all they hold
+                max_abs = f64::INFINITY;
+                max_rel = 1.0;
+            }
             for (a, b) in live.numbers.iter().zip(&snap.numbers) {
                 let d = (a - b).abs();
                 max_abs = max_abs.max(d);
@@ -271,6 +276,13 @@ fn replay(
     }
     if expect_identical && (max_abs != 0.0 || !same_grid || max_moment.iter().any(|&m| m != 0.0)) {
         eprintln!("macro-pbe: replay differs from the live run (expected identical)");
+        return Ok(ExitCode::from(1));
+    }
+    if expect_identical && compared != recorded.len() {
+        eprintln!(
+            "macro-pbe: replay compared {compared} of the {} recorded snapshots (expected identical: every one)",
+            recorded.len()
+        );
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)

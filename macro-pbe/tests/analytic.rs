@@ -293,7 +293,12 @@ fn the_gelation_stop_is_where_the_limit_is_crossed_whatever_the_window() {
             long.0,
             short.0
         );
-        // where README says each method stops (56 cells, √2 grid, 0.1 %)
+        // a regression pin, not a check of the physics: where each method
+        // stopped when the README's figures were made (56 cells, √2 grid,
+        // 0.1 %), the code's own output then; the checks are the window
+        // independence above and the loss at the stop below (and the
+        // stops come before the gel point t_g of the product kernel, whose
+        // moments diverge there)
         let said = match method {
             Method::FixedPivot => 0.9261,
             _ => 1.0045,

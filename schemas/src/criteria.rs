@@ -106,10 +106,9 @@ mod tests {
             "criterion = \"equal-volume\"\nn0 = 2000\nclasses = 5",
         );
         let scene = Scene::from_toml("t", &text).unwrap();
-        assert_eq!(
-            scene.particles.initial_counts,
-            Criterion::EqualVolume.counts(2000, 5)
-        );
+        // N_i ∝ 1/i over 5 classes, 2000 in all: 875.9, 438.0, 292.0,
+        // 219.0, 175.2 by hand, the four largest remainders rounded up
+        assert_eq!(scene.particles.initial_counts, [876, 438, 292, 219, 175]);
         // and the same table given by hand passes the check
         let counts = format!("{:?}", scene.particles.initial_counts);
         let text = base.replace(

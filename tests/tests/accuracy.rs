@@ -51,10 +51,18 @@ fn speed_against_accuracy_runs_variants_and_reports_failures() {
     assert_eq!(reference["reference"], true);
     assert_eq!(reference["relative_difference"].as_f64(), Some(0.0));
     let eta_ref = reference["eta_per_s"].as_f64().unwrap();
+    let interval = |r: &serde_json::Value| [0, 1].map(|k| r["eta_batch_ci95"][k].as_f64().unwrap());
+    let [ref_lo, ref_hi] = interval(reference);
     for r in &rows[..3] {
         let eta = r["eta_per_s"].as_f64().unwrap();
-        let [lo, hi] = [0, 1].map(|k| r["eta_batch_ci95"][k].as_f64().unwrap());
-        assert!(lo < eta && eta < hi, "{r}");
+        // the same bed with its own step or a halved one: each run's
+        // batch-means interval meets the reference's (a flow step that
+        // moved η beyond the windows' scatter would part them)
+        let [lo, hi] = interval(r);
+        assert!(
+            lo < ref_hi && hi > ref_lo,
+            "{r}: misses [{ref_lo}, {ref_hi}]"
+        );
         let d = r["relative_difference"].as_f64().unwrap();
         assert!((d - (eta / eta_ref - 1.0)).abs() < 1e-12, "{r}");
         assert!(r["wall_s"].as_f64().unwrap() > 0.0);

@@ -149,7 +149,18 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
         "{porosity:?}"
     );
     let last = rec.messages(KERNEL).unwrap().pop().unwrap().1;
-    assert!(last.eta_ci95.lo > 0.0 && last.eta_ci95.hi > last.eta_ci95.lo);
+    // the exact Poisson interval of η around its estimate: for N
+    // collisions its width is 2 · 1.96 / √N of η to within a few per cent
+    // at N > 10³ (the normal limit of the Poisson bounds)
+    let ci = last.eta_ci95;
+    assert!(ci.lo < last.eta_per_s && last.eta_per_s < ci.hi, "{last:?}");
+    let width = (ci.hi - ci.lo) / last.eta_per_s;
+    let normal = 2.0 * 1.96 / (last.collisions as f64).sqrt();
+    assert!(
+        last.collisions > 1000 && (width / normal - 1.0).abs() < 0.05,
+        "η interval {width:.3e} of η against 2·1.96/√N = {normal:.3e} (N = {})",
+        last.collisions
+    );
 
     common::assert_replays_bit_for_bit(&mcap);
 

@@ -53,7 +53,13 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
         "gas",
         "other",
     ] {
-        assert!(phases[name].as_f64().unwrap() >= 0.0, "{name} in {one}");
+        // each phase runs every flow step of a bed, so a timer that no
+        // longer sees its phase reads 0 here ("other" is the rest, ≥ 0)
+        let t = phases[name].as_f64().unwrap();
+        assert!(
+            if name == "other" { t >= 0.0 } else { t > 0.0 },
+            "{name} in {one}"
+        );
     }
     // the timed phases cover the step: what no phase timer saw ("other",
     // the wall time less the phases; measured 0.6 % of it) stays under

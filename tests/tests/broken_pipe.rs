@@ -38,5 +38,14 @@ fn a_closed_output_pipe_is_no_panic() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
         assert_ne!(out.status.code(), Some(101), "{args:?}: {stderr}");
+        // and it stops there, as `yes | head` does: ended by SIGPIPE at
+        // its first line, not run on to the end with its output lost
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(
+            out.status.signal(),
+            Some(libc::SIGPIPE),
+            "{args:?}: {:?}: {stderr}",
+            out.status
+        );
     }
 }

@@ -396,10 +396,15 @@ fn a_size_law_feed_is_recorded_and_replays_bit_for_bit() {
         .map(|k| k.k0_size_exponent)
         .collect();
     assert!(!fed.is_empty(), "no window with merges");
+    // every merge has one probability here, so the true α is 0: the fits
+    // scatter about it (the first windows' few merges most), and the last,
+    // over all the run's merges, lies near it (measured −0.13)
     assert!(
-        fed.iter().all(|a| a.is_finite() && *a != 0.0),
+        fed.iter()
+            .all(|a| a.is_finite() && *a != 0.0 && a.abs() < 1.0),
         "α fed: {fed:?}"
     );
+    assert!(fed.last().unwrap().abs() < 0.3, "α fed: {fed:?}");
     common::assert_replays_bit_for_bit(&mcap);
     // the last α fed is the report's fit of the same merges and collisions
     common::assert_report_renders(&mcap, &dir.join("report"));

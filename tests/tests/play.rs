@@ -65,7 +65,8 @@ fn play_drives_a_live_macro_pbe_to_the_recorded_snapshots() {
         text.contains("answered 12 snapshots (12 compared") && text.contains("max_abs_diff = 0e0"),
         "{text}"
     );
-    assert!(wall >= 0.6, "played 6 s at 10× in {wall} s");
+    // and from above: paced at 1× (the rate ignored) it would take 6 s
+    assert!((0.6..3.0).contains(&wall), "played 6 s at 10× in {wall} s");
 
     // the same as the PBE replayed alone
     common::assert_replays_bit_for_bit(&mcap);

@@ -119,10 +119,9 @@ fn the_eta_table_runs_fits_and_resumes() {
         bhi - eta,
         hi - eta
     );
-    assert!(
-        (ls / eta - 1.0).abs() < 0.3,
-        "least squares {ls} vs ML {eta}"
-    );
+    // the least-squares η sits below the ML one (docs/results: 5–25 %
+    // below in every bed row there), by less than 30 %
+    assert!(ls < eta && ls > 0.7 * eta, "least squares {ls} vs ML {eta}");
     for svg in ["eta-vs-classes.svg", "eta-vs-volume.svg"] {
         let text = std::fs::read_to_string(dir.join(svg)).unwrap();
         assert!(text.contains("<svg") && text.len() > 5000, "{svg}");

@@ -20,10 +20,28 @@ fn version(name: &str) -> String {
         .and_then(|c| c.strip_suffix(')'))
         .unwrap_or_else(|| panic!("no commit in {text:?}"));
     let hash = commit.trim_end_matches("-modified");
-    assert!(
-        hash == "unknown" || (hash.len() == 12 && hash.chars().all(|c| c.is_ascii_hexdigit())),
-        "{text}"
-    );
+    // "unknown" only for a build outside a git checkout, which the test
+    // is told of (FBAGG_TARBALL_BUILD=1); in a checkout the hash is one
+    // of its commits
+    if std::env::var_os("FBAGG_TARBALL_BUILD").is_some() {
+        assert_eq!(hash, "unknown", "{text}");
+    } else {
+        assert!(
+            hash.len() == 12 && hash.chars().all(|c| c.is_ascii_hexdigit()),
+            "{text}: no commit (a build outside git? set FBAGG_TARBALL_BUILD=1)"
+        );
+        let known = Command::new("git")
+            .args(["cat-file", "-e", &format!("{hash}^{{commit}}")])
+            .current_dir(common::repo())
+            .status()
+            .unwrap_or_else(|e| {
+                panic!("git: {e} (a build outside git? set FBAGG_TARBALL_BUILD=1)")
+            });
+        assert!(
+            known.success(),
+            "{text}: {hash} is no commit of this checkout"
+        );
+    }
     rest.to_owned()
 }
 

@@ -343,5 +343,6 @@ mod tests {
         let mut x = vec![0.0; 16];
         let e = a.solve(&b, &mut x, 1e-10, 0.0, 50).unwrap_err();
         assert!(!e.relative_residual.is_finite() || e.relative_residual > 1e-10);
+        assert_eq!(e.worst_cell, 5, "the cell of the broken row");
     }
 }

@@ -83,7 +83,8 @@ pub fn assert_gapless(rec: &schemas::reader::Recording, context: &str) {
 }
 
 /// `macro-pbe replay MCAP --expect-identical` reproduces the live PSD
-/// snapshots bit for bit.
+/// snapshots bit for bit: every one the recording holds is compared (the
+/// count the tool prints is the recording's own), and none differs.
 pub fn assert_replays_bit_for_bit(mcap: &Path) {
     let out = run_ok(
         Command::new(bin("macro-pbe"))
@@ -93,6 +94,16 @@ pub fn assert_replays_bit_for_bit(mcap: &Path) {
     );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("max_abs_diff = 0e0"), "{text}");
+    let snapshots = schemas::reader::Recording::open(mcap)
+        .unwrap()
+        .messages(schemas::topics::PSD)
+        .unwrap()
+        .len();
+    assert!(snapshots > 0, "{}: no PSD snapshot", mcap.display());
+    assert!(
+        text.contains(&format!("({snapshots} snapshots compared)")),
+        "{snapshots} recorded snapshots, not all compared: {text}"
+    );
 }
 
 /// `coupler report MCAP --out DIR` writes a page and its six figures, each
@@ -119,11 +130,60 @@ pub fn assert_report_renders(mcap: &Path, report: &Path) {
             html.contains(&format!("{fig}.svg")),
             "{fig} not on the page"
         );
+        let marks = data_marks(&svg);
         assert!(
-            svg.len() > 5000 && (svg.contains("<polyline") || svg.contains("<rect")),
-            "{fig}.svg is empty"
+            marks.lines > 0 || marks.circles >= 3 || marks.filled >= 2,
+            "{fig}.svg draws no data: {marks:?}"
+        );
+        assert!(
+            svg.matches("<text").count() >= 5,
+            "{fig}.svg has no axis labels"
         );
     }
+}
+
+/// What a chart draws beyond its frame: series lines (a coloured polyline
+/// of three or more points; axes, ticks and legend swatches are black or
+/// two points), markers, and filled bars or cells (a coloured rect; the
+/// background is white).
+#[derive(Debug, Default)]
+pub struct DataMarks {
+    pub lines: usize,
+    pub circles: usize,
+    pub filled: usize,
+}
+
+pub fn data_marks(svg: &str) -> DataMarks {
+    let attr = |el: &str, name: &str| -> Option<String> {
+        let at = el.find(&format!(" {name}=\""))? + name.len() + 3;
+        Some(el[at..].split('"').next()?.to_owned())
+    };
+    let mut m = DataMarks::default();
+    for el in svg.split('<').skip(1) {
+        let el = el.split('>').next().unwrap_or("");
+        if el.starts_with("polyline") {
+            let stroke = attr(el, "stroke").unwrap_or_default();
+            let points = attr(el, "points").unwrap_or_default();
+            if stroke != "#000000" && stroke != "none" && points.split_whitespace().count() >= 3 {
+                m.lines += 1;
+            }
+        } else if el.starts_with("circle") {
+            m.circles += 1;
+        } else if el.starts_with("rect") {
+            let fill = attr(el, "fill").unwrap_or_default();
+            let width: f64 = attr(el, "width")
+                .and_then(|w| w.parse().ok())
+                .unwrap_or(0.0);
+            if !matches!(
+                fill.as_str(),
+                "#FFFFFF" | "#ffffff" | "white" | "none" | "#000000"
+            ) && width > 0.0
+            {
+                m.filled += 1;
+            }
+        }
+    }
+    m
 }
 
 /// SIGINT to the process group of `child` (spawned with `process_group(0)`),
@@ -139,9 +199,8 @@ pub fn ctrl_c_group(child: &std::process::Child) {
 /// (none that could never complete, e.g. after the micro side left lockstep).
 pub fn assert_only_complete_boundaries(run: &Path) {
     let dir = run.join(schemas::checkpoint::DIR_NAME);
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        return;
-    };
+    let entries = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: no checkpoints folder: {e}", dir.display()));
     let done = schemas::checkpoint::complete(&dir);
     assert_eq!(
         entries.count(),
