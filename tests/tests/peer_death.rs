@@ -46,7 +46,7 @@ fn a_killed_peer_is_noticed_named_and_recorded() {
     let text = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
     // a longer run, slowed down enough that a kill lands mid-run
     let long = text
-        .replace("end_s = 6.0", "end_s = 200.0")
+        .replace("end_s = 6.0", "end_s = 200.0\ncheckpoint_every_s = 0.5")
         .replace(
             "success_probability = 0.001",
             "success_probability = 0.00002",
@@ -69,7 +69,11 @@ fn a_killed_peer_is_noticed_named_and_recorded() {
             );
             std::thread::sleep(Duration::from_millis(10));
         }
-        std::thread::sleep(Duration::from_millis(300));
+        // and a few windows have gone by: the run's second checkpoint
+        // boundary is complete (its own progress, not a wall-clock wait)
+        common::wait_for(&format!("{victim}: boundary 2"), || {
+            common::boundaries(&out).0.contains(&2)
+        });
         let pid = processes(&run_id)
             .into_iter()
             .find(|(_, n)| n == victim)
@@ -80,6 +84,7 @@ fn a_killed_peer_is_noticed_named_and_recorded() {
             libc::kill(pid as libc::pid_t, libc::SIGKILL);
         }
         let killed = Instant::now();
+        let killed_ns = schemas::wall_clock_ns();
         // every survivor is gone within 2 s
         while !processes(&run_id).is_empty() {
             assert!(
@@ -143,6 +148,14 @@ fn a_killed_peer_is_noticed_named_and_recorded() {
                 lost.reason
             );
             assert!(lives.iter().any(|l| l.event == LifecycleEvent::Failed));
+            // noticed in about 0.1 s (the README; measured 57–185 ms for
+            // every process gone): the coupler's peer_lost within 0.5 s
+            let noticed_s = lost.wall_time_ns.saturating_sub(killed_ns) as f64 * 1e-9;
+            assert!(
+                noticed_s < 0.5,
+                "{victim} killed: the coupler noticed after {noticed_s:.3} s"
+            );
+            eprintln!("{victim} killed: the coupler noticed after {noticed_s:.3} s");
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
