@@ -1,8 +1,9 @@
 //! The quickstart scene over many seeds completes every time: its uniform
 //! grid grows when volume nears its end (here made far too short, 24
 //! cells, so that every seed needs it), and a grown run replays bit for
-//! bit. With the shipped 64 cells, 28 of 200 seeds used to fail ("volume
-//! has left the grid past cell 64").
+//! bit. With the shipped 64 cells and no growth, 9 of 60 seeds failed
+//! ("volume has left the grid past cell 64"; measured when growth came
+//! in, commit 38a9f2e, as README says).
 
 use schemas::messages::PsdSnapshot;
 use schemas::reader::Recording;
