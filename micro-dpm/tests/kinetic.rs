@@ -1,11 +1,13 @@
 //! The granular-gas scene against kinetic theory: elastic, smooth hard
 //! spheres of two sizes (classes 1 and 2, volumes V0 and 2V0) with
 //! Maxwellian velocities in a periodic box. The collision rate of each class
-//! pair must match χ_ij π σ_ij² sqrt(8kT/(π m_ij)) n_i n_j within 3 % at three
-//! solids fractions. `cargo test -p micro-dpm kinetic` selects these;
+//! pair must match χ_ij π σ_ij² sqrt(8kT/(π m_ij)) n_i n_j at three solids
+//! fractions to the tolerance README states and `micro-dpm theory kinetic`
+//! holds: 1 % (what the theory with the BMCSL χ is good for) plus three
+//! Poisson σ of the count. `cargo test -p micro-dpm kinetic` selects these;
 //! `micro-dpm theory kinetic` runs them at any size.
 
-use micro_dpm::theory::theory_checks::granular_gas;
+use micro_dpm::theory::theory_checks::{KINETIC_MODEL_TOLERANCE, granular_gas};
 
 fn check(phi: f64, side: usize, seed: u64) {
     let (pairs, run) = granular_gas(phi, side, seed, 300_000).unwrap();
@@ -30,11 +32,12 @@ fn check(phi: f64, side: usize, seed: u64) {
             100.0 * rel
         );
         assert!(
-            rel.abs() < 0.03,
-            "φ = {phi}, pair ({},{}): {:+.2} % off",
+            c.passes(KINETIC_MODEL_TOLERANCE),
+            "φ = {phi}, pair ({},{}): {:+.2} % off, beyond {:.2} %",
             c.i,
             c.j,
-            100.0 * rel
+            100.0 * rel,
+            100.0 * c.tolerance(KINETIC_MODEL_TOLERANCE)
         );
     }
 }
