@@ -155,7 +155,8 @@ enum Command {
     },
     /// What stopping the micro side early costs: each RUN's PBE against the
     /// DPM of FULL (the same scene under `micro_policy = "full"`) at chosen
-    /// times, by micro-side wall time; DIR/policies.json and policies.svg.
+    /// times, by the micro side's CPU time (its wall time where a run lacks
+    /// one); DIR/policies.json and policies.svg.
     Policies {
         /// The run of the scene under `full` (a recording or a run's folder).
         full: PathBuf,

@@ -476,7 +476,7 @@ fn draw(runs: &[Run], path: &Path) -> Result<()> {
     let bytes = schemas::chart::font_bytes().map_err(anyhow::Error::msg)?;
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
         .map_err(|_| anyhow::anyhow!("the chart font is not a usable TrueType font"))?;
-    let root = SVGBackend::new(path, (1320, 860)).into_drawing_area();
+    let root = SVGBackend::new(path, (1320, 890)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plots, legend) = root.split_vertically(800);
     let panels = plots.split_evenly((2, 3));
@@ -578,9 +578,22 @@ fn draw(runs: &[Run], path: &Path) -> Result<()> {
         legend.draw(&Text::new(label, (x + 18, 22), font.clone()))?;
         x += 125;
     }
+    // a second row: the marker sizes' key and the lines'
+    let mut x = 70;
+    legend.draw(&Text::new("marker size: rtol", (x, 52), font.clone()))?;
+    x += 130;
+    for rtol in [1e-4, 1e-6, 1e-8] {
+        legend.draw(&Circle::new((x + 6, 60), marker_size(rtol), BLACK.filled()))?;
+        legend.draw(&Text::new(
+            schemas::chart::log_label(rtol),
+            (x + 18, 52),
+            font.clone(),
+        ))?;
+        x += 80;
+    }
     legend.draw(&Text::new(
-        "size: rtol 1e-4, 1e-6, 1e-8; line: frontier",
-        (x + 10, 22),
+        "line: each method's frontier (the smallest error reached within each wall time)",
+        (x + 20, 52),
         font.clone(),
     ))?;
     root.present()?;

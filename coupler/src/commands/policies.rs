@@ -212,8 +212,10 @@ pub fn policies(full: &Path, runs: &[PathBuf], at_s: &[f64], out: &Path) -> Resu
 
 fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
     crate::commands::report::font()?;
-    let root = SVGBackend::new(path, (760, 480)).into_drawing_area();
-    root.fill(&WHITE)?;
+    let full = SVGBackend::new(path, (1040, 480)).into_drawing_area();
+    full.fill(&WHITE)?;
+    // the chart at the left, the key of the numbered runs at the right
+    let (root, key) = full.split_horizontally(760);
     // CPU time where every run has it, else wall time for all
     let by_cpu = rows.iter().all(|r| r.micro_cpu_s.is_some());
     let cost = |r: &PolicyRun| {
@@ -271,7 +273,8 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
             .label(format!("t = {t} s"))
             .legend(move |(x, y)| Circle::new((x + 9, y), 5, c.filled()));
     }
-    // labels staggered upwards, so that runs at the same place stay legible
+    // each run numbered beside its highest dot; the numbers' key at the
+    // right (whole labels over the dots collided where runs cost alike)
     chart.draw_series(rows.iter().enumerate().map(|(k, r)| {
         let top = r
             .errors
@@ -280,12 +283,21 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
             .filter(|x| x.is_finite())
             .fold(0.0, f64::max);
         Text::new(
-            r.label.clone(),
-            (cost(r), top + (0.03 + 0.045 * (k % 6) as f64) * ymax),
-            ("sans-serif", 11),
+            format!("{}", k + 1),
+            (cost(r), top + 0.03 * ymax),
+            ("sans-serif", 12),
         )
     }))?;
+    let font = ("sans-serif", 12).into_font();
+    key.draw(&Text::new("runs", (10, 40), font.clone()))?;
+    for (k, r) in rows.iter().enumerate() {
+        key.draw(&Text::new(
+            format!("{}  {}", k + 1, r.label),
+            (10, 62 + 18 * k as i32),
+            font.clone(),
+        ))?;
+    }
     crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
-    root.present()?;
+    full.present()?;
     Ok(())
 }

@@ -77,7 +77,7 @@ pub(super) fn collision_surface(d: &Data, area: &Plot) -> Result<()> {
     }
     if hi > lo {
         let mut scale = ChartBuilder::on(&bar)
-            .caption("m³/s", ("sans-serif", 13))
+            .caption("m³/s (log)", ("sans-serif", 13))
             .margin(10)
             .margin_top(40)
             .margin_bottom(40)
@@ -88,6 +88,7 @@ pub(super) fn collision_surface(d: &Data, area: &Plot) -> Result<()> {
             .disable_mesh()
             .disable_x_axis()
             .y_label_style(("sans-serif", 12))
+            .y_labels(12)
             .y_label_formatter(&|v| format!("{v:.1e}"))
             .draw()?;
         let steps = 100;

@@ -75,12 +75,13 @@ pub(super) fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     }
 }
 
-/// The heat maps' colour for `v` on a logarithmic scale from `lo` (blue)
-/// to `hi` (red); grey where there is no value.
+/// The heat maps' colour for `v` on a logarithmic scale from `lo` to `hi`
+/// in viridis (perceptually uniform, dark purple to yellow, readable in
+/// grey and by the colour-blind); light grey where there is no value.
 pub(super) fn heat(v: f64, lo: f64, hi: f64) -> RGBAColor {
     if v.is_finite() && v > 0.0 && hi > lo {
         let f = ((v.ln() - lo.ln()) / (hi.ln() - lo.ln())).clamp(0.0, 1.0);
-        HSLColor(0.7 * (1.0 - f), 0.85, 0.5).to_rgba()
+        ViridisRGB::get_color(f as f32).to_rgba()
     } else {
         RGBAColor(220, 220, 220, 1.0)
     }
