@@ -493,6 +493,18 @@ pub fn measure(source: &SceneSource, args: &TableArgs) -> Result<Row> {
                 c.write(&s);
             }
         }
+        // a run without checkpoints (`coupler accuracy`'s) says its
+        // progress every tenth of its windows, not nothing for minutes
+        if ckpt.is_none() && (k + 1) * 10 / windows > k * 10 / windows {
+            eprintln!(
+                "    {}: t = {:.2} of {} s, {} of {windows} windows ({:.0} s of wall time so far)",
+                scene.scene.name,
+                s.micro.time_s(),
+                scene.time.end_s,
+                k + 1,
+                wall()
+            );
+        }
     }
     let height_sum = s.height_sum;
     let u = s
