@@ -836,3 +836,63 @@ fn the_catalogue_comparisons_are_their_tables_beside_the_studys() {
         assert!(prose.contains(&line), "{dir}: {line}");
     }
 }
+
+/// docs/results/study/README.md, "The collision kernel's shape, in
+/// hindsight": each row is its committed report's "collision kernel by
+/// AICc" (the power law's b and interval, the shear's deviance over the
+/// power law's, the best model), and kinetic theory's shape fits worst of
+/// the three in every run, as the text says.
+#[test]
+fn the_kernel_shape_table_is_the_reports_rows() {
+    let text = study_text_from("## The collision kernel's shape, in hindsight");
+    // the number after `key` in `s`
+    let after = |s: &str, key: &str| -> f64 {
+        let rest = s
+            .split(key)
+            .nth(1)
+            .unwrap_or_else(|| panic!("no {key} in {s}"));
+        rest.trim_start()
+            .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-'))
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap_or_else(|e| panic!("{key} in {s}: {e}"))
+    };
+    for (dir, label) in [
+        ("aggregation-p3d-equal-number", "pseudo-3D, equal number"),
+        ("aggregation-p3d-equal-volume", "pseudo-3D, equal volume"),
+        ("aggregation-p3d-lognormal", "pseudo-3D, log-normal"),
+        ("aggregation-3d-equal-volume", "3D (2.5 mm), equal volume"),
+        ("aggregation-3d-equal-number", "3D (2.5 mm), equal number"),
+    ] {
+        let html =
+            std::fs::read_to_string(repo().join(format!("docs/results/study/{dir}/index.html")))
+                .unwrap();
+        // "power: a_per_s = …, b = 2.3099 [2.3094, 2.3105], ΔAICc 0.0,
+        // deviance 453795; shear: …; kinetic: …; over 657 class pairs (…"
+        let row = html
+            .split("collision kernel by AICc</th><td>")
+            .nth(1)
+            .and_then(|r| r.split(" over ").next())
+            .unwrap_or_else(|| panic!("{dir}: no kernel row in its report"));
+        let model = |name: &str| -> &str {
+            row.split(';')
+                .map(str::trim)
+                .find(|m| m.starts_with(&format!("{name}:")))
+                .unwrap_or_else(|| panic!("{dir}: no {name} in {row}"))
+        };
+        let power = model("power");
+        let b = after(power, "b = ");
+        let interval = power.split("b = ").nth(1).unwrap();
+        let (lo, hi) = (after(interval, "["), after(interval, ", "));
+        let ratio = after(model("shear"), "deviance") / after(power, "deviance");
+        let best = row.split(':').next().unwrap().trim();
+        let line = format!("| {label} | b = {b:.2} [{lo:.2}, {hi:.2}] | {ratio:.1} | {best} |");
+        assert!(text.contains(&line), "{dir}: {line}");
+        let aicc = |name: &str| after(model(name), "ΔAICc");
+        assert!(
+            aicc("kinetic") > aicc("shear") && aicc("kinetic") > aicc("power"),
+            "{dir}: kinetic not the worst"
+        );
+    }
+}

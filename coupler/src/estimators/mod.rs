@@ -5,6 +5,7 @@
 //! * [`efficiency`]: the aggregation efficiency K0.
 //! * [`size_efficiency`]: the efficiency as a power of the merged volume.
 //! * [`batch_means`]: an interval of η from the window-to-window scatter.
+//! * [`collision_models`]: candidate collision kernels (shear, kinetic, power, free) by Poisson ML and AICc.
 //! * [`rate_fit`]: the study's line, quadratic and exponential fits of the aggregation rate [T6.2].
 //! * [`feed`]: the kernel update for a window.
 //! * [`comparison`]: macro versus micro class numbers.
@@ -13,6 +14,7 @@
 
 pub mod batch_means;
 pub mod burst_check;
+pub mod collision_models;
 pub mod comparison;
 pub mod convergence;
 pub mod efficiency;

@@ -1,6 +1,8 @@
 //! The report's summary table: η, K0, counts, refusals, the size law.
 
+use coupler::estimators::collision_models::{CollisionModel, compare};
 use coupler::estimators::size_efficiency::{MergedVolume, SizeLaw, by_merged_volume, fit_size_law};
+use coupler::estimators::tally::Tally;
 
 use std::fmt::Write as _;
 
@@ -45,6 +47,53 @@ pub(super) fn size_law_row(d: &Data) -> String {
     )
 }
 
+/// The collision kernel's shape, by AICc over the run's class pairs
+/// ([`coupler::estimators::collision_models`]): each model's parameters,
+/// its AICc above the best and its deviance from one kernel value a pair.
+pub(super) fn collision_models_row(d: &Data) -> String {
+    let mut t = Tally::default();
+    for w in &d.stats {
+        t.add(w, w.t0_s >= d.run.aggregation_from_s);
+    }
+    let fits = compare(&t, d.run.v0_m3);
+    let Some(best) = fits.first().map(|f| f.aicc) else {
+        return String::new();
+    };
+    let models: Vec<String> = fits
+        .iter()
+        .filter(|f| f.model != CollisionModel::Free)
+        .map(|f| {
+            let params: Vec<String> = f
+                .parameters
+                .iter()
+                .map(|p| {
+                    format!(
+                        "{} = {:.4} [{:.4}, {:.4}]",
+                        p.name, p.value, p.ci95.lo, p.ci95.hi
+                    )
+                })
+                .collect();
+            format!(
+                "{}: {}, ΔAICc {:.1}, deviance {:.0}",
+                f.model.name(),
+                params.join(", "),
+                f.aicc - best,
+                f.deviance
+            )
+        })
+        .collect();
+    format!(
+        "<tr><th>collision kernel by AICc</th><td>{}; over {} class pairs (Poisson ML of each \
+         kernel shape: the shear kernel (i<sup>⅓</sup> + j<sup>⅓</sup>)³, kinetic theory's \
+         (i<sup>⅓</sup> + j<sup>⅓</sup>)² √(1/i + 1/j), a power (i<sup>⅓</sup> + j<sup>⅓</sup>)<sup>b</sup>; \
+         the deviance is the lack of fit against one kernel value a pair, about the pairs' number for a right shape; \
+         intervals and AICc take the counts as independent Poisson draws, and a bed's come in bursts: read which \
+         shape wins and by how much, not the intervals' width)</td></tr>",
+        models.join("; "),
+        fits.first().map_or(0, |f| f.pairs)
+    )
+}
+
 /// Text for HTML: a scene name is the user's and may hold markup.
 pub(super) fn html_escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
@@ -82,7 +131,7 @@ pub(super) fn page_head(d: &Data, enduring: Option<&str>) -> String {
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s; the fit's relative residual ‖K′ − ηK‖/‖K′‖ over the class pairs {:.3} (how far the measured kernel is from the shear kernel's shape, not an uncertainty of η){}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{} ({}), 95 % [{:.3e}, {:.3e}]</td></tr>\
-<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}{}</table>",
+<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}{}{}</table>",
             k.eta_per_s,
             k.eta_ci95.lo,
             k.eta_ci95.hi,
@@ -107,6 +156,7 @@ pub(super) fn page_head(d: &Data, enduring: Option<&str>) -> String {
             k.aggregations,
             refusals_row(d),
             size_law_row(d),
+            collision_models_row(d),
             enduring.map_or(String::new(), |w| format!(
                 "<tr><th>warning: enduring contacts</th><td>{}</td></tr>",
                 html_escape(w)
