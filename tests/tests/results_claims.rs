@@ -894,5 +894,31 @@ fn the_kernel_shape_table_is_the_reports_rows() {
             aicc("kinetic") > aicc("shear") && aicc("kinetic") > aicc("power"),
             "{dir}: kinetic not the worst"
         );
+        // the efficiency's row: "merged-size: e = …, α = 1.628 [1.569,
+        // 1.687], ΔAICc 0.0, deviance 1277; constant: …; over 565 class pairs"
+        let eff = html
+            .split("efficiency by AICc</th><td>")
+            .nth(1)
+            .unwrap_or_else(|| panic!("{dir}: no efficiency row in its report"));
+        let pairs = after(eff, " over ");
+        let eff = eff.split(" over ").next().unwrap();
+        let of = |name: &str| -> &str {
+            eff.split(';')
+                .map(str::trim)
+                .find(|m| m.starts_with(&format!("{name}:")))
+                .unwrap_or_else(|| panic!("{dir}: no {name} in {eff}"))
+        };
+        let sized = of("merged-size");
+        let alpha = sized.split("α = ").nth(1).unwrap();
+        let line = format!(
+            "| {label} | α = {:.2} [{:.2}, {:.2}] | {:.2} | {:.1} |",
+            after(sized, "α = "),
+            after(alpha, "["),
+            after(alpha, ", "),
+            after(sized, "deviance") / pairs,
+            after(of("constant"), "deviance") / after(sized, "deviance")
+        );
+        assert!(text.contains(&line), "{dir}: {line}");
+        assert!(eff.starts_with("merged-size:"), "{dir}: {eff}");
     }
 }

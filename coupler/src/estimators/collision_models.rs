@@ -141,7 +141,7 @@ fn power_profile(d: &[(u32, u32, f64, f64)], v0_m3: f64, b: f64) -> (f64, f64) {
 
 /// The maximum of a unimodal `f` on [lo, hi] by golden sections, to
 /// `tol` in x.
-fn golden_max(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64, tol: f64) -> f64 {
+pub(crate) fn golden_max(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64, tol: f64) -> f64 {
     let g = (5f64.sqrt() - 1.0) / 2.0;
     let (mut x1, mut x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
     let (mut f1, mut f2) = (f(x1), f(x2));
@@ -165,7 +165,7 @@ fn golden_max(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64, tol: f64) -> f64
 
 /// Where the increasing (decreasing) `f` crosses `level` in [lo, hi], by
 /// bisection; an end where it does not.
-fn crossing(f: impl Fn(f64) -> f64, level: f64, mut lo: f64, mut hi: f64) -> f64 {
+pub(crate) fn crossing(f: impl Fn(f64) -> f64, level: f64, mut lo: f64, mut hi: f64) -> f64 {
     let rising = f(hi) > f(lo);
     if (f(lo) - level).signum() == (f(hi) - level).signum() {
         return if (f(lo) - level).abs() < (f(hi) - level).abs() {

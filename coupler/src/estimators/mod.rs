@@ -6,6 +6,7 @@
 //! * [`size_efficiency`]: the efficiency as a power of the merged volume.
 //! * [`batch_means`]: an interval of η from the window-to-window scatter.
 //! * [`collision_models`]: candidate collision kernels (shear, kinetic, power, free) by Poisson ML and AICc.
+//! * [`efficiency_models`]: candidate efficiencies per pair (constant, by merged size, per pair) by binomial ML and AICc.
 //! * [`rate_fit`]: the study's line, quadratic and exponential fits of the aggregation rate [T6.2].
 //! * [`feed`]: the kernel update for a window.
 //! * [`comparison`]: macro versus micro class numbers.
@@ -18,6 +19,7 @@ pub mod collision_models;
 pub mod comparison;
 pub mod convergence;
 pub mod efficiency;
+pub mod efficiency_models;
 pub mod eta_fit;
 pub mod feed;
 pub mod rate_fit;

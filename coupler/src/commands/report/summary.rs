@@ -1,6 +1,7 @@
 //! The report's summary table: η, K0, counts, refusals, the size law.
 
 use coupler::estimators::collision_models::{CollisionModel, compare};
+use coupler::estimators::efficiency_models;
 use coupler::estimators::size_efficiency::{MergedVolume, SizeLaw, by_merged_volume, fit_size_law};
 use coupler::estimators::tally::Tally;
 
@@ -94,6 +95,44 @@ pub(super) fn collision_models_row(d: &Data) -> String {
     )
 }
 
+/// The efficiency's form, by AICc over the pairs' merges while
+/// aggregation was on ([`coupler::estimators::efficiency_models`]).
+pub(super) fn efficiency_models_row(d: &Data) -> String {
+    let mut t = Tally::default();
+    for w in &d.stats {
+        t.add(w, w.t0_s >= d.run.aggregation_from_s);
+    }
+    let fits = efficiency_models::compare(&t);
+    let Some(best) = fits.first().map(|f| f.aicc) else {
+        return String::new();
+    };
+    let models: Vec<String> = fits
+        .iter()
+        .filter(|f| f.model != efficiency_models::EfficiencyModel::PerPair)
+        .map(|f| {
+            let alpha = f.alpha.map_or(String::new(), |(a, ci)| {
+                format!(", α = {a:.3} [{:.3}, {:.3}]", ci.lo, ci.hi)
+            });
+            format!(
+                "{}: e = {:.3e} [{:.3e}, {:.3e}]{alpha}, ΔAICc {:.1}, deviance {:.0}",
+                f.model.name(),
+                f.e,
+                f.e_ci95.lo,
+                f.e_ci95.hi,
+                f.aicc - best,
+                f.deviance
+            )
+        })
+        .collect();
+    format!(
+        "<tr><th>efficiency by AICc</th><td>{}; over {} class pairs that collided while aggregation was on \
+         (binomial ML of the merges among their collisions: one e for all pairs, the study's K0, or \
+         e (i + j)<sup>−α</sup> by merged volume; the deviance is the lack of fit against one efficiency a pair)</td></tr>",
+        models.join("; "),
+        fits.first().map_or(0, |f| f.pairs)
+    )
+}
+
 /// Text for HTML: a scene name is the user's and may hold markup.
 pub(super) fn html_escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
@@ -131,7 +170,7 @@ pub(super) fn page_head(d: &Data, enduring: Option<&str>) -> String {
             "<table><tr><th>η (ML)</th><td>{:.5} 1/s, 95 % [{:.5}, {:.5}] (Poisson), [{:.5}, {:.5}] (batch means)</td></tr>\
 <tr><th>η (least squares)</th><td>{:.5} 1/s; the fit's relative residual ‖K′ − ηK‖/‖K′‖ over the class pairs {:.3} (how far the measured kernel is from the shear kernel's shape, not an uncertainty of η){}</td></tr>\
 <tr><th>K0 fed (last window)</th><td>{} ({}), 95 % [{:.3e}, {:.3e}]</td></tr>\
-<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}{}{}</table>",
+<tr><th>collisions, aggregations</th><td>{}, {}</td></tr>{}{}{}{}{}{}</table>",
             k.eta_per_s,
             k.eta_ci95.lo,
             k.eta_ci95.hi,
@@ -157,6 +196,7 @@ pub(super) fn page_head(d: &Data, enduring: Option<&str>) -> String {
             refusals_row(d),
             size_law_row(d),
             collision_models_row(d),
+            efficiency_models_row(d),
             enduring.map_or(String::new(), |w| format!(
                 "<tr><th>warning: enduring contacts</th><td>{}</td></tr>",
                 html_escape(w)

@@ -1,0 +1,260 @@
+//! Which efficiency the bed's merges follow: candidate efficiencies per
+//! class pair fitted by binomial maximum likelihood to the merges among
+//! the collisions while aggregation was on, compared by AICc (the kernel
+//! is the collision kernel times the efficiency; docs/model.md §2.7).
+//!
+//! Of C_ij collisions of pair (i, j) with aggregation on, M_ij merged:
+//! M_ij ~ Binomial(C_ij, e_ij). The models:
+//!
+//! * [`EfficiencyModel::Constant`], the study's K0: one e for every pair;
+//! * [`EfficiencyModel::MergedSize`]: e_ij = e1 (i + j)^−α, falling with the
+//!   merged volume (the room a merged particle needs);
+//! * [`EfficiencyModel::PerPair`]: one e_ij a pair, the saturated model
+//!   (its deviance is 0; the others' is their lack of fit).
+
+use schemas::messages::Interval;
+
+use crate::estimators::tally::Tally;
+use crate::stats::incomplete::ln_gamma;
+use crate::stats::intervals::binomial_proportion;
+
+/// A candidate efficiency.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EfficiencyModel {
+    Constant,
+    MergedSize,
+    PerPair,
+}
+
+impl EfficiencyModel {
+    pub const ALL: [EfficiencyModel; 3] = [
+        EfficiencyModel::Constant,
+        EfficiencyModel::MergedSize,
+        EfficiencyModel::PerPair,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            EfficiencyModel::Constant => "constant",
+            EfficiencyModel::MergedSize => "merged-size",
+            EfficiencyModel::PerPair => "per-pair",
+        }
+    }
+}
+
+/// One model fitted to the merges.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EfficiencyFit {
+    pub model: EfficiencyModel,
+    /// e (constant) or e1 (merged size), with its 95 % interval; NaN for
+    /// the per-pair model.
+    pub e: f64,
+    pub e_ci95: Interval,
+    /// α of the merged-size model and its profile-likelihood 95 % interval.
+    pub alpha: Option<(f64, Interval)>,
+    pub log_likelihood: f64,
+    /// Infinite where the pairs are too few (always for the per-pair model).
+    pub aicc: f64,
+    /// 2 (ℓ_per-pair − ℓ).
+    pub deviance: f64,
+    /// Pairs with collisions while aggregation was on.
+    pub pairs: usize,
+}
+
+/// (i, j, collisions with aggregation on, merges).
+fn data(t: &Tally) -> Vec<(u32, u32, f64, f64)> {
+    t.pairs
+        .iter()
+        .filter(|(_, p)| p.active_collisions > 0)
+        .map(|(&(i, j), p)| (i, j, p.active_collisions as f64, p.aggregations as f64))
+        .collect()
+}
+
+/// Σ [ln C(c, m) + m ln e + (c − m) ln(1 − e)].
+fn log_likelihood(points: impl Iterator<Item = (f64, f64, f64)>) -> f64 {
+    points
+        .map(|(c, m, e)| {
+            let choose = ln_gamma(c + 1.0) - ln_gamma(m + 1.0) - ln_gamma(c - m + 1.0);
+            let hits = if m > 0.0 { m * e.ln() } else { 0.0 };
+            let misses = if c > m { (c - m) * (-e).ln_1p() } else { 0.0 };
+            choose + hits + misses
+        })
+        .sum()
+}
+
+/// For fixed α, the ML e1 of e1 (i + j)^−α and ℓ. Merges are rare (e ≪ 1),
+/// so e1 = ΣM / Σ C (i + j)^−α, the Poisson limit of the binomial ML,
+/// clamped below 1 for each pair.
+fn merged_size_at(d: &[(u32, u32, f64, f64)], alpha: f64) -> (f64, f64) {
+    let merges: f64 = d.iter().map(|p| p.3).sum();
+    let weight: f64 = d
+        .iter()
+        .map(|&(i, j, c, _)| c * ((i + j) as f64).powf(-alpha))
+        .sum();
+    let e1 = merges / weight;
+    let ll = log_likelihood(d.iter().map(|&(i, j, c, m)| {
+        let e = (e1 * ((i + j) as f64).powf(-alpha)).min(1.0 - 1e-12);
+        (c, m, e)
+    }));
+    (e1, ll)
+}
+
+/// The range α is searched in.
+pub const ALPHA_RANGE: (f64, f64) = (-4.0, 8.0);
+
+/// `model` fitted to the merges tallied; None without a merge.
+pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
+    let d = data(t);
+    let (collisions, merges): (f64, f64) = d.iter().fold((0.0, 0.0), |a, p| (a.0 + p.2, a.1 + p.3));
+    if merges == 0.0 {
+        return None;
+    }
+    let n = d.len();
+    let saturated = log_likelihood(
+        d.iter()
+            .map(|&(_, _, c, m)| (c, m, (m / c).clamp(1e-300, 1.0))),
+    );
+    let nan = Interval {
+        lo: f64::NAN,
+        hi: f64::NAN,
+    };
+    let (e, e_ci95, alpha, ll, k) = match model {
+        EfficiencyModel::Constant => {
+            let e = merges / collisions;
+            let ci = binomial_proportion(merges as u64, collisions as u64, 0.05);
+            let ll = log_likelihood(d.iter().map(|&(_, _, c, m)| (c, m, e)));
+            (e, ci, None, ll, 1)
+        }
+        EfficiencyModel::MergedSize => {
+            let (lo, hi) = ALPHA_RANGE;
+            let profile = |a: f64| merged_size_at(&d, a).1;
+            let alpha = super::collision_models::golden_max(profile, lo, hi, 1e-7);
+            let (e1, ll) = merged_size_at(&d, alpha);
+            let level = ll - 3.841_458_820_694_124 / 2.0;
+            let ci = Interval {
+                lo: super::collision_models::crossing(profile, level, lo, alpha),
+                hi: super::collision_models::crossing(profile, level, alpha, hi),
+            };
+            // e1's interval at the fitted α: Garwood on the merges over the
+            // weighted collisions (the Poisson limit)
+            let weight: f64 = d
+                .iter()
+                .map(|&(i, j, c, _)| c * ((i + j) as f64).powf(-alpha))
+                .sum();
+            let p = crate::stats::intervals::poisson_mean(merges as u64, 0.05);
+            (
+                e1,
+                Interval {
+                    lo: p.lo / weight,
+                    hi: p.hi / weight,
+                },
+                Some((alpha, ci)),
+                ll,
+                2,
+            )
+        }
+        EfficiencyModel::PerPair => (f64::NAN, nan, None, saturated, n),
+    };
+    let aicc = if n > k + 1 {
+        -2.0 * ll + 2.0 * k as f64 + 2.0 * (k * (k + 1)) as f64 / (n - k - 1) as f64
+    } else {
+        f64::INFINITY
+    };
+    Some(EfficiencyFit {
+        model,
+        e,
+        e_ci95,
+        alpha,
+        log_likelihood: ll,
+        aicc,
+        deviance: 2.0 * (saturated - ll),
+        pairs: n,
+    })
+}
+
+/// Every model fitted, the lowest AICc first.
+pub fn compare(t: &Tally) -> Vec<EfficiencyFit> {
+    let mut fits: Vec<EfficiencyFit> = EfficiencyModel::ALL
+        .iter()
+        .filter_map(|&m| fit(m, t))
+        .collect();
+    fits.sort_by(|a, b| a.aicc.total_cmp(&b.aicc));
+    fits
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Binomial, Distribution};
+
+    /// 10 classes, 2·10⁵/(i j) collisions a pair with aggregation on, and
+    /// merges drawn from `truth`'s efficiency.
+    fn synthetic(truth: impl Fn(u32, u32) -> f64, seed: u64) -> Tally {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        let mut t = Tally::default();
+        for i in 1..=10u32 {
+            for j in i..=10 {
+                let c = (2e5 / (i * j) as f64) as u64;
+                let m = Binomial::new(c, truth(i, j)).unwrap().sample(&mut rng);
+                let p = t.pairs.entry((i, j)).or_default();
+                p.collisions = c;
+                p.active_collisions = c;
+                p.aggregations = m;
+                t.active_collisions += c;
+                t.aggregations += m;
+            }
+        }
+        t
+    }
+
+    fn constant(_: u32, _: u32) -> f64 {
+        2e-3
+    }
+
+    fn sized(i: u32, j: u32) -> f64 {
+        0.02 * ((i + j) as f64).powf(-1.6)
+    }
+
+    /// AICc picks the efficiency the merges came from, and the fitted
+    /// parameters' intervals hold the truth in (nearly) every seed.
+    #[test]
+    fn aicc_picks_the_efficiency_the_merges_came_from() {
+        let (mut e_in, mut alpha_in) = (0, 0);
+        for seed in 0..40 {
+            let t = synthetic(sized, seed);
+            let fits = compare(&t);
+            assert_eq!(fits[0].model, EfficiencyModel::MergedSize, "seed {seed}");
+            let (alpha, ci) = fits[0].alpha.unwrap();
+            assert!((alpha - 1.6).abs() < 0.2, "seed {seed}: α = {alpha}");
+            alpha_in += usize::from(ci.lo <= 1.6 && 1.6 <= ci.hi);
+            let t = synthetic(constant, seed);
+            let c = fit(EfficiencyModel::Constant, &t).unwrap();
+            e_in += usize::from(c.e_ci95.lo <= 2e-3 && 2e-3 <= c.e_ci95.hi);
+            // the constant is nested in the merged-size law at α = 0
+            let m = fit(EfficiencyModel::MergedSize, &t).unwrap();
+            assert!(m.log_likelihood >= c.log_likelihood - 1e-6, "seed {seed}");
+            assert!(m.alpha.unwrap().0.abs() < 0.3, "seed {seed}: {:?}", m.alpha);
+        }
+        // 95 % intervals over 40 seeds: at least 34 (binomial, p < 1 %)
+        assert!(alpha_in >= 34 && e_in >= 34, "α {alpha_in}, e {e_in} of 40");
+    }
+
+    /// The per-pair model is the ceiling: deviances ≥ 0, and a right
+    /// model's is about its degrees of freedom.
+    #[test]
+    fn the_per_pair_model_is_the_ceiling() {
+        let fits = compare(&synthetic(sized, 3));
+        for f in &fits {
+            assert!(f.deviance >= -1e-6, "{f:?}");
+        }
+        let of = |m| fits.iter().find(|f| f.model == m).unwrap();
+        let n = of(EfficiencyModel::MergedSize).pairs as f64;
+        let d = of(EfficiencyModel::MergedSize).deviance;
+        assert!(
+            (d - (n - 2.0)).abs() < 4.0 * (2.0 * (n - 2.0)).sqrt(),
+            "{d} over {n} pairs"
+        );
+        assert!(of(EfficiencyModel::Constant).deviance > 5.0 * n);
+    }
+}
