@@ -104,9 +104,9 @@ fn intervals_cover_the_truth_at_their_level_and_a_biased_estimator_does_not() {
     let v = samples();
     let mean_n = v.iter().map(|s| s.collisions as f64).sum::<f64>() / v.len() as f64;
     let mean_m = v.iter().map(|s| s.merges as f64).sum::<f64>() / v.len() as f64;
-    let eta = rate(&v, |s| s.eta_covered);
-    let k0 = rate(&v, |s| s.k0_covered);
-    let naive = rate(&v, |s| s.naive_covered);
+    let eta = rate(v, |s| s.eta_covered);
+    let k0 = rate(v, |s| s.k0_covered);
+    let naive = rate(v, |s| s.naive_covered);
     eprintln!(
         "{SEEDS} seeds, {mean_n:.0} collisions and {mean_m:.1} merges per run: η covered {:.1} %, K0 covered {:.1} %, t0-exposure η covered {:.1} %",
         100.0 * eta,

@@ -134,7 +134,7 @@ fn interrupt_once(
     let tag = dir.file_name().unwrap().to_string_lossy();
     let run_id = format!("int-{}-{tag}-{rep}", std::process::id());
     let out = dir.join(format!("r{rep}"));
-    let mut child = common::live_command(&scene, &out, &run_id)
+    let mut child = common::live_command(scene, &out, &run_id)
         .process_group(0)
         .spawn()
         .unwrap();
