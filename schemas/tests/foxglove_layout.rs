@@ -95,8 +95,9 @@ fn the_foxglove_layout_matches_the_channels() {
 
     // a panel's title is the config key the app reads for it
     // (PANEL_TITLE_CONFIG_KEY = "foxglovePanelTitle" in Foxglove's
-    // studio-base util/layout.ts); "title" is not read, and the panel
-    // would show its type's name
+    // studio-base util/layout.ts, "lichtblickPanelTitle" in Lichtblick's
+    // suite-base util/layout.ts): both, the same; "title" is not read,
+    // and the panel would show its type's name
     for (id, c) in config {
         assert!(
             c.get("title").is_none(),
@@ -108,6 +109,13 @@ fn the_foxglove_layout_matches_the_channels() {
                     .as_str()
                     .is_some_and(|t| !t.is_empty()),
                 "{id}: no foxglovePanelTitle"
+            );
+        }
+        if let Some(t) = c.get("foxglovePanelTitle") {
+            assert_eq!(
+                c.get("lichtblickPanelTitle"),
+                Some(t),
+                "{id}: Lichtblick reads lichtblickPanelTitle: give it the same title"
             );
         }
     }
