@@ -132,8 +132,14 @@ pub struct Log {
     pub line: u32,
 }
 
+/// The collision grid's side in its frame, whatever its classes (the
+/// layout's camera frames [0, 10] × [0, 10]).
+pub const COLLISION_GRID_SIDE: f64 = 10.0;
+
 /// The collision counts of a window as a square float32 grid over classes
-/// 1..=n (cell (i, j) at row i−1, column j−1; same value at (j, i)).
+/// 1..=n (cell (i, j) at row i−1, column j−1; same value at (j, i)), 10 ×
+/// 10 units whatever n (cells of 10/n): the layout's camera frames the
+/// whole grid as aggregation grows it from 10 classes to 50.
 pub fn collision_grid(w: &crate::messages::StatsWindow, timestamp_ns: u64) -> Grid {
     let n = w.pairs.iter().map(|p| p.j).max().unwrap_or(1) as usize;
     let mut cells = vec![0f32; n * n];
@@ -147,7 +153,10 @@ pub fn collision_grid(w: &crate::messages::StatsWindow, timestamp_ns: u64) -> Gr
         frame_id: "collisions".into(),
         pose: Pose::IDENTITY,
         column_count: n as u32,
-        cell_size: Vector2 { x: 1.0, y: 1.0 },
+        cell_size: Vector2 {
+            x: COLLISION_GRID_SIDE / n as f64,
+            y: COLLISION_GRID_SIDE / n as f64,
+        },
         row_stride: 4 * n as u32,
         cell_stride: 4,
         fields: vec![PackedElementField {

@@ -149,11 +149,46 @@ fn the_foxglove_layout_matches_the_channels() {
         bed["fovy"].as_f64().unwrap(),
     );
     assert!(2.0 * d * (fovy.to_radians() / 2.0).tan() >= 0.30);
-    // the collision grid (1 m cells over classes 1..n from the origin,
-    // seen from above) centred on ten classes
+    // the collision grid (COLLISION_GRID_SIDE wide from the origin, its
+    // cells 1/n of that whatever the classes n, seen from above): centred,
+    // and the whole of it in the view as aggregation grows it
     let grid = camera("3D!collisions");
     assert_eq!(grid["perspective"], false);
-    assert_eq!(offset(grid), [5.0, 5.0, 0.0]);
+    let side = schemas::foxglove::COLLISION_GRID_SIDE;
+    assert_eq!(offset(grid), [side / 2.0, side / 2.0, 0.0]);
+    let (d, fovy) = (
+        grid["distance"].as_f64().unwrap(),
+        grid["fovy"].as_f64().unwrap(),
+    );
+    assert!(2.0 * d * (fovy.to_radians() / 2.0).tan() >= side);
+    for classes in [10u32, 47] {
+        let w = StatsWindow {
+            window: 0,
+            t0_s: 0.0,
+            t1_s: 1.0,
+            counts_t0: vec![],
+            merges: vec![],
+            pairs: vec![PairCount {
+                i: 1,
+                j: classes,
+                collisions: 3,
+                aggregations: 0,
+                refusals: 0,
+            }],
+            counts_t1: vec![],
+            bed_volume_m3: 1.0,
+            mean_bed_height_m: 1.0,
+            pressure_drop_pa: 0.0,
+            events: 0,
+            wall_s: 0.0,
+            cpu_s: 0.0,
+        };
+        let g = schemas::foxglove::collision_grid(&w, 0);
+        assert!(
+            (g.column_count as f64 * g.cell_size.x - side).abs() < 1e-12,
+            "{classes} classes: the grid leaves the view"
+        );
+    }
 
     let schema_of = |topic: &str| {
         let c = CHANNELS.iter().find(|c| c.topic == topic);
