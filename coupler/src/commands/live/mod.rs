@@ -350,10 +350,36 @@ fn summarise(
 }
 
 /// The run's progress line: it fits 80 columns (see the test).
-const PROGRESS: &str =
-    "{bar:20} sim {pos}/{len} ms, {elapsed_precise} elapsed, ~{eta_precise} left";
+const PROGRESS: &str = "{bar:20} sim {pos}/{len} ms, {elapsed_precise} elapsed, ~{left} left";
 
-fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
+/// The time left at the pace of the whole attempt so far: elapsed × (len −
+/// pos) / (pos − start). indicatif's own estimate weighs the last seconds,
+/// and a bed's sim time comes a window at a time, so it swung by 2×
+/// between windows; the whole attempt's pace moves slowly.
+fn time_left(
+    start_ms: u64,
+) -> impl Fn(&indicatif::ProgressState, &mut dyn std::fmt::Write) + Clone {
+    move |state, w| {
+        let _ = match seconds_left(
+            state.elapsed().as_secs_f64(),
+            state.pos(),
+            state.len().unwrap_or(0),
+            start_ms,
+        ) {
+            Some(s) => write!(w, "{:02}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60),
+            None => w.write_str("--:--:--"),
+        };
+    }
+}
+
+/// [`time_left`]'s arithmetic, s; None before the attempt has moved.
+fn seconds_left(elapsed_s: f64, pos: u64, len: u64, start: u64) -> Option<u64> {
+    let done = pos.checked_sub(start).filter(|&d| d > 0)?;
+    let left = len.saturating_sub(pos);
+    Some((elapsed_s * left as f64 / done as f64).round() as u64)
+}
+
+fn progress_bar(quiet: bool, end_s: f64, start_s: f64) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(
         Some((end_s * 1000.0) as u64),
         if quiet {
@@ -364,9 +390,13 @@ fn progress_bar(quiet: bool, end_s: f64) -> ProgressBar {
             ProgressDrawTarget::stderr_with_hz(4)
         },
     );
+    let start_ms = (start_s * 1000.0) as u64;
     bar.set_style(
-        ProgressStyle::with_template(PROGRESS).unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(PROGRESS)
+            .map(|s| s.with_key("left", time_left(start_ms)))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    bar.set_position(start_ms);
     bar
 }
 
@@ -409,8 +439,20 @@ mod tests {
             .replace("{bar:20}", &"#".repeat(20))
             .replace("{pos}/{len}", "29999/30000")
             .replace("{elapsed_precise}", "10:59:59")
-            .replace("{eta_precise}", "99:59:59");
+            .replace("{left}", "99:59:59");
         assert!(line.chars().count() <= 80, "{line}");
+    }
+
+    /// The time left is the whole attempt's pace: half-way after 60 s, 60 s
+    /// more; a resumed attempt counts from where it began, not from 0; it
+    /// says nothing before the attempt has moved.
+    #[test]
+    fn the_time_left_is_the_whole_attempts_pace() {
+        assert_eq!(seconds_left(60.0, 15_000, 30_000, 0), Some(60));
+        // resumed at 10 s of 30: 5 s of sim in 20 s of wall, 15 s to go
+        assert_eq!(seconds_left(20.0, 15_000, 30_000, 10_000), Some(60));
+        assert_eq!(seconds_left(5.0, 10_000, 30_000, 10_000), None);
+        assert_eq!(seconds_left(5.0, 30_000, 30_000, 0), Some(0));
     }
 
     /// A jump in a channel's sequence numbers is reported (and logged in

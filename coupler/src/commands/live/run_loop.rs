@@ -22,7 +22,11 @@ pub(super) fn run_loop(
     resume: Option<crate::commands::resume::Resume>,
 ) -> Result<(ExitCode, RunState)> {
     let mut run = Coupling::start(args, bus, scene_path, rec, stop, checkpoints, resume)?;
-    let progress = progress_bar(args.quiet, args.scene.scene.time.end_s);
+    let progress = progress_bar(
+        args.quiet,
+        args.scene.scene.time.end_s,
+        run.state.sim_time_s,
+    );
     let mut last_work = Instant::now();
     loop {
         let worked = run.receive_and_feed()?;
