@@ -40,6 +40,9 @@ pub struct Scheme {
     /// The efficiency's size exponent α: each pair's weight is multiplied
     /// by ((x_j + x_k)/V0)^−α ([`Scheme::with_size_exponent`]); 0: none.
     pub size_exponent: f64,
+    /// The shear kernel's power b: each pair's weight is multiplied by
+    /// ((x_j^⅓ + x_k^⅓)/V0^⅓)^(b − 3) ([`Scheme::with_exponents`]); 3: none.
+    pub collision_exponent: f64,
     pub(crate) j: Vec<u32>,
     pub(crate) k: Vec<u32>,
     pub(crate) w: Vec<f64>,
@@ -120,6 +123,7 @@ impl Scheme {
             method,
             shape,
             size_exponent: 0.0,
+            collision_exponent: schemas::messages::SHEAR_POWER,
             j: Vec::with_capacity(pairs),
             k: Vec::with_capacity(pairs),
             w: Vec::with_capacity(pairs),
@@ -169,15 +173,39 @@ impl Scheme {
         shape: Shape,
         alpha: f64,
     ) -> Result<Self, NeedsUniformGrid> {
-        if alpha == 0.0 {
+        Self::with_exponents(method, grid, shape, alpha, schemas::messages::SHEAR_POWER)
+    }
+
+    /// [`Scheme::with_size_exponent`] with the shear kernel's power b too:
+    /// shape(x, y) · ((x + y)/V0)^−α · ((x^⅓ + y^⅓)/V0^⅓)^(b − 3), the
+    /// coupler's power collision kernel a (x^⅓ + y^⅓)^b for the shear
+    /// shape (`coupler.collision_kernel = "power"`). Not separable, so the
+    /// pair table holds every pair; α = 0 with b = 3 is [`Scheme::new`].
+    pub fn with_exponents(
+        method: Method,
+        grid: Grid,
+        shape: Shape,
+        alpha: f64,
+        b: f64,
+    ) -> Result<Self, NeedsUniformGrid> {
+        if alpha == 0.0 && b == schemas::messages::SHEAR_POWER {
             return Self::new(method, grid, shape);
         }
         let mut s = Self::with_fast_birth(method, grid, shape, false)?;
         let v0 = s.grid.v0_m3;
-        for (w, v) in s.w.iter_mut().zip(&s.v) {
+        let c0 = v0.cbrt();
+        for (n, (w, v)) in s.w.iter_mut().zip(&s.v).enumerate() {
             *w *= (v / v0).powf(-alpha);
+            if b != schemas::messages::SHEAR_POWER {
+                let (xj, xk) = (
+                    s.grid.pivots[s.j[n] as usize],
+                    s.grid.pivots[s.k[n] as usize],
+                );
+                *w *= ((xj.cbrt() + xk.cbrt()) / c0).powf(b - schemas::messages::SHEAR_POWER);
+            }
         }
         s.size_exponent = alpha;
+        s.collision_exponent = b;
         Ok(s)
     }
 
@@ -455,6 +483,54 @@ mod tests {
     /// (i + j)^−α, in every method: the right-hand side of monomers and
     /// dimers against the hand-written one, volume kept, and α = 0 the
     /// plain scheme to the last bit.
+    #[test]
+    fn the_collision_exponent_weighs_each_pair_by_its_power() {
+        // the power kernel a (i^⅓ + j^⅓)^b against V0 (i^⅓ + j^⅓)³, with a
+        // size law on top: the rates of two classes by hand
+        let v0 = 1e-9;
+        let (alpha, b) = (0.7, 2.3);
+        let (n1, n2, scale) = (300.0, 120.0, 1e-3);
+        let beta = |i: f64, j: f64| v0 * (i.cbrt() + j.cbrt()).powf(b) * (i + j).powf(-alpha);
+        let (b11, b12, b22) = (beta(1.0, 1.0), beta(1.0, 2.0), beta(2.0, 2.0));
+        let want = [
+            -scale * (b11 * n1 * n1 + b12 * n1 * n2),
+            0.5 * scale * b11 * n1 * n1 - scale * (b12 * n1 * n2 + b22 * n2 * n2),
+            scale * b12 * n1 * n2,
+            0.5 * scale * b22 * n2 * n2,
+        ];
+        for method in [
+            Method::ExactDiscrete,
+            Method::FixedPivot,
+            Method::CellAverage,
+        ] {
+            let grid = Grid::uniform(200, v0).unwrap();
+            let n = grid.cells();
+            let s = Scheme::with_exponents(method, grid.clone(), Shape::Shear, alpha, b).unwrap();
+            assert_eq!((s.size_exponent, s.collision_exponent), (alpha, b));
+            let mut y = vec![0.0; n + 1];
+            (y[0], y[1]) = (n1, n2);
+            let mut dy = vec![0.0; n + 1];
+            let mut work = vec![0.0; 2 * n];
+            s.eval(scale, &y, &mut dy, &mut work);
+            for (k, w) in want.iter().enumerate() {
+                assert!(
+                    (dy[k] - w).abs() <= 1e-12 * w.abs(),
+                    "{method:?}: class {}: {} against {w}",
+                    k + 1,
+                    dy[k]
+                );
+            }
+            // b = 3 is the size law alone
+            let three =
+                Scheme::with_exponents(method, grid.clone(), Shape::Shear, alpha, 3.0).unwrap();
+            let law = Scheme::with_size_exponent(method, grid, Shape::Shear, alpha).unwrap();
+            let (mut a, mut c) = (vec![0.0; n + 1], vec![0.0; n + 1]);
+            three.eval(scale, &y, &mut a, &mut work);
+            law.eval(scale, &y, &mut c, &mut work);
+            assert_eq!(a, c, "{method:?}");
+        }
+    }
+
     #[test]
     fn the_size_exponent_weighs_each_pair_by_its_merged_volume() {
         let v0 = 1e-9;

@@ -348,11 +348,12 @@ impl PbeSolver {
         let lost = self.y[old];
         self.config.cells = cells;
         let grid = self.config.grid(self.scheme.grid.v0_m3)?;
-        self.scheme = Scheme::with_size_exponent(
+        self.scheme = Scheme::with_exponents(
             self.config.method,
             grid,
             self.scheme.shape,
             self.scheme.size_exponent,
+            self.scheme.collision_exponent,
         )?;
         self.y.truncate(old);
         self.y.resize(cells, 0.0);
@@ -423,6 +424,8 @@ impl PbeSolver {
             ("bed_volume_m3", update.bed_volume_m3),
             // any sign is a law, but not a non-finite one
             ("k0_size_exponent", update.k0_size_exponent.abs()),
+            ("collision_exponent", update.collision_exponent.abs()),
+            ("collision_scale_per_s", update.collision_scale_per_s),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(SolveError::BadKernel {
@@ -432,19 +435,27 @@ impl PbeSolver {
                 });
             }
         }
-        if update.k0_size_exponent != self.scheme.size_exponent {
-            // the pair table with this window's size law (a pure function
-            // of the update, so a resumed or replayed run builds the same)
-            self.scheme = Scheme::with_size_exponent(
+        if update.k0_size_exponent != self.scheme.size_exponent
+            || update.collision_exponent != self.scheme.collision_exponent
+        {
+            // the pair table with this window's size law and collision
+            // power (a pure function of the update, so a resumed or
+            // replayed run builds the same)
+            self.scheme = Scheme::with_exponents(
                 self.config.method,
                 self.scheme.grid.clone(),
                 self.scheme.shape,
                 update.k0_size_exponent,
+                update.collision_exponent,
             )?;
         }
         let rate = Rate {
             k0: update.k0,
-            coefficient: update.eta_per_s,
+            coefficient: if update.collision_scale_per_s > 0.0 {
+                update.collision_scale_per_s
+            } else {
+                update.eta_per_s
+            },
             bed_volume_m3: update.bed_volume_m3,
         };
         let stats = self.advance_to(update.t1_s, rate)?;
@@ -543,6 +554,8 @@ mod tests {
             rate_fit_chosen: 0,
             extrapolated: false,
             k0_size_exponent: 0.0,
+            collision_exponent: schemas::messages::SHEAR_POWER,
+            collision_scale_per_s: 0.0,
         }
     }
 

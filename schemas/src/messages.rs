@@ -262,6 +262,26 @@ pub struct KernelUpdate {
     /// pair. Fed when the scene's `coupler.k0_size` is `power-law`.
     #[serde(default)]
     pub k0_size_exponent: f64,
+    /// The collision kernel's power b: the macro solver takes β_ij ∝
+    /// (i^⅓ + j^⅓)^b with [`KernelUpdate::collision_scale_per_s`] in η's
+    /// place (`coupler.collision_kernel = "power"`, b fitted each window).
+    /// 3, the shear kernel: the study's, and every recording made before
+    /// it existed.
+    #[serde(default = "shear_power")]
+    pub collision_exponent: f64,
+    /// The power kernel's scale a, 1/s: β_ij = K0 a V0 (i^⅓ + j^⅓)^b /
+    /// V_bed. 0 (the shear kernel, and every recording before it): the
+    /// solver takes `eta_per_s` (a nullable field is outside the JSON
+    /// schema subset Foxglove reads).
+    #[serde(default)]
+    pub collision_scale_per_s: f64,
+}
+
+/// The shear kernel's power of (i^⅓ + j^⅓).
+pub const SHEAR_POWER: f64 = 3.0;
+
+fn shear_power() -> f64 {
+    SHEAR_POWER
 }
 
 /// Which efficiency the coupler feeds the macro solver.

@@ -741,6 +741,8 @@ mod tests {
             rate_fit_chosen: 0,
             extrapolated: true,
             k0_size_exponent: 0.0,
+            collision_exponent: crate::messages::SHEAR_POWER,
+            collision_scale_per_s: 0.0,
             surface: vec![crate::messages::PairRate {
                 i: 1,
                 j: 7,

@@ -48,6 +48,9 @@ pub struct CouplerSpec {
     /// Whether the efficiency depends on the merged volume.
     #[serde(default)]
     pub k0_size: K0Size,
+    /// The collision kernel's shape fed to the macro solver.
+    #[serde(default)]
+    pub collision_kernel: CollisionKernel,
     /// Length of the sliding window of the second η estimate, s.
     #[serde(default = "sliding")]
     pub eta_sliding_s: f64,
@@ -68,6 +71,18 @@ pub struct CouplerSpec {
     /// `bursts`: statistics windows in a burst.
     #[serde(default = "burst_windows")]
     pub burst_windows: u32,
+}
+
+/// The collision kernel's shape the coupler feeds [docs/model.md §2.7].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CollisionKernel {
+    /// η (i^⅓ + j^⅓)³, η fitted: the study's.
+    #[default]
+    Shear,
+    /// a (i^⅓ + j^⅓)^b, a and b fitted each window to the counts since
+    /// the start (Poisson ML; b = 3 is the shear kernel).
+    Power,
 }
 
 /// Whether the fed efficiency depends on the merged volume v = x + y
@@ -155,6 +170,7 @@ impl Default for CouplerSpec {
         CouplerSpec {
             k0_feed: cumulative(),
             k0_size: K0Size::Constant,
+            collision_kernel: CollisionKernel::Shear,
             eta_sliding_s: sliding(),
             rate_fit_choice: aicc(),
             micro_policy: MicroPolicy::Full,
@@ -685,6 +701,20 @@ impl Scene {
                 format!("{:?}", self.coupler.k0_feed).to_lowercase()
             ));
         }
+        if self.coupler.collision_kernel == CollisionKernel::Power {
+            if self.coupler.k0_size != K0Size::Constant {
+                return Err(
+                    "`coupler.collision_kernel` = \"power\" feeds one efficiency for every pair, so it does not go with `coupler.k0_size` = \"power-law\": set one of them back (collision_kernel \"shear\" or k0_size \"constant\")"
+                        .to_owned(),
+                );
+            }
+            if self.coupler.k0_feed != crate::messages::K0Feed::Cumulative {
+                return Err(format!(
+                    "`coupler.collision_kernel` = \"power\" feeds the cumulative efficiency against the power kernel's collisions, with `coupler.k0_feed` = \"cumulative\" (this scene has \"{}\"): set k0_feed to \"cumulative\" or collision_kernel to \"shear\"",
+                    format!("{:?}", self.coupler.k0_feed).to_lowercase()
+                ));
+            }
+        }
         let w = self.coupler.converged_within;
         if !(w > 0.0 && w < 1.0) {
             return Err(format!(
@@ -890,6 +920,42 @@ mod tests {
             "{e}"
         );
         assert!(with("powerlaw", "cumulative").is_err(), "an unknown value");
+    }
+
+    /// `collision_kernel = "power"` is read, goes with the cumulative,
+    /// size-independent K0, and is refused with the others, naming both
+    /// keys and the fix.
+    #[test]
+    fn the_power_collision_kernel_goes_with_one_cumulative_k0() {
+        let with = |extra: &str| {
+            Scene::from_toml(
+                "t",
+                &format!("{QUICKSTART}\n[coupler]\ncollision_kernel = \"power\"\n{extra}"),
+            )
+        };
+        assert_eq!(
+            with("").unwrap().coupler.collision_kernel,
+            CollisionKernel::Power
+        );
+        let e = with("k0_size = \"power-law\"").unwrap_err().to_string();
+        assert!(
+            e.contains("coupler.collision_kernel") && e.contains("coupler.k0_size"),
+            "{e}"
+        );
+        let e = with("k0_feed = \"latest\"").unwrap_err().to_string();
+        assert!(
+            e.contains("coupler.collision_kernel")
+                && e.contains("\"latest\"")
+                && e.contains("set k0_feed to \"cumulative\""),
+            "{e}"
+        );
+        assert_eq!(
+            Scene::from_toml("t", QUICKSTART)
+                .unwrap()
+                .coupler
+                .collision_kernel,
+            CollisionKernel::Shear
+        );
     }
 
     /// The bursts keys are read under `bursts` only: a `burst_every_s`

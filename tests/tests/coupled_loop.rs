@@ -154,8 +154,8 @@ fn live_run_records_everything_and_replays_bit_for_bit() {
     );
     let surface = std::fs::read_to_string(dir.join("report/collision-surface.svg")).unwrap();
     assert!(
-        surface.lines().any(|l| l.trim() == "m³/s"),
-        "no colour scale on the heat maps"
+        surface.lines().any(|l| l.trim() == "m³/s (log)"),
+        "no colour scale on the heat maps (labelled logarithmic)"
     );
     // --at adds the distributions at chosen times (the nearest window ends)
     let t_mid = stats[stats.len() / 2].t1_s;
@@ -429,4 +429,97 @@ fn assert_macro_number_follows(rec: &Recording, stats: &[StatsWindow]) {
         "{} vs {micro_n}",
         psd.mu0
     );
+}
+
+/// `coupler.collision_kernel = "power"`: each kernel update carries the
+/// power a (i^⅓ + j^⅓)^b fitted to the counts so far. The well-mixed
+/// scene's collisions come from the shear kernel at η = 400 1/s, so b lies
+/// near 3 and a near η (within a few per cent once the counts are in); the
+/// PBE integrates with the power kernel and a replay gives the live
+/// snapshots bit for bit; the K0 fed is the merges over the collisions the
+/// power kernel predicts, beside the shear run's.
+#[test]
+fn a_power_collision_kernel_is_fed_recorded_and_replays_bit_for_bit() {
+    let dir = scratch("power-kernel");
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
+    let scene_path = dir.join("power.toml");
+    std::fs::write(
+        &scene_path,
+        base.clone() + "\n[coupler]\ncollision_kernel = \"power\"\n",
+    )
+    .unwrap();
+    live(
+        &scene_path,
+        &dir.join("out"),
+        &format!("e2e-power-{}", std::process::id()),
+    );
+    live(
+        &repo().join("scenes/quickstart.toml"),
+        &dir.join("shear"),
+        &format!("e2e-power-shear-{}", std::process::id()),
+    );
+    let kernels = |run: &str| -> Vec<schemas::messages::KernelUpdate> {
+        Recording::open(&dir.join(run).join("run.mcap"))
+            .unwrap()
+            .payloads(KERNEL)
+            .unwrap()
+    };
+    let (power, shear) = (kernels("out"), kernels("shear"));
+    assert_eq!(power.len(), shear.len());
+    for (p, s) in power.iter().zip(&shear) {
+        assert_eq!(s.collision_exponent, 3.0, "the shear run feeds b = 3");
+        assert_eq!(s.collision_scale_per_s, 0.0, "the shear run feeds η");
+        let a = p.collision_scale_per_s;
+        assert!(a > 0.0, "the power run feeds a scale");
+        assert!(
+            (p.collision_exponent - 3.0).abs() < 0.3 && (a / 400.0 - 1.0).abs() < 0.3,
+            "window {}: b = {}, a = {a}",
+            p.window,
+            p.collision_exponent
+        );
+        // the same counts, the same shear fit alongside
+        assert_eq!(p.eta_per_s, s.eta_per_s, "window {}", p.window);
+    }
+    let last = power.last().unwrap();
+    assert!(
+        (last.collision_exponent - 3.0).abs() < 0.05
+            && (last.collision_scale_per_s / 400.0 - 1.0).abs() < 0.05,
+        "at the end: b = {}, a = {:?}",
+        last.collision_exponent,
+        last.collision_scale_per_s
+    );
+    // K0 against the power kernel's predicted collisions: near the shear
+    // run's, as the two kernels nearly agree here
+    let (kp, ks) = (
+        last.k0.coefficients[0],
+        shear.last().unwrap().k0.coefficients[0],
+    );
+    assert!(
+        kp > 0.0 && (kp / ks - 1.0).abs() < 0.05,
+        "K0 {kp} against {ks}"
+    );
+    // and the PBE took the power kernel: its last numbers are not the
+    // shear run's (the same micro counts, another fed kernel)
+    let last_psd = |run: &str| -> PsdSnapshot {
+        Recording::open(&dir.join(run).join("run.mcap"))
+            .unwrap()
+            .payloads(PSD)
+            .unwrap()
+            .pop()
+            .unwrap()
+    };
+    let (pp, ps) = (last_psd("out"), last_psd("shear"));
+    assert_ne!(
+        pp.numbers, ps.numbers,
+        "the power kernel was not integrated"
+    );
+    assert!(
+        (pp.mu0 / ps.mu0 - 1.0).abs() < 0.05,
+        "μ0 {} against {}",
+        pp.mu0,
+        ps.mu0
+    );
+    common::assert_replays_bit_for_bit(&dir.join("out/run.mcap"));
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -231,6 +231,8 @@ pub(crate) mod tests {
             surface: vec![],
             extrapolated: false,
             k0_size_exponent: 0.0,
+            collision_exponent: schemas::messages::SHEAR_POWER,
+            collision_scale_per_s: 0.0,
         }
     }
 

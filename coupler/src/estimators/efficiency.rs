@@ -22,12 +22,18 @@ pub struct Efficiency {
 }
 
 pub fn fit_efficiency(t: &Tally, eta: &EtaFit, v0_m3: f64) -> Efficiency {
-    let per_eta: f64 = t
+    fit_efficiency_with(t, |i, j| eta.ml_per_s * shear_kernel_m3(i, j, v0_m3))
+}
+
+/// [`fit_efficiency`] against the collisions `kernel` (m³/s a pair)
+/// predicts: the efficiency of another collision kernel than the shear
+/// kernel ([`crate::estimators::collision_models`]).
+pub fn fit_efficiency_with(t: &Tally, kernel: impl Fn(u32, u32) -> f64) -> Efficiency {
+    let predicted: f64 = t
         .pairs
         .iter()
-        .map(|(&(i, j), p)| shear_kernel_m3(i, j, v0_m3) * p.active_exposure_per_volume)
+        .map(|(&(i, j), p)| kernel(i, j) * p.active_exposure_per_volume)
         .sum();
-    let predicted = eta.ml_per_s * per_eta;
     let a = t.aggregations;
     if predicted <= 0.0 || t.active_collisions == 0 {
         return Efficiency {

@@ -188,6 +188,30 @@ impl Feeder {
             .collect()
     }
 
+    /// `update` (this window's, from [`Feeder::window`]) with the power
+    /// collision kernel a (i^⅓ + j^⅓)^b fitted to everything tallied in
+    /// place of the shear kernel (`coupler.collision_kernel = "power"`),
+    /// and K0 the merges over the collisions that kernel predicts (a pure
+    /// function of the tally, so a resumed or replayed run feeds the same;
+    /// the scene check keeps it to the cumulative, size-independent K0).
+    pub fn with_power_kernel(&self, mut update: KernelUpdate) -> KernelUpdate {
+        use crate::estimators::collision_models::{CollisionModel, fit};
+        let Some(f) = fit(CollisionModel::Power, &self.tally, self.v0_m3) else {
+            return update;
+        };
+        let (a, b) = (f.parameters[0].value, f.parameters[1].value);
+        let v0 = self.v0_m3;
+        let kernel = |i: u32, j: u32| a * v0 * ((i as f64).cbrt() + (j as f64).cbrt()).powf(b);
+        if update.k0 != K0Model::ZERO {
+            let e = crate::estimators::efficiency::fit_efficiency_with(&self.tally, kernel);
+            update.k0 = K0Model::constant(e.k0);
+            update.k0_ci95 = e.ci95;
+        }
+        update.collision_exponent = b;
+        update.collision_scale_per_s = a;
+        update
+    }
+
     /// Takes window `w` and returns the kernel update for its interval.
     pub fn window(&mut self, w: &StatsWindow) -> (KernelUpdate, Estimates) {
         let on = w.t0_s >= self.aggregation_from_s;
@@ -294,6 +318,8 @@ impl Feeder {
             surface: self.surface(eta.ml_per_s),
             extrapolated: false,
             k0_size_exponent,
+            collision_exponent: schemas::messages::SHEAR_POWER,
+            collision_scale_per_s: 0.0,
         };
         (
             update,

@@ -134,6 +134,10 @@ pub(super) fn handle(
         )?;
         warn_of_enduring_contacts(state, rec, &w, scene)?;
         let (update, estimates) = feeder.window(&w);
+        let update = match scene.coupler.collision_kernel {
+            schemas::scene::CollisionKernel::Shear => update,
+            schemas::scene::CollisionKernel::Power => feeder.with_power_kernel(update),
+        };
         state.last_estimates = Some(estimates_line(&update, &estimates.efficiency));
         if feeding {
             if state.bursts.is_some() {
