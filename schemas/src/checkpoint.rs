@@ -42,8 +42,9 @@ use crate::topics::Process;
 /// and radius together per particle. 3: the coupler keeps its
 /// `until-converged` test. 4: kernel updates carry the efficiency's size
 /// exponent, and the coupler its `k0_size` choice. 5: every file carries
-/// the length and CRC-32 of its contents.
-pub const FORMAT: u32 = 5;
+/// the length and CRC-32 of its contents. 6: kernel updates carry the
+/// collision kernel's power and scale.
+pub const FORMAT: u32 = 6;
 const MAGIC: &[u8; 8] = b"FBAGGCK\0";
 /// The folder of a run's checkpoints, inside the run's folder.
 pub const DIR_NAME: &str = "checkpoints";
