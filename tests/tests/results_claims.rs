@@ -922,3 +922,32 @@ fn the_kernel_shape_table_is_the_reports_rows() {
         assert!(eff.starts_with("merged-size:"), "{dir}: {eff}");
     }
 }
+
+/// docs/results/study/README.md, the pseudo-3D catalogue on the study's
+/// set-up: what the text says of its N0 = 5000 rows, from comparison.csv.
+#[test]
+fn the_n5000_catalogue_reading_is_its_rows() {
+    let text = study_text_from("## The pseudo-3D catalogue on the study's set-up");
+    let prose = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let rows: Vec<_> = table("docs/results/study/pseudo3d/comparison.csv")
+        .into_iter()
+        .filter(|r| r["n0"] == "5000")
+        .collect();
+    assert!(!rows.is_empty());
+    let (mut lo, mut hi) = (f64::MAX, 0f64);
+    for r in &rows {
+        let ratio = num(r, "ratio");
+        match r["criterion"].as_str() {
+            "equal-number" | "equal-length" => {
+                assert!((ratio - 1.0).abs() < 0.10, "{}: {ratio}", r["scene"])
+            }
+            _ => {
+                lo = lo.min(ratio);
+                hi = hi.max(ratio);
+            }
+        }
+        assert_eq!(r["verdict"], "physical", "{}", r["scene"]);
+    }
+    let said = format!("({lo:.2}–{hi:.2} of the study's)");
+    assert!(prose.contains(&said), "{said}");
+}
