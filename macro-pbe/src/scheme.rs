@@ -483,51 +483,75 @@ mod tests {
     /// (i + j)^−α, in every method: the right-hand side of monomers and
     /// dimers against the hand-written one, volume kept, and α = 0 the
     /// plain scheme to the last bit.
+    /// Two occupied classes, N1 = 300 and N2 = 120, at rate scale 1e-3.
+    const TWO: (f64, f64, f64) = (300.0, 120.0, 1e-3);
+
+    /// dN1..dN4 of [`TWO`] under the pair kernel `beta(i, j)` (classes in
+    /// V0), by hand: exact discrete, dN1 = −s(β11 N1² + β12 N1 N2), dN2 =
+    /// ½ s β11 N1² − s(β12 N1 N2 + β22 N2²), dN3 = s β12 N1 N2, dN4 =
+    /// ½ s β22 N2².
+    fn two_class_rates(beta: impl Fn(f64, f64) -> f64) -> [f64; 4] {
+        let (n1, n2, scale) = TWO;
+        let (b11, b12, b22) = (beta(1.0, 1.0), beta(1.0, 2.0), beta(2.0, 2.0));
+        [
+            -scale * (b11 * n1 * n1 + b12 * n1 * n2),
+            0.5 * scale * b11 * n1 * n1 - scale * (b12 * n1 * n2 + b22 * n2 * n2),
+            scale * b12 * n1 * n2,
+            0.5 * scale * b22 * n2 * n2,
+        ]
+    }
+
+    /// The state of [`TWO`] on `s`'s grid, and `s`'s rates there.
+    fn two_class_eval(s: &Scheme) -> (Vec<f64>, Vec<f64>) {
+        let (n1, n2, scale) = TWO;
+        let n = s.cells();
+        let mut y = vec![0.0; n + 1];
+        (y[0], y[1]) = (n1, n2);
+        let mut dy = vec![0.0; n + 1];
+        let mut work = vec![0.0; 2 * n];
+        s.eval(scale, &y, &mut dy, &mut work);
+        (y, dy)
+    }
+
+    /// `dy` is `want` in its first classes, each to 1e-12 of itself.
+    fn assert_rates(method: Method, dy: &[f64], want: &[f64; 4]) {
+        for (k, w) in want.iter().enumerate() {
+            assert!(
+                (dy[k] - w).abs() <= 1e-12 * w.abs(),
+                "{method:?}: class {}: {} against {w}",
+                k + 1,
+                dy[k]
+            );
+        }
+    }
+
     #[test]
     fn the_collision_exponent_weighs_each_pair_by_its_power() {
         // the power kernel a (i^⅓ + j^⅓)^b against V0 (i^⅓ + j^⅓)³, with a
         // size law on top: the rates of two classes by hand
         let v0 = 1e-9;
         let (alpha, b) = (0.7, 2.3);
-        let (n1, n2, scale) = (300.0, 120.0, 1e-3);
-        let beta = |i: f64, j: f64| v0 * (i.cbrt() + j.cbrt()).powf(b) * (i + j).powf(-alpha);
-        let (b11, b12, b22) = (beta(1.0, 1.0), beta(1.0, 2.0), beta(2.0, 2.0));
-        let want = [
-            -scale * (b11 * n1 * n1 + b12 * n1 * n2),
-            0.5 * scale * b11 * n1 * n1 - scale * (b12 * n1 * n2 + b22 * n2 * n2),
-            scale * b12 * n1 * n2,
-            0.5 * scale * b22 * n2 * n2,
-        ];
+        let want =
+            two_class_rates(|i, j| v0 * (i.cbrt() + j.cbrt()).powf(b) * (i + j).powf(-alpha));
         for method in [
             Method::ExactDiscrete,
             Method::FixedPivot,
             Method::CellAverage,
         ] {
             let grid = Grid::uniform(200, v0).unwrap();
-            let n = grid.cells();
             let s = Scheme::with_exponents(method, grid.clone(), Shape::Shear, alpha, b).unwrap();
             assert_eq!((s.size_exponent, s.collision_exponent), (alpha, b));
-            let mut y = vec![0.0; n + 1];
-            (y[0], y[1]) = (n1, n2);
-            let mut dy = vec![0.0; n + 1];
-            let mut work = vec![0.0; 2 * n];
-            s.eval(scale, &y, &mut dy, &mut work);
-            for (k, w) in want.iter().enumerate() {
-                assert!(
-                    (dy[k] - w).abs() <= 1e-12 * w.abs(),
-                    "{method:?}: class {}: {} against {w}",
-                    k + 1,
-                    dy[k]
-                );
-            }
+            let (_, dy) = two_class_eval(&s);
+            assert_rates(method, &dy, &want);
             // b = 3 is the size law alone
             let three =
                 Scheme::with_exponents(method, grid.clone(), Shape::Shear, alpha, 3.0).unwrap();
             let law = Scheme::with_size_exponent(method, grid, Shape::Shear, alpha).unwrap();
-            let (mut a, mut c) = (vec![0.0; n + 1], vec![0.0; n + 1]);
-            three.eval(scale, &y, &mut a, &mut work);
-            law.eval(scale, &y, &mut c, &mut work);
-            assert_eq!(a, c, "{method:?}");
+            assert_eq!(
+                two_class_eval(&three).1,
+                two_class_eval(&law).1,
+                "{method:?}"
+            );
         }
     }
 
@@ -535,17 +559,10 @@ mod tests {
     fn the_size_exponent_weighs_each_pair_by_its_merged_volume() {
         let v0 = 1e-9;
         let alpha = 1.6;
-        let (n1, n2, scale) = (300.0, 120.0, 1e-3);
+        let (n1, _, scale) = TWO;
         let beta = |i: f64, j: f64| Shape::Shear.eval(i * v0, j * v0) * (i + j).powf(-alpha);
-        // exact discrete: dN1 = −s(β11 N1² + β12 N1 N2), dN2 = ½ s β11 N1²
-        // − s(β12 N1 N2 + β22 N2²), dN3 = s β12 N1 N2, dN4 = ½ s β22 N2²
-        let (b11, b12, b22) = (beta(1.0, 1.0), beta(1.0, 2.0), beta(2.0, 2.0));
-        let want = [
-            -scale * (b11 * n1 * n1 + b12 * n1 * n2),
-            0.5 * scale * b11 * n1 * n1 - scale * (b12 * n1 * n2 + b22 * n2 * n2),
-            scale * b12 * n1 * n2,
-            0.5 * scale * b22 * n2 * n2,
-        ];
+        let want = two_class_rates(beta);
+        let b11 = beta(1.0, 1.0);
         for method in [
             Method::ExactDiscrete,
             Method::FixedPivot,
@@ -558,19 +575,8 @@ mod tests {
                 !s.is_fft() && !s.is_banded(),
                 "{method:?}: every pair in the table"
             );
-            let mut y = vec![0.0; n + 1];
-            (y[0], y[1]) = (n1, n2);
-            let mut dy = vec![0.0; n + 1];
-            let mut work = vec![0.0; 2 * n];
-            s.eval(scale, &y, &mut dy, &mut work);
-            for (k, w) in want.iter().enumerate() {
-                assert!(
-                    (dy[k] - w).abs() <= 1e-12 * w.abs(),
-                    "{method:?}: class {}: {} against {w}",
-                    k + 1,
-                    dy[k]
-                );
-            }
+            let (_, dy) = two_class_eval(&s);
+            assert_rates(method, &dy, &want);
             let volume: f64 = dy[..n]
                 .iter()
                 .enumerate()
@@ -583,10 +589,11 @@ mod tests {
             // α = 0 is the plain scheme (FFT past 128 cells and all)
             let plain = Scheme::new(method, grid.clone(), Shape::Shear).unwrap();
             let zero = Scheme::with_size_exponent(method, grid, Shape::Shear, 0.0).unwrap();
-            let (mut a, mut b) = (vec![0.0; n + 1], vec![0.0; n + 1]);
-            plain.eval(scale, &y, &mut a, &mut work);
-            zero.eval(scale, &y, &mut b, &mut work);
-            assert_eq!(a, b, "{method:?}");
+            assert_eq!(
+                two_class_eval(&plain).1,
+                two_class_eval(&zero).1,
+                "{method:?}"
+            );
         }
     }
 }

@@ -57,6 +57,32 @@ fn field_names(data_fields: &[schemas::foxglove::PackedElementField]) -> Vec<Str
     data_fields.iter().map(|f| f.name.clone()).collect()
 }
 
+/// A window of 3 collisions between classes i and j, with `counts` at
+/// both ends.
+fn window_of(i: u32, j: u32, counts: Vec<ClassCount>) -> StatsWindow {
+    StatsWindow {
+        window: 0,
+        t0_s: 0.0,
+        t1_s: 1.0,
+        counts_t0: counts.clone(),
+        merges: vec![],
+        pairs: vec![PairCount {
+            i,
+            j,
+            collisions: 3,
+            aggregations: 0,
+            refusals: 0,
+        }],
+        counts_t1: counts,
+        bed_volume_m3: 1.0,
+        mean_bed_height_m: 1.0,
+        pressure_drop_pa: 0.0,
+        events: 0,
+        wall_s: 0.0,
+        cpu_s: 0.0,
+    }
+}
+
 #[test]
 fn the_foxglove_layout_matches_the_channels() {
     let l = layout();
@@ -162,28 +188,8 @@ fn the_foxglove_layout_matches_the_channels() {
     );
     assert!(2.0 * d * (fovy.to_radians() / 2.0).tan() >= side);
     for classes in [10u32, 47] {
-        let w = StatsWindow {
-            window: 0,
-            t0_s: 0.0,
-            t1_s: 1.0,
-            counts_t0: vec![],
-            merges: vec![],
-            pairs: vec![PairCount {
-                i: 1,
-                j: classes,
-                collisions: 3,
-                aggregations: 0,
-                refusals: 0,
-            }],
-            counts_t1: vec![],
-            bed_volume_m3: 1.0,
-            mean_bed_height_m: 1.0,
-            pressure_drop_pa: 0.0,
-            events: 0,
-            wall_s: 0.0,
-            cpu_s: 0.0,
-        };
-        let g = schemas::foxglove::collision_grid(&w, 0);
+        let w = window_of(1, classes, vec![]);
+        let g = collision_grid(&w, 0);
         assert!(
             (g.column_count as f64 * g.cell_size.x - side).abs() < 1e-12,
             "{classes} classes: the grid leaves the view"
@@ -199,27 +205,7 @@ fn the_foxglove_layout_matches_the_channels() {
     assert!(has_path(&kernel, "k0.coefficients[0]") && has_path(&kernel, "eta_ci95.lo"));
     assert!(!has_path(&kernel, "eta_ci95.mid") && !has_path(&kernel, "eta"));
     // the fields the 3D panels can colour by, from the messages themselves
-    let window = StatsWindow {
-        window: 0,
-        t0_s: 0.0,
-        t1_s: 1.0,
-        counts_t0: vec![ClassCount { class: 1, count: 2 }],
-        merges: vec![],
-        pairs: vec![PairCount {
-            i: 1,
-            j: 1,
-            collisions: 3,
-            aggregations: 0,
-            refusals: 0,
-        }],
-        counts_t1: vec![ClassCount { class: 1, count: 2 }],
-        bed_volume_m3: 1.0,
-        mean_bed_height_m: 1.0,
-        pressure_drop_pa: 0.0,
-        events: 0,
-        wall_s: 0.0,
-        cpu_s: 0.0,
-    };
+    let window = window_of(1, 1, vec![ClassCount { class: 1, count: 2 }]);
     let point = ParticlePoint {
         x: 0.0,
         y: 0.0,

@@ -28,6 +28,7 @@ use schemas::messages::Interval;
 use crate::estimators::tally::{PairTally, Tally};
 use crate::stats::incomplete::ln_gamma;
 use crate::stats::intervals::poisson_mean;
+use crate::stats::likelihood::{aicc, profile_maximum};
 
 /// A candidate collision kernel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,75 +115,30 @@ fn log_likelihood(points: impl Iterator<Item = (f64, f64)>) -> f64 {
         .sum()
 }
 
-/// One scale times a fixed shape: the ML scale ΣN / Σ s X, its exact
-/// (Garwood) 95 % interval, and ℓ.
-fn scale_fit(d: &[(u32, u32, f64, f64)], s: impl Fn(u32, u32) -> f64) -> (f64, Interval, f64) {
+/// One scale times a fixed shape: the ML scale ΣN / Σ s X, the expected
+/// count per unit scale Σ s X, and ℓ.
+fn scale_fit(d: &[(u32, u32, f64, f64)], s: impl Fn(u32, u32) -> f64) -> (f64, f64, f64) {
     let total: f64 = d.iter().map(|p| p.2).sum();
     let expected: f64 = d.iter().map(|&(i, j, _, x)| s(i, j) * x).sum();
     let scale = total / expected;
-    let ci = poisson_mean(total as u64, 0.05);
     let ll = log_likelihood(d.iter().map(|&(i, j, n, x)| (n, scale * s(i, j) * x)));
-    (
-        scale,
-        Interval {
-            lo: ci.lo / expected,
-            hi: ci.hi / expected,
-        },
-        ll,
-    )
+    (scale, expected, ll)
 }
 
-/// The profile likelihood of the power model's exponent: ℓ at the best
-/// scale for `b`.
-fn power_profile(d: &[(u32, u32, f64, f64)], v0_m3: f64, b: f64) -> (f64, f64) {
-    let (a, _, ll) = scale_fit(d, |i, j| shape(CollisionModel::Power, i, j, v0_m3, b));
-    (a, ll)
+/// The scale's exact (Garwood) 95 % interval: that of the total count's
+/// Poisson mean over the expected count per unit scale.
+fn scale_interval(d: &[(u32, u32, f64, f64)], expected: f64) -> Interval {
+    let total: f64 = d.iter().map(|p| p.2).sum();
+    let ci = poisson_mean(total as u64, 0.05);
+    Interval {
+        lo: ci.lo / expected,
+        hi: ci.hi / expected,
+    }
 }
 
-/// The maximum of a unimodal `f` on [lo, hi] by golden sections, to
-/// `tol` in x.
-pub(crate) fn golden_max(f: impl Fn(f64) -> f64, mut lo: f64, mut hi: f64, tol: f64) -> f64 {
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut x1, mut x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
-    let (mut f1, mut f2) = (f(x1), f(x2));
-    while hi - lo > tol {
-        if f1 < f2 {
-            lo = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = lo + g * (hi - lo);
-            f2 = f(x2);
-        } else {
-            hi = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = hi - g * (hi - lo);
-            f1 = f(x1);
-        }
-    }
-    (lo + hi) / 2.0
-}
-
-/// Where the increasing (decreasing) `f` crosses `level` in [lo, hi], by
-/// bisection; an end where it does not.
-pub(crate) fn crossing(f: impl Fn(f64) -> f64, level: f64, mut lo: f64, mut hi: f64) -> f64 {
-    let rising = f(hi) > f(lo);
-    if (f(lo) - level).signum() == (f(hi) - level).signum() {
-        return if (f(lo) - level).abs() < (f(hi) - level).abs() {
-            lo
-        } else {
-            hi
-        };
-    }
-    for _ in 0..100 {
-        let mid = (lo + hi) / 2.0;
-        if (f(mid) > level) == rising {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
-    }
-    (lo + hi) / 2.0
+/// The power kernel a V0 (i^⅓ + j^⅓)^b of pair (i, j), m³/s.
+pub fn power_kernel(a: f64, b: f64, v0_m3: f64) -> impl Fn(u32, u32) -> f64 {
+    move |i, j| a * shape(CollisionModel::Power, i, j, v0_m3, b)
 }
 
 /// The range the power model's exponent is searched in.
@@ -192,15 +148,22 @@ pub const POWER_EXPONENT_RANGE: (f64, f64) = (0.0, 8.0);
 /// and collisions.
 pub fn fit(model: CollisionModel, t: &Tally, v0_m3: f64) -> Option<ModelFit> {
     let d = data(t);
+    let free = saturated(&d)?;
+    Some(fit_data(model, &d, free, v0_m3))
+}
+
+/// ℓ of the free model (one kernel value a pair); None without a count.
+fn saturated(d: &[(u32, u32, f64, f64)]) -> Option<f64> {
     let total: f64 = d.iter().map(|p| p.2).sum();
-    if d.is_empty() || total == 0.0 {
-        return None;
-    }
+    (total > 0.0).then(|| log_likelihood(d.iter().map(|&(_, _, c, _)| (c, c))))
+}
+
+/// `model` fitted to the pairs `d`, whose free model has ℓ = `free`.
+fn fit_data(model: CollisionModel, d: &[(u32, u32, f64, f64)], free: f64, v0_m3: f64) -> ModelFit {
     let n = d.len();
-    let free = log_likelihood(d.iter().map(|&(_, _, c, _)| (c, c)));
     let (parameters, ll) = match model {
         CollisionModel::Shear | CollisionModel::Kinetic => {
-            let (scale, ci, ll) = scale_fit(&d, |i, j| shape(model, i, j, v0_m3, 3.0));
+            let (scale, expected, ll) = scale_fit(d, |i, j| shape(model, i, j, v0_m3, 3.0));
             let name = if model == CollisionModel::Shear {
                 "eta_per_s"
             } else {
@@ -210,29 +173,22 @@ pub fn fit(model: CollisionModel, t: &Tally, v0_m3: f64) -> Option<ModelFit> {
                 vec![Parameter {
                     name,
                     value: scale,
-                    ci95: ci,
+                    ci95: scale_interval(d, expected),
                 }],
                 ll,
             )
         }
         CollisionModel::Power => {
             let (lo, hi) = POWER_EXPONENT_RANGE;
-            let profile = |b: f64| power_profile(&d, v0_m3, b).1;
-            let b = golden_max(profile, lo, hi, 1e-6);
-            let (a, ll) = power_profile(&d, v0_m3, b);
-            // the profile-likelihood interval: ℓ within χ²₁(0.95)/2 of its top
-            let level = ll - 3.841_458_820_694_124 / 2.0;
-            let b_ci = Interval {
-                lo: crossing(profile, level, lo, b),
-                hi: crossing(profile, level, b, hi),
-            };
-            let (_, a_ci, _) = scale_fit(&d, |i, j| shape(model, i, j, v0_m3, b));
+            let at = |b: f64| scale_fit(d, |i, j| shape(model, i, j, v0_m3, b));
+            let (b, ll, b_ci) = profile_maximum(|b| at(b).2, lo, hi, 1e-6);
+            let (a, expected, _) = at(b);
             (
                 vec![
                     Parameter {
                         name: "a_per_s",
                         value: a,
-                        ci95: a_ci,
+                        ci95: scale_interval(d, expected),
                     },
                     Parameter {
                         name: "b",
@@ -249,27 +205,26 @@ pub fn fit(model: CollisionModel, t: &Tally, v0_m3: f64) -> Option<ModelFit> {
         CollisionModel::Free => n,
         _ => parameters.len(),
     };
-    let aicc = if n > k + 1 {
-        -2.0 * ll + 2.0 * k as f64 + 2.0 * (k * (k + 1)) as f64 / (n - k - 1) as f64
-    } else {
-        f64::INFINITY
-    };
-    Some(ModelFit {
+    ModelFit {
         model,
         parameters,
         log_likelihood: ll,
-        aicc,
+        aicc: aicc(-2.0 * ll, k, n),
         deviance: 2.0 * (free - ll),
         pairs: n,
-    })
+    }
 }
 
 /// Every model fitted, the lowest AICc first (the free model, with none,
 /// last).
 pub fn compare(t: &Tally, v0_m3: f64) -> Vec<ModelFit> {
+    let d = data(t);
+    let Some(free) = saturated(&d) else {
+        return Vec::new();
+    };
     let mut fits: Vec<ModelFit> = CollisionModel::ALL
         .iter()
-        .filter_map(|&m| fit(m, t, v0_m3))
+        .map(|&m| fit_data(m, &d, free, v0_m3))
         .collect();
     fits.sort_by(|a, b| a.aicc.total_cmp(&b.aicc));
     fits

@@ -16,7 +16,8 @@ use schemas::messages::Interval;
 
 use crate::estimators::tally::Tally;
 use crate::stats::incomplete::ln_gamma;
-use crate::stats::intervals::binomial_proportion;
+use crate::stats::intervals::{binomial_proportion, poisson_mean};
+use crate::stats::likelihood::{aicc, profile_maximum};
 
 /// A candidate efficiency.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,21 +128,15 @@ pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
         }
         EfficiencyModel::MergedSize => {
             let (lo, hi) = ALPHA_RANGE;
-            let profile = |a: f64| merged_size_at(&d, a).1;
-            let alpha = super::collision_models::golden_max(profile, lo, hi, 1e-7);
+            let (alpha, _, ci) = profile_maximum(|a| merged_size_at(&d, a).1, lo, hi, 1e-7);
             let (e1, ll) = merged_size_at(&d, alpha);
-            let level = ll - 3.841_458_820_694_124 / 2.0;
-            let ci = Interval {
-                lo: super::collision_models::crossing(profile, level, lo, alpha),
-                hi: super::collision_models::crossing(profile, level, alpha, hi),
-            };
             // e1's interval at the fitted α: Garwood on the merges over the
             // weighted collisions (the Poisson limit)
             let weight: f64 = d
                 .iter()
                 .map(|&(i, j, c, _)| c * ((i + j) as f64).powf(-alpha))
                 .sum();
-            let p = crate::stats::intervals::poisson_mean(merges as u64, 0.05);
+            let p = poisson_mean(merges as u64, 0.05);
             (
                 e1,
                 Interval {
@@ -155,18 +150,13 @@ pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
         }
         EfficiencyModel::PerPair => (f64::NAN, nan, None, saturated, n),
     };
-    let aicc = if n > k + 1 {
-        -2.0 * ll + 2.0 * k as f64 + 2.0 * (k * (k + 1)) as f64 / (n - k - 1) as f64
-    } else {
-        f64::INFINITY
-    };
     Some(EfficiencyFit {
         model,
         e,
         e_ci95,
         alpha,
         log_likelihood: ll,
-        aicc,
+        aicc: aicc(-2.0 * ll, k, n),
         deviance: 2.0 * (saturated - ll),
         pairs: n,
     })

@@ -195,15 +195,16 @@ impl Feeder {
     /// function of the tally, so a resumed or replayed run feeds the same;
     /// the scene check keeps it to the cumulative, size-independent K0).
     pub fn with_power_kernel(&self, mut update: KernelUpdate) -> KernelUpdate {
-        use crate::estimators::collision_models::{CollisionModel, fit};
+        use crate::estimators::collision_models::{CollisionModel, fit, power_kernel};
         let Some(f) = fit(CollisionModel::Power, &self.tally, self.v0_m3) else {
             return update;
         };
         let (a, b) = (f.parameters[0].value, f.parameters[1].value);
-        let v0 = self.v0_m3;
-        let kernel = |i: u32, j: u32| a * v0 * ((i as f64).cbrt() + (j as f64).cbrt()).powf(b);
         if update.k0 != K0Model::ZERO {
-            let e = crate::estimators::efficiency::fit_efficiency_with(&self.tally, kernel);
+            let e = crate::estimators::efficiency::fit_efficiency_with(
+                &self.tally,
+                power_kernel(a, b, self.v0_m3),
+            );
             update.k0 = K0Model::constant(e.k0);
             update.k0_ci95 = e.ci95;
         }

@@ -201,13 +201,12 @@ impl RateFit {
 pub fn choose(fits: &[RateFit], n: usize, rule: Choice) -> Option<RateFit> {
     let score = |f: &RateFit| match rule {
         Choice::SmallestError => f.rel_err,
-        Choice::Aicc => {
-            let (n, k) = (n as f64, f.parameters as f64);
-            if n - k - 1.0 <= 0.0 {
-                return f64::INFINITY;
-            }
-            n * (f.rss.max(1e-300) / n).ln() + 2.0 * k + 2.0 * k * (k + 1.0) / (n - k - 1.0)
-        }
+        // least squares: −2ℓ = n ln(RSS/n) up to a constant
+        Choice::Aicc => crate::stats::likelihood::aicc(
+            n as f64 * (f.rss.max(1e-300) / n as f64).ln(),
+            f.parameters,
+            n,
+        ),
     };
     fits.iter()
         .copied()

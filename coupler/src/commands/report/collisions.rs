@@ -4,7 +4,6 @@ use anyhow::Result;
 use plotters::prelude::*;
 
 use coupler::estimators::eta_fit::shear_kernel_m3;
-use coupler::estimators::tally::Tally;
 
 use super::plot::{Plot, heat, legend, log_axis, range};
 use super::recording::Data;
@@ -12,10 +11,7 @@ use super::recording::Data;
 /// Measured collision frequency K'_ij and fitted ηK_ij over the classes
 /// present at the start (the pairs the study fits), as two heat maps.
 pub(super) fn collision_surface(d: &Data, area: &Plot) -> Result<()> {
-    let mut t = Tally::default();
-    for w in &d.stats {
-        t.add(w, w.t0_s >= d.run.aggregation_from_s);
-    }
+    let t = &d.tally;
     let classes = d.run.initial.iter().map(|c| c.class).max().unwrap_or(1);
     let eta = d.kernels.last().map_or(0.0, |k| k.eta_per_s);
     let mut measured = vec![vec![f64::NAN; classes as usize]; classes as usize];

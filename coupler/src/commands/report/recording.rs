@@ -21,6 +21,9 @@ pub(super) struct Data {
     pub(super) flow_step_s: Option<f64>,
     /// Times at which the distributions figure also shows micro and macro, s.
     pub(super) at: Vec<f64>,
+    /// The windows tallied as the coupler tallies them (aggregation on
+    /// from the run's `aggregation_from_s`): what the kernel fits read.
+    pub(super) tally: coupler::estimators::tally::Tally,
 }
 
 pub(super) fn load(path: &Path) -> Result<Data> {
@@ -32,9 +35,15 @@ pub(super) fn load(path: &Path) -> Result<Data> {
         .with_context(|| format!("{}: no run description (/micro/run)", path.display()))?
         .1;
     let scene = rec.scene().and_then(Result::ok);
+    let stats: Vec<StatsWindow> = rec.payloads(STATS)?;
+    let mut tally = coupler::estimators::tally::Tally::default();
+    for w in &stats {
+        tally.add(w, w.t0_s >= run.aggregation_from_s);
+    }
     Ok(Data {
         run,
-        stats: rec.payloads(STATS)?,
+        stats,
+        tally,
         kernels: rec.payloads(KERNEL)?,
         psd: rec.payloads(PSD)?,
         summary: rec.metadata.get("summary").cloned().unwrap_or_default(),

@@ -3,7 +3,6 @@
 use coupler::estimators::collision_models::{CollisionModel, compare};
 use coupler::estimators::efficiency_models;
 use coupler::estimators::size_efficiency::{MergedVolume, SizeLaw, by_merged_volume, fit_size_law};
-use coupler::estimators::tally::Tally;
 
 use std::fmt::Write as _;
 
@@ -52,11 +51,8 @@ pub(super) fn size_law_row(d: &Data) -> String {
 /// ([`coupler::estimators::collision_models`]): each model's parameters,
 /// its AICc above the best and its deviance from one kernel value a pair.
 pub(super) fn collision_models_row(d: &Data) -> String {
-    let mut t = Tally::default();
-    for w in &d.stats {
-        t.add(w, w.t0_s >= d.run.aggregation_from_s);
-    }
-    let fits = compare(&t, d.run.v0_m3);
+    let t = &d.tally;
+    let fits = compare(t, d.run.v0_m3);
     let Some(best) = fits.first().map(|f| f.aicc) else {
         return String::new();
     };
@@ -98,11 +94,8 @@ pub(super) fn collision_models_row(d: &Data) -> String {
 /// The efficiency's form, by AICc over the pairs' merges while
 /// aggregation was on ([`coupler::estimators::efficiency_models`]).
 pub(super) fn efficiency_models_row(d: &Data) -> String {
-    let mut t = Tally::default();
-    for w in &d.stats {
-        t.add(w, w.t0_s >= d.run.aggregation_from_s);
-    }
-    let fits = efficiency_models::compare(&t);
+    let t = &d.tally;
+    let fits = efficiency_models::compare(t);
     let Some(best) = fits.first().map(|f| f.aicc) else {
         return String::new();
     };
