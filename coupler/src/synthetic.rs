@@ -2,7 +2,8 @@
 //! bench (`coupler bench-estimators`) and tests: `classes` classes, every
 //! class pair colliding (C(C + 1)/2 pairs), `collisions` collisions spread
 //! over the pairs in proportion to K_ij N_i N_j, and `aggregations` merges
-//! at evenly spaced times between classes that are occupied. Deterministic.
+//! at evenly spaced times between classes that are occupied (by the shear
+//! kernel's shape, or by any other with [`window_with`]). Deterministic.
 
 use schemas::messages::{ClassCount, Merge, PairCount, StatsWindow};
 
@@ -19,6 +20,17 @@ pub struct Scale {
 /// Window `k` (of 1 s, [k, k + 1)) at `scale`, its collisions consistent
 /// with η = `eta_per_s` in a bed of `volume_m3`.
 pub fn window(k: u32, scale: Scale, v0_m3: f64, volume_m3: f64) -> StatsWindow {
+    window_with(k, scale, volume_m3, |i, j| shear_kernel_m3(i, j, v0_m3))
+}
+
+/// [`window`] with its collisions spread over the pairs in proportion to
+/// `kernel(i, j)` N_i N_j (any kernel shape, m³/s up to a constant).
+pub fn window_with(
+    k: u32,
+    scale: Scale,
+    volume_m3: f64,
+    kernel: impl Fn(u32, u32) -> f64,
+) -> StatsWindow {
     let c = scale.classes.max(2);
     // class numbers ∝ 1/i, at least enough for every merge that takes them
     let floor = 2 * scale.aggregations + 10;
@@ -51,7 +63,7 @@ pub fn window(k: u32, scale: Scale, v0_m3: f64, volume_m3: f64) -> StatsWindow {
     // collisions ∝ K_ij N_i N_j
     let weight = |i: u32, j: u32| {
         let (a, b) = (counts[i as usize - 1] as f64, counts[j as usize - 1] as f64);
-        shear_kernel_m3(i, j, v0_m3) * if i == j { a * (a - 1.0) / 2.0 } else { a * b }
+        kernel(i, j) * if i == j { a * (a - 1.0) / 2.0 } else { a * b }
     };
     let total: f64 = (1..=c)
         .flat_map(|i| (i..=c).map(move |j| (i, j)))

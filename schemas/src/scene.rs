@@ -83,6 +83,21 @@ pub enum CollisionKernel {
     /// a (i^⅓ + j^⅓)^b, a and b fitted each window to the counts since
     /// the start (Poisson ML; b = 3 is the shear kernel).
     Power,
+    /// Each window, whichever of the two the counts since the start support
+    /// by the lower AICc (the shear kernel on a tie, and until the power
+    /// law has a fit); the choice and its AICc are logged each window.
+    Auto,
+}
+
+impl CollisionKernel {
+    /// The scene file's word for it.
+    pub fn name(self) -> &'static str {
+        match self {
+            CollisionKernel::Shear => "shear",
+            CollisionKernel::Power => "power",
+            CollisionKernel::Auto => "auto",
+        }
+    }
 }
 
 /// Whether the fed efficiency depends on the merged volume v = x + y
@@ -701,16 +716,17 @@ impl Scene {
                 format!("{:?}", self.coupler.k0_feed).to_lowercase()
             ));
         }
-        if self.coupler.collision_kernel == CollisionKernel::Power {
+        let kernel = self.coupler.collision_kernel;
+        if kernel != CollisionKernel::Shear {
+            let name = kernel.name();
             if self.coupler.k0_size != K0Size::Constant {
-                return Err(
-                    "`coupler.collision_kernel` = \"power\" feeds one efficiency for every pair, so it does not go with `coupler.k0_size` = \"power-law\": set one of them back (collision_kernel \"shear\" or k0_size \"constant\")"
-                        .to_owned(),
-                );
+                return Err(format!(
+                    "`coupler.collision_kernel` = \"{name}\" feeds one efficiency for every pair, so it does not go with `coupler.k0_size` = \"power-law\": set one of them back (collision_kernel \"shear\" or k0_size \"constant\")"
+                ));
             }
             if self.coupler.k0_feed != crate::messages::K0Feed::Cumulative {
                 return Err(format!(
-                    "`coupler.collision_kernel` = \"power\" feeds the cumulative efficiency against the power kernel's collisions, with `coupler.k0_feed` = \"cumulative\" (this scene has \"{}\"): set k0_feed to \"cumulative\" or collision_kernel to \"shear\"",
+                    "`coupler.collision_kernel` = \"{name}\" feeds the cumulative efficiency against the fitted kernel's collisions, with `coupler.k0_feed` = \"cumulative\" (this scene has \"{}\"): set k0_feed to \"cumulative\" or collision_kernel to \"shear\"",
                     format!("{:?}", self.coupler.k0_feed).to_lowercase()
                 ));
             }
@@ -927,28 +943,29 @@ mod tests {
     /// keys and the fix.
     #[test]
     fn the_power_collision_kernel_goes_with_one_cumulative_k0() {
-        let with = |extra: &str| {
-            Scene::from_toml(
-                "t",
-                &format!("{QUICKSTART}\n[coupler]\ncollision_kernel = \"power\"\n{extra}"),
-            )
-        };
-        assert_eq!(
-            with("").unwrap().coupler.collision_kernel,
-            CollisionKernel::Power
-        );
-        let e = with("k0_size = \"power-law\"").unwrap_err().to_string();
-        assert!(
-            e.contains("coupler.collision_kernel") && e.contains("coupler.k0_size"),
-            "{e}"
-        );
-        let e = with("k0_feed = \"latest\"").unwrap_err().to_string();
-        assert!(
-            e.contains("coupler.collision_kernel")
-                && e.contains("\"latest\"")
-                && e.contains("set k0_feed to \"cumulative\""),
-            "{e}"
-        );
+        for kernel in [CollisionKernel::Power, CollisionKernel::Auto] {
+            let name = kernel.name();
+            let with = |extra: &str| {
+                Scene::from_toml(
+                    "t",
+                    &format!("{QUICKSTART}\n[coupler]\ncollision_kernel = \"{name}\"\n{extra}"),
+                )
+            };
+            assert_eq!(with("").unwrap().coupler.collision_kernel, kernel);
+            let e = with("k0_size = \"power-law\"").unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("`coupler.collision_kernel` = \"{name}\""))
+                    && e.contains("coupler.k0_size"),
+                "{e}"
+            );
+            let e = with("k0_feed = \"latest\"").unwrap_err().to_string();
+            assert!(
+                e.contains("coupler.collision_kernel")
+                    && e.contains("\"latest\"")
+                    && e.contains("set k0_feed to \"cumulative\""),
+                "{e}"
+            );
+        }
         assert_eq!(
             Scene::from_toml("t", QUICKSTART)
                 .unwrap()

@@ -437,7 +437,8 @@ fn assert_macro_number_follows(rec: &Recording, stats: &[StatsWindow]) {
 /// near 3 and a near η (within a few per cent once the counts are in); the
 /// PBE integrates with the power kernel and a replay gives the live
 /// snapshots bit for bit; the K0 fed is the merges over the collisions the
-/// power kernel predicts, beside the shear run's.
+/// power kernel predicts, beside the shear run's. With `auto` each
+/// window feeds the kernel its log line names, as that kernel's run fed it.
 #[test]
 fn a_power_collision_kernel_is_fed_recorded_and_replays_bit_for_bit() {
     let dir = scratch("power-kernel");
@@ -521,5 +522,52 @@ fn a_power_collision_kernel_is_fed_recorded_and_replays_bit_for_bit() {
         ps.mu0
     );
     common::assert_replays_bit_for_bit(&dir.join("out/run.mcap"));
+
+    // `auto`: each window feeds the one of the two its log line names,
+    // exactly as the named kernel's run fed it (the same counts), and the
+    // line gives every candidate's AICc
+    std::fs::write(
+        &scene_path,
+        base + "\n[coupler]\ncollision_kernel = \"auto\"\n",
+    )
+    .unwrap();
+    live(
+        &scene_path,
+        &dir.join("auto"),
+        &format!("e2e-power-auto-{}", std::process::id()),
+    );
+    let auto = kernels("auto");
+    let lines: Vec<String> = Recording::open(&dir.join("auto/run.mcap"))
+        .unwrap()
+        .payloads(schemas::topics::LOG)
+        .unwrap()
+        .into_iter()
+        .map(|l| l.message)
+        .filter(|m| m.contains("collision kernel"))
+        .collect();
+    assert_eq!(lines.len(), auto.len(), "one line a window: {lines:?}");
+    for ((a, line), (p, s)) in auto.iter().zip(&lines).zip(power.iter().zip(&shear)) {
+        assert!(line.starts_with(&format!("window {} ", a.window)), "{line}");
+        let fed = line.split("collision kernel ").nth(1).unwrap_or_default();
+        if fed.starts_with("power") {
+            assert_eq!(a, p, "{line}");
+        } else {
+            assert!(fed.starts_with("shear"), "{line}");
+            assert_eq!(a, s, "{line}");
+        }
+        assert!(
+            !fed.contains("AICc") || (fed.contains("shear ") && fed.contains("power ")),
+            "{line}"
+        );
+    }
+    // the counts come from the shear kernel: by the end it is the one fed
+    assert!(
+        lines
+            .last()
+            .unwrap()
+            .contains("collision kernel shear: the lower AICc"),
+        "{lines:?}"
+    );
+    common::assert_replays_bit_for_bit(&dir.join("auto/run.mcap"));
     let _ = std::fs::remove_dir_all(&dir);
 }

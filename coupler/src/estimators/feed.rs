@@ -194,11 +194,69 @@ impl Feeder {
     /// and K0 the merges over the collisions that kernel predicts (a pure
     /// function of the tally, so a resumed or replayed run feeds the same;
     /// the scene check keeps it to the cumulative, size-independent K0).
-    pub fn with_power_kernel(&self, mut update: KernelUpdate) -> KernelUpdate {
-        use crate::estimators::collision_models::{CollisionModel, fit, power_kernel};
-        let Some(f) = fit(CollisionModel::Power, &self.tally, self.v0_m3) else {
-            return update;
+    pub fn with_power_kernel(&self, update: KernelUpdate) -> KernelUpdate {
+        use crate::estimators::collision_models::{CollisionModel, fit};
+        match fit(CollisionModel::Power, &self.tally, self.v0_m3) {
+            Some(f) => self.fed_power(update, &f),
+            None => update,
+        }
+    }
+
+    /// `update` with the collision kernel the counts so far support best
+    /// of the two the macro solver takes (`coupler.collision_kernel =
+    /// "auto"`): the power law a (i^⅓ + j^⅓)^b as
+    /// [`Self::with_power_kernel`] feeds it where its AICc is below the
+    /// shear kernel's, else the shear kernel as `update` has it (also
+    /// while the power law has too few pairs for a finite AICc). The
+    /// second value says which was fed and why, with every candidate's
+    /// AICc (kinetic theory's shape too, which the solver does not take).
+    pub fn with_auto_kernel(&self, update: KernelUpdate) -> (KernelUpdate, String) {
+        use crate::estimators::collision_models::{CollisionModel, compare};
+        let fits = compare(&self.tally, self.v0_m3);
+        let of = |m| fits.iter().find(|f| f.model == m);
+        let (Some(shear), Some(power)) = (of(CollisionModel::Shear), of(CollisionModel::Power))
+        else {
+            return (update, "shear: no collisions counted yet".to_owned());
         };
+        let scores = fits
+            .iter()
+            .filter(|f| f.aicc.is_finite())
+            .map(|f| format!("{} {:.1}", f.model.name(), f.aicc))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let unfed = match fits.first() {
+            Some(f) if f.model == CollisionModel::Kinetic => {
+                "; kinetic theory's shape fits best, but the macro solver takes the power family only"
+            }
+            _ => "",
+        };
+        if !power.aicc.is_finite() {
+            let why = format!(
+                "shear: {} class pairs are too few for the power law's two parameters",
+                power.pairs
+            );
+            return (update, why);
+        }
+        if power.aicc < shear.aicc {
+            let b = power.parameters[1];
+            let why = format!(
+                "power, b = {:.3} [{:.3}, {:.3}]: the lower AICc ({scores}){unfed}",
+                b.value, b.ci95.lo, b.ci95.hi
+            );
+            (self.fed_power(update, power), why)
+        } else {
+            (update, format!("shear: the lower AICc ({scores}){unfed}"))
+        }
+    }
+
+    /// `update` with the fitted power kernel `f` fed in the shear kernel's
+    /// place, K0 the merges over the collisions it predicts.
+    fn fed_power(
+        &self,
+        mut update: KernelUpdate,
+        f: &crate::estimators::collision_models::ModelFit,
+    ) -> KernelUpdate {
+        use crate::estimators::collision_models::power_kernel;
         let (a, b) = (f.parameters[0].value, f.parameters[1].value);
         if update.k0 != K0Model::ZERO {
             let e = crate::estimators::efficiency::fit_efficiency_with(
@@ -344,5 +402,95 @@ fn scale_model(m: K0Model, f: f64) -> K0Model {
     K0Model {
         kind: m.kind,
         coefficients,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimators::collision_models::power_kernel;
+    use crate::synthetic::{Scale, window_with};
+
+    const V0: f64 = 1e-9;
+
+    /// Four windows whose collisions follow a (i^⅓ + j^⅓)^b, through a
+    /// feeder: its last update and the auto kernel's choice on it.
+    fn auto_after(b: f64) -> (KernelUpdate, KernelUpdate, String) {
+        let scale = Scale {
+            classes: 8,
+            collisions: 400_000,
+            aggregations: 300,
+        };
+        let mut f = Feeder::new(V0, 0.0);
+        let mut last = None;
+        for k in 0..4 {
+            let w = window_with(k, scale, 1e-3, power_kernel(1.0, b, V0));
+            last = Some(f.window(&w).0);
+        }
+        let update = last.expect("four windows");
+        let (fed, why) = f.with_auto_kernel(update.clone());
+        (update, fed, why)
+    }
+
+    /// Counts of the shear shape (b = 3, exact up to rounding): the power
+    /// law gains no likelihood for its second parameter, and `auto` feeds
+    /// the shear kernel untouched; counts of b = 2: it feeds the power law
+    /// with b within its interval of 2, and K0 against that kernel. Each
+    /// says why, with the AICc of every candidate.
+    #[test]
+    fn auto_feeds_the_kernel_the_counts_came_from() {
+        let (update, fed, why) = auto_after(3.0);
+        assert_eq!(fed, update, "{why}");
+        assert!(why.starts_with("shear: the lower AICc ("), "{why}");
+        assert!(
+            ["shear ", "power ", "kinetic "]
+                .iter()
+                .all(|m| why.contains(m)),
+            "{why}"
+        );
+
+        let (update, fed, why) = auto_after(2.0);
+        assert!(why.starts_with("power, b = "), "{why}");
+        assert!(
+            (fed.collision_exponent - 2.0).abs() < 0.01,
+            "{}",
+            fed.collision_exponent
+        );
+        assert!(fed.collision_scale_per_s > 0.0);
+        assert_ne!(
+            fed.k0, update.k0,
+            "K0 against the power kernel's collisions"
+        );
+        assert_eq!(
+            (fed.eta_per_s, fed.window),
+            (update.eta_per_s, update.window),
+            "the rest of the update as it was"
+        );
+    }
+
+    /// `auto` on a power choice feeds what `collision_kernel = "power"`
+    /// feeds; with nothing counted it feeds the update as it is.
+    #[test]
+    fn auto_feeds_as_the_named_kernels_do() {
+        let scale = Scale {
+            classes: 8,
+            collisions: 400_000,
+            aggregations: 300,
+        };
+        let mut f = Feeder::new(V0, 0.0);
+        let mut last = None;
+        for k in 0..3 {
+            last = Some(
+                f.window(&window_with(k, scale, 1e-3, power_kernel(1.0, 2.4, V0)))
+                    .0,
+            );
+        }
+        let update = last.expect("three windows");
+        let (auto, _) = f.with_auto_kernel(update.clone());
+        assert_eq!(auto, f.with_power_kernel(update.clone()));
+
+        let (fed, why) = Feeder::new(V0, 0.0).with_auto_kernel(update.clone());
+        assert_eq!(fed, update);
+        assert!(why.contains("no collisions counted yet"), "{why}");
     }
 }

@@ -137,6 +137,15 @@ pub(super) fn handle(
         let update = match scene.coupler.collision_kernel {
             schemas::scene::CollisionKernel::Shear => update,
             schemas::scene::CollisionKernel::Power => feeder.with_power_kernel(update),
+            schemas::scene::CollisionKernel::Auto => {
+                let (update, why) = feeder.with_auto_kernel(update);
+                let line = format!(
+                    "window {} (t = {} s): collision kernel {why}",
+                    update.window, update.t1_s
+                );
+                rec.log("coupler", schemas::foxglove::INFO, &line)?;
+                update
+            }
         };
         state.last_estimates = Some(estimates_line(&update, &estimates.efficiency));
         if feeding {
