@@ -24,6 +24,7 @@ fn window(seed: u64) -> StatsWindow {
         success_probability: P,
         initial_counts: vec![200, 120, 80],
         seed,
+        collision_power: 3.0,
     });
     sim.run_window(0, 1.0, true)
 }
@@ -196,6 +197,7 @@ fn the_batch_means_interval_covers_eta_on_poisson_counts() {
             success_probability: 0.0,
             initial_counts: vec![200, 120, 80],
             seed: 10_000 + seed,
+            collision_power: 3.0,
         });
         let mut f = Feeder::new(V0, 10.0);
         let mut last = None;
@@ -238,6 +240,7 @@ fn k0_interval_covers_p_at_its_level_over_a_whole_run() {
             success_probability: p,
             initial_counts: vec![400; 5],
             seed: 777_000 + seed,
+            collision_power: 3.0,
         });
         let mut f = Feeder::new(v0, 1.0);
         let mut last = None;

@@ -36,6 +36,7 @@ pub fn well_mixed_params(scene: &Scene) -> Option<WellMixedParams> {
                 success_probability: w.success_probability,
                 initial_counts: scene.particles.initial_counts.clone(),
                 seed: scene.scene.seed,
+                collision_power: w.collision_power,
             })
         }
         MicroModel::Pseudo3dBed | MicroModel::Bed3d => None,

@@ -43,8 +43,44 @@ use crate::topics::Process;
 /// `until-converged` test. 4: kernel updates carry the efficiency's size
 /// exponent, and the coupler its `k0_size` choice. 5: every file carries
 /// the length and CRC-32 of its contents. 6: kernel updates carry the
-/// collision kernel's power and scale.
-pub const FORMAT: u32 = 6;
+/// collision kernel's power and scale. 7: the well-mixed process carries
+/// its collision kernel's power (a format-6 file reads as the shear
+/// kernel's, the only one it could have run: [`added_in`]).
+pub const FORMAT: u32 = 7;
+/// The oldest format read: a later format that only adds fields reads
+/// the files of the formats since, each added field as it was before it
+/// existed ([`added_in`]), so that a change to one state does not strand
+/// another's parked runs (a `coupler table` catalogue row).
+pub const OLDEST_READ: u32 = 6;
+
+thread_local! {
+    /// The format of the file whose state this thread is decoding.
+    static DECODING: std::cell::Cell<u32> = const { std::cell::Cell::new(FORMAT) };
+}
+
+/// Decodes with [`added_in`] told the file's format.
+fn decoding<T>(format: u32, decode: impl FnOnce() -> T) -> T {
+    let before = DECODING.with(|d| d.replace(format));
+    let out = decode();
+    DECODING.with(|d| d.set(before));
+    out
+}
+
+/// For `#[serde(deserialize_with)]` on a state field added in `format`:
+/// in a checkpoint file of an older format the field is not there, and
+/// reads as `before` gives it, without taking a byte; otherwise (a newer
+/// file, or any decoding outside a checkpoint) it is read as written.
+pub fn added_in<'de, D, T>(format: u32, d: D, before: impl FnOnce() -> T) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    if DECODING.with(|c| c.get()) < format {
+        Ok(before())
+    } else {
+        T::deserialize(d)
+    }
+}
 const MAGIC: &[u8; 8] = b"FBAGGCK\0";
 /// The folder of a run's checkpoints, inside the run's folder.
 pub const DIR_NAME: &str = "checkpoints";
@@ -202,6 +238,13 @@ pub fn write_file<T: Serialize + ?Sized>(
     Ok(())
 }
 
+/// The CRC-32 of `state`'s bytes as a checkpoint file holds them (after
+/// its header): a digest of the state alone, the same whatever the
+/// file's format or header.
+pub fn state_crc32<T: Serialize + ?Sized>(state: &T) -> Result<u32, postcard::Error> {
+    Ok(crc32fast::hash(&postcard::to_stdvec(state)?))
+}
+
 /// The bytes of a checkpoint file: magic, the header's format, the length and CRC-32 of
 /// the contents, then the contents (header and state in postcard).
 fn encode_file<T: Serialize + ?Sized>(
@@ -222,7 +265,7 @@ fn encode_file<T: Serialize + ?Sized>(
 /// length and checksum. Nothing of the contents is decoded before the
 /// checksum holds, so a damaged file cannot make a decoder allocate a
 /// length it read, or misread.
-fn checked_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a [u8], CheckpointError> {
+fn checked_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<(u32, &'a [u8]), CheckpointError> {
     let format = |detail: String| CheckpointError::Format {
         path: path.to_owned(),
         detail,
@@ -240,9 +283,9 @@ fn checked_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a [u8], Checkpoint
     // the format comes first, so that another layout is named as such
     let (version, rest) =
         postcard::take_from_bytes::<u32>(rest).map_err(|e| format(e.to_string()))?;
-    if version != FORMAT {
+    if !(OLDEST_READ..=FORMAT).contains(&version) {
         return Err(format(format!(
-            "format {version}, this version reads {FORMAT}"
+            "format {version}, this version reads {OLDEST_READ} to {FORMAT}"
         )));
     }
     if rest.len() < 12 {
@@ -272,7 +315,7 @@ fn checked_body<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a [u8], Checkpoint
             "CRC-32 {actual:08x} of its contents, {crc:08x} written"
         )));
     }
-    Ok(body)
+    Ok((version, body))
 }
 
 /// Checks that the three files of the boundary folder `boundary` are whole
@@ -304,13 +347,23 @@ fn read_file_parts(
 ) -> Result<(Header, Vec<u8>, PathBuf), CheckpointError> {
     let path = path.to_owned();
     let bytes = crate::read_input_file(&path).map_err(|e| io(&path, e))?;
-    let body = checked_body(&path, &bytes)?;
+    let (version, body) = checked_body(&path, &bytes)?;
     let format = |detail: String| CheckpointError::Format {
         path: path.clone(),
         detail,
     };
     let (header, rest) =
         postcard::take_from_bytes::<Header>(body).map_err(|e| format(e.to_string()))?;
+    // the format outside the checksum must be the one inside it
+    if header.format != version {
+        return Err(CheckpointError::Damaged {
+            path,
+            detail: format!(
+                "format {version} before its checksum, {} inside",
+                header.format
+            ),
+        });
+    }
     if scene_hash.is_some_and(|h| h != header.scene_hash) {
         return Err(CheckpointError::Mismatch {
             path,
@@ -345,9 +398,11 @@ pub fn read_file<T: DeserializeOwned>(
     scene_hash: u64,
 ) -> Result<Checkpoint<T>, CheckpointError> {
     let (header, rest, path) = read_file_parts(path, Some(scene_hash))?;
-    let state = postcard::from_bytes(&rest).map_err(|e| CheckpointError::Format {
-        path,
-        detail: e.to_string(),
+    let state = decoding(header.format, || postcard::from_bytes(&rest)).map_err(|e| {
+        CheckpointError::Format {
+            path,
+            detail: e.to_string(),
+        }
     })?;
     Ok(Checkpoint { header, state })
 }
@@ -364,8 +419,8 @@ pub fn read_file_any_scene<T>(
     decode: impl FnOnce(&Header, &[u8]) -> Result<T, String>,
 ) -> Result<Checkpoint<T>, CheckpointError> {
     let (header, rest, path) = read_file_parts(path, None)?;
-    let state =
-        decode(&header, &rest).map_err(|detail| CheckpointError::Mismatch { path, detail })?;
+    let state = decoding(header.format, || decode(&header, &rest))
+        .map_err(|detail| CheckpointError::Mismatch { path, detail })?;
     Ok(Checkpoint { header, state })
 }
 
@@ -584,11 +639,62 @@ mod tests {
         let e = read::<Vec<f64>>(&boundary_dir(&d, 4), Process::Micro, 7).unwrap_err();
         assert!(
             e.to_string().contains(&format!(
-                "format {}, this version reads {FORMAT}",
+                "format {}, this version reads {OLDEST_READ} to {FORMAT}",
                 FORMAT + 1
             )),
             "{e}"
         );
+        let mut older = header(5);
+        older.format = OLDEST_READ - 1;
+        write(&d, Process::Micro, &older, &state).unwrap();
+        let e = read::<Vec<f64>>(&boundary_dir(&d, 5), Process::Micro, 7).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains(&format!("format {}, this version", OLDEST_READ - 1)),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// A state of the format before a field was added (written without
+    /// it) reads with the field as it was before; one of the format since,
+    /// with the field as written; the field after it is read right in both.
+    #[test]
+    fn a_field_added_in_a_format_reads_from_older_files_as_before() {
+        #[derive(Serialize, Deserialize, Debug, PartialEq)]
+        struct Before {
+            x: f64,
+            after: u32,
+        }
+        #[derive(Serialize, Deserialize, Debug, PartialEq)]
+        struct Now {
+            x: f64,
+            #[serde(deserialize_with = "power")]
+            power: f64,
+            after: u32,
+        }
+        fn power<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+            added_in(FORMAT, d, || 3.0)
+        }
+        let d = scratch("added-field");
+        let mut old = header(1);
+        old.format = FORMAT - 1;
+        let before = Before { x: 0.5, after: 9 };
+        write(&d, Process::Micro, &old, &before).unwrap();
+        let back: Checkpoint<Now> = read(&boundary_dir(&d, 1), Process::Micro, 7).unwrap();
+        let want = Now {
+            x: 0.5,
+            power: 3.0,
+            after: 9,
+        };
+        assert_eq!(back.state, want);
+        let now = Now { power: 2.0, ..want };
+        write(&d, Process::Micro, &header(2), &now).unwrap();
+        let back: Checkpoint<Now> = read(&boundary_dir(&d, 2), Process::Micro, 7).unwrap();
+        assert_eq!(back.state, now);
+        // outside a checkpoint's decoding the field is always read
+        let bytes = postcard::to_stdvec(&now).unwrap();
+        assert_eq!(postcard::from_bytes::<Now>(&bytes).unwrap(), now);
         std::fs::remove_dir_all(&d).unwrap();
     }
 

@@ -341,6 +341,10 @@ fn glass() -> f64 {
     2500.0
 }
 
+fn shear_power() -> f64 {
+    crate::messages::SHEAR_POWER
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WellMixed {
@@ -348,6 +352,10 @@ pub struct WellMixed {
     pub volume_m3: f64,
     /// True bed parameter of the shear kernel η (x^⅓+y^⅓)³, 1/s.
     pub eta_true_per_s: f64,
+    /// True power b of the collision kernel η V0 (i^⅓ + j^⅓)^b: 3
+    /// (default) is the shear kernel; from 0 to 3.
+    #[serde(default = "shear_power")]
+    pub collision_power: f64,
     /// Probability that a collision merges the pair.
     pub success_probability: f64,
 }
@@ -665,6 +673,12 @@ impl Scene {
                 )?;
                 positive("well_mixed.volume_m3", w.volume_m3)?;
                 positive("well_mixed.eta_true_per_s", w.eta_true_per_s)?;
+                if !(0.0..=crate::messages::SHEAR_POWER).contains(&w.collision_power) {
+                    return Err(format!(
+                        "`well_mixed.collision_power` = {}: must be from 0 to 3 (the exact sampler bounds (i^⅓ + j^⅓)^b by 4 (i + j), true for b ≤ 3 only; 3 is the shear kernel)",
+                        w.collision_power
+                    ));
+                }
                 if !(0.0..=1.0).contains(&w.success_probability) {
                     return Err(format!(
                         "`well_mixed.success_probability` = {}: must be in [0, 1]",

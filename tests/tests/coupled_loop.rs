@@ -571,3 +571,85 @@ fn a_power_collision_kernel_is_fed_recorded_and_replays_bit_for_bit() {
     common::assert_replays_bit_for_bit(&dir.join("auto/run.mcap"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The well-mixed scene whose pairs collide at η V0 (i^⅓ + j^⅓)², not by
+/// the shear kernel: `collision_kernel = "auto"` feeds the power law at
+/// every window, its exponent's interval at the end covers the true 2,
+/// and the PBE fed it follows the exact process (the micro side's
+/// Marcus–Lushnikov sample): μ2 within 2 % and the class numbers within
+/// 0.5 of the sample's Poisson noise at 10, 20 and 30 s (measured: 0.7,
+/// 0.4, 0.3 % and 0.23, 0.31, 0.30; one seed, so these pin that sample).
+/// The same scene fed the shear kernel drifts: μ2 +12 % and a distance
+/// of 0.99 at 30 s, both over twice the auto run's.
+#[test]
+fn auto_finds_a_well_mixed_scenes_power_kernel_and_its_pbe_follows_the_process() {
+    let dir = scratch("auto-power");
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = repo().join("scenes/well-mixed-power.toml");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    let shear_scene = dir.join("shear.toml");
+    std::fs::write(
+        &shear_scene,
+        text.replace(
+            "collision_kernel = \"auto\"",
+            "collision_kernel = \"shear\"",
+        ),
+    )
+    .unwrap();
+    live(
+        &scene,
+        &dir.join("auto"),
+        &format!("e2e-auto-power-{}", std::process::id()),
+    );
+    live(
+        &shear_scene,
+        &dir.join("shear"),
+        &format!("e2e-auto-shear-{}", std::process::id()),
+    );
+    let rec = |run: &str| Recording::open(&dir.join(run).join("run.mcap")).unwrap();
+    let lines: Vec<String> = rec("auto")
+        .payloads(schemas::topics::LOG)
+        .unwrap()
+        .into_iter()
+        .map(|l| l.message)
+        .filter(|m| m.contains("collision kernel"))
+        .collect();
+    assert_eq!(lines.len(), 30, "{lines:?}");
+    assert!(
+        lines
+            .iter()
+            .all(|l| l.contains("collision kernel power, b = ")),
+        "{lines:?}"
+    );
+    let last = rec("auto").payloads(KERNEL).unwrap().pop().unwrap();
+    let b = last.collision_exponent;
+    assert!((b - 2.0).abs() < 0.02, "b = {b}");
+    let interval = lines
+        .last()
+        .unwrap()
+        .split(['[', ']'])
+        .nth(1)
+        .unwrap()
+        .to_owned();
+    let ends: Vec<f64> = interval.split(", ").map(|x| x.parse().unwrap()).collect();
+    assert!(ends[0] < 2.0 && 2.0 < ends[1], "{interval}");
+
+    let comparisons = |run: &str| -> Vec<schemas::messages::Comparison> {
+        rec(run).payloads(schemas::topics::COMPARISON).unwrap()
+    };
+    let (auto, shear) = (comparisons("auto"), comparisons("shear"));
+    for t in [10.0, 20.0, 30.0] {
+        let c = auto.iter().find(|c| c.t_s == t).unwrap();
+        assert!(
+            c.rel_diff_mu2.abs() < 0.02 && c.l1_over_poisson < 0.5,
+            "t = {t}: {c:?}"
+        );
+    }
+    let (a, s) = (auto.last().unwrap(), shear.last().unwrap());
+    assert!(
+        s.rel_diff_mu2 > 2.0 * a.rel_diff_mu2.abs().max(0.02)
+            && s.l1_over_poisson > 2.0 * a.l1_over_poisson,
+        "shear {s:?} against auto {a:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

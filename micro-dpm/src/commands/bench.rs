@@ -62,8 +62,9 @@ struct Measured {
     events_us_per_collision: f64,
     checkpoint_bytes: u64,
     checkpoint_write_s: f64,
-    /// CRC-32 of the bed's checkpoint at the end: two binaries that ran the
-    /// same bed bit for bit print the same digest.
+    /// CRC-32 of the bed's state at the end (as a checkpoint holds it,
+    /// without the file's header): two binaries that ran the same bed bit
+    /// for bit print the same digest, whatever their checkpoint format.
     state_crc32: u32,
     /// Soft spheres: substeps per flow step.
     substeps: Option<u64>,
@@ -300,7 +301,7 @@ fn print_text(m: &Measured, from_checkpoint: bool) {
         m.checkpoint_write_s / (wall_s / m.sim_s) * 100.0
     );
     println!(
-        "state                {:08x} (CRC-32 of the bed's checkpoint at the end: equal for binaries that ran the same bed bit for bit)",
+        "state                {:08x} (CRC-32 of the bed's state at the end: equal for binaries that ran the same bed bit for bit)",
         m.state_crc32
     );
     println!(
@@ -330,8 +331,10 @@ fn print_text(m: &Measured, from_checkpoint: bool) {
 
 /// The size of the bed's checkpoint and the time to write it (serialise,
 /// write, sync, rename), the median of five writes into a scratch folder,
-/// and the CRC-32 of the file written (the whole bed state: positions,
-/// velocities, gas, counters and random generator).
+/// and the CRC-32 of the bed's state as the file holds it (its postcard
+/// bytes: positions, velocities, gas, counters and random generator),
+/// without the file's header, so that it does not change with the
+/// checkpoint format.
 fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64, u32)> {
     let dir = std::env::temp_dir().join(format!("fbagg-bench-ckpt-{}", std::process::id()));
     let header = schemas::checkpoint::Header {
@@ -344,15 +347,13 @@ fn checkpoint_cost(bed: &Bed) -> Result<(u64, f64, u32)> {
     };
     let mut times = Vec::new();
     let mut bytes = 0;
-    let mut crc = 0;
     for _ in 0..5 {
         let t = Instant::now();
         let path = schemas::checkpoint::write(&dir, schemas::topics::Process::Micro, &header, bed)?;
         times.push(t.elapsed().as_secs_f64());
-        let file = std::fs::read(&path)?;
-        bytes = file.len() as u64;
-        crc = crc32fast::hash(&file);
+        bytes = std::fs::metadata(&path)?.len();
     }
+    let crc = schemas::checkpoint::state_crc32(bed)?;
     let _ = std::fs::remove_dir_all(&dir);
     times.sort_by(f64::total_cmp);
     Ok((bytes, times[2], crc))

@@ -1,9 +1,11 @@
 //! The well-mixed scene: an exact sample of the Marcus–Lushnikov process
-//! [docs/model.md §1, the well-mixed scene] with the shear kernel.
+//! [docs/model.md §1, the well-mixed scene] with the shear kernel, or
+//! with the power kernel η V0 (a^⅓ + b^⅓)^p of a power p from 0 to 3.
 //!
 //! N particles of volumes k·V0 in a box of volume V. Each unordered pair of
 //! particles collides at rate η V0 (a^⅓ + b^⅓)³ / V (a, b their classes)
-//! [T2.11, T4.4]; a collision merges the pair with probability p once
+//! [T2.11, T4.4] (the power p in the 3's place: since a^⅓ + b^⅓ ≥ 2, the
+//! rate only falls as p does, and the majorant below still bounds it); a collision merges the pair with probability p once
 //! aggregation has started [docs/model.md §2.5] (a well-mixed box always has room,
 //! so there are no refusals).
 //!
@@ -40,6 +42,15 @@ pub struct WellMixedParams {
     /// Initial counts, class 1 first.
     pub initial_counts: Vec<u64>,
     pub seed: u64,
+    /// The collision kernel's power b: pairs collide at η V0 (a^⅓ + b^⅓)^b
+    /// / V; 3 is the shear kernel (and what a checkpoint of format 6,
+    /// written before the field, ran).
+    #[serde(deserialize_with = "power_since_7")]
+    pub collision_power: f64,
+}
+
+fn power_since_7<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    schemas::checkpoint::added_in(7, d, || schemas::messages::SHEAR_POWER)
 }
 
 /// The state of the process.
@@ -182,7 +193,13 @@ impl WellMixed {
                 .find(self.rng.random_range(0..self.particles - 1));
             self.by_count.add(a, 1);
             let s = self.cbrt[a] + self.cbrt[b];
-            let accept = s * s * s / (4.0 * (a + b) as f64);
+            let power = self.params.collision_power;
+            let shape = if power == schemas::messages::SHEAR_POWER {
+                s * s * s
+            } else {
+                s.powf(power)
+            };
+            let accept = shape / (4.0 * (a + b) as f64);
             if self.rng.random::<f64>() < accept {
                 let (i, j) = if a <= b {
                     (a as u32, b as u32)
@@ -245,17 +262,49 @@ mod tests {
             success_probability: p,
             initial_counts: vec![300, 200, 100],
             seed,
+            collision_power: 3.0,
         }
     }
 
     fn predicted(w: &StatsWindow, eta: f64, v0: f64) -> f64 {
+        predicted_power(w, eta, v0, 3.0)
+    }
+
+    fn predicted_power(w: &StatsWindow, eta: f64, v0: f64, power: f64) -> f64 {
         let x = Exposures::from_window(w);
         x.nonzero()
             .map(|(i, j, e)| {
                 let s = (i as f64).cbrt() + (j as f64).cbrt();
-                eta * v0 * s * s * s * e / w.bed_volume_m3
+                eta * v0 * s.powf(power) * e / w.bed_volume_m3
             })
             .sum()
+    }
+
+    /// With the power 2 in the shear kernel's 3's place the counts follow
+    /// η V0 (i^⅓ + j^⅓)² times the exposure: the total within 4 standard
+    /// deviations, and far (> 20σ) from what the shear kernel would give;
+    /// a power of 3 is the shear run bit for bit.
+    #[test]
+    fn collision_counts_match_a_power_kernel() {
+        let mut p = params(11, 0.02);
+        p.collision_power = 2.0;
+        let w = WellMixed::new(p.clone()).run_window(0, 4.0, true);
+        let observed = w.pairs.iter().map(|p| p.collisions).sum::<u64>() as f64;
+        let mean = predicted_power(&w, 300.0, 5.0e-10, 2.0);
+        // 4σ is then under 6 % of the mean, and the shear kernel's count
+        // (i^⅓ + j^⅓ ≥ 2 times each pair's) over 100 % away
+        assert!(mean > 5e3, "{mean}");
+        let z = (observed - mean) / mean.sqrt();
+        assert!(z.abs() < 4.0, "observed {observed}, expected {mean:.0}");
+        let shear = predicted(&w, 300.0, 5.0e-10);
+        assert!(
+            (observed - shear).abs() > 20.0 * shear.sqrt(),
+            "{observed} vs {shear:.0}"
+        );
+        p.collision_power = 3.0;
+        let a = WellMixed::new(p).run_window(0, 2.0, true);
+        let b = WellMixed::new(params(11, 0.02)).run_window(0, 2.0, true);
+        assert_eq!((a.pairs, a.merges), (b.pairs, b.merges));
     }
 
     #[test]

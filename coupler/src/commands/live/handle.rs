@@ -70,9 +70,9 @@ fn warn_of_enduring_contacts(
 /// The estimates after a window, as the closing summary prints them: η
 /// with its interval and least squares, the cumulative K0 with its
 /// interval, and what was fed when that is not the cumulative K0 (a
-/// window's K0, the rate fit's K0(t) at the window's end, or the size
-/// law's E1 and α, whose E1 is the efficiency at V0, not a K0 for every
-/// pair).
+/// window's K0, the rate fit's K0(t) at the window's end, the size law's
+/// E1 and α, whose E1 is the efficiency at V0, not a K0 for every pair, or
+/// the power collision kernel with the K0 against its collisions).
 fn estimates_line(
     update: &KernelUpdate,
     cumulative: &coupler::estimators::efficiency::Efficiency,
@@ -90,7 +90,14 @@ fn estimates_line(
         update.collisions,
         update.aggregations
     );
-    if update.k0_size_exponent != 0.0 {
+    if update.collision_scale_per_s > 0.0 {
+        line += &format!(
+            "; fed the power kernel a (i^⅓ + j^⅓)^b with a = {:.4} 1/s, b = {:.4}, and K0 = {:.4e}, the merges over the collisions it predicts",
+            update.collision_scale_per_s,
+            update.collision_exponent,
+            update.k0.at(update.t1_s)
+        );
+    } else if update.k0_size_exponent != 0.0 {
         line += &format!(
             "; fed the size law E(v) = E1 (v/V0)^-α with E1 = {:.4e} (the efficiency at V0), α = {:.4}",
             update.k0.at(update.t1_s),
