@@ -19,7 +19,8 @@ fn mini(edit: impl Fn(String) -> String) -> Bed {
 /// 1500 spheres fluidized for 600 flow steps (merging with p = 0.01):
 /// after every 50th step no two spheres and no sphere and wall overlap by
 /// more than 1e-9 of the smallest diameter (round-off of the contact
-/// times), and the particles' mass is kept through the merges.
+/// times), the particles' mass is kept through the merges, and the
+/// particles a merge made are flagged so (for the snapshot's colours).
 #[test]
 fn no_overlaps_after_the_steps_and_merges_keep_the_mass() {
     let mut bed = mini(|t| {
@@ -29,6 +30,7 @@ fn no_overlaps_after_the_steps_and_merges_keep_the_mass() {
         )
     });
     let mass0: f64 = bed.spheres.mass.iter().sum();
+    assert!(!bed.merged_flags().contains(&true), "merged before any step");
     let mut merged = 0;
     for k in 0..600 {
         bed.flow_step(true).unwrap();
@@ -39,6 +41,13 @@ fn no_overlaps_after_the_steps_and_merges_keep_the_mass() {
         merged = bed.spheres.len() - bed.particles();
     }
     assert!(merged > 5, "{merged} merges");
+    // a merge makes one particle (a merged one merging again, still one)
+    let flags = bed.merged_flags();
+    let flagged = flags.iter().filter(|&&f| f).count();
+    assert!(
+        (1..=merged).contains(&flagged) && flags.len() == bed.particles(),
+        "{flagged} flagged merged after {merged} merges"
+    );
     let s = &bed.spheres;
     let mass: f64 = (0..s.len())
         .filter(|&i| s.alive[i])

@@ -307,14 +307,17 @@ fn snapshot_writes_png_pictures() {
 }
 
 /// `micro-dpm snapshot` aggregates as the scene says (as a live run):
-/// none before `aggregation_from_s` (0.3 s on the mini bed), merges after.
+/// none before `aggregation_from_s` (0.3 s on the mini bed), merges after,
+/// and the merged particles are drawn in their own colour (red, outside
+/// the classes' viridis): none at 0.25 s, more than the legend's swatch of
+/// it at 0.6 s.
 #[test]
 fn snapshot_aggregates_as_the_scene_says() {
     let dir = scratch("snapshots-aggregating");
     let out = Command::new(bin("micro-dpm"))
         .arg("snapshot")
         .arg(repo().join("scenes/pseudo3d-mini.toml"))
-        .args(["--at", "0.25,0.6", "--px-per-mm", "2", "--out"])
+        .args(["--at", "0.25,0.6", "--px-per-mm", "4", "--out"])
         .arg(&dir)
         .output()
         .unwrap();
@@ -334,6 +337,26 @@ fn snapshot_aggregates_as_the_scene_says() {
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no line for 0.6 s:\n{err}"));
     assert!(merges > 0, "no merge by the end of the mini bed:\n{err}");
+    let listed = String::from_utf8_lossy(&out.stdout);
+    let files: Vec<&str> = listed.lines().collect();
+    assert_eq!(files.len(), 2, "{listed}");
+    const MERGED: [u8; 3] = [215, 48, 39];
+    let merged_px: Vec<usize> = files
+        .iter()
+        .map(|f| {
+            let decoder =
+                png::Decoder::new(std::io::BufReader::new(std::fs::File::open(f).unwrap()));
+            let mut reader = decoder.read_info().unwrap();
+            let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+            reader.next_frame(&mut buf).unwrap();
+            buf.chunks(3).filter(|c| *c == MERGED).count()
+        })
+        .collect();
+    // the legend's swatch is 14 × 14 px
+    assert!(
+        merged_px[0] == 0 && merged_px[1] > 14 * 14,
+        "merged-colour pixels: {merged_px:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

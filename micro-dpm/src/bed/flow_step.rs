@@ -391,6 +391,29 @@ impl Bed {
             .collect()
     }
 
+    /// For each particle of [`Self::points`], whether a merge made it: a
+    /// merge keeps one index of the pair and adds the other's class to it,
+    /// and classes only grow, so a particle was made by one exactly when
+    /// its class is no longer the class its index was placed with (the
+    /// start's classes in order, class 1 first).
+    pub fn merged_flags(&self) -> Vec<bool> {
+        let s = &self.spheres;
+        let ends: Vec<u64> = self
+            .params
+            .initial_counts
+            .iter()
+            .scan(0u64, |sum, &n| {
+                *sum += n;
+                Some(*sum)
+            })
+            .collect();
+        let placed = |i: usize| ends.partition_point(|&e| e <= i as u64) as u32 + 1;
+        (0..s.len())
+            .filter(|&i| s.alive[i])
+            .map(|i| s.class[i] != placed(i))
+            .collect()
+    }
+
     pub fn time_s(&self) -> f64 {
         self.step as f64 * self.params.dt_s
     }

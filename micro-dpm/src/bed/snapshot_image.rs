@@ -8,9 +8,10 @@
 //!   through the bed's depth (Σ of the spheres' chords over the depth, grey
 //!   from 0 = white to 1 = black). A 3D bed's front view shows only its
 //!   front layer; its bubbles show here.
-//! * The **legend**: one swatch per class (the last reads "≥ I" once merged
-//!   particles outgrow the scene's classes), the grey scale of the depth
-//!   view, and a scale bar.
+//! * The **legend**: one swatch per class of the start, one for the merged
+//!   particles (drawn in [`MERGED`], whatever their class: their size
+//!   tells it) once there are any, the grey scale of the depth view, and a
+//!   scale bar.
 //!
 //! Pure: the font comes in as bytes, the binary writes the PNG.
 
@@ -50,6 +51,11 @@ const PALETTE: [[u8; 3]; 15] = [
     [165, 219, 54],
     [253, 231, 37],
 ];
+
+/// Particles made by a merge, whatever their class: a red outside the
+/// viridis scale, so that a merged particle of class 3 does not pass for
+/// one of the start's.
+pub const MERGED: [u8; 3] = [215, 48, 39];
 
 /// The colour of `class` on a scale from class 1 (darkest) to `classes`
 /// (lightest); larger classes (merged particles) take the lightest.
@@ -180,8 +186,15 @@ fn for_disc(
 }
 
 /// The front view of `points` at `px_per_m`, the colour scale running over
-/// classes 1..=`classes`; the viewer is at y = 0.
-pub fn front_view(points: &[ParticlePoint], bed: BedBox, px_per_m: f64, classes: u32) -> Image {
+/// classes 1..=`classes`, the particles `merged` flags in [`MERGED`]; the
+/// viewer is at y = 0.
+pub fn front_view(
+    points: &[ParticlePoint],
+    merged: &[bool],
+    bed: BedBox,
+    px_per_m: f64,
+    classes: u32,
+) -> Image {
     let (w, h) = panel_size(bed, px_per_m);
     let mut img = Image::new(w, h, PANEL);
     let mut order: Vec<usize> = (0..points.len()).collect();
@@ -189,7 +202,11 @@ pub fn front_view(points: &[ParticlePoint], bed: BedBox, px_per_m: f64, classes:
     order.sort_by(|&a, &b| points[b].y.total_cmp(&points[a].y));
     for &k in &order {
         let p = &points[k];
-        let colour = class_colour(p.class as u32, classes);
+        let colour = if merged.get(k).copied().unwrap_or(false) {
+            MERGED
+        } else {
+            class_colour(p.class as u32, classes)
+        };
         for_disc(p, px_per_m, (w, h), |px, py, d2, r| {
             // a darker rim so that touching discs stay apart
             let rim = d2 > (r - 1.0).max(0.0).powi(2);
@@ -335,20 +352,16 @@ pub fn scale_bar_mm(px_per_m: f64) -> u32 {
     best
 }
 
-/// The legend's rows: one swatch per class, the last "≥ I" when a
-/// particle's class passes the scene's classes.
-fn swatch_labels(points: &[ParticlePoint], classes: u32) -> Vec<(u32, String)> {
-    let merged_beyond = points.iter().any(|p| p.class as u32 > classes);
-    (1..=classes.max(1))
-        .map(|c| {
-            let label = if c == classes && merged_beyond {
-                format!("≥ {c}")
-            } else {
-                c.to_string()
-            };
-            (c, label)
-        })
-        .collect()
+/// The legend's rows: a swatch per class of the start, and one for the
+/// merged particles when there are any.
+fn swatch_labels(merged: &[bool], classes: u32) -> Vec<([u8; 3], String)> {
+    let mut rows: Vec<([u8; 3], String)> = (1..=classes.max(1))
+        .map(|c| (class_colour(c, classes), c.to_string()))
+        .collect();
+    if merged.contains(&true) {
+        rows.push((MERGED, "merged".to_owned()));
+    }
+    rows
 }
 
 /// Lays out a picture of a bed `bed` at `px_per_m` with `rows` swatches.
@@ -371,7 +384,7 @@ pub fn layout(pen: &Pen, bed: BedBox, px_per_m: f64, rows: u32) -> Layout {
     let legend_w = pen
         .width("solids fraction")
         .max(bar_px)
-        .max(SWATCH + 6 + pen.width("≥ 00"))
+        .max(SWATCH + 6 + pen.width("merged"))
         .max(pen.width("through the depth"));
     let width = legend_x + legend_w + MARGIN;
     let height = (top + panel.1).max(scale_row + 6 + line) + MARGIN;
@@ -387,16 +400,18 @@ pub fn layout(pen: &Pen, bed: BedBox, px_per_m: f64, rows: u32) -> Layout {
     }
 }
 
-/// The whole picture: header, front and depth views, legend.
+/// The whole picture: header, front and depth views, legend; `merged`
+/// flags the points made by a merge.
 pub fn picture(
     points: &[ParticlePoint],
+    merged: &[bool],
     bed: BedBox,
     px_per_m: f64,
     caption: Caption,
     font_bytes: &[u8],
 ) -> Result<Image, String> {
     let pen = Pen::new(font_bytes, FONT_PX)?;
-    let rows = swatch_labels(points, caption.classes);
+    let rows = swatch_labels(merged, caption.classes);
     let l = layout(&pen, bed, px_per_m, rows.len() as u32);
     let line = pen.line_px();
     let mut img = Image::new(l.width, l.height, PAPER);
@@ -431,7 +446,10 @@ pub fn picture(
         INK,
     );
     for (at, panel) in [
-        (l.front, front_view(points, bed, px_per_m, caption.classes)),
+        (
+            l.front,
+            front_view(points, merged, bed, px_per_m, caption.classes),
+        ),
         (l.depth, depth_view(points, bed, px_per_m)),
     ] {
         img.blit(&panel, at.0 as i64, at.1 as i64);
@@ -443,14 +461,8 @@ pub fn picture(
     pen.write(&mut img, x, y, "class", INK);
     y += line as i64;
     let row_h = SWATCH.max(line) + 2;
-    for (class, label) in &rows {
-        img.fill_rect(
-            x,
-            y + 1,
-            SWATCH,
-            SWATCH,
-            class_colour(*class, caption.classes),
-        );
+    for (colour, label) in &rows {
+        img.fill_rect(x, y + 1, SWATCH, SWATCH, *colour);
         pen.write(&mut img, x + SWATCH as i64 + 6, y, label, INK);
         y += row_h as i64;
     }
@@ -498,12 +510,17 @@ mod tests {
 
     #[test]
     fn a_particle_is_drawn_where_it_is_in_its_class_colour() {
-        let img = front_view(&[sphere(0.01, 0.002, 0.02, 3.0)], BOX, 1000.0, 5);
+        let one = [sphere(0.01, 0.002, 0.02, 3.0)];
+        let img = front_view(&one, &[false], BOX, 1000.0, 5);
         assert_eq!((img.width, img.height), (20, 30));
         // centre pixel: x = 10 px, z = 20 mm → row 30 − 20 = 10
         assert_eq!(img.pixel(10, 10), class_colour(3, 5));
         // far away: the panel's background
         assert_eq!(img.pixel(0, 0), PANEL);
+        // the same particle made by a merge: the merged colour, not class 3's
+        let img = front_view(&one, &[true], BOX, 1000.0, 5);
+        assert_eq!(img.pixel(10, 10), MERGED);
+        assert!((1..=15).all(|c| class_colour(c, 15) != MERGED));
     }
 
     #[test]
@@ -515,7 +532,7 @@ mod tests {
             ..back
         };
         for pts in [[back, front], [front, back]] {
-            let img = front_view(&pts, BOX, 1000.0, 15);
+            let img = front_view(&pts, &[false; 2], BOX, 1000.0, 15);
             assert_eq!(img.pixel(10, 20), class_colour(15, 15));
         }
     }
@@ -578,7 +595,7 @@ mod tests {
             classes: 5,
         };
         let px = 8000.0;
-        let img = picture(&pts, BOX, px, cap, font()).unwrap();
+        let img = picture(&pts, &[false; 5], BOX, px, cap, font()).unwrap();
         let pen = Pen::new(font(), FONT_PX).unwrap();
         let l = layout(&pen, BOX, px, 5);
         assert_eq!((img.width, img.height), (l.width, l.height));
@@ -602,13 +619,21 @@ mod tests {
             .count();
         assert_eq!(run, 80);
         // the panels hold the bed's views
-        let front = front_view(&pts, BOX, px, 5);
+        let front = front_view(&pts, &[false; 5], BOX, px, 5);
         assert_eq!(
             img.pixel(l.front.0 + 16, l.front.1 + 216),
             front.pixel(16, 216)
         );
         // another time: the header differs, nothing else
-        let later = picture(&pts, BOX, px, Caption { time_s: 2.5, ..cap }, font()).unwrap();
+        let later = picture(
+            &pts,
+            &[false; 5],
+            BOX,
+            px,
+            Caption { time_s: 2.5, ..cap },
+            font(),
+        )
+        .unwrap();
         let mut header_diffs = 0;
         for y in 0..img.height {
             for x in 0..img.width {
@@ -621,12 +646,14 @@ mod tests {
         assert!(header_diffs > 10, "{header_diffs}");
     }
 
+    /// The legend has a swatch per class of the start, and a "merged" one
+    /// in the merged colour only once a particle is flagged merged.
     #[test]
-    fn merged_particles_beyond_the_classes_read_as_the_last_swatch() {
-        let pts = [sphere(0.01, 0.002, 0.01, 7.0)];
-        let rows = swatch_labels(&pts, 5);
-        assert_eq!(rows.last().unwrap().1, "≥ 5");
-        assert_eq!(swatch_labels(&pts[..0], 5).last().unwrap().1, "5");
-        assert_eq!(class_colour(7, 5), class_colour(5, 5));
+    fn merged_particles_have_their_own_swatch() {
+        let rows = swatch_labels(&[false, true], 5);
+        assert_eq!(rows.len(), 6);
+        assert_eq!(rows.last().unwrap(), &(MERGED, "merged".to_owned()));
+        assert_eq!(rows[4], (class_colour(5, 5), "5".to_owned()));
+        assert_eq!(swatch_labels(&[false, false], 5).len(), 5);
     }
 }

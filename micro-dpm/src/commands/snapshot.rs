@@ -76,9 +76,16 @@ pub fn snapshot(
             depth_m: size.y,
             height_m: size.z,
         };
-        let img = picture(&bed.points(), bed_box, px_per_mm * 1000.0, caption, font)
-            .map_err(anyhow::Error::msg)
-            .context("drawing the picture")?;
+        let img = picture(
+            &bed.points(),
+            &bed.merged_flags(),
+            bed_box,
+            px_per_mm * 1000.0,
+            caption,
+            font,
+        )
+        .map_err(anyhow::Error::msg)
+        .context("drawing the picture")?;
         let path = out.join(format!("bed-t{:07.3}s.png", bed.time_s()));
         write_png(&path, &img).with_context(|| format!("writing {}", path.display()))?;
         let n = bed.points().len();
