@@ -81,7 +81,18 @@ struct Run<'a> {
     /// `particles.smallest_diameter_m` in place of the bed's (the
     /// diameter series).
     d0_m: Option<String>,
+    /// `bed.snapshot_every_s`: the aggregation runs, which users record
+    /// and open in Foxglove, write [`SNAPSHOT_EVERY_S`]; the statistics
+    /// runs (the catalogue's rows, never recorded) none.
+    snapshot_every_s: f64,
 }
+
+/// The aggregation runs' particle snapshots, s: ten a simulated second,
+/// enough for Foxglove to play the bed smoothly at 1×. Each is ~150 kB of
+/// the recording (15000 points and the gas grid, compressed), ~46 MB over
+/// a 30 s run; nine in 0.4 s of the N0 = 15000 bed changed its wall time
+/// by less than the run-to-run noise.
+const SNAPSHOT_EVERY_S: f64 = 0.1;
 
 /// The scenes' TC contact duration, s.
 const TC_S: f64 = 1.0e-5;
@@ -227,7 +238,7 @@ flow_step_s = 1.0e-4
 drag = \"{drag}\"
 gas_viscosity_pa_s = 1.82e-5
 gas_density_kg_m3 = 1.21
-aggregation_probability = {p:?}
+aggregation_probability = {p:?}{snapshots}
 
 # contact: {cname}
 [contact]
@@ -258,6 +269,14 @@ k0_size = \"power-law\"
         stats = r.statistics_from_s,
         agg = r.aggregation_from_s,
         p = r.aggregation_probability,
+        snapshots = if r.snapshot_every_s > 0.0 {
+            format!(
+                "\n# particle snapshots for Foxglove (~150 kB each in the recording)\nsnapshot_every_s = {:?}",
+                r.snapshot_every_s
+            )
+        } else {
+            String::new()
+        },
         drag = r.drag,
         cname = r.contact.0,
         e = r.contact.1,
@@ -321,6 +340,7 @@ fn statistics_run(
         tc_s: TC_S,
         size_law: false,
         d0_m: None,
+        snapshot_every_s: 0.0,
     }
 }
 
@@ -580,6 +600,7 @@ fn aggregation_run(bed: Geometry, criterion: &'static str, k: u32) -> Run<'stati
         aggregation_from_s: 3.0,
         end_s: 30.0,
         aggregation_probability: 0.001,
+        snapshot_every_s: SNAPSHOT_EVERY_S,
         ..statistics_run(
             format!("{prefix}-aggregation-n15000-i10-{criterion}"),
             format!(

@@ -201,3 +201,23 @@ fn the_study_scenes_take_the_screens_set_up() {
         }
     }
 }
+
+/// The aggregation runs, which users record and open in Foxglove, write
+/// particle snapshots ten a simulated second; the collision-statistics
+/// runs (the catalogue's rows, which a table does not record) none.
+#[test]
+fn the_aggregation_runs_write_snapshots_and_the_statistics_runs_none() {
+    let files = generated();
+    let mut aggregation = 0;
+    for name in files.keys() {
+        let name = name.trim_end_matches(".toml");
+        let every = scene_of(&files, name).bed.unwrap().snapshot_every_s;
+        if name.contains("-aggregation-") {
+            aggregation += 1;
+            assert_eq!(every, 0.1, "{name}");
+        } else {
+            assert_eq!(every, 0.0, "{name}");
+        }
+    }
+    assert_eq!(aggregation, 8);
+}
