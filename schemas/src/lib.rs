@@ -22,6 +22,7 @@ pub mod cpu_time;
 pub mod criteria;
 pub mod exposure;
 pub mod foxglove;
+pub mod foxglove_layout;
 pub mod jsonschema;
 pub mod lifecycle;
 pub mod messages;

@@ -64,6 +64,21 @@ fn a_bed_scene_runs_through_the_coupled_loop() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!stderr.contains("enduring contacts"), "{stderr}");
     let mcap = dir.join("run.mcap");
+    // the run's Foxglove layout, its bed camera on the mini bed's middle
+    // (0.03 × 0.01 × 0.09 m)
+    let layout: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("foxglove-layout.json")).unwrap()).unwrap();
+    let offset: Vec<f64> = layout["configById"]["3D!bed"]["cameraState"]["targetOffset"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let want = [0.015, 0.005, 0.045];
+    assert!(
+        offset.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+        "{offset:?}"
+    );
 
     let py = run(Command::new("python3")
         .arg(repo().join("tests/py/check_mcap.py"))

@@ -128,6 +128,24 @@ fn percentile(v: &mut [u64], p: f64) -> u64 {
     v[rank.min(v.len()) - 1]
 }
 
+/// The run's Foxglove layout, `DIR/foxglove-layout.json`: the committed
+/// one with the bed panel's camera fitted to the scene's bed (a
+/// well-mixed scene's is the committed one).
+fn write_layout(dir: &std::path::Path, scene: &schemas::scene::Scene) -> Result<()> {
+    use schemas::foxglove_layout::{LAYOUT_JSON, fitted_to_bed};
+    let text = match scene.bed.as_ref() {
+        Some(b) => fitted_to_bed([b.width_m, b.depth_m, b.height_m])
+            .map(|v| serde_json::to_string_pretty(&v).expect("a JSON value prints"))
+            .unwrap_or_else(|| LAYOUT_JSON.to_owned()),
+        None => LAYOUT_JSON.to_owned(),
+    };
+    let path = dir.join(LAYOUT_FILE);
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The run's Foxglove layout in its folder.
+pub const LAYOUT_FILE: &str = "foxglove-layout.json";
+
 pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let wall = Instant::now();
     // the run id first (a second run with it fails here), then the folder:
@@ -141,6 +159,7 @@ pub fn live(args: LiveArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     if resume.is_none() {
         std::fs::write(&scene_path, &args.scene.text)
             .with_context(|| format!("writing {}", scene_path.display()))?;
+        write_layout(&out.path, &args.scene.scene)?;
     }
     if let Some(r) = &resume
         && !args.quiet
@@ -343,7 +362,7 @@ fn summarise(
         }
         let dir = dir.display();
         eprintln!(
-            "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with docs/foxglove/layout.json"
+            "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with the layout {dir}/{LAYOUT_FILE} (its bed camera fitted to this bed)"
         );
     }
     summary
