@@ -537,14 +537,7 @@ fn a_power_collision_kernel_is_fed_recorded_and_replays_bit_for_bit() {
         &format!("e2e-power-auto-{}", std::process::id()),
     );
     let auto = kernels("auto");
-    let lines: Vec<String> = Recording::open(&dir.join("auto/run.mcap"))
-        .unwrap()
-        .payloads(schemas::topics::LOG)
-        .unwrap()
-        .into_iter()
-        .map(|l| l.message)
-        .filter(|m| m.contains("collision kernel"))
-        .collect();
+    let lines = kernel_choices(&dir.join("auto/run.mcap"));
     assert_eq!(lines.len(), auto.len(), "one line a window: {lines:?}");
     for ((a, line), (p, s)) in auto.iter().zip(&lines).zip(power.iter().zip(&shear)) {
         assert!(line.starts_with(&format!("window {} ", a.window)), "{line}");
@@ -607,13 +600,7 @@ fn auto_finds_a_well_mixed_scenes_power_kernel_and_its_pbe_follows_the_process()
         &format!("e2e-auto-shear-{}", std::process::id()),
     );
     let rec = |run: &str| Recording::open(&dir.join(run).join("run.mcap")).unwrap();
-    let lines: Vec<String> = rec("auto")
-        .payloads(schemas::topics::LOG)
-        .unwrap()
-        .into_iter()
-        .map(|l| l.message)
-        .filter(|m| m.contains("collision kernel"))
-        .collect();
+    let lines = kernel_choices(&dir.join("auto/run.mcap"));
     assert_eq!(lines.len(), 30, "{lines:?}");
     assert!(
         lines
@@ -652,4 +639,17 @@ fn auto_finds_a_well_mixed_scenes_power_kernel_and_its_pbe_follows_the_process()
         "shear {s:?} against auto {a:?}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The `auto` kernel's log lines of a recording, one a window: "window k
+/// (t = … s): collision kernel …".
+fn kernel_choices(mcap: &std::path::Path) -> Vec<String> {
+    Recording::open(mcap)
+        .unwrap()
+        .payloads(schemas::topics::LOG)
+        .unwrap()
+        .into_iter()
+        .map(|l| l.message)
+        .filter(|m| m.contains("collision kernel"))
+        .collect()
 }

@@ -413,9 +413,9 @@ mod tests {
 
     const V0: f64 = 1e-9;
 
-    /// Four windows whose collisions follow a (i^⅓ + j^⅓)^b, through a
-    /// feeder: its last update and the auto kernel's choice on it.
-    fn auto_after(b: f64) -> (KernelUpdate, KernelUpdate, String) {
+    /// `windows` windows whose collisions follow a (i^⅓ + j^⅓)^b, through a
+    /// feeder: the feeder and its last update.
+    fn fed(b: f64, windows: u32) -> (Feeder, KernelUpdate) {
         let scale = Scale {
             classes: 8,
             collisions: 400_000,
@@ -423,11 +423,16 @@ mod tests {
         };
         let mut f = Feeder::new(V0, 0.0);
         let mut last = None;
-        for k in 0..4 {
+        for k in 0..windows {
             let w = window_with(k, scale, 1e-3, power_kernel(1.0, b, V0));
             last = Some(f.window(&w).0);
         }
-        let update = last.expect("four windows");
+        (f, last.expect("a window"))
+    }
+
+    /// Four such windows: the last update and the auto kernel's choice on it.
+    fn auto_after(b: f64) -> (KernelUpdate, KernelUpdate, String) {
+        let (f, update) = fed(b, 4);
         let (fed, why) = f.with_auto_kernel(update.clone());
         (update, fed, why)
     }
@@ -472,20 +477,7 @@ mod tests {
     /// feeds; with nothing counted it feeds the update as it is.
     #[test]
     fn auto_feeds_as_the_named_kernels_do() {
-        let scale = Scale {
-            classes: 8,
-            collisions: 400_000,
-            aggregations: 300,
-        };
-        let mut f = Feeder::new(V0, 0.0);
-        let mut last = None;
-        for k in 0..3 {
-            last = Some(
-                f.window(&window_with(k, scale, 1e-3, power_kernel(1.0, 2.4, V0)))
-                    .0,
-            );
-        }
-        let update = last.expect("three windows");
+        let (f, update) = fed(2.4, 3);
         let (auto, _) = f.with_auto_kernel(update.clone());
         assert_eq!(auto, f.with_power_kernel(update.clone()));
 
