@@ -30,7 +30,10 @@ fn no_overlaps_after_the_steps_and_merges_keep_the_mass() {
         )
     });
     let mass0: f64 = bed.spheres.mass.iter().sum();
-    assert!(!bed.merged_flags().contains(&true), "merged before any step");
+    assert!(
+        !bed.merged_flags().contains(&true),
+        "merged before any step"
+    );
     let mut merged = 0;
     for k in 0..600 {
         bed.flow_step(true).unwrap();
