@@ -90,6 +90,15 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
         "{one}"
     );
     assert!(num(&one, "neighbours_per_particle") > 1.0, "{one}");
+    // a pair collision predicts both partners anew, a wall contact, a merge
+    // and a stale partner one, an event stale itself none
+    let predictions = num(&one, "predictions");
+    assert!(
+        predictions >= pairs + walls && predictions <= popped + pairs,
+        "{one}"
+    );
+    assert!(num(&one, "partners_tested") > predictions, "{one}");
+    assert!(num(&one, "first_pass_tests") > 0.0, "{one}");
     // the same run with two threads: every count the same
     let two = bench(2);
     assert_eq!(num(&two, "threads"), 2.0);
@@ -98,6 +107,9 @@ fn the_bench_figures_agree_and_do_not_depend_on_the_thread_count() {
         "wall_collisions",
         "list_builds",
         "events_popped",
+        "predictions",
+        "partners_tested",
+        "first_pass_tests",
         "neighbours_per_particle",
         "pressure_drop_pa",
         "wall_support_pa",

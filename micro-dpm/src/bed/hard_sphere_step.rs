@@ -165,6 +165,23 @@ pub struct HardSpheres {
     /// Wall time of the list builds, first predictions and events.
     #[serde(skip)]
     pub times: PhaseTimes,
+    /// The work of the steps since this process made or read the bed (not
+    /// saved: a measure of the run, not its state).
+    #[serde(skip)]
+    pub work: Work,
+}
+
+/// What the steps' event machinery did, counted for `micro-dpm bench`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Work {
+    /// Predictions inside the steps' events (after a collision, a wall
+    /// contact or a stale event), and the partners each looked through
+    /// (its listed and searched neighbours and the grown particles).
+    pub predictions: u64,
+    pub partners: u64,
+    /// Pair tests of the steps' first passes (each listed or searched pair
+    /// once, both directions of a searched one).
+    pub first_pass_tests: u64,
 }
 
 impl HardSpheres {
@@ -220,6 +237,7 @@ impl HardSpheres {
             extra: NeighbourList::from_entries(n, std::iter::empty()),
             queue: EventQueue::default(),
             wall_impulse: [Vec3::zeros(); 6],
+            work: Work::default(),
             collisions: 0,
             wall_collisions: 0,
             events: 0,
@@ -438,9 +456,25 @@ impl HardSpheres {
     /// since is found stale when popped and i is predicted again then; the
     /// partner, having changed, predicted its own events with i.
     fn predict(&mut self, i: usize, now: f64, end: f64) {
+        self.work.predictions += 1;
+        self.work.partners += self.partners_of(i);
         if let Some(e) = self.next_event(i, now, end) {
             self.queue.push(e);
         }
+    }
+
+    /// How many partners [`Self::next_event`] looks through for i.
+    fn partners_of(&self, i: usize) -> u64 {
+        let listed = |l: &[usize], k: usize| (l[k + 1] - l[k]) as u64;
+        if self.grown.contains(&(i as u32)) {
+            return self.len() as u64 - 1;
+        }
+        let own = if self.outrun[i] {
+            0
+        } else {
+            listed(&self.nbr_start, i)
+        };
+        own + listed(&self.extra.start, i) + self.grown.len() as u64
     }
 
     /// i's earliest event before `end`, if any (pure: the step's first pass
@@ -680,6 +714,14 @@ impl HardSpheres {
             self.ahead = crate::bed::neighbours::ahead_of(&self.nbr_start, &self.nbr);
         }
         PhaseTimes::lap(&mut self.times.list_build_s, &mut clock);
+        self.work.first_pass_tests += if self.grown.is_empty() {
+            (self.ahead.nbr.len() + self.extra.nbr.len()) as u64
+        } else {
+            (0..self.len())
+                .filter(|&i| self.alive[i])
+                .map(|i| self.partners_of(i))
+                .sum()
+        };
         let first = self.first_events(dt);
         let expected = first.len();
         self.queue.start(dt, expected, first);

@@ -28,6 +28,7 @@ struct Counts {
     builds: u64,
     events: u64,
     iterations: u64,
+    work: micro_dpm::bed::hard_sphere_step::Work,
 }
 
 impl Counts {
@@ -38,6 +39,7 @@ impl Counts {
             builds: bed.spheres.builds,
             events: bed.spheres.events,
             iterations: bed.gas.total_iterations,
+            work: bed.spheres.work,
         }
     }
 }
@@ -92,6 +94,11 @@ impl Counts {
             builds: self.builds - then.builds,
             events: self.events - then.events,
             iterations: self.iterations - then.iterations,
+            work: micro_dpm::bed::hard_sphere_step::Work {
+                predictions: self.work.predictions - then.work.predictions,
+                partners: self.work.partners - then.work.partners,
+                first_pass_tests: self.work.first_pass_tests - then.work.first_pass_tests,
+            },
         }
     }
 }
@@ -214,7 +221,7 @@ fn print_json(m: &Measured) {
     let c = &m.counts;
     let particle_steps = m.particles as f64 * m.steps as f64;
     println!(
-        "{{\"particles\": {}, \"from_s\": {}, \"sim_s\": {}, \"wall_s\": {:.3}, \"setup_s\": {:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {}, \"collisions\": {}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"events_us_per_collision\": {:.4}, \"pressure_drop_pa\": {:.2}, \"checkpoint_bytes\": {}, \"checkpoint_write_s\": {:.4}, \"state_crc32\": \"{:08x}\", \"wall_support_pa\": {:.2}, \"weight_pa\": {:.2}, \"phases_s\": {{{}, \"other\": {:.3}}}}}",
+        "{{\"particles\": {}, \"from_s\": {}, \"sim_s\": {}, \"wall_s\": {:.3}, \"setup_s\": {:.3}, \"particle_steps_per_s\": {:.4e}, \"collisions_per_s\": {:.4e}, \"threads\": {}, \"collisions\": {}, \"wall_collisions\": {}, \"list_builds\": {}, \"events_popped\": {}, \"neighbours_per_particle\": {:.2}, \"predictions\": {}, \"partners_tested\": {}, \"first_pass_tests\": {}, \"events_us_per_collision\": {:.4}, \"pressure_drop_pa\": {:.2}, \"checkpoint_bytes\": {}, \"checkpoint_write_s\": {:.4}, \"state_crc32\": \"{:08x}\", \"wall_support_pa\": {:.2}, \"weight_pa\": {:.2}, \"phases_s\": {{{}, \"other\": {:.3}}}}}",
         m.particles,
         m.from_s,
         m.sim_s,
@@ -228,6 +235,9 @@ fn print_json(m: &Measured) {
         c.builds,
         c.events,
         m.neighbours_per_particle,
+        c.work.predictions,
+        c.work.partners,
+        c.work.first_pass_tests,
         m.events_us_per_collision,
         m.half.pressure_drop_pa,
         m.checkpoint_bytes,
@@ -287,6 +297,13 @@ fn print_text(m: &Measured, from_checkpoint: bool) {
             "events               {:.2} popped per collision (stale ones included), {:.1} listed neighbours per particle at the end",
             c.events as f64 / (c.collisions + c.wall_collisions) as f64,
             m.neighbours_per_particle
+        );
+        let w = c.work;
+        println!(
+            "work                 {:.2} re-predictions per collision of {:.1} partners each; {:.3e} first-pass pair tests per flow step",
+            w.predictions as f64 / (c.collisions + c.wall_collisions) as f64,
+            w.partners as f64 / w.predictions.max(1) as f64,
+            w.first_pass_tests as f64 / m.steps.max(1) as f64
         );
         println!(
             "serial floor         events {:.2} µs per collision, one at a time: {:.1} s of wall per simulated s at any thread count",
