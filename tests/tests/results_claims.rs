@@ -951,3 +951,39 @@ fn the_n5000_catalogue_reading_is_its_rows() {
     let said = format!("({lo:.2}–{hi:.2} of the study's)");
     assert!(prose.contains(&said), "{said}");
 }
+
+/// docs/results/study/README.md: what the text says of the first N0 =
+/// 10000 rows (I = 5, equal number and length), from comparison.csv: each
+/// row's ratio to the study, its verdict, and the equal-number η from
+/// N0 = 5000 to 10000 beside the study's.
+#[test]
+fn the_n10000_catalogue_reading_is_its_rows() {
+    let text = study_text_from("## The pseudo-3D catalogue on the study's set-up");
+    let prose = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let rows = table("docs/results/study/pseudo3d/comparison.csv");
+    let row = |scene: &str| {
+        rows.iter()
+            .find(|r| r["scene"] == scene)
+            .unwrap_or_else(|| panic!("{scene} not in comparison.csv"))
+    };
+    let (number, length) = (
+        row("pseudo3d-n10000-i5-equal-number"),
+        row("pseudo3d-n10000-i5-equal-length"),
+    );
+    let said = format!(
+        "equal number {:.2} and equal length {:.2} of the study's, both physical",
+        num(number, "ratio"),
+        num(length, "ratio")
+    );
+    assert!(prose.contains(&said), "{said}");
+    assert!(number["verdict"] == "physical" && length["verdict"] == "physical");
+    let before = row("pseudo3d-n5000-i5-equal-number");
+    let said = format!(
+        "(η {:.0} → {:.0} 1/s against its {:.0} → {:.0})",
+        num(before, "eta_ls_per_s"),
+        num(number, "eta_ls_per_s"),
+        num(before, "eta_study_per_s"),
+        num(number, "eta_study_per_s")
+    );
+    assert!(prose.contains(&said), "{said}");
+}
