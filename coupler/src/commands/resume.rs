@@ -283,7 +283,8 @@ fn rewrite_segment(
 /// part of the recording). One its killed writer left unfinished is kept
 /// finished (what survives of it, as `coupler recover` writes it), so that
 /// Foxglove and every reader open it; when nothing can be recovered (or
-/// there is no room for the copy) it is kept as it was.
+/// there is no room for the copy) it is kept as it was. A segment that
+/// holds no message (begun, nothing yet published into it) is removed.
 fn move_aside(dir: &Path, path: &Path) -> Result<()> {
     if schemas::reader::never_written(path) && std::fs::metadata(path).is_ok_and(|m| m.len() <= 8) {
         // opened by the killed writer and nothing more (at most its
@@ -306,15 +307,32 @@ fn move_aside(dir: &Path, path: &Path) -> Result<()> {
         })
         .find(|p| !p.exists())
         .expect("a free name");
-    if Recording::open(path).is_err() {
-        let tmp = aside.join(".recovering.mcap");
-        if schemas::reader::recover(path, &tmp).is_ok() {
-            std::fs::rename(&tmp, &kept_as)
-                .with_context(|| format!("moving {} to {}", tmp.display(), kept_as.display()))?;
-            return std::fs::remove_file(path)
-                .with_context(|| format!("removing {}", path.display()));
+    let remove =
+        |p: &Path| std::fs::remove_file(p).with_context(|| format!("removing {}", p.display()));
+    match Recording::open(path) {
+        // a segment its writer had begun (header, channels, scene) when
+        // the run died, no message in it yet: nothing to keep, and a
+        // file with an empty timeline would only puzzle Foxglove
+        Ok(r) if r.entries.is_empty() => return remove(path),
+        Ok(_) => {}
+        Err(_) => {
+            let tmp = aside.join(".recovering.mcap");
+            match schemas::reader::recover(path, &tmp) {
+                Ok(r) if r.messages == 0 => {
+                    remove(&tmp)?;
+                    return remove(path);
+                }
+                Ok(_) => {
+                    std::fs::rename(&tmp, &kept_as).with_context(|| {
+                        format!("moving {} to {}", tmp.display(), kept_as.display())
+                    })?;
+                    return remove(path);
+                }
+                Err(_) => {
+                    let _ = std::fs::remove_file(&tmp);
+                }
+            }
         }
-        let _ = std::fs::remove_file(&tmp);
     }
     std::fs::rename(path, &kept_as)
         .with_context(|| format!("moving {} to {}", path.display(), kept_as.display()))
@@ -346,4 +364,63 @@ fn finish_interrupted_cut(dir: &Path) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use schemas::bus::WireHeader;
+    use schemas::topics::STATS;
+
+    /// A segment as a killed writer leaves it: scene and metadata written
+    /// and flushed, `messages` messages, no summary.
+    fn killed_segment(path: &Path, messages: u64) {
+        let mut f = McapFile::create(path).unwrap();
+        f.attachment("scene.toml", "application/toml", b"[time]\n".to_vec())
+            .unwrap();
+        f.metadata("run", BTreeMap::new()).unwrap();
+        for k in 0..messages {
+            f.message(RecordedMessage {
+                topic: STATS.name,
+                header: WireHeader {
+                    sequence: k,
+                    log_time_ns: 1_000 + k,
+                    publish_time_ns: 0,
+                },
+                json: b"{}".to_vec(),
+            })
+            .unwrap();
+        }
+        f.flush().unwrap();
+        // killed: the writer never finishes
+        std::mem::forget(f);
+    }
+
+    /// A killed attempt's segment with messages is kept finished in
+    /// `interrupted/`; one begun with none in it yet is dropped (an empty
+    /// timeline is nothing to keep).
+    #[test]
+    fn a_killed_segment_is_kept_finished_unless_it_holds_no_message() {
+        let dir = std::env::temp_dir().join(format!("coupler-move-aside-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (full, empty) = (segment_path(&dir, 3), segment_path(&dir, 4));
+        killed_segment(&full, 2);
+        killed_segment(&empty, 0);
+        assert!(
+            Recording::open(&full).is_err(),
+            "the test's segment is unfinished"
+        );
+        move_aside(&dir, &full).unwrap();
+        move_aside(&dir, &empty).unwrap();
+        assert!(!full.exists() && !empty.exists());
+        let kept: Vec<PathBuf> = std::fs::read_dir(dir.join("interrupted"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        assert_eq!(kept.len(), 1, "{kept:?}");
+        assert!(kept[0].ends_with("run.3.attempt1.mcap"), "{kept:?}");
+        assert_eq!(Recording::open(&kept[0]).unwrap().entries.len(), 2);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
