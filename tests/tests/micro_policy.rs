@@ -163,17 +163,19 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
     assert!(rows[0]["micro_stopped_at_s"].is_null());
     assert_eq!(rows[1]["label"], "until-converged ±10 %");
     assert_eq!(rows[1]["micro_stopped_at_s"], stats[n - 1].t1_s);
-    let wall = |r: &serde_json::Value| r["micro_wall_s"].as_f64().unwrap();
-    assert!(wall(&rows[1]) < wall(&rows[0]), "{rows:?}");
-    // the cost axis is the micro side's CPU time, carried by every window
+    // the cost axis is the events the micro side simulated, its windows'
+    // summed: the adaptive run's strictly fewer (it stopped), each run's
+    // exactly its recording's
+    let events = |r: &serde_json::Value| r["micro_events"].as_u64().unwrap();
+    let sum = |w: &[StatsWindow]| w.iter().map(|w| w.events).sum::<u64>();
+    assert_eq!(events(&rows[0]), sum(&stats_full), "{rows:?}");
+    assert_eq!(events(&rows[1]), sum(&stats), "{rows:?}");
+    assert!(0 < events(&rows[1]) && events(&rows[1]) < events(&rows[0]));
+    // CPU time is carried by every window (in the table, not on the axis)
     let cpu = |r: &serde_json::Value| r["micro_cpu_s"].as_f64().unwrap();
-    assert!(
-        0.0 < cpu(&rows[1]) && cpu(&rows[1]) < cpu(&rows[0]),
-        "{rows:?}"
-    );
     let cpu_windows: f64 = stats.iter().map(|w| w.cpu_s).sum();
     assert!(
-        (cpu(&rows[1]) - cpu_windows).abs() <= 1e-9 * cpu_windows,
+        0.0 < cpu(&rows[1]) && (cpu(&rows[1]) - cpu_windows).abs() <= 1e-9 * cpu_windows,
         "{rows:?}"
     );
     let recorded: Vec<schemas::messages::Comparison> =
@@ -186,7 +188,7 @@ fn until_converged_stops_the_micro_side_early_and_the_pbe_still_follows() {
     }
     let svg = std::fs::read_to_string(charts.join("policies.svg")).unwrap();
     assert!(svg.contains("<circle") && svg.contains("until-converged"));
-    assert!(svg.contains("micro side&apos;s CPU time") || svg.contains("micro side's CPU time"));
+    assert!(svg.contains("events the micro side simulated"));
 
     // replay alone reproduces it
     common::assert_replays_bit_for_bit(&dir.join("adaptive"));

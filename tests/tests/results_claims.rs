@@ -987,3 +987,70 @@ fn the_n10000_catalogue_reading_is_its_rows() {
     );
     assert!(prose.contains(&said), "{said}");
 }
+
+/// The well-mixed policies table (docs/results/policies) is its
+/// `policies.json`: each run's row prints its events in millions and CPU
+/// time to two decimals, its L1 distances to three and μ0, μ2 at 30 s as
+/// the text rounds them; the bursts row stands for its three runs.
+#[test]
+fn the_policies_table_is_its_json() {
+    let text = std::fs::read_to_string(repo().join("docs/results/policies/README.md")).unwrap();
+    let json =
+        std::fs::read_to_string(repo().join("docs/results/policies/well-mixed/policies.json"))
+            .unwrap();
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap();
+    assert_eq!(rows.len(), 8);
+    let line = |start: &str| -> String {
+        text.lines()
+            .find(|l| l.starts_with(start))
+            .unwrap_or_else(|| panic!("no table row {start:?}"))
+            .to_string()
+    };
+    let pct = |x: f64, d: usize| format!("{:+.d$} %", 100.0 * x).replace('-', "−");
+    for r in &rows {
+        let label = r["label"].as_str().unwrap();
+        let row = if label.starts_with("bursts") {
+            line("| bursts ±20, ±10, ±5 %")
+        } else {
+            line(&format!("| {label} |"))
+        };
+        let events = format!("{:.2}", r["micro_events"].as_f64().unwrap() / 1e6);
+        let l1: Vec<String> = r["errors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| format!("{:.3}", e["l1_over_poisson"].as_f64().unwrap()))
+            .collect();
+        let last = r["errors"].as_array().unwrap().last().unwrap();
+        let mu0 = pct(last["rel_diff_mu0"].as_f64().unwrap(), 2);
+        let mu2 = pct(last["rel_diff_mu2"].as_f64().unwrap(), 1);
+        assert!(
+            row.contains(&format!("| {events} |")),
+            "{label}: events {events} in {row}"
+        );
+        assert!(
+            row.contains(&mu0) && row.contains(&mu2),
+            "{label}: {mu0}, {mu2} in {row}"
+        );
+        let cpu = r["micro_cpu_s"].as_f64().unwrap();
+        assert!(row.contains(&l1.join(", ")), "{label}: {l1:?} in {row}");
+        if label.starts_with("bursts") {
+            // the three bursts runs: one row, their CPU times as a range
+            let (lo, hi) = printed_range(
+                rows.iter()
+                    .filter(|r| r["label"].as_str().unwrap().starts_with("bursts"))
+                    .map(|r| r["micro_cpu_s"].as_f64().unwrap()),
+                2,
+            );
+            assert!(
+                row.contains(&format!("| {lo}–{hi} |")),
+                "{label}: CPU {lo}–{hi} in {row}"
+            );
+        } else {
+            assert!(
+                row.contains(&format!("| {cpu:.2} |")),
+                "{label}: CPU {cpu:.2} in {row}"
+            );
+        }
+    }
+}

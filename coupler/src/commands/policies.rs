@@ -5,12 +5,14 @@
 //! held against FULL's DPM: the L1 distance of the class numbers in units
 //! of the DPM's Poisson noise (Σ_k |N_k^PBE − N_k^DPM| / Σ_k √max(N_k^DPM, 1),
 //! as `/coupler/comparison`) and the relative errors of μ0 and μ2; beside
-//! them the run's cost, the micro side's CPU time (its windows' `cpu_s`
-//! summed: on a shared machine wall time also counts whatever else ran, and
-//! runs made at different times under different loads would not compare),
-//! its wall time and the macro side's, and where its micro side stopped.
-//! The chart's axis is the CPU time; a recording made before windows
-//! carried it is charted by wall time, and the axis says so. FULL itself is the first row: its own
+//! them the run's cost: the events its micro side simulated (its windows'
+//! `events` summed: collision candidates of the well-mixed sampler, events
+//! of a bed), its CPU time (the windows' `cpu_s` summed), its wall time and
+//! the macro side's, and where its micro side stopped. The chart's axis is
+//! the events: a pure function of the scene and seed, so runs made at
+//! different times compare; CPU time is not (on the shared 2-core machine
+//! the same run measured 2.25, 3.46 and 5.38 s of CPU at different times,
+//! since the other programs' load slows its cores too). FULL itself is the first row: its own
 //! PBE's distance from its own DPM is the model's error, which no policy
 //! can go below. Written: `policies.json` and `policies.svg`.
 
@@ -36,6 +38,8 @@ pub struct PolicyRun {
     /// The end of the micro side's last window (its own clock) when it
     /// stopped before the scene's end, s.
     pub micro_stopped_at_s: Option<f64>,
+    /// The events the micro side simulated, its windows' `events` summed.
+    pub micro_events: u64,
     /// The micro side's windows' CPU times, summed, s (None for a
     /// recording made before windows carried it).
     pub micro_cpu_s: Option<f64>,
@@ -152,6 +156,7 @@ fn row(
         policy: policy.name().to_owned(),
         converged_within: within,
         micro_stopped_at_s: (last_t1 < run.scene.time.end_s - 1e-9).then_some(last_t1),
+        micro_events: run.stats.iter().map(|w| w.events).sum(),
         micro_cpu_s: run
             .stats
             .iter()
@@ -193,8 +198,14 @@ pub fn policies(full: &Path, runs: &[PathBuf], at_s: &[f64], out: &Path) -> Resu
             })
             .collect();
         let cost = match r.micro_cpu_s {
-            Some(c) => format!("{c:.0} s of CPU, {:.0} s of wall", r.micro_wall_s),
-            None => format!("{:.0} s of wall", r.micro_wall_s),
+            Some(c) => format!(
+                "{:.3e} events, {c:.2} s of CPU, {:.2} s of wall",
+                r.micro_events as f64, r.micro_wall_s
+            ),
+            None => format!(
+                "{:.3e} events, {:.2} s of wall",
+                r.micro_events as f64, r.micro_wall_s
+            ),
         };
         println!(
             "{}: micro side {cost}{}; macro side {:.1} s of wall; {}",
@@ -216,17 +227,9 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
     full.fill(&WHITE)?;
     // the chart at the left, the key of the numbered runs at the right
     let (root, key) = full.split_horizontally(760);
-    // CPU time where every run has it, else wall time for all
-    let by_cpu = rows.iter().all(|r| r.micro_cpu_s.is_some());
-    let cost = |r: &PolicyRun| {
-        if by_cpu {
-            r.micro_cpu_s.unwrap_or(0.0)
-        } else {
-            r.micro_wall_s
-        }
-        .max(1e-3)
-    };
-    let what = if by_cpu { "CPU" } else { "wall" };
+    // the work, which the machine's load does not change (CPU time does)
+    // (millions of events)
+    let cost = |r: &PolicyRun| (r.micro_events as f64 / 1e6).max(1e-6);
     let (wmin, wmax) = rows
         .iter()
         .map(cost)
@@ -240,7 +243,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
         + 1e-3;
     let mut chart = crate::commands::report::chart_on(
         &root,
-        &format!("the PBE against the full run's DPM, by the micro side's {what} time"),
+        "the PBE against the full run's DPM, by the micro side's work",
     )
     .build_cartesian_2d(
         crate::commands::report::log_axis(wmin * 0.7, wmax * 1.6),
@@ -249,7 +252,8 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
     chart
         .configure_mesh()
         .light_line_style(RGBColor(238, 238, 238))
-        .x_desc(format!("micro side's {what} time (s)"))
+        .x_desc("events the micro side simulated (millions)")
+        .x_label_formatter(&|x| format!("{x}"))
         .y_desc("L1 / Poisson noise")
         .draw()?;
     let colours = [
@@ -273,19 +277,39 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
             .label(format!("t = {t} s"))
             .legend(move |(x, y)| Circle::new((x + 9, y), 5, c.filled()));
     }
-    // each run numbered beside its highest dot; the numbers' key at the
-    // right (whole labels over the dots collided where runs cost alike)
-    chart.draw_series(rows.iter().enumerate().map(|(k, r)| {
-        let top = r
-            .errors
+    // each run numbered above its highest dot, runs at one point (the
+    // same work and errors: e.g. tolerances that stopped at one window)
+    // under one label; the numbers' key at the right (whole labels over
+    // the dots collided where runs cost alike)
+    let top = |r: &PolicyRun| {
+        r.errors
             .iter()
             .map(|e| e.l1_over_poisson)
             .filter(|x| x.is_finite())
-            .fold(0.0, f64::max);
+            .fold(0.0, f64::max)
+    };
+    let mut points: Vec<(f64, f64, Vec<usize>)> = Vec::new();
+    for (k, r) in rows.iter().enumerate() {
+        let (x, y) = (cost(r), top(r));
+        match points
+            .iter_mut()
+            .find(|p| (p.0 / x - 1.0).abs() < 0.01 && (p.1 - y).abs() < 0.01 * ymax)
+        {
+            Some(p) => p.2.push(k + 1),
+            None => points.push((x, y, vec![k + 1])),
+        }
+    }
+    chart.draw_series(points.iter().map(|(x, y, ks)| {
+        let names: Vec<String> = ks.iter().map(|k| k.to_string()).collect();
         Text::new(
-            format!("{}", k + 1),
-            (cost(r), top + 0.03 * ymax),
-            ("sans-serif", 12),
+            names.join(", "),
+            (*x, y + 0.03 * ymax),
+            TextStyle::from(("sans-serif", 12).into_font()).pos(
+                plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Center,
+                    plotters::style::text_anchor::VPos::Bottom,
+                ),
+            ),
         )
     }))?;
     let font = ("sans-serif", 12).into_font();
