@@ -977,6 +977,27 @@ fn the_n10000_catalogue_reading_is_its_rows() {
     );
     assert!(prose.contains(&said), "{said}");
     assert!(number["verdict"] == "physical" && length["verdict"] == "physical");
+    let (surface, volume) = (
+        row("pseudo3d-n10000-i5-equal-surface"),
+        row("pseudo3d-n10000-i5-equal-volume"),
+    );
+    let said = format!(
+        "Equal surface {:.2} and equal volume {:.2} of the study's, both physical",
+        num(surface, "ratio"),
+        num(volume, "ratio")
+    );
+    assert!(prose.contains(&said), "{said}");
+    assert!(surface["verdict"] == "physical" && volume["verdict"] == "physical");
+    let block = [number, length, surface, volume];
+    let (lo, hi) = printed_range(block.iter().map(|r| num(r, "eta_ls_per_s")), 0);
+    let (slo, shi) = printed_range(block.iter().map(|r| num(r, "eta_study_per_s")), 0);
+    let said = format!(
+        "the block's η spans {lo}–{hi} 1/s from equal volume to equal number where the study's rises {slo} → {shi} from equal number to equal volume"
+    );
+    assert!(prose.contains(&said), "{said}");
+    // the spans' ends are the criteria the text names
+    let eta = |r: &BTreeMap<String, String>| num(r, "eta_ls_per_s");
+    assert!(block.iter().all(|r| eta(volume) <= eta(r) && eta(r) <= eta(number)));
     let before = row("pseudo3d-n5000-i5-equal-number");
     let said = format!(
         "(η {:.0} → {:.0} 1/s against its {:.0} → {:.0})",
