@@ -43,6 +43,10 @@ pub struct Scheme {
     /// The shear kernel's power b: each pair's weight is multiplied by
     /// ((x_j^⅓ + x_k^⅓)/V0^⅓)^(b − 3) ([`Scheme::with_exponents`]); 3: none.
     pub collision_exponent: f64,
+    /// Class pairs' efficiencies over the size law's: each listed pair's
+    /// weight is multiplied by its factor ([`Scheme::with_kernel`]);
+    /// empty: none.
+    pub pair_factors: Vec<schemas::messages::PairFactor>,
     pub(crate) j: Vec<u32>,
     pub(crate) k: Vec<u32>,
     pub(crate) w: Vec<f64>,
@@ -124,6 +128,7 @@ impl Scheme {
             shape,
             size_exponent: 0.0,
             collision_exponent: schemas::messages::SHEAR_POWER,
+            pair_factors: Vec::new(),
             j: Vec::with_capacity(pairs),
             k: Vec::with_capacity(pairs),
             w: Vec::with_capacity(pairs),
@@ -188,7 +193,25 @@ impl Scheme {
         alpha: f64,
         b: f64,
     ) -> Result<Self, NeedsUniformGrid> {
-        if alpha == 0.0 && b == schemas::messages::SHEAR_POWER {
+        Self::with_kernel(method, grid, shape, alpha, b, &[])
+    }
+
+    /// [`Scheme::with_exponents`] with each class pair's efficiency over
+    /// the size law's (`coupler.k0_size = "per-pair"`): the weight of a
+    /// pair of cells whose pivots are the classes i and j (i V0 and j V0,
+    /// every cell of a uniform grid) is multiplied by the factor listed
+    /// for (i, j); every other pair keeps the law (factor 1), as do cells
+    /// of a geometric grid between classes. No factors, α = 0 and b = 3
+    /// is [`Scheme::new`].
+    pub fn with_kernel(
+        method: Method,
+        grid: Grid,
+        shape: Shape,
+        alpha: f64,
+        b: f64,
+        factors: &[schemas::messages::PairFactor],
+    ) -> Result<Self, NeedsUniformGrid> {
+        if alpha == 0.0 && b == schemas::messages::SHEAR_POWER && factors.is_empty() {
             return Self::new(method, grid, shape);
         }
         let mut s = Self::with_fast_birth(method, grid, shape, false)?;
@@ -204,8 +227,33 @@ impl Scheme {
                 *w *= ((xj.cbrt() + xk.cbrt()) / c0).powf(b - schemas::messages::SHEAR_POWER);
             }
         }
+        if !factors.is_empty() {
+            // each cell's class, where its pivot is one
+            let class: Vec<Option<u32>> = s
+                .grid
+                .pivots
+                .iter()
+                .map(|&x| {
+                    let c = (x / v0).round();
+                    ((x / v0 - c).abs() <= 1e-9 * c && c >= 1.0).then_some(c as u32)
+                })
+                .collect();
+            let of: std::collections::HashMap<(u32, u32), f64> = factors
+                .iter()
+                .map(|f| ((f.i.min(f.j), f.i.max(f.j)), f.factor))
+                .collect();
+            for n in 0..s.w.len() {
+                let (cj, ck) = (class[s.j[n] as usize], class[s.k[n] as usize]);
+                if let (Some(a), Some(b)) = (cj, ck)
+                    && let Some(f) = of.get(&(a.min(b), a.max(b)))
+                {
+                    s.w[n] *= f;
+                }
+            }
+        }
         s.size_exponent = alpha;
         s.collision_exponent = b;
+        s.pair_factors = factors.to_vec();
         Ok(s)
     }
 
@@ -552,6 +600,53 @@ mod tests {
                 two_class_eval(&law).1,
                 "{method:?}"
             );
+        }
+    }
+
+    /// Per-pair factors multiply their pairs' rates and no other's, in
+    /// every method: monomers and dimers by hand with β11 ×2.5 and β12
+    /// ×0.4 (β22 unlisted: the law), on top of a size law; listing a pair
+    /// the other way round (2, 1) is the same pair.
+    #[test]
+    fn pair_factors_weigh_their_pairs_alone() {
+        use schemas::messages::PairFactor;
+        let v0 = 1e-9;
+        let alpha = 1.2;
+        let f = |i: f64, j: f64| match (i as u32, j as u32) {
+            (1, 1) => 2.5,
+            (1, 2) | (2, 1) => 0.4,
+            _ => 1.0,
+        };
+        let want = two_class_rates(|i, j| {
+            Shape::Shear.eval(i * v0, j * v0) * (i + j).powf(-alpha) * f(i, j)
+        });
+        let factors = [
+            PairFactor {
+                i: 1,
+                j: 1,
+                factor: 2.5,
+            },
+            PairFactor {
+                i: 2,
+                j: 1,
+                factor: 0.4,
+            },
+            PairFactor {
+                i: 7,
+                j: 9,
+                factor: 3.0,
+            },
+        ];
+        for method in [
+            Method::ExactDiscrete,
+            Method::FixedPivot,
+            Method::CellAverage,
+        ] {
+            let grid = Grid::uniform(200, v0).unwrap();
+            let s = Scheme::with_kernel(method, grid, Shape::Shear, alpha, 3.0, &factors).unwrap();
+            assert_eq!(s.pair_factors, factors.to_vec());
+            let (_, dy) = two_class_eval(&s);
+            assert_rates(method, &dy, &want);
         }
     }
 

@@ -348,12 +348,13 @@ impl PbeSolver {
         let lost = self.y[old];
         self.config.cells = cells;
         let grid = self.config.grid(self.scheme.grid.v0_m3)?;
-        self.scheme = Scheme::with_exponents(
+        self.scheme = Scheme::with_kernel(
             self.config.method,
             grid,
             self.scheme.shape,
             self.scheme.size_exponent,
             self.scheme.collision_exponent,
+            &self.scheme.pair_factors.clone(),
         )?;
         self.y.truncate(old);
         self.y.resize(cells, 0.0);
@@ -435,18 +436,31 @@ impl PbeSolver {
                 });
             }
         }
+        if let Some(p) = update
+            .pair_efficiency
+            .iter()
+            .find(|p| !(p.factor.is_finite() && p.factor >= 0.0))
+        {
+            return Err(SolveError::BadKernel {
+                window: w,
+                what: "pair_efficiency factor",
+                value: p.factor,
+            });
+        }
         if update.k0_size_exponent != self.scheme.size_exponent
             || update.collision_exponent != self.scheme.collision_exponent
+            || update.pair_efficiency != self.scheme.pair_factors
         {
             // the pair table with this window's size law and collision
             // power (a pure function of the update, so a resumed or
             // replayed run builds the same)
-            self.scheme = Scheme::with_exponents(
+            self.scheme = Scheme::with_kernel(
                 self.config.method,
                 self.scheme.grid.clone(),
                 self.scheme.shape,
                 update.k0_size_exponent,
                 update.collision_exponent,
+                &update.pair_efficiency,
             )?;
         }
         let rate = Rate {
@@ -556,6 +570,7 @@ mod tests {
             k0_size_exponent: 0.0,
             collision_exponent: schemas::messages::SHEAR_POWER,
             collision_scale_per_s: 0.0,
+            pair_efficiency: Vec::new(),
         }
     }
 

@@ -275,6 +275,23 @@ pub struct KernelUpdate {
     /// schema subset Foxglove reads).
     #[serde(default)]
     pub collision_scale_per_s: f64,
+    /// Each class pair's own efficiency over the size law's at the pair
+    /// (`coupler.k0_size = "per-pair"`, or `"auto"` where it wins): the
+    /// macro solver multiplies β_ij by `factor` for the pairs listed and
+    /// by 1 (the size law, the model for the sizes the bed has not made)
+    /// for every other pair. Empty (every recording made before it
+    /// existed): the size law, or one K0, for every pair.
+    #[serde(default)]
+    pub pair_efficiency: Vec<PairFactor>,
+}
+
+/// One class pair's efficiency over the fed size law's (i ≤ j, classes
+/// in V0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PairFactor {
+    pub i: u32,
+    pub j: u32,
+    pub factor: f64,
 }
 
 /// The shear kernel's power of (i^⅓ + j^⅓).

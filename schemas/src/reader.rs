@@ -743,6 +743,7 @@ mod tests {
             k0_size_exponent: 0.0,
             collision_exponent: crate::messages::SHEAR_POWER,
             collision_scale_per_s: 0.0,
+            pair_efficiency: Vec::new(),
             surface: vec![crate::messages::PairRate {
                 i: 1,
                 j: 7,

@@ -111,6 +111,26 @@ pub enum K0Size {
     /// K0 (v/V0)^−α, α fitted with K0 to the merges per pair since
     /// aggregation began (Poisson ML; with `k0_feed = "cumulative"`).
     PowerLaw,
+    /// The power law times each class pair's own efficiency, pooled
+    /// toward the law where the pair's counts are few (beta-binomial,
+    /// its strength fitted; docs/model.md §2.7); the law for the pairs
+    /// the bed has not made.
+    PerPair,
+    /// Each window the one of `constant`, `power-law` and `per-pair`
+    /// with the lowest AICc over the merges so far, the choice and its
+    /// reason logged.
+    Auto,
+}
+
+impl K0Size {
+    pub fn name(self) -> &'static str {
+        match self {
+            K0Size::Constant => "constant",
+            K0Size::PowerLaw => "power-law",
+            K0Size::PerPair => "per-pair",
+            K0Size::Auto => "auto",
+        }
+    }
 }
 
 /// How long the micro side runs.
@@ -722,11 +742,11 @@ impl Scene {
     /// convergence target and the bursts.
     fn validate_coupler(&self) -> Result<(), String> {
         positive("coupler.eta_sliding_s", self.coupler.eta_sliding_s)?;
-        if self.coupler.k0_size == K0Size::PowerLaw
-            && self.coupler.k0_feed != crate::messages::K0Feed::Cumulative
-        {
+        let size = self.coupler.k0_size;
+        if size != K0Size::Constant && self.coupler.k0_feed != crate::messages::K0Feed::Cumulative {
             return Err(format!(
-                "`coupler.k0_size` = \"power-law\" fits the size law to the merges since aggregation began, with `coupler.k0_feed` = \"cumulative\" (this scene has \"{}\"): set k0_feed to \"cumulative\" or k0_size to \"constant\"",
+                "`coupler.k0_size` = \"{}\" fits the size law to the merges since aggregation began, with `coupler.k0_feed` = \"cumulative\" (this scene has \"{}\"): set k0_feed to \"cumulative\" or k0_size to \"constant\"",
+                size.name(),
                 format!("{:?}", self.coupler.k0_feed).to_lowercase()
             ));
         }
@@ -735,7 +755,8 @@ impl Scene {
             let name = kernel.name();
             if self.coupler.k0_size != K0Size::Constant {
                 return Err(format!(
-                    "`coupler.collision_kernel` = \"{name}\" feeds one efficiency for every pair, so it does not go with `coupler.k0_size` = \"power-law\": set one of them back (collision_kernel \"shear\" or k0_size \"constant\")"
+                    "`coupler.collision_kernel` = \"{name}\" feeds one efficiency for every pair, so it does not go with `coupler.k0_size` = \"{}\": set one of them back (collision_kernel \"shear\" or k0_size \"constant\")",
+                    self.coupler.k0_size.name()
                 ));
             }
             if self.coupler.k0_feed != crate::messages::K0Feed::Cumulative {

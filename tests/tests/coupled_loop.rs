@@ -419,6 +419,109 @@ fn a_size_law_feed_is_recorded_and_replays_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `coupler.k0_size = "per-pair"`: after merges the updates carry each
+/// class pair's efficiency over the size law (every factor finite and
+/// positive), the PBE integrates with them (its numbers are not the size
+/// law's alone) and a replay gives the live snapshots bit for bit.
+/// `"auto"`: each window feeds what its log line names, exactly as that
+/// feed's own run fed it (the same counts), with every candidate's AICc;
+/// the quickstart's merges have one probability for every pair, so by
+/// the end no per-pair efficiency is needed.
+#[test]
+fn per_pair_and_auto_efficiencies_are_fed_as_named_and_replay() {
+    let dir = scratch("per-pair");
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
+    let run = |size: &str| -> Vec<schemas::messages::KernelUpdate> {
+        let scene = dir.join(format!("{size}.toml"));
+        std::fs::write(&scene, format!("{base}\n[coupler]\nk0_size = \"{size}\"\n")).unwrap();
+        live(
+            &scene,
+            &dir.join(size),
+            &format!("e2e-k0-{size}-{}", std::process::id()),
+        );
+        Recording::open(&dir.join(size).join("run.mcap"))
+            .unwrap()
+            .payloads(KERNEL)
+            .unwrap()
+    };
+    let per_pair = run("per-pair");
+    let with_factors: Vec<_> = per_pair
+        .iter()
+        .filter(|k| !k.pair_efficiency.is_empty())
+        .collect();
+    assert!(!with_factors.is_empty(), "no window fed per-pair factors");
+    for k in &with_factors {
+        assert!(k.k0_size_exponent != 0.0, "window {}", k.window);
+        assert!(
+            k.pair_efficiency
+                .iter()
+                .all(|p| p.factor.is_finite() && p.factor > 0.0 && p.i <= p.j),
+            "window {}: {:?}",
+            k.window,
+            k.pair_efficiency
+        );
+    }
+    let power_law = run("power-law");
+    let last_psd = |size: &str| -> PsdSnapshot {
+        Recording::open(&dir.join(size).join("run.mcap"))
+            .unwrap()
+            .payloads(PSD)
+            .unwrap()
+            .pop()
+            .unwrap()
+    };
+    assert_ne!(
+        last_psd("per-pair").numbers,
+        last_psd("power-law").numbers,
+        "the per-pair factors were not integrated"
+    );
+    common::assert_replays_bit_for_bit(&dir.join("per-pair/run.mcap"));
+    let stats: Vec<StatsWindow> = Recording::open(&dir.join("per-pair/run.mcap"))
+        .unwrap()
+        .payloads(STATS)
+        .unwrap();
+    assert_macro_number_follows(
+        &Recording::open(&dir.join("per-pair/run.mcap")).unwrap(),
+        &stats,
+    );
+
+    let constant = run("constant");
+    let auto = run("auto");
+    let lines: Vec<String> = Recording::open(&dir.join("auto/run.mcap"))
+        .unwrap()
+        .payloads(schemas::topics::LOG)
+        .unwrap()
+        .into_iter()
+        .map(|l| l.message)
+        .filter(|m| m.contains("): efficiency "))
+        .collect();
+    assert_eq!(lines.len(), auto.len(), "one line a window: {lines:?}");
+    for (k, (a, line)) in auto.iter().zip(&lines).enumerate() {
+        assert!(line.starts_with(&format!("window {} ", a.window)), "{line}");
+        let fed = line.split("): efficiency ").nth(1).unwrap_or_default();
+        let named = if fed.starts_with("per-pair") {
+            &per_pair[k]
+        } else if fed.starts_with("power-law") {
+            &power_law[k]
+        } else {
+            assert!(fed.starts_with("constant"), "{line}");
+            &constant[k]
+        };
+        assert_eq!(a, named, "{line}");
+        assert!(
+            !fed.contains("AICc") || (fed.contains("constant ") && fed.contains("merged-size ")),
+            "{line}"
+        );
+    }
+    assert!(
+        !lines.last().unwrap().contains("efficiency per-pair"),
+        "{lines:?}"
+    );
+    common::assert_replays_bit_for_bit(&dir.join("auto/run.mcap"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The macro side followed the micro side: its particle number within 5 %
 /// of the bed's at the end.
 fn assert_macro_number_follows(rec: &Recording, stats: &[StatsWindow]) {

@@ -233,6 +233,7 @@ pub(crate) mod tests {
             k0_size_exponent: 0.0,
             collision_exponent: schemas::messages::SHEAR_POWER,
             collision_scale_per_s: 0.0,
+            pair_efficiency: Vec::new(),
         }
     }
 

@@ -9,6 +9,14 @@
 //! * [`EfficiencyModel::Constant`], the study's K0: one e for every pair;
 //! * [`EfficiencyModel::MergedSize`]: e_ij = e1 (i + j)^−α, falling with the
 //!   merged volume (the room a merged particle needs);
+//! * [`EfficiencyModel::Pooled`]: each pair's own e_ij, pooled toward the
+//!   merged-size law where its counts are few: e_ij ~ Beta(κ μ_ij,
+//!   κ (1 − μ_ij)) about the law's μ_ij = e1 (i + j)^−α, so that M_ij is
+//!   beta-binomial; κ (in collisions) by maximum marginal likelihood, and
+//!   each pair's efficiency its posterior mean (M_ij + κ μ_ij)/(C_ij + κ):
+//!   its own M_ij/C_ij where C_ij ≫ κ, the law where C_ij ≪ κ, and the law
+//!   for a pair the bed has not made. κ → ∞ is the merged-size law, so
+//!   AICc weighs the one parameter more against the spread it explains;
 //! * [`EfficiencyModel::PerPair`]: one e_ij a pair, the saturated model
 //!   (its deviance is 0; the others' is their lack of fit).
 
@@ -24,13 +32,15 @@ use crate::stats::likelihood::{aicc, profile_maximum};
 pub enum EfficiencyModel {
     Constant,
     MergedSize,
+    Pooled,
     PerPair,
 }
 
 impl EfficiencyModel {
-    pub const ALL: [EfficiencyModel; 3] = [
+    pub const ALL: [EfficiencyModel; 4] = [
         EfficiencyModel::Constant,
         EfficiencyModel::MergedSize,
+        EfficiencyModel::Pooled,
         EfficiencyModel::PerPair,
     ];
 
@@ -38,6 +48,7 @@ impl EfficiencyModel {
         match self {
             EfficiencyModel::Constant => "constant",
             EfficiencyModel::MergedSize => "merged-size",
+            EfficiencyModel::Pooled => "pooled per-pair",
             EfficiencyModel::PerPair => "per-pair",
         }
     }
@@ -51,8 +62,12 @@ pub struct EfficiencyFit {
     /// the per-pair model.
     pub e: f64,
     pub e_ci95: Interval,
-    /// α of the merged-size model and its profile-likelihood 95 % interval.
+    /// α of the merged-size model (and of the law the pooled model pools
+    /// toward) and its profile-likelihood 95 % interval.
     pub alpha: Option<(f64, Interval)>,
+    /// The pooled model's κ, collisions, and its profile 95 % interval in
+    /// κ (an end of the search range where the likelihood stays high).
+    pub kappa: Option<(f64, Interval)>,
     pub log_likelihood: f64,
     /// Infinite where the pairs are too few (always for the per-pair model).
     pub aicc: f64,
@@ -103,6 +118,90 @@ fn merged_size_at(d: &[(u32, u32, f64, f64)], alpha: f64) -> (f64, f64) {
 /// The range α is searched in.
 pub const ALPHA_RANGE: (f64, f64) = (-4.0, 8.0);
 
+/// The range ln κ is searched in: from one collision's weight to far
+/// beyond any pair's collisions (where the pooled model is the law).
+pub const LN_KAPPA_RANGE: (f64, f64) = (0.0, 46.0);
+
+/// ln Γ(x + n) − ln Γ(x), the log of the rising factorial, for x > 0 and
+/// n ≥ 0: by the Stirling series' difference where x is large (there the
+/// two ln Γ would cancel to a few digits), else as written.
+fn ln_rising(x: f64, n: f64) -> f64 {
+    if n == 0.0 {
+        return 0.0;
+    }
+    if x < 1e4 {
+        return ln_gamma(x + n) - ln_gamma(x);
+    }
+    let y = x + n;
+    (x - 0.5) * (n / x).ln_1p() + n * y.ln() - n + (1.0 / y - 1.0 / x) / 12.0
+        - (1.0 / (y * y * y) - 1.0 / (x * x * x)) / 360.0
+}
+
+/// The beta-binomial ℓ of the merges about the law `mu` with strength κ.
+fn pooled_log_likelihood(
+    d: &[(u32, u32, f64, f64)],
+    mu: impl Fn(u32, u32) -> f64,
+    kappa: f64,
+) -> f64 {
+    d.iter()
+        .map(|&(i, j, c, m)| {
+            let mu = mu(i, j);
+            let (a, b) = (kappa * mu, kappa * (1.0 - mu));
+            let choose = ln_gamma(c + 1.0) - ln_gamma(m + 1.0) - ln_gamma(c - m + 1.0);
+            choose + ln_rising(a, m) + ln_rising(b, c - m) - ln_rising(kappa, c)
+        })
+        .sum()
+}
+
+/// The pooling strength κ about the law (e1, α) by maximum marginal
+/// likelihood, with ℓ there and κ's profile 95 % interval.
+pub fn fit_kappa(t: &Tally, e1: f64, alpha: f64) -> (f64, f64, Interval) {
+    let d = data(t);
+    let mu = law_at(e1, alpha);
+    let (lo, hi) = LN_KAPPA_RANGE;
+    let (ln_k, ll, ci) =
+        profile_maximum(|lk| pooled_log_likelihood(&d, &mu, lk.exp()), lo, hi, 1e-6);
+    (
+        ln_k.exp(),
+        ll,
+        Interval {
+            lo: ci.lo.exp(),
+            hi: ci.hi.exp(),
+        },
+    )
+}
+
+/// The merged-size law e1 (i + j)^−α at a pair, below 1.
+fn law_at(e1: f64, alpha: f64) -> impl Fn(u32, u32) -> f64 {
+    move |i, j| (e1 * ((i + j) as f64).powf(-alpha)).min(1.0 - 1e-12)
+}
+
+/// One pair's efficiency under the pooled model, beside the law's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairEfficiency {
+    pub i: u32,
+    pub j: u32,
+    /// (M_ij + κ μ_ij)/(C_ij + κ).
+    pub pooled: f64,
+    /// μ_ij = e1 (i + j)^−α.
+    pub law: f64,
+}
+
+/// Every pair's pooled efficiency about the law (e1, α) with strength κ:
+/// the pairs with collisions while aggregation was on, in pair order.
+pub fn pair_efficiencies(t: &Tally, e1: f64, alpha: f64, kappa: f64) -> Vec<PairEfficiency> {
+    let mu = law_at(e1, alpha);
+    data(t)
+        .into_iter()
+        .map(|(i, j, c, m)| PairEfficiency {
+            i,
+            j,
+            pooled: (m + kappa * mu(i, j)) / (c + kappa),
+            law: mu(i, j),
+        })
+        .collect()
+}
+
 /// `model` fitted to the merges tallied; None without a merge.
 pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
     let d = data(t);
@@ -119,12 +218,23 @@ pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
         lo: f64::NAN,
         hi: f64::NAN,
     };
+    let mut kappa = None;
     let (e, e_ci95, alpha, ll, k) = match model {
         EfficiencyModel::Constant => {
             let e = merges / collisions;
             let ci = binomial_proportion(merges as u64, collisions as u64, 0.05);
             let ll = log_likelihood(d.iter().map(|&(_, _, c, m)| (c, m, e)));
             (e, ci, None, ll, 1)
+        }
+        EfficiencyModel::Pooled => {
+            // about the merged-size law's ML (e1, α): κ's profile at them
+            // (the joint maximum is at least as high, so its AICc is at
+            // most this one)
+            let law = fit(EfficiencyModel::MergedSize, t)?;
+            let (a, _) = law.alpha?;
+            let (k, ll, ci) = fit_kappa(t, law.e, a);
+            kappa = Some((k, ci));
+            (law.e, law.e_ci95, law.alpha, ll, 3)
         }
         EfficiencyModel::MergedSize => {
             let (lo, hi) = ALPHA_RANGE;
@@ -155,6 +265,7 @@ pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
         e,
         e_ci95,
         alpha,
+        kappa,
         log_likelihood: ll,
         aicc: aicc(-2.0 * ll, k, n),
         deviance: 2.0 * (saturated - ll),
@@ -213,7 +324,12 @@ mod tests {
         let (mut e_in, mut alpha_in) = (0, 0);
         for seed in 0..40 {
             let t = synthetic(sized, seed);
-            let fits = compare(&t);
+            // the pooled model, nested about the law, may edge it by
+            // chance (how often: the pooled model's test)
+            let fits: Vec<EfficiencyFit> = compare(&t)
+                .into_iter()
+                .filter(|f| f.model != EfficiencyModel::Pooled)
+                .collect();
             assert_eq!(fits[0].model, EfficiencyModel::MergedSize, "seed {seed}");
             let (alpha, ci) = fits[0].alpha.unwrap();
             assert!((alpha - 1.6).abs() < 0.2, "seed {seed}: α = {alpha}");
@@ -246,5 +362,95 @@ mod tests {
             "{d} over {n} pairs"
         );
         assert!(of(EfficiencyModel::Constant).deviance > 5.0 * n);
+    }
+
+    /// The law with three pairs off it (1–1 three times, 1–2 half, 2–3
+    /// twice the law's efficiency).
+    fn off_law(i: u32, j: u32) -> f64 {
+        let f = match (i, j) {
+            (1, 1) => 3.0,
+            (1, 2) => 0.5,
+            (2, 3) => 2.0,
+            _ => 1.0,
+        };
+        f * sized(i, j)
+    }
+
+    /// Merges off the law on a few pairs: AICc picks the pooled model over
+    /// the law, and each of those pairs' pooled efficiency lies between
+    /// its own merges per collision and the law's, nearer the truth than
+    /// the law; merges on the law: the pooled model gains too little to
+    /// be picked in most seeds, and never much likelihood.
+    #[test]
+    fn aicc_picks_the_pooled_model_where_pairs_leave_the_law() {
+        let (mut pooled_on_law, mut seeds) = (0, 0);
+        for seed in 0..20 {
+            let t = synthetic(off_law, seed);
+            let fits = compare(&t);
+            assert_eq!(
+                fits[0].model,
+                EfficiencyModel::Pooled,
+                "seed {seed}: {fits:?}"
+            );
+            let f = &fits[0];
+            let (a, _) = f.alpha.unwrap();
+            let (kappa, _) = f.kappa.unwrap();
+            for p in pair_efficiencies(&t, f.e, a, kappa) {
+                let q = &t.pairs[&(p.i, p.j)];
+                let own = q.aggregations as f64 / q.active_collisions as f64;
+                let (lo, hi) = (own.min(p.law), own.max(p.law));
+                assert!(
+                    lo * (1.0 - 1e-9) <= p.pooled && p.pooled <= hi * (1.0 + 1e-9),
+                    "seed {seed}: pair {}–{}: {} outside [{lo}, {hi}]",
+                    p.i,
+                    p.j,
+                    p.pooled
+                );
+                if matches!((p.i, p.j), (1, 1) | (1, 2) | (2, 3)) {
+                    let truth = off_law(p.i, p.j);
+                    assert!(
+                        (p.pooled - truth).abs() < (p.law - truth).abs(),
+                        "seed {seed}: pair {}–{}: {} against {truth}, the law {}",
+                        p.i,
+                        p.j,
+                        p.pooled,
+                        p.law
+                    );
+                }
+            }
+            let t = synthetic(sized, seed);
+            let fits = compare(&t);
+            seeds += 1;
+            pooled_on_law += usize::from(fits[0].model == EfficiencyModel::Pooled);
+            let pooled = fit(EfficiencyModel::Pooled, &t).unwrap();
+            let law = fit(EfficiencyModel::MergedSize, &t).unwrap();
+            assert!(
+                pooled.log_likelihood <= law.log_likelihood + 3.0,
+                "seed {seed}"
+            );
+        }
+        // one parameter more: AICc lets it through on the law's own data
+        // about as often as a 2-unit gain by chance (χ²₁ > 2: 16 %)
+        assert!(pooled_on_law <= seeds / 3, "{pooled_on_law} of {seeds}");
+    }
+
+    /// The rising factorial's two branches agree where they meet, and
+    /// its Stirling branch holds where ln Γ would cancel.
+    #[test]
+    fn the_rising_factorial_is_right_on_both_branches() {
+        for (x, n) in [(1e4, 3.0), (1e4, 1e6), (1e4 + 1.0, 17.0)] {
+            let direct = ln_gamma(x + n) - ln_gamma(x);
+            assert!(
+                (ln_rising(x * (1.0 + 1e-12), n) - direct).abs() < 1e-6 * direct.abs().max(1.0)
+            );
+        }
+        // (x)_2 = x (x + 1) at a large x
+        let x: f64 = 3.7e12;
+        let exact = (x * (x + 1.0)).ln();
+        assert!(
+            (ln_rising(x, 2.0) - exact).abs() < 1e-9,
+            "{}",
+            ln_rising(x, 2.0) - exact
+        );
     }
 }

@@ -16,8 +16,8 @@
 //! η fed to the solver is the cumulative ML estimate.
 
 use schemas::messages::{
-    Interval, K0Feed, K0Kind, K0Model, KernelUpdate, PairRate, RateFitChoice, RateFitRecord,
-    StatsWindow,
+    Interval, K0Feed, K0Kind, K0Model, KernelUpdate, PairFactor, PairRate, RateFitChoice,
+    RateFitRecord, StatsWindow,
 };
 
 use crate::stats::intervals::poisson_mean;
@@ -125,12 +125,11 @@ impl Feeder {
     /// kernel predicts, α would also take up the shear shape's misfit and
     /// any error of the exposure estimate), then E1 such that the fed
     /// kernel expects the merges counted
-    /// (as K0 is defined: α = 0 gives the cumulative K0). `None` when the
-    /// scene feeds one K0, or until merges at two merged volumes determine α.
-    fn size_law(&self, eta: &EtaFit) -> Option<SizeLaw> {
-        if self.k0_size != K0Size::PowerLaw {
-            return None;
-        }
+    /// (as K0 is defined: α = 0 gives the cumulative K0). Returns the law
+    /// fed and the law of the counted collisions (its E1 in merges per
+    /// collision counted, what the pairs' own efficiencies are held
+    /// against); `None` until merges at two merged volumes determine α.
+    fn size_law(&self, eta: &EtaFit) -> Option<(SizeLaw, SizeLaw)> {
         let mut by_volume = std::collections::BTreeMap::<u32, (f64, f64, u64)>::new();
         for (&(i, j), p) in &self.tally.pairs {
             let e = by_volume.entry(i + j).or_default();
@@ -154,10 +153,124 @@ impl Feeder {
             .iter()
             .map(|m| m.collisions * m.v_in_v0.powf(-law.alpha))
             .sum();
-        (per_e1 > 0.0).then(|| SizeLaw {
-            e1: law.merges as f64 / per_e1,
-            ..law
+        (per_e1 > 0.0).then(|| {
+            (
+                SizeLaw {
+                    e1: law.merges as f64 / per_e1,
+                    ..law
+                },
+                law,
+            )
         })
+    }
+
+    /// `update` with the size law fed where the merges so far determine
+    /// one (K0 is then the efficiency at V0), and with `per_pair` each
+    /// class pair's pooled efficiency over the law
+    /// ([`crate::estimators::efficiency_models`]; the law for the pairs
+    /// the bed has not made), E1 then such that the fed kernel expects
+    /// the merges counted. As it is before aggregation starts or without
+    /// such a law.
+    fn with_size_law(
+        &self,
+        mut update: KernelUpdate,
+        eta: &EtaFit,
+        per_pair: bool,
+    ) -> KernelUpdate {
+        if update.t0_s < self.aggregation_from_s {
+            return update;
+        }
+        let Some((fed, counted)) = self.size_law(eta) else {
+            return update;
+        };
+        update.k0 = K0Model::constant(fed.e1);
+        update.k0_size_exponent = fed.alpha;
+        if !per_pair {
+            return update;
+        }
+        use crate::estimators::efficiency_models::{fit_kappa, pair_efficiencies};
+        let (kappa, _, _) = fit_kappa(&self.tally, counted.e1, counted.alpha);
+        let factors: Vec<PairFactor> =
+            pair_efficiencies(&self.tally, counted.e1, counted.alpha, kappa)
+                .iter()
+                .map(|p| PairFactor {
+                    i: p.i,
+                    j: p.j,
+                    factor: p.pooled / p.law,
+                })
+                .collect();
+        // E1 such that the fed kernel, law times factors, expects the merges
+        let factor = |i, j| {
+            factors
+                .iter()
+                .find(|f| (f.i, f.j) == (i, j))
+                .map_or(1.0, |f| f.factor)
+        };
+        let per_e1: f64 = self
+            .tally
+            .pairs
+            .iter()
+            .map(|(&(i, j), p)| {
+                eta.ml_per_s
+                    * shear_kernel_m3(i, j, self.v0_m3)
+                    * p.active_exposure_per_volume
+                    * ((i + j) as f64).powf(-fed.alpha)
+                    * factor(i, j)
+            })
+            .sum();
+        if per_e1 > 0.0 {
+            update.k0 = K0Model::constant(fed.merges as f64 / per_e1);
+            update.pair_efficiency = factors;
+        }
+        update
+    }
+
+    /// `update` (this window's, from [`Feeder::window`], one K0 for every
+    /// pair) with the efficiency the merges so far support best by AICc
+    /// (`coupler.k0_size = "auto"`): one K0, the size law, or the size law
+    /// times each pair's pooled efficiency, fed as `"constant"`,
+    /// `"power-law"` and `"per-pair"` feed them. The second value says
+    /// which was fed and why, with every candidate's AICc.
+    pub fn with_auto_efficiency(&self, update: KernelUpdate) -> (KernelUpdate, String) {
+        use crate::estimators::efficiency_models::{EfficiencyModel, compare};
+        if update.t0_s < self.aggregation_from_s {
+            return (update, "constant: aggregation is not on yet".to_owned());
+        }
+        let fits = compare(&self.tally);
+        let scores = fits
+            .iter()
+            .filter(|f| f.aicc.is_finite())
+            .map(|f| format!("{} {:.1}", f.model.name(), f.aicc))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let Some(best) = fits.first().filter(|f| f.aicc.is_finite()) else {
+            return (
+                update,
+                "constant: too few merges to compare the efficiencies".to_owned(),
+            );
+        };
+        let eta = fit_eta(&self.tally, self.v0_m3);
+        let fed = match best.model {
+            EfficiencyModel::Constant => {
+                return (update, format!("constant: the lowest AICc ({scores})"));
+            }
+            EfficiencyModel::MergedSize => self.with_size_law(update.clone(), &eta, false),
+            _ => self.with_size_law(update.clone(), &eta, true),
+        };
+        if fed == update {
+            return (
+                update,
+                format!("constant: the size law is not determined yet ({scores})"),
+            );
+        }
+        let alpha = fed.k0_size_exponent;
+        let what = match best.kappa {
+            Some((k, _)) if best.model == EfficiencyModel::Pooled => format!(
+                "per-pair (pooled toward the size law, κ = {k:.3e} collisions; α = {alpha:.3})"
+            ),
+            _ => format!("power-law (α = {alpha:.3})"),
+        };
+        (fed, format!("{what}: the lowest AICc ({scores})"))
     }
 
     fn predicted_rate(&self, w: &WindowTally, eta: f64) -> f64 {
@@ -338,12 +451,6 @@ impl Feeder {
                 _ => K0Model::constant(efficiency.k0),
             }
         };
-        // the size law, when the scene asks for it and the merges so far
-        // determine one: K0 is then the efficiency at V0
-        let (k0, k0_size_exponent) = match on.then(|| self.size_law(&eta)).flatten() {
-            Some(law) => (K0Model::constant(law.e1), law.alpha),
-            None => (k0, 0.0),
-        };
         let update = KernelUpdate {
             window: w.window,
             t0_s: w.t0_s,
@@ -376,9 +483,17 @@ impl Feeder {
             rate_fit_chosen: chosen_index,
             surface: self.surface(eta.ml_per_s),
             extrapolated: false,
-            k0_size_exponent,
+            k0_size_exponent: 0.0,
             collision_exponent: schemas::messages::SHEAR_POWER,
             collision_scale_per_s: 0.0,
+            pair_efficiency: Vec::new(),
+        };
+        // the size law (and each pair's efficiency over it), when the
+        // scene asks for it and the merges so far determine one
+        let update = match self.k0_size {
+            K0Size::Constant | K0Size::Auto => update,
+            K0Size::PowerLaw => self.with_size_law(update, &eta, false),
+            K0Size::PerPair => self.with_size_law(update, &eta, true),
         };
         (
             update,
@@ -484,5 +599,140 @@ mod tests {
         let (fed, why) = Feeder::new(V0, 0.0).with_auto_kernel(update.clone());
         assert_eq!(fed, update);
         assert!(why.contains("no collisions counted yet"), "{why}");
+    }
+
+    /// Shear-kernel windows whose merges per pair are drawn from the
+    /// efficiency `e(i, j)` (binomial on each pair's collisions; the class
+    /// numbers held, as merges are few), through a feeder of `size`.
+    fn merged_by(
+        e: impl Fn(u32, u32) -> f64,
+        size: K0Size,
+        windows: u32,
+    ) -> (Feeder, KernelUpdate) {
+        use rand::SeedableRng;
+        use rand_distr::{Binomial, Distribution};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let scale = Scale {
+            classes: 8,
+            collisions: 2_000_000,
+            aggregations: 0,
+        };
+        let mut f = Feeder::new(V0, 0.0).with_k0_size(size);
+        let mut last = None;
+        for k in 0..windows {
+            let mut w = crate::synthetic::window(k, scale, V0, 1e-3);
+            for p in &mut w.pairs {
+                p.aggregations = Binomial::new(p.collisions, e(p.i, p.j))
+                    .unwrap()
+                    .sample(&mut rng);
+            }
+            last = Some(f.window(&w).0);
+        }
+        (f, last.expect("a window"))
+    }
+
+    fn law(i: u32, j: u32) -> f64 {
+        2e-3 * f64::from(i + j).powf(-1.5)
+    }
+
+    /// The law with 1–1 three times and 1–2 half its efficiency.
+    fn off_law(i: u32, j: u32) -> f64 {
+        law(i, j)
+            * match (i, j) {
+                (1, 1) => 3.0,
+                (1, 2) => 0.5,
+                _ => 1.0,
+            }
+    }
+
+    /// `per-pair` feeds the size law times each pair's pooled efficiency
+    /// over it: the pairs off the law carry factors on their side of 1,
+    /// and the fed kernel (η K_ij, the law, the factors) expects exactly
+    /// the merges counted, as K0 is defined.
+    #[test]
+    fn per_pair_feeds_each_pairs_efficiency_over_the_law() {
+        let (f, u) = merged_by(off_law, K0Size::PerPair, 4);
+        let factor = |i, j| {
+            u.pair_efficiency
+                .iter()
+                .find(|p| (p.i, p.j) == (i, j))
+                .map(|p| p.factor)
+                .unwrap_or_else(|| panic!("pair {i}–{j} not fed: {:?}", u.pair_efficiency))
+        };
+        // against the law fitted to all pairs (which the two pull toward
+        // themselves): 1–1 above it, 1–2 below, their ratio over the
+        // law's at least half the truth's six
+        let (f11, f12) = (factor(1, 1), factor(1, 2));
+        assert!(
+            f11 > 1.0 && f12 < 1.0 && f11 / f12 > 3.0,
+            "{:?}",
+            u.pair_efficiency
+        );
+        assert!(u.k0_size_exponent > 0.5, "α = {}", u.k0_size_exponent);
+        let t = f.tally();
+        let expected: f64 = t
+            .pairs
+            .iter()
+            .map(|(&(i, j), p)| {
+                let fij = u
+                    .pair_efficiency
+                    .iter()
+                    .find(|q| (q.i, q.j) == (i, j))
+                    .map_or(1.0, |q| q.factor);
+                u.k0.at(u.t1_s)
+                    * u.eta_per_s
+                    * shear_kernel_m3(i, j, V0)
+                    * p.active_exposure_per_volume
+                    * f64::from(i + j).powf(-u.k0_size_exponent)
+                    * fij
+            })
+            .sum();
+        let merges = t.aggregations as f64;
+        assert!(
+            (expected / merges - 1.0).abs() < 1e-9,
+            "{expected} against {merges}"
+        );
+        // the size law alone: no factors, and the same α
+        let (_, plain) = merged_by(off_law, K0Size::PowerLaw, 4);
+        assert!(plain.pair_efficiency.is_empty());
+        assert_eq!(plain.k0_size_exponent, u.k0_size_exponent);
+    }
+
+    /// `auto` picks the pooled per-pair efficiency where pairs leave the
+    /// law, and feeds exactly what `per-pair` feeds; on the law's own
+    /// merges it feeds what its reason names, as that feed would; before
+    /// any merge it feeds one K0 and says why.
+    #[test]
+    fn auto_efficiency_feeds_as_the_named_feeds_do() {
+        let (f, u) = merged_by(off_law, K0Size::Auto, 4);
+        assert!(u.pair_efficiency.is_empty() && u.k0_size_exponent == 0.0);
+        let (fed, why) = f.with_auto_efficiency(u);
+        assert!(
+            why.starts_with("per-pair (pooled toward the size law, κ = "),
+            "{why}"
+        );
+        assert!(
+            why.contains("constant ") && why.contains("merged-size "),
+            "{why}"
+        );
+        assert_eq!(fed, merged_by(off_law, K0Size::PerPair, 4).1, "{why}");
+
+        let (f, u) = merged_by(law, K0Size::Auto, 4);
+        let (fed, why) = f.with_auto_efficiency(u.clone());
+        let named = if why.starts_with("per-pair") {
+            K0Size::PerPair
+        } else if why.starts_with("power-law") {
+            K0Size::PowerLaw
+        } else {
+            assert!(why.starts_with("constant"), "{why}");
+            K0Size::Constant
+        };
+        assert_ne!(named, K0Size::Constant, "the law's α = 1.5 is plain: {why}");
+        assert_eq!(fed, merged_by(law, named, 4).1, "{why}");
+
+        let (f, u) = merged_by(|_, _| 0.0, K0Size::Auto, 2);
+        let (fed, why) = f.with_auto_efficiency(u.clone());
+        assert_eq!(fed, u);
+        assert!(why.starts_with("constant: "), "{why}");
     }
 }

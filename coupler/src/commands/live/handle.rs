@@ -103,6 +103,18 @@ fn estimates_line(
             update.k0.at(update.t1_s),
             update.k0_size_exponent
         );
+        let (lo, hi) = update
+            .pair_efficiency
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+                (a.min(p.factor), b.max(p.factor))
+            });
+        if !update.pair_efficiency.is_empty() {
+            line += &format!(
+                ", times each of {} class pairs' own efficiency over it ({lo:.3}–{hi:.3})",
+                update.pair_efficiency.len()
+            );
+        }
     } else if update.k0.at(update.t1_s) != cumulative.k0 {
         // a fitted feed falls back to the cumulative K0 until its fit has
         // enough windows: then there is nothing else to say
@@ -153,6 +165,17 @@ pub(super) fn handle(
                 rec.log("coupler", schemas::foxglove::INFO, &line)?;
                 update
             }
+        };
+        let update = if scene.coupler.k0_size == schemas::scene::K0Size::Auto {
+            let (update, why) = feeder.with_auto_efficiency(update);
+            let line = format!(
+                "window {} (t = {} s): efficiency {why}",
+                update.window, update.t1_s
+            );
+            rec.log("coupler", schemas::foxglove::INFO, &line)?;
+            update
+        } else {
+            update
         };
         state.last_estimates = Some(estimates_line(&update, &estimates.efficiency));
         if feeding {
