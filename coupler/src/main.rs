@@ -7,7 +7,7 @@ use schemas::scene::SceneSource;
 
 mod commands;
 
-use commands::{accuracy, bench, info, live, play, policies, report, table};
+use commands::{accuracy, bench, info, live, play, policies, refeed, report, table};
 
 #[derive(Parser)]
 #[command(
@@ -155,8 +155,8 @@ enum Command {
     },
     /// What stopping the micro side early costs: each RUN's PBE against the
     /// DPM of FULL (the same scene under `micro_policy = "full"`) at chosen
-    /// times, by the micro side's CPU time (its wall time where a run lacks
-    /// one); DIR/policies.json and policies.svg.
+    /// times, by the micro side's work (the events it simulated);
+    /// DIR/policies.json and policies.svg.
     Policies {
         /// The run of the scene under `full` (a recording or a run's folder).
         full: PathBuf,
@@ -167,6 +167,26 @@ enum Command {
         at: Vec<f64>,
         /// Output folder (policies.json, policies.svg).
         #[arg(long, default_value = "runs/policies")]
+        out: PathBuf,
+    },
+    /// A recorded run's PBE fed again in hindsight under other kernel
+    /// settings: each feed is what `coupler live` with the scene's
+    /// `coupler.collision_kernel` and `coupler.k0_size` so would feed and
+    /// integrate (the micro side under `full` never hears the kernel), held
+    /// against the DPM each window; DIR/refeed.json and refeed.svg.
+    Refeed {
+        /// A run recorded under `micro_policy = "full"` (a recording or a
+        /// run's folder).
+        recording: PathBuf,
+        /// KERNEL:EFFICIENCY, e.g. shear:per-pair (kernel shear, power or
+        /// auto; efficiency constant, power-law, per-pair or auto).
+        #[arg(long = "feed", required = true)]
+        feeds: Vec<String>,
+        /// Times to print, s (window ends; comma separated).
+        #[arg(long, value_delimiter = ',', default_value = "10,20,30")]
+        at: Vec<f64>,
+        /// Output folder (refeed.json, refeed.svg).
+        #[arg(long, default_value = "runs/refeed")]
         out: PathBuf,
     },
     /// Measure the online estimators: wall time of one window at the
@@ -434,6 +454,12 @@ fn run() -> Result<ExitCode> {
             at,
             out,
         } => policies::policies(&full, &runs, &at, &out)?,
+        Command::Refeed {
+            recording,
+            feeds,
+            at,
+            out,
+        } => refeed::refeed(&recording, &feeds, &at, &out)?,
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, out)?,
         Command::BenchEstimators {
             repeats,

@@ -30,30 +30,11 @@ pub struct MacroState {
     solver: SolverState,
 }
 
-/// The largest class of a run's start (the classes the grid must hold).
-pub fn classes(run: &RunDescription) -> usize {
-    run.initial
-        .iter()
-        .map(|c| c.class as usize)
-        .max()
-        .unwrap_or(1)
-}
+pub use macro_pbe::solver::{classes, solver_for};
 
 /// The solver configuration for a run, from the `[macro]` settings.
 fn config_for(spec: &MacroSpec, run: &RunDescription) -> SolverConfig {
     SolverConfig::from_spec(spec, classes(run))
-}
-
-/// The solver for a run, from the `[macro]` settings and the run's start.
-pub fn solver_for(spec: &MacroSpec, run: &RunDescription) -> Result<PbeSolver> {
-    let config = config_for(spec, run);
-    Ok(PbeSolver::new(
-        config,
-        Shape::Shear,
-        run.v0_m3,
-        run.statistics_from_s,
-        &run.initial,
-    )?)
 }
 
 /// What macro-pbe hears and says on the bus.

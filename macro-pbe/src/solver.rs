@@ -149,6 +149,32 @@ struct IntervalRun {
     stopped_at_s: Option<f64>,
 }
 
+/// The largest class of a run's start (the classes the grid must hold).
+pub fn classes(run: &schemas::messages::RunDescription) -> usize {
+    run.initial
+        .iter()
+        .map(|c| c.class as usize)
+        .max()
+        .unwrap_or(1)
+}
+
+/// The solver for a run, from the `[macro]` settings and the run's start:
+/// the shear shape from the statistics start, as `macro-pbe` builds it
+/// for a live run (and `coupler refeed` in hindsight).
+pub fn solver_for(
+    spec: &MacroSpec,
+    run: &schemas::messages::RunDescription,
+) -> Result<PbeSolver, SolveError> {
+    let config = SolverConfig::from_spec(spec, classes(run));
+    PbeSolver::new(
+        config,
+        Shape::Shear,
+        run.v0_m3,
+        run.statistics_from_s,
+        &run.initial,
+    )
+}
+
 /// The macro solver's state.
 pub struct PbeSolver {
     config: SolverConfig,

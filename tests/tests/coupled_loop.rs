@@ -426,7 +426,8 @@ fn a_size_law_feed_is_recorded_and_replays_bit_for_bit() {
 /// `"auto"`: each window feeds what its log line names, exactly as that
 /// feed's own run fed it (the same counts), with every candidate's AICc;
 /// the quickstart's merges have one probability for every pair, so by
-/// the end no per-pair efficiency is needed.
+/// the end no per-pair efficiency is needed. `coupler refeed` of the
+/// constant run under each of these feeds is each live run, bit for bit.
 #[test]
 fn per_pair_and_auto_efficiencies_are_fed_as_named_and_replay() {
     let dir = scratch("per-pair");
@@ -519,6 +520,52 @@ fn per_pair_and_auto_efficiencies_are_fed_as_named_and_replay() {
         "{lines:?}"
     );
     common::assert_replays_bit_for_bit(&dir.join("auto/run.mcap"));
+
+    // `coupler refeed` of the constant run gives, feed for feed, what the
+    // live runs of those settings fed and integrated: every window's PBE
+    // μ0 and μ2 and its distance from the DPM to the last bit
+    let refed = dir.join("refeed");
+    common::run_ok(
+        Command::new(bin("coupler"))
+            .arg("refeed")
+            .arg(dir.join("constant"))
+            .args(["--feed", "shear:constant", "--feed", "shear:power-law"])
+            .args(["--feed", "shear:per-pair", "--feed", "shear:auto"])
+            .args(["--at", "6", "--out"])
+            .arg(&refed),
+    );
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(refed.join("refeed.json")).unwrap()).unwrap();
+    for (row, live_run) in rows
+        .iter()
+        .zip(["constant", "power-law", "per-pair", "auto"])
+    {
+        let rec = Recording::open(&dir.join(live_run).join("run.mcap")).unwrap();
+        let psd: Vec<PsdSnapshot> = rec.payloads(PSD).unwrap();
+        let cmp: Vec<schemas::messages::Comparison> =
+            rec.payloads(schemas::topics::COMPARISON).unwrap();
+        let points = row["windows"].as_array().unwrap();
+        assert_eq!(points.len(), psd.len(), "{live_run}");
+        for ((p, s), c) in points.iter().zip(&psd).zip(&cmp) {
+            let f = |k: &str| p[k].as_f64().unwrap();
+            assert_eq!(
+                (
+                    f("t_s"),
+                    f("pbe_mu0"),
+                    f("pbe_mu2_m6"),
+                    f("l1_over_poisson")
+                ),
+                (s.t_s, s.mu0, s.mu2_m6, c.l1_over_poisson),
+                "{live_run}: window {}",
+                s.window
+            );
+        }
+    }
+    assert!(
+        std::fs::read_to_string(refed.join("refeed.svg"))
+            .unwrap()
+            .contains("shear:per-pair")
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

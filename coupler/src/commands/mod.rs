@@ -9,6 +9,7 @@ pub mod live;
 pub mod out_dir;
 pub mod play;
 pub mod policies;
+pub mod refeed;
 pub mod report;
 pub mod resume;
 pub mod table;

@@ -98,6 +98,18 @@ impl Feeder {
         }
     }
 
+    /// The fits and the feed, as `scene`'s `[coupler]` asks.
+    pub fn for_scene(scene: &schemas::scene::Scene) -> Self {
+        Feeder::with_options(
+            scene.v0_m3(),
+            scene.time.aggregation_from_s,
+            scene.coupler.k0_feed,
+            scene.coupler.eta_sliding_s,
+            scene.coupler.rate_fit_choice,
+        )
+        .with_k0_size(scene.coupler.k0_size)
+    }
+
     pub fn tally(&self) -> &Tally {
         &self.tally
     }
@@ -382,6 +394,45 @@ impl Feeder {
         update.collision_exponent = b;
         update.collision_scale_per_s = a;
         update
+    }
+
+    /// The kernel update for window `w` as the scene's `[coupler]` asks
+    /// it: [`Feeder::window`], then the collision kernel and, under
+    /// `k0_size = "auto"`, the efficiency it names; with the lines the
+    /// `auto` choices log ("window k (t = … s): collision kernel …",
+    /// "… efficiency …"). What `coupler live` feeds, and `coupler refeed`
+    /// in hindsight.
+    pub fn feed(
+        &mut self,
+        w: &StatsWindow,
+        spec: &schemas::scene::CouplerSpec,
+    ) -> (KernelUpdate, Estimates, Vec<String>) {
+        use schemas::scene::CollisionKernel;
+        let (update, estimates) = self.window(w);
+        let mut lines = Vec::new();
+        let update = match spec.collision_kernel {
+            CollisionKernel::Shear => update,
+            CollisionKernel::Power => self.with_power_kernel(update),
+            CollisionKernel::Auto => {
+                let (update, why) = self.with_auto_kernel(update);
+                lines.push(format!(
+                    "window {} (t = {} s): collision kernel {why}",
+                    update.window, update.t1_s
+                ));
+                update
+            }
+        };
+        let update = if spec.k0_size == K0Size::Auto {
+            let (update, why) = self.with_auto_efficiency(update);
+            lines.push(format!(
+                "window {} (t = {} s): efficiency {why}",
+                update.window, update.t1_s
+            ));
+            update
+        } else {
+            update
+        };
+        (update, estimates, lines)
     }
 
     /// Takes window `w` and returns the kernel update for its interval.

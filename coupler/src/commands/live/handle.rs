@@ -152,31 +152,10 @@ pub(super) fn handle(
             &schemas::foxglove::collision_grid(&w, sent.header.log_time_ns),
         )?;
         warn_of_enduring_contacts(state, rec, &w, scene)?;
-        let (update, estimates) = feeder.window(&w);
-        let update = match scene.coupler.collision_kernel {
-            schemas::scene::CollisionKernel::Shear => update,
-            schemas::scene::CollisionKernel::Power => feeder.with_power_kernel(update),
-            schemas::scene::CollisionKernel::Auto => {
-                let (update, why) = feeder.with_auto_kernel(update);
-                let line = format!(
-                    "window {} (t = {} s): collision kernel {why}",
-                    update.window, update.t1_s
-                );
-                rec.log("coupler", schemas::foxglove::INFO, &line)?;
-                update
-            }
-        };
-        let update = if scene.coupler.k0_size == schemas::scene::K0Size::Auto {
-            let (update, why) = feeder.with_auto_efficiency(update);
-            let line = format!(
-                "window {} (t = {} s): efficiency {why}",
-                update.window, update.t1_s
-            );
-            rec.log("coupler", schemas::foxglove::INFO, &line)?;
-            update
-        } else {
-            update
-        };
+        let (update, estimates, lines) = feeder.feed(&w, &scene.coupler);
+        for line in &lines {
+            rec.log("coupler", schemas::foxglove::INFO, line)?;
+        }
         state.last_estimates = Some(estimates_line(&update, &estimates.efficiency));
         if feeding {
             if state.bursts.is_some() {

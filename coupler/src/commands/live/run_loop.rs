@@ -112,18 +112,6 @@ fn start_peers(
     Ok(peers)
 }
 
-/// The fits and the feed, as the scene's `[coupler]` asks.
-fn feeder_for(scene: &schemas::scene::Scene) -> Feeder {
-    Feeder::with_options(
-        scene.v0_m3(),
-        scene.time.aggregation_from_s,
-        scene.coupler.k0_feed,
-        scene.coupler.eta_sliding_s,
-        scene.coupler.rate_fit_choice,
-    )
-    .with_k0_size(scene.coupler.k0_size)
-}
-
 /// A new run's state: the convergence test where the micro policy awaits
 /// its verdicts, and the coupler's version.
 fn fresh_state(scene: &schemas::scene::Scene) -> RunState {
@@ -201,7 +189,7 @@ impl<'a> Coupling<'a> {
             abandon(&mut peers, &subs, rec, &mut acks, &mut life)?;
             return Err(e.into());
         }
-        let mut feeder = feeder_for(scene);
+        let mut feeder = Feeder::for_scene(scene);
         let mut state = fresh_state(scene);
         // a resumed run: the estimators and counters of the checkpoint, every
         // channel's sequence going on from the cut

@@ -1,0 +1,243 @@
+//! `coupler refeed RECORDING --feed KERNEL:EFFICIENCY …`: a recorded run's
+//! PBE fed again, in hindsight, as `coupler live` would have fed it had
+//! the scene set `coupler.collision_kernel` and `coupler.k0_size` so.
+//!
+//! Under `micro_policy = "full"` the micro side never hears the kernel,
+//! so its windows are what a live run with other kernel settings records
+//! too, and the coupler's fits ([`Feeder::feed`]) and the PBE
+//! ([`macro_pbe::solver::solver_for`], one interval a window) are pure
+//! functions of them. Each feed here is therefore, update for update and
+//! snapshot for snapshot, that live run (tested against one), without
+//! running the bed again. Each window's PBE is held against the DPM at
+//! its end as the live coupler does (`/coupler/comparison`): the L1
+//! distance in units of the DPM's Poisson noise, μ0 and μ2; and class 1
+//! and class 10 beside the DPM's. Written: `refeed.json`, `refeed.svg`.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use plotters::prelude::*;
+use schemas::messages::{PsdSnapshot, RunDescription, StatsWindow};
+use schemas::reader::Recording;
+use schemas::scene::{CollisionKernel, K0Size, MicroPolicy, Scene};
+use schemas::topics::{RUN, STATS};
+
+use coupler::estimators::comparison::compare;
+use coupler::estimators::feed::Feeder;
+
+/// One feed's windows.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Refed {
+    /// `shear:per-pair`: the collision kernel and the efficiency.
+    pub feed: String,
+    pub windows: Vec<Point>,
+}
+
+/// One window's PBE against the DPM at its end.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Point {
+    pub window: u32,
+    pub t_s: f64,
+    pub l1_over_poisson: f64,
+    pub rel_diff_mu0: f64,
+    pub rel_diff_mu2: f64,
+    pub pbe_mu0: f64,
+    pub pbe_mu2_m6: f64,
+    /// Classes 1 and 10: the DPM's count and the PBE's number (NaN on a
+    /// grid whose cells are not the classes).
+    pub class1_dpm: f64,
+    pub class1_pbe: f64,
+    pub class10_dpm: f64,
+    pub class10_pbe: f64,
+}
+
+/// `KERNEL:EFFICIENCY` as the scene's keys spell them.
+fn parse_feed(text: &str) -> Result<(CollisionKernel, K0Size)> {
+    let (k, e) = text.split_once(':').with_context(|| {
+        format!("--feed {text:?}: give KERNEL:EFFICIENCY, e.g. shear:per-pair (kernel shear, power or auto; efficiency constant, power-law, per-pair or auto)")
+    })?;
+    let kernel = match k {
+        "shear" => CollisionKernel::Shear,
+        "power" => CollisionKernel::Power,
+        "auto" => CollisionKernel::Auto,
+        _ => bail!("--feed {text:?}: the collision kernel {k:?} is not shear, power or auto"),
+    };
+    let size = match e {
+        "constant" => K0Size::Constant,
+        "power-law" => K0Size::PowerLaw,
+        "per-pair" => K0Size::PerPair,
+        "auto" => K0Size::Auto,
+        _ => bail!(
+            "--feed {text:?}: the efficiency {e:?} is not constant, power-law, per-pair or auto"
+        ),
+    };
+    Ok((kernel, size))
+}
+
+/// The count of `class` in the DPM's classes.
+fn dpm_count(w: &StatsWindow, class: u32) -> f64 {
+    w.counts_t1
+        .iter()
+        .find(|c| c.class == class)
+        .map_or(0.0, |c| c.count as f64)
+}
+
+/// The PBE's number in `class`, where the grid's cell `class − 1` is it.
+fn pbe_number(p: &PsdSnapshot, class: usize, v0_m3: f64) -> f64 {
+    match (p.pivots_m3.get(class - 1), p.numbers.get(class - 1)) {
+        (Some(&x), Some(&n)) if (x / v0_m3 - class as f64).abs() < 1e-9 * class as f64 => n,
+        _ => f64::NAN,
+    }
+}
+
+/// The recording's windows fed as `feed` says, through the PBE.
+fn refeed_one(
+    scene: &Scene,
+    run: &RunDescription,
+    stats: &[StatsWindow],
+    feed: &str,
+) -> Result<Refed> {
+    let (kernel, size) = parse_feed(feed)?;
+    let mut scene = scene.clone();
+    scene.coupler.collision_kernel = kernel;
+    scene.coupler.k0_size = size;
+    scene
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--feed {feed}: {e}"))?;
+    let mut feeder = Feeder::for_scene(&scene);
+    let mut solver = macro_pbe::solver::solver_for(&scene.macro_solver, run)
+        .with_context(|| format!("--feed {feed}: the PBE"))?;
+    let v0 = scene.v0_m3();
+    let mut windows = Vec::with_capacity(stats.len());
+    for w in stats {
+        let (update, _, _) = feeder.feed(w, &scene.coupler);
+        let snap = solver
+            .advance(&update)
+            .with_context(|| format!("--feed {feed}: the PBE at window {}", w.window))?;
+        let c = compare(&snap, &w.counts_t1, v0);
+        windows.push(Point {
+            window: w.window,
+            t_s: snap.t_s,
+            l1_over_poisson: c.l1_over_poisson,
+            rel_diff_mu0: c.rel_diff_mu0,
+            rel_diff_mu2: c.rel_diff_mu2,
+            pbe_mu0: snap.mu0,
+            pbe_mu2_m6: snap.mu2_m6,
+            class1_dpm: dpm_count(w, 1),
+            class1_pbe: pbe_number(&snap, 1, v0),
+            class10_dpm: dpm_count(w, 10),
+            class10_pbe: pbe_number(&snap, 10, v0),
+        });
+    }
+    Ok(Refed {
+        feed: feed.to_owned(),
+        windows,
+    })
+}
+
+/// `coupler refeed`: every feed of `feeds` over `recording`'s windows;
+/// prints each at the times `at_s`, writes `refeed.json` and `refeed.svg`.
+pub fn refeed(recording: &Path, feeds: &[String], at_s: &[f64], out: &Path) -> Result<()> {
+    let rec = Recording::open(recording)?;
+    let scene = rec
+        .scene()
+        .with_context(|| format!("{}: no scene.toml attached", recording.display()))??;
+    if scene.coupler.micro_policy != MicroPolicy::Full {
+        bail!(
+            "{}: its micro side ran under micro_policy = \"{}\", so it stopped or paused on the kernel it was fed: refeed needs a run under \"full\", whose windows no feed changes",
+            recording.display(),
+            scene.coupler.micro_policy.name()
+        );
+    }
+    let run = rec
+        .payloads(RUN)?
+        .into_iter()
+        .next()
+        .with_context(|| format!("{}: no run description (/micro/run)", recording.display()))?;
+    let stats: Vec<StatsWindow> = rec.payloads(STATS)?;
+    if stats.is_empty() {
+        bail!("{}: no statistics windows", recording.display());
+    }
+    let rows = feeds
+        .iter()
+        .map(|f| refeed_one(&scene, &run, &stats, f))
+        .collect::<Result<Vec<_>>>()?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let json = out.join("refeed.json");
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&rows).expect("plain values serialize"),
+    )
+    .with_context(|| format!("writing {}", json.display()))?;
+    let svg = out.join("refeed.svg");
+    plot(&rows, &svg)?;
+    println!(
+        "feed                     t (s)   L1/Poisson   μ0         μ2         class 1 DPM, PBE    class 10 DPM, PBE"
+    );
+    for r in &rows {
+        for &t in at_s {
+            let Some(p) = r.windows.iter().find(|p| (p.t_s - t).abs() < 1e-9) else {
+                bail!("--at {t}: no window of {} ends there", recording.display());
+            };
+            println!(
+                "{:<24} {:>5}   {:>10.2}   {:>+8.2} %  {:>+8.1} %  {:>6.0}, {:>6.0}      {:>6.0}, {:>6.0}",
+                r.feed,
+                t,
+                p.l1_over_poisson,
+                100.0 * p.rel_diff_mu0,
+                100.0 * p.rel_diff_mu2,
+                p.class1_dpm,
+                p.class1_pbe,
+                p.class10_dpm,
+                p.class10_pbe
+            );
+        }
+    }
+    println!("written: {} and {}", json.display(), svg.display());
+    Ok(())
+}
+
+/// The distance over time, one line a feed.
+fn plot(rows: &[Refed], path: &Path) -> Result<()> {
+    crate::commands::report::font()?;
+    let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let points = || rows.iter().flat_map(|r| r.windows.iter());
+    let t_max = points().map(|p| p.t_s).fold(0.0, f64::max);
+    let y_max = points()
+        .map(|p| p.l1_over_poisson)
+        .filter(|y| y.is_finite())
+        .fold(0.0, f64::max)
+        * 1.15
+        + 1e-3;
+    let mut chart =
+        crate::commands::report::chart_on(&root, "the PBE against the DPM, fed in hindsight")
+            .build_cartesian_2d(0.0..t_max * 1.02, 0.0..y_max)?;
+    chart
+        .configure_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .x_desc("t (s)")
+        .y_desc("L1 / the DPM's Poisson noise, per class")
+        .draw()?;
+    let colours = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    for (k, r) in rows.iter().enumerate() {
+        let c = colours[k % colours.len()];
+        chart
+            .draw_series(LineSeries::new(
+                r.windows.iter().map(|p| (p.t_s, p.l1_over_poisson)),
+                c.stroke_width(2),
+            ))?
+            .label(r.feed.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+    }
+    crate::commands::report::legend_at(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    root.present()?;
+    Ok(())
+}
