@@ -997,7 +997,11 @@ fn the_n10000_catalogue_reading_is_its_rows() {
     assert!(prose.contains(&said), "{said}");
     // the spans' ends are the criteria the text names
     let eta = |r: &BTreeMap<String, String>| num(r, "eta_ls_per_s");
-    assert!(block.iter().all(|r| eta(volume) <= eta(r) && eta(r) <= eta(number)));
+    assert!(
+        block
+            .iter()
+            .all(|r| eta(volume) <= eta(r) && eta(r) <= eta(number))
+    );
     let before = row("pseudo3d-n5000-i5-equal-number");
     let said = format!(
         "(η {:.0} → {:.0} 1/s against its {:.0} → {:.0})",
@@ -1074,4 +1078,79 @@ fn the_policies_table_is_its_json() {
             );
         }
     }
+}
+
+/// docs/results/kernels: each run's row of the distance table prints its
+/// feeds' L1 distances at 10, 20 and 30 s from `refeed.json` (two
+/// decimals), and its μ2 and class-1 row the 30 s values; the text's
+/// per-pair figures at 30 s are the table's.
+#[test]
+fn the_kernel_tables_are_their_refeeds() {
+    let text = std::fs::read_to_string(repo().join("docs/results/kernels/README.md")).unwrap();
+    let runs = [
+        ("p3d-equal-number", "pseudo-3D, equal number"),
+        ("p3d-equal-volume", "pseudo-3D, equal volume"),
+        ("p3d-lognormal", "pseudo-3D, log-normal"),
+        ("3d-equal-number", "3D (2.5 mm), equal number"),
+        ("3d-equal-volume", "3D (2.5 mm), equal volume"),
+    ];
+    let feeds = [
+        "shear:constant",
+        "shear:power-law",
+        "shear:per-pair",
+        "shear:auto",
+        "auto:constant",
+    ];
+    let prose = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut per_pair_30 = Vec::new();
+    for (dir, name) in runs {
+        let json =
+            std::fs::read_to_string(repo().join(format!("docs/results/kernels/{dir}/refeed.json")))
+                .unwrap();
+        let rows: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap();
+        let at = |feed: &str, t: f64| -> serde_json::Value {
+            let r = rows.iter().find(|r| r["feed"] == feed).unwrap();
+            r["windows"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|p| p["t_s"].as_f64().unwrap() == t)
+                .unwrap()
+                .clone()
+        };
+        let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
+        let cells: Vec<String> = feeds
+            .iter()
+            .map(|feed| {
+                [10.0, 20.0, 30.0]
+                    .map(|t| format!("{:.2}", f(&at(feed, t), "l1_over_poisson")))
+                    .join(", ")
+            })
+            .collect();
+        let row = format!("| {name} | {} |", cells.join(" | "));
+        assert!(text.contains(&row), "{row}");
+        let pct = |x: f64| format!("{:+.1} %", 100.0 * x).replace('-', "−");
+        let end: Vec<serde_json::Value> = feeds[..3].iter().map(|feed| at(feed, 30.0)).collect();
+        let row = format!(
+            "| {name} | {} | {:.0}, {} |",
+            end.iter()
+                .map(|p| pct(f(p, "rel_diff_mu2")))
+                .collect::<Vec<_>>()
+                .join(", "),
+            f(&end[0], "class1_dpm"),
+            end.iter()
+                .map(|p| format!("{:.0}", f(p, "class1_pbe")))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        assert!(text.contains(&row), "{row}");
+        per_pair_30.push(f(&end[2], "l1_over_poisson"));
+    }
+    // "within 1.5 Poisson units per class … in four of the five beds"
+    assert_eq!(
+        per_pair_30.iter().filter(|&&x| x <= 1.5).count(),
+        4,
+        "{per_pair_30:?}"
+    );
+    assert!(prose.contains("in four of the five beds (1.40, 0.94, 0.37, 1.25)"));
 }

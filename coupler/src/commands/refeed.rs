@@ -31,6 +31,9 @@ pub struct Refed {
     /// `shear:per-pair`: the collision kernel and the efficiency.
     pub feed: String,
     pub windows: Vec<Point>,
+    /// What the `auto` choices logged each window, as `coupler live`
+    /// logs them on `/foxglove/log` (empty for named feeds).
+    pub choices: Vec<String>,
 }
 
 /// One window's PBE against the DPM at its end.
@@ -109,8 +112,10 @@ fn refeed_one(
         .with_context(|| format!("--feed {feed}: the PBE"))?;
     let v0 = scene.v0_m3();
     let mut windows = Vec::with_capacity(stats.len());
+    let mut choices = Vec::new();
     for w in stats {
-        let (update, _, _) = feeder.feed(w, &scene.coupler);
+        let (update, _, lines) = feeder.feed(w, &scene.coupler);
+        choices.extend(lines);
         let snap = solver
             .advance(&update)
             .with_context(|| format!("--feed {feed}: the PBE at window {}", w.window))?;
@@ -132,6 +137,7 @@ fn refeed_one(
     Ok(Refed {
         feed: feed.to_owned(),
         windows,
+        choices,
     })
 }
 
