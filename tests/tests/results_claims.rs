@@ -995,6 +995,25 @@ fn the_n10000_catalogue_reading_is_its_rows() {
         "the block's η spans {lo}–{hi} 1/s from equal volume to equal number where the study's rises {slo} → {shi} from equal number to equal volume"
     );
     assert!(prose.contains(&said), "{said}");
+    let (n10, l10) = (
+        row("pseudo3d-n10000-i10-equal-number"),
+        row("pseudo3d-n10000-i10-equal-length"),
+    );
+    let said = format!(
+        "{:.2} and {:.2} of the study's, both off-theory by the kinetic test",
+        num(n10, "ratio"),
+        num(l10, "ratio")
+    );
+    assert!(prose.contains(&said), "{said}");
+    assert!(n10["verdict"] == "off-theory" && l10["verdict"] == "off-theory");
+    let said = format!(
+        "their η {:.0} and {:.0} 1/s where the study's rises {:.0} → {:.0}",
+        num(n10, "eta_ls_per_s"),
+        num(l10, "eta_ls_per_s"),
+        num(n10, "eta_study_per_s"),
+        num(l10, "eta_study_per_s")
+    );
+    assert!(prose.contains(&said), "{said}");
     // the spans' ends are the criteria the text names
     let eta = |r: &BTreeMap<String, String>| num(r, "eta_ls_per_s");
     assert!(
@@ -1082,7 +1101,7 @@ fn the_policies_table_is_its_json() {
 
 /// docs/results/kernels: each run's row of the distance table prints its
 /// feeds' L1 distances at 10, 20 and 30 s from `refeed.json` (two
-/// decimals), and its μ2 and class-1 row the 30 s values; the text's
+/// decimals), and its row at 30 s μ0, μ2, class 1 and class 10; the text's
 /// per-pair figures at 30 s are the table's.
 #[test]
 fn the_kernel_tables_are_their_refeeds() {
@@ -1129,19 +1148,23 @@ fn the_kernel_tables_are_their_refeeds() {
             .collect();
         let row = format!("| {name} | {} |", cells.join(" | "));
         assert!(text.contains(&row), "{row}");
-        let pct = |x: f64| format!("{:+.1} %", 100.0 * x).replace('-', "−");
+        let pct = |x: f64, d: usize| format!("{:+.d$} %", 100.0 * x).replace('-', "−");
         let end: Vec<serde_json::Value> = feeds[..3].iter().map(|feed| at(feed, 30.0)).collect();
-        let row = format!(
-            "| {name} | {} | {:.0}, {} |",
+        let list = |k: &str, show: &dyn Fn(f64) -> String| {
             end.iter()
-                .map(|p| pct(f(p, "rel_diff_mu2")))
-                .collect::<Vec<_>>()
-                .join(", "),
-            f(&end[0], "class1_dpm"),
-            end.iter()
-                .map(|p| format!("{:.0}", f(p, "class1_pbe")))
+                .map(|p| show(f(p, k)))
                 .collect::<Vec<_>>()
                 .join(", ")
+        };
+        let whole = |x: f64| format!("{x:.0}");
+        let row = format!(
+            "| {name} | {} | {} | {:.0}; {} | {:.0}; {} |",
+            list("rel_diff_mu0", &|x| pct(x, 2)),
+            list("rel_diff_mu2", &|x| pct(x, 1)),
+            f(&end[0], "class1_dpm"),
+            list("class1_pbe", &whole),
+            f(&end[0], "class10_dpm"),
+            list("class10_pbe", &whole)
         );
         assert!(text.contains(&row), "{row}");
         per_pair_30.push(f(&end[2], "l1_over_poisson"));
