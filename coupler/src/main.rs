@@ -182,6 +182,10 @@ enum Command {
         /// auto; efficiency constant, power-law, per-pair or auto).
         #[arg(long = "feed", required = true)]
         feeds: Vec<String>,
+        /// Runs of the same scene with other seeds: each one's DPM against
+        /// this run's, the seed-to-seed yardstick.
+        #[arg(long = "seed-runs", num_args = 1..)]
+        seed_runs: Vec<PathBuf>,
         /// Times to print, s (window ends; comma separated).
         #[arg(long, value_delimiter = ',', default_value = "10,20,30")]
         at: Vec<f64>,
@@ -457,9 +461,10 @@ fn run() -> Result<ExitCode> {
         Command::Refeed {
             recording,
             feeds,
+            seed_runs,
             at,
             out,
-        } => refeed::refeed(&recording, &feeds, &at, &out)?,
+        } => refeed::refeed(&recording, &feeds, &seed_runs, &at, &out)?,
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, out)?,
         Command::BenchEstimators {
             repeats,

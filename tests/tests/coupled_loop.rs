@@ -534,8 +534,10 @@ fn per_pair_and_auto_efficiencies_are_fed_as_named_and_replay() {
             .args(["--at", "6", "--out"])
             .arg(&refed),
     );
-    let rows: Vec<serde_json::Value> =
+    let all: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(refed.join("refeed.json")).unwrap()).unwrap();
+    let rows = all["feeds"].as_array().unwrap();
+    assert_eq!(rows.len(), 4);
     for (row, live_run) in rows
         .iter()
         .zip(["constant", "power-law", "per-pair", "auto"])
@@ -565,6 +567,58 @@ fn per_pair_and_auto_efficiencies_are_fed_as_named_and_replay() {
         std::fs::read_to_string(refed.join("refeed.svg"))
             .unwrap()
             .contains("shear:per-pair")
+    );
+
+    // the seed-to-seed yardstick: the run against itself is 0 at every
+    // window, a run with another seed is not; a run of another scene (here
+    // another feed) is refused by name
+    let other = dir.join("seed2.toml");
+    let text =
+        format!("{base}\n[coupler]\nk0_size = \"constant\"\n").replace("seed = ", "seed = 1");
+    std::fs::write(&other, text).unwrap();
+    live(
+        &other,
+        &dir.join("seed2"),
+        &format!("e2e-k0-seed2-{}", std::process::id()),
+    );
+    common::run_ok(
+        Command::new(bin("coupler"))
+            .arg("refeed")
+            .arg(dir.join("constant"))
+            .args(["--feed", "shear:constant", "--seed-runs"])
+            .arg(dir.join("constant"))
+            .arg(dir.join("seed2"))
+            .args(["--at", "6", "--out"])
+            .arg(&refed),
+    );
+    let all: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(refed.join("refeed.json")).unwrap()).unwrap();
+    let seeds = all["seed_to_seed"].as_array().unwrap();
+    let distances = |k: usize| -> Vec<f64> {
+        seeds[k]["windows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w[1].as_f64().unwrap())
+            .collect()
+    };
+    assert_eq!(distances(0).len(), per_pair.len());
+    assert!(distances(0).iter().all(|&d| d == 0.0), "{:?}", distances(0));
+    assert!(distances(1).last().unwrap() > &0.0, "{:?}", distances(1));
+    assert_ne!(seeds[1]["seed"], seeds[0]["seed"]);
+    let out = Command::new(bin("coupler"))
+        .arg("refeed")
+        .arg(dir.join("constant"))
+        .args(["--feed", "shear:constant", "--seed-runs"])
+        .arg(dir.join("per-pair"))
+        .args(["--out"])
+        .arg(&refed)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("not a run of the same scene with another seed"),
+        "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1126,7 +1126,8 @@ fn the_kernel_tables_are_their_refeeds() {
         let json =
             std::fs::read_to_string(repo().join(format!("docs/results/kernels/{dir}/refeed.json")))
                 .unwrap();
-        let rows: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap();
+        let all: serde_json::Value = serde_json::from_str(&json).unwrap();
+        let rows = all["feeds"].as_array().unwrap();
         let at = |feed: &str, t: f64| -> serde_json::Value {
             let r = rows.iter().find(|r| r["feed"] == feed).unwrap();
             r["windows"]

@@ -11,7 +11,11 @@
 //! running the bed again. Each window's PBE is held against the DPM at
 //! its end as the live coupler does (`/coupler/comparison`): the L1
 //! distance in units of the DPM's Poisson noise, μ0 and μ2; and class 1
-//! and class 10 beside the DPM's. Written: `refeed.json`, `refeed.svg`.
+//! and class 10 beside the DPM's. With `--seed-runs`, the same scene's
+//! runs with other seeds give the yardstick: each one's DPM held against
+//! this run's DPM by the same distance (over the PBE's cells, as the
+//! feeds' are), the band a PBE within which follows the bed as closely as
+//! another run of it does. Written: `refeed.json`, `refeed.svg`.
 
 use std::path::Path;
 
@@ -46,6 +50,8 @@ pub struct Point {
     pub rel_diff_mu2: f64,
     pub pbe_mu0: f64,
     pub pbe_mu2_m6: f64,
+    /// The PBE's cells (the classes the distance runs over).
+    pub pbe_cells: usize,
     /// Classes 1 and 10: the DPM's count and the PBE's number (NaN on a
     /// grid whose cells are not the classes).
     pub class1_dpm: f64,
@@ -128,6 +134,7 @@ fn refeed_one(
             rel_diff_mu2: c.rel_diff_mu2,
             pbe_mu0: snap.mu0,
             pbe_mu2_m6: snap.mu2_m6,
+            pbe_cells: snap.numbers.len(),
             class1_dpm: dpm_count(w, 1),
             class1_pbe: pbe_number(&snap, 1, v0),
             class10_dpm: dpm_count(w, 10),
@@ -141,9 +148,98 @@ fn refeed_one(
     })
 }
 
-/// `coupler refeed`: every feed of `feeds` over `recording`'s windows;
-/// prints each at the times `at_s`, writes `refeed.json` and `refeed.svg`.
-pub fn refeed(recording: &Path, feeds: &[String], at_s: &[f64], out: &Path) -> Result<()> {
+/// Another seed's DPM against this run's, window by window.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SeedDistance {
+    pub recording: std::path::PathBuf,
+    pub seed: u64,
+    /// (t, L1 over this run's Poisson noise) at each window end.
+    pub windows: Vec<(f64, f64)>,
+}
+
+/// What `refeed.json` holds.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Refeeds {
+    pub feeds: Vec<Refed>,
+    pub seed_to_seed: Vec<SeedDistance>,
+}
+
+/// `other`'s DPM against `stats`' at each window end, the distance over
+/// `cells` classes (the PBE's, so that it reads as the feeds' do).
+fn seed_distance(
+    scene: &Scene,
+    stats: &[StatsWindow],
+    cells: &[usize],
+    other: &Path,
+) -> Result<SeedDistance> {
+    let rec = Recording::open(other)?;
+    let theirs = rec
+        .scene()
+        .with_context(|| format!("{}: no scene.toml attached", other.display()))??;
+    let mut same = theirs.clone();
+    same.scene.seed = scene.scene.seed;
+    same.scene.name.clone_from(&scene.scene.name);
+    if same != *scene {
+        bail!(
+            "--seed-runs {}: not a run of the same scene with another seed (its scene differs in more than seed and name)",
+            other.display()
+        );
+    }
+    let other_stats: Vec<StatsWindow> = rec.payloads(STATS)?;
+    let v0 = scene.v0_m3();
+    let mut windows = Vec::new();
+    for (w, n) in stats.iter().zip(cells) {
+        let Some(o) = other_stats.iter().find(|o| (o.t1_s - w.t1_s).abs() < 1e-9) else {
+            continue;
+        };
+        let mut numbers = vec![0.0; *n];
+        for c in &o.counts_t1 {
+            if let Some(x) = numbers.get_mut(c.class as usize - 1) {
+                *x = c.count as f64;
+            }
+        }
+        let moment = |p: i32| -> f64 {
+            o.counts_t1
+                .iter()
+                .map(|c| c.count as f64 * (c.class as f64 * v0).powi(p))
+                .sum()
+        };
+        let snap = PsdSnapshot {
+            window: w.window,
+            t_s: w.t1_s,
+            pivots_m3: (1..=*n).map(|k| k as f64 * v0).collect(),
+            numbers,
+            mu0: moment(0),
+            mu1_m3: moment(1),
+            mu2_m6: moment(2),
+            volume_lost_m3: 0.0,
+            solver: schemas::messages::SolverStats {
+                method: "another seed's DPM".to_owned(),
+                steps: 0,
+                rejected_steps: 0,
+                rhs_evals: 0,
+                wall_s: 0.0,
+            },
+        };
+        windows.push((w.t1_s, compare(&snap, &w.counts_t1, v0).l1_over_poisson));
+    }
+    Ok(SeedDistance {
+        recording: other.to_owned(),
+        seed: theirs.scene.seed,
+        windows,
+    })
+}
+
+/// `coupler refeed`: every feed of `feeds` over `recording`'s windows,
+/// and each of `seed_runs`' DPM against its DPM; prints each at the times
+/// `at_s`, writes `refeed.json` and `refeed.svg`.
+pub fn refeed(
+    recording: &Path,
+    feeds: &[String],
+    seed_runs: &[std::path::PathBuf],
+    at_s: &[f64],
+    out: &Path,
+) -> Result<()> {
     let rec = Recording::open(recording)?;
     let scene = rec
         .scene()
@@ -168,19 +264,39 @@ pub fn refeed(recording: &Path, feeds: &[String], at_s: &[f64], out: &Path) -> R
         .iter()
         .map(|f| refeed_one(&scene, &run, &stats, f))
         .collect::<Result<Vec<_>>>()?;
+    let cells: Vec<usize> = rows[0].windows.iter().map(|p| p.pbe_cells).collect();
+    let seeds = seed_runs
+        .iter()
+        .map(|r| seed_distance(&scene, &stats, &cells, r))
+        .collect::<Result<Vec<_>>>()?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let json = out.join("refeed.json");
+    let all = Refeeds {
+        feeds: rows,
+        seed_to_seed: seeds,
+    };
     std::fs::write(
         &json,
-        serde_json::to_string_pretty(&rows).expect("plain values serialize"),
+        serde_json::to_string_pretty(&all).expect("plain values serialize"),
     )
     .with_context(|| format!("writing {}", json.display()))?;
     let svg = out.join("refeed.svg");
-    plot(&rows, &svg)?;
+    plot(&all, &svg)?;
+    let rows = &all.feeds;
     println!(
         "feed                     t (s)   L1/Poisson   μ0         μ2         class 1 DPM, PBE    class 10 DPM, PBE"
     );
-    for r in &rows {
+    for s in &all.seed_to_seed {
+        for &t in at_s {
+            if let Some((_, d)) = s.windows.iter().find(|(u, _)| (u - t).abs() < 1e-9) {
+                println!(
+                    "{:<24} {:>5}   {:>10.2}   (the DPM of seed {} against this run's)",
+                    "seed to seed", t, d, s.seed
+                );
+            }
+        }
+    }
+    for r in rows {
         for &t in at_s {
             let Some(p) = r.windows.iter().find(|p| (p.t_s - t).abs() < 1e-9) else {
                 bail!("--at {t}: no window of {} ends there", recording.display());
@@ -203,17 +319,23 @@ pub fn refeed(recording: &Path, feeds: &[String], at_s: &[f64], out: &Path) -> R
     Ok(())
 }
 
-/// The distance over time, one line a feed.
-fn plot(rows: &[Refed], path: &Path) -> Result<()> {
+/// The distance over time, one line a feed, the seeds' band in grey.
+fn plot(all: &Refeeds, path: &Path) -> Result<()> {
+    let rows = &all.feeds;
     crate::commands::report::font()?;
     let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let points = || rows.iter().flat_map(|r| r.windows.iter());
     let t_max = points().map(|p| p.t_s).fold(0.0, f64::max);
+    let seed_max = all
+        .seed_to_seed
+        .iter()
+        .flat_map(|s| s.windows.iter().map(|w| w.1))
+        .fold(0.0, f64::max);
     let y_max = points()
         .map(|p| p.l1_over_poisson)
         .filter(|y| y.is_finite())
-        .fold(0.0, f64::max)
+        .fold(seed_max, f64::max)
         * 1.15
         + 1e-3;
     let mut chart =
@@ -225,6 +347,31 @@ fn plot(rows: &[Refed], path: &Path) -> Result<()> {
         .x_desc("t (s)")
         .y_desc("L1 / the DPM's Poisson noise, per class")
         .draw()?;
+    // the seeds' band: from the lowest to the highest seed distance at
+    // each window end
+    if !all.seed_to_seed.is_empty() {
+        let ts: Vec<f64> = all.seed_to_seed[0].windows.iter().map(|w| w.0).collect();
+        let at = |t: f64, pick: fn(f64, f64) -> f64, start: f64| {
+            all.seed_to_seed
+                .iter()
+                .filter_map(|s| s.windows.iter().find(|w| (w.0 - t).abs() < 1e-9))
+                .fold(start, |a, w| pick(a, w.1))
+        };
+        let mut outline: Vec<(f64, f64)> = ts.iter().map(|&t| (t, at(t, f64::max, 0.0))).collect();
+        outline.extend(
+            ts.iter()
+                .rev()
+                .map(|&t| (t, at(t, f64::min, f64::INFINITY))),
+        );
+        let grey = RGBColor(200, 200, 200);
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                outline,
+                grey.mix(0.6).filled(),
+            )))?
+            .label(format!("seed to seed ({} runs)", all.seed_to_seed.len()))
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], grey.filled()));
+    }
     let colours = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
