@@ -186,9 +186,10 @@ enum Command {
         /// this run's, the seed-to-seed yardstick.
         #[arg(long = "seed-runs", num_args = 1..)]
         seed_runs: Vec<PathBuf>,
-        /// Times to print, s (window ends; comma separated).
-        #[arg(long, value_delimiter = ',', default_value = "10,20,30")]
-        at: Vec<f64>,
+        /// Times to print, s (window ends; comma separated; default: the
+        /// ends nearest a third and two thirds of the run, and its end).
+        #[arg(long, value_delimiter = ',')]
+        at: Option<Vec<f64>>,
         /// Output folder (refeed.json, refeed.svg).
         #[arg(long, default_value = "runs/refeed")]
         out: PathBuf,
@@ -464,7 +465,7 @@ fn run() -> Result<ExitCode> {
             seed_runs,
             at,
             out,
-        } => refeed::refeed(&recording, &feeds, &seed_runs, &at, &out)?,
+        } => refeed::refeed(&recording, &feeds, &seed_runs, at.as_deref(), &out)?,
         Command::BenchRecorder { messages, out } => bench::bench_recorder(messages, out)?,
         Command::BenchEstimators {
             repeats,

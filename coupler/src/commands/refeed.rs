@@ -83,6 +83,19 @@ fn parse_feed(text: &str) -> Result<(CollisionKernel, K0Size)> {
     Ok((kernel, size))
 }
 
+/// `scene` with the feed's collision kernel and efficiency, checked as a
+/// scene file with those keys would be.
+fn scene_for(scene: &Scene, feed: &str) -> Result<Scene> {
+    let (kernel, size) = parse_feed(feed)?;
+    let mut scene = scene.clone();
+    scene.coupler.collision_kernel = kernel;
+    scene.coupler.k0_size = size;
+    scene
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--feed {feed}: {e}"))?;
+    Ok(scene)
+}
+
 /// The count of `class` in the DPM's classes.
 fn dpm_count(w: &StatsWindow, class: u32) -> f64 {
     w.counts_t1
@@ -106,13 +119,7 @@ fn refeed_one(
     stats: &[StatsWindow],
     feed: &str,
 ) -> Result<Refed> {
-    let (kernel, size) = parse_feed(feed)?;
-    let mut scene = scene.clone();
-    scene.coupler.collision_kernel = kernel;
-    scene.coupler.k0_size = size;
-    scene
-        .validate()
-        .map_err(|e| anyhow::anyhow!("--feed {feed}: {e}"))?;
+    let scene = scene_for(scene, feed)?;
     let mut feeder = Feeder::for_scene(&scene);
     let mut solver = macro_pbe::solver::solver_for(&scene.macro_solver, run)
         .with_context(|| format!("--feed {feed}: the PBE"))?;
@@ -232,12 +239,13 @@ fn seed_distance(
 
 /// `coupler refeed`: every feed of `feeds` over `recording`'s windows,
 /// and each of `seed_runs`' DPM against its DPM; prints each at the times
-/// `at_s`, writes `refeed.json` and `refeed.svg`.
+/// `at_s` (by default the window ends nearest a third and two thirds of
+/// the run, and its end), writes `refeed.json` and `refeed.svg`.
 pub fn refeed(
     recording: &Path,
     feeds: &[String],
     seed_runs: &[std::path::PathBuf],
-    at_s: &[f64],
+    at_s: Option<&[f64]>,
     out: &Path,
 ) -> Result<()> {
     let rec = Recording::open(recording)?;
@@ -259,6 +267,32 @@ pub fn refeed(
     let stats: Vec<StatsWindow> = rec.payloads(STATS)?;
     if stats.is_empty() {
         bail!("{}: no statistics windows", recording.display());
+    }
+    for f in feeds {
+        scene_for(&scene, f)?;
+    }
+    let ends: Vec<f64> = stats.iter().map(|w| w.t1_s).collect();
+    let thirds: Vec<f64> = [1.0 / 3.0, 2.0 / 3.0, 1.0]
+        .iter()
+        .map(|f| {
+            let t = ends[0] + f * (ends[ends.len() - 1] - ends[0]);
+            ends.iter()
+                .copied()
+                .min_by(|a, b| (a - t).abs().total_cmp(&(b - t).abs()))
+                .expect("windows")
+        })
+        .collect();
+    let at_s = at_s.unwrap_or(&thirds);
+    if let Some(t) = at_s
+        .iter()
+        .find(|&&t| !stats.iter().any(|w| (w.t1_s - t).abs() < 1e-9))
+    {
+        bail!(
+            "--at {t}: no window of {} ends there (its windows end at {} … {} s)",
+            recording.display(),
+            stats[0].t1_s,
+            stats[stats.len() - 1].t1_s
+        );
     }
     let rows = feeds
         .iter()
@@ -299,7 +333,7 @@ pub fn refeed(
     for r in rows {
         for &t in at_s {
             let Some(p) = r.windows.iter().find(|p| (p.t_s - t).abs() < 1e-9) else {
-                bail!("--at {t}: no window of {} ends there", recording.display());
+                continue;
             };
             println!(
                 "{:<24} {:>5}   {:>10.2}   {:>+8.2} %  {:>+8.1} %  {:>6.0}, {:>6.0}      {:>6.0}, {:>6.0}",
