@@ -1014,8 +1014,21 @@ fn the_n10000_catalogue_reading_is_its_rows() {
         num(l10, "eta_study_per_s")
     );
     assert!(prose.contains(&said), "{said}");
-    // the spans' ends are the criteria the text names
+    let (s10, v10) = (
+        row("pseudo3d-n10000-i10-equal-surface"),
+        row("pseudo3d-n10000-i10-equal-volume"),
+    );
+    let said = format!(
+        "equal surface {:.2} and equal volume {:.2} of the study's, both physical",
+        num(s10, "ratio"),
+        num(v10, "ratio")
+    );
+    assert!(prose.contains(&said), "{said}");
+    assert!(s10["verdict"] == "physical" && v10["verdict"] == "physical");
+    // "volume < surface < number < length"
     let eta = |r: &BTreeMap<String, String>| num(r, "eta_ls_per_s");
+    assert!(eta(v10) < eta(s10) && eta(s10) < eta(n10) && eta(n10) < eta(l10));
+    // the spans' ends are the criteria the text names
     assert!(
         block
             .iter()
