@@ -30,7 +30,7 @@ pub struct MacroState {
     solver: SolverState,
 }
 
-pub use macro_pbe::solver::{classes, solver_for};
+use macro_pbe::solver::{classes, solver_for};
 
 /// The solver configuration for a run, from the `[macro]` settings.
 fn config_for(spec: &MacroSpec, run: &RunDescription) -> SolverConfig {

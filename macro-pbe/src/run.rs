@@ -199,13 +199,13 @@ fn replay(
     let recorded = rec.messages(PSD)?;
     let mut spec = scene.macro_solver.clone();
     overrides(&mut spec);
-    let classes = crate::live::classes(&run);
+    let classes = macro_pbe::solver::classes(&run);
     spec.validate(classes)
         .map_err(|e| anyhow::anyhow!("replay options: {e}"))?;
     let same_grid = spec.grid == scene.macro_solver.grid
         && spec.cells_for(classes) == scene.macro_solver.cells_for(classes)
         && (spec.grid == GridChoice::Uniform || spec.ratio == scene.macro_solver.ratio);
-    let mut solver = crate::live::solver_for(&spec, &run)?;
+    let mut solver = macro_pbe::solver::solver_for(&spec, &run)?;
     let mut max_moment = [0.0f64; 3];
     let mut max_abs = 0.0f64;
     let mut max_rel = 0.0f64;

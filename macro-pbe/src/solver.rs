@@ -380,7 +380,7 @@ impl PbeSolver {
             self.scheme.shape,
             self.scheme.size_exponent,
             self.scheme.collision_exponent,
-            &self.scheme.pair_factors.clone(),
+            &self.scheme.pair_factors,
         )?;
         self.y.truncate(old);
         self.y.resize(cells, 0.0);

@@ -464,28 +464,15 @@ fn per_pair_and_auto_efficiencies_are_fed_as_named_and_replay() {
         );
     }
     let power_law = run("power-law");
-    let last_psd = |size: &str| -> PsdSnapshot {
-        Recording::open(&dir.join(size).join("run.mcap"))
-            .unwrap()
-            .payloads(PSD)
-            .unwrap()
-            .pop()
-            .unwrap()
-    };
     assert_ne!(
-        last_psd("per-pair").numbers,
-        last_psd("power-law").numbers,
+        last_psd(&dir.join("per-pair")).numbers,
+        last_psd(&dir.join("power-law")).numbers,
         "the per-pair factors were not integrated"
     );
     common::assert_replays_bit_for_bit(&dir.join("per-pair/run.mcap"));
-    let stats: Vec<StatsWindow> = Recording::open(&dir.join("per-pair/run.mcap"))
-        .unwrap()
-        .payloads(STATS)
-        .unwrap();
-    assert_macro_number_follows(
-        &Recording::open(&dir.join("per-pair/run.mcap")).unwrap(),
-        &stats,
-    );
+    let rec = Recording::open(&dir.join("per-pair/run.mcap")).unwrap();
+    let stats: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
+    assert_macro_number_follows(&rec, &stats);
 
     let constant = run("constant");
     let auto = run("auto");
@@ -623,6 +610,16 @@ fn per_pair_and_auto_efficiencies_are_fed_as_named_and_replay() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The last PSD snapshot of the run in folder `run`.
+fn last_psd(run: &std::path::Path) -> PsdSnapshot {
+    Recording::open(&run.join("run.mcap"))
+        .unwrap()
+        .payloads(PSD)
+        .unwrap()
+        .pop()
+        .unwrap()
+}
+
 /// The macro side followed the micro side: its particle number within 5 %
 /// of the bed's at the end.
 fn assert_macro_number_follows(rec: &Recording, stats: &[StatsWindow]) {
@@ -706,15 +703,7 @@ fn a_power_collision_kernel_is_fed_recorded_and_replays_bit_for_bit() {
     );
     // and the PBE took the power kernel: its last numbers are not the
     // shear run's (the same micro counts, another fed kernel)
-    let last_psd = |run: &str| -> PsdSnapshot {
-        Recording::open(&dir.join(run).join("run.mcap"))
-            .unwrap()
-            .payloads(PSD)
-            .unwrap()
-            .pop()
-            .unwrap()
-    };
-    let (pp, ps) = (last_psd("out"), last_psd("shear"));
+    let (pp, ps) = (last_psd(&dir.join("out")), last_psd(&dir.join("shear")));
     assert_ne!(
         pp.numbers, ps.numbers,
         "the power kernel was not integrated"

@@ -174,13 +174,8 @@ pub fn policies(full: &Path, runs: &[PathBuf], at_s: &[f64], out: &Path) -> Resu
         bail!("--at: give the times to compare at, e.g. --at 10,20,30");
     }
     let rows = measure(full, runs, at_s)?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let json = out.join("policies.json");
-    std::fs::write(
-        &json,
-        serde_json::to_string_pretty(&rows).expect("plain values serialize"),
-    )
-    .with_context(|| format!("writing {}", json.display()))?;
+    crate::commands::write_json(&json, &rows)?;
     let svg = out.join("policies.svg");
     plot(&rows, &svg)?;
     for r in &rows {
@@ -227,8 +222,8 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
     full.fill(&WHITE)?;
     // the chart at the left, the key of the numbered runs at the right
     let (root, key) = full.split_horizontally(760);
-    // the work, which the machine's load does not change (CPU time does)
-    // (millions of events)
+    // the work in millions of events, which the machine's load does not
+    // change (CPU time does)
     let cost = |r: &PolicyRun| (r.micro_events as f64 / 1e6).max(1e-6);
     let (wmin, wmax) = rows
         .iter()
@@ -256,13 +251,7 @@ fn plot(rows: &[PolicyRun], path: &Path) -> Result<()> {
         .x_label_formatter(&|x| format!("{x}"))
         .y_desc("L1 / Poisson noise")
         .draw()?;
-    let colours = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-    ];
+    let colours = crate::commands::report::TAB10;
     let times: Vec<f64> = rows
         .first()
         .map(|r| r.errors.iter().map(|e| e.t_s).collect())

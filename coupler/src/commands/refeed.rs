@@ -26,7 +26,7 @@ use schemas::reader::Recording;
 use schemas::scene::{CollisionKernel, K0Size, MicroPolicy, Scene};
 use schemas::topics::{RUN, STATS};
 
-use coupler::estimators::comparison::compare;
+use coupler::estimators::comparison::{compare, l1_over_poisson};
 use coupler::estimators::feed::Feeder;
 
 /// One feed's windows.
@@ -171,14 +171,9 @@ pub struct Refeeds {
     pub seed_to_seed: Vec<SeedDistance>,
 }
 
-/// `other`'s DPM against `stats`' at each window end, the distance over
-/// `cells` classes (the PBE's, so that it reads as the feeds' do).
-fn seed_distance(
-    scene: &Scene,
-    stats: &[StatsWindow],
-    cells: &[usize],
-    other: &Path,
-) -> Result<SeedDistance> {
+/// Another seed's run of `scene`: its seed and its windows, or an error
+/// naming it where its scene differs in more than seed and name.
+fn seed_run(scene: &Scene, other: &Path) -> Result<(u64, Vec<StatsWindow>)> {
     let rec = Recording::open(other)?;
     let theirs = rec
         .scene()
@@ -192,49 +187,31 @@ fn seed_distance(
             other.display()
         );
     }
-    let other_stats: Vec<StatsWindow> = rec.payloads(STATS)?;
-    let v0 = scene.v0_m3();
-    let mut windows = Vec::new();
-    for (w, n) in stats.iter().zip(cells) {
-        let Some(o) = other_stats.iter().find(|o| (o.t1_s - w.t1_s).abs() < 1e-9) else {
-            continue;
-        };
-        let mut numbers = vec![0.0; *n];
-        for c in &o.counts_t1 {
-            if let Some(x) = numbers.get_mut(c.class as usize - 1) {
-                *x = c.count as f64;
+    Ok((theirs.scene.seed, rec.payloads(STATS)?))
+}
+
+/// Another seed's DPM (`theirs`) against this run's (`stats`) at each
+/// window end both have, over `cells` classes (the PBE's, so that it
+/// reads as the feeds' distances do).
+fn seed_distance(
+    stats: &[StatsWindow],
+    cells: &[usize],
+    theirs: &[StatsWindow],
+) -> Vec<(f64, f64)> {
+    stats
+        .iter()
+        .zip(cells)
+        .filter_map(|(w, &n)| {
+            let o = theirs.iter().find(|o| (o.t1_s - w.t1_s).abs() < 1e-9)?;
+            let mut numbers = vec![0.0; n];
+            for c in &o.counts_t1 {
+                if let Some(x) = numbers.get_mut(c.class as usize - 1) {
+                    *x = c.count as f64;
+                }
             }
-        }
-        let moment = |p: i32| -> f64 {
-            o.counts_t1
-                .iter()
-                .map(|c| c.count as f64 * (c.class as f64 * v0).powi(p))
-                .sum()
-        };
-        let snap = PsdSnapshot {
-            window: w.window,
-            t_s: w.t1_s,
-            pivots_m3: (1..=*n).map(|k| k as f64 * v0).collect(),
-            numbers,
-            mu0: moment(0),
-            mu1_m3: moment(1),
-            mu2_m6: moment(2),
-            volume_lost_m3: 0.0,
-            solver: schemas::messages::SolverStats {
-                method: "another seed's DPM".to_owned(),
-                steps: 0,
-                rejected_steps: 0,
-                rhs_evals: 0,
-                wall_s: 0.0,
-            },
-        };
-        windows.push((w.t1_s, compare(&snap, &w.counts_t1, v0).l1_over_poisson));
-    }
-    Ok(SeedDistance {
-        recording: other.to_owned(),
-        seed: theirs.scene.seed,
-        windows,
-    })
+            Some((w.t1_s, l1_over_poisson(&numbers, &w.counts_t1)))
+        })
+        .collect()
 }
 
 /// `coupler refeed`: every feed of `feeds` over `recording`'s windows,
@@ -271,6 +248,10 @@ pub fn refeed(
     for f in feeds {
         scene_for(&scene, f)?;
     }
+    let seeds = seed_runs
+        .iter()
+        .map(|r| Ok((r, seed_run(&scene, r)?)))
+        .collect::<Result<Vec<_>>>()?;
     let ends: Vec<f64> = stats.iter().map(|w| w.t1_s).collect();
     let thirds: Vec<f64> = [1.0 / 3.0, 2.0 / 3.0, 1.0]
         .iter()
@@ -299,21 +280,20 @@ pub fn refeed(
         .map(|f| refeed_one(&scene, &run, &stats, f))
         .collect::<Result<Vec<_>>>()?;
     let cells: Vec<usize> = rows[0].windows.iter().map(|p| p.pbe_cells).collect();
-    let seeds = seed_runs
-        .iter()
-        .map(|r| seed_distance(&scene, &stats, &cells, r))
-        .collect::<Result<Vec<_>>>()?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let json = out.join("refeed.json");
+    let seeds = seeds
+        .into_iter()
+        .map(|(r, (seed, theirs))| SeedDistance {
+            recording: r.clone(),
+            seed,
+            windows: seed_distance(&stats, &cells, &theirs),
+        })
+        .collect();
     let all = Refeeds {
         feeds: rows,
         seed_to_seed: seeds,
     };
-    std::fs::write(
-        &json,
-        serde_json::to_string_pretty(&all).expect("plain values serialize"),
-    )
-    .with_context(|| format!("writing {}", json.display()))?;
+    let json = out.join("refeed.json");
+    crate::commands::write_json(&json, &all)?;
     let svg = out.join("refeed.svg");
     plot(&all, &svg)?;
     let rows = &all.feeds;
@@ -406,14 +386,7 @@ fn plot(all: &Refeeds, path: &Path) -> Result<()> {
             .label(format!("seed to seed ({} runs)", all.seed_to_seed.len()))
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], grey.filled()));
     }
-    let colours = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-    ];
+    let colours = crate::commands::report::TAB10;
     for (k, r) in rows.iter().enumerate() {
         let c = colours[k % colours.len()];
         chart

@@ -209,32 +209,21 @@ pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
     if merges == 0.0 {
         return None;
     }
+    if model == EfficiencyModel::Pooled {
+        return fit(EfficiencyModel::MergedSize, t).and_then(|law| pooled_about(&law, t));
+    }
     let n = d.len();
-    let saturated = log_likelihood(
-        d.iter()
-            .map(|&(_, _, c, m)| (c, m, (m / c).clamp(1e-300, 1.0))),
-    );
+    let saturated = saturated_log_likelihood(&d);
     let nan = Interval {
         lo: f64::NAN,
         hi: f64::NAN,
     };
-    let mut kappa = None;
     let (e, e_ci95, alpha, ll, k) = match model {
         EfficiencyModel::Constant => {
             let e = merges / collisions;
             let ci = binomial_proportion(merges as u64, collisions as u64, 0.05);
             let ll = log_likelihood(d.iter().map(|&(_, _, c, m)| (c, m, e)));
             (e, ci, None, ll, 1)
-        }
-        EfficiencyModel::Pooled => {
-            // about the merged-size law's ML (e1, α): κ's profile at them
-            // (the joint maximum is at least as high, so its AICc is at
-            // most this one)
-            let law = fit(EfficiencyModel::MergedSize, t)?;
-            let (a, _) = law.alpha?;
-            let (k, ll, ci) = fit_kappa(t, law.e, a);
-            kappa = Some((k, ci));
-            (law.e, law.e_ci95, law.alpha, ll, 3)
         }
         EfficiencyModel::MergedSize => {
             let (lo, hi) = ALPHA_RANGE;
@@ -259,13 +248,14 @@ pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
             )
         }
         EfficiencyModel::PerPair => (f64::NAN, nan, None, saturated, n),
+        EfficiencyModel::Pooled => unreachable!("fitted about the merged-size law above"),
     };
     Some(EfficiencyFit {
         model,
         e,
         e_ci95,
         alpha,
-        kappa,
+        kappa: None,
         log_likelihood: ll,
         aicc: aicc(-2.0 * ll, k, n),
         deviance: 2.0 * (saturated - ll),
@@ -273,12 +263,46 @@ pub fn fit(model: EfficiencyModel, t: &Tally) -> Option<EfficiencyFit> {
     })
 }
 
-/// Every model fitted, the lowest AICc first.
+/// ℓ of one efficiency a pair, each its own merges per collision.
+fn saturated_log_likelihood(d: &[(u32, u32, f64, f64)]) -> f64 {
+    log_likelihood(
+        d.iter()
+            .map(|&(_, _, c, m)| (c, m, (m / c).clamp(1e-300, 1.0))),
+    )
+}
+
+/// The pooled model about the merged-size fit `law`'s ML (e1, α): κ's
+/// profile at them (the joint maximum is at least as high, so its AICc
+/// is at most this one).
+fn pooled_about(law: &EfficiencyFit, t: &Tally) -> Option<EfficiencyFit> {
+    let (a, _) = law.alpha?;
+    let (k, ll, ci) = fit_kappa(t, law.e, a);
+    Some(EfficiencyFit {
+        model: EfficiencyModel::Pooled,
+        kappa: Some((k, ci)),
+        log_likelihood: ll,
+        aicc: aicc(-2.0 * ll, 3, law.pairs),
+        deviance: 2.0 * (saturated_log_likelihood(&data(t)) - ll),
+        ..law.clone()
+    })
+}
+
+/// Every model fitted, the lowest AICc first (the pooled model about the
+/// merged-size fit made here).
 pub fn compare(t: &Tally) -> Vec<EfficiencyFit> {
     let mut fits: Vec<EfficiencyFit> = EfficiencyModel::ALL
         .iter()
+        .filter(|&&m| m != EfficiencyModel::Pooled)
         .filter_map(|&m| fit(m, t))
         .collect();
+    // in `ALL`'s order (after the law), so that ties sort as before
+    if let Some(at) = fits
+        .iter()
+        .position(|f| f.model == EfficiencyModel::MergedSize)
+        && let Some(pooled) = pooled_about(&fits[at], t)
+    {
+        fits.insert(at + 1, pooled);
+    }
     fits.sort_by(|a, b| a.aicc.total_cmp(&b.aicc));
     fits
 }

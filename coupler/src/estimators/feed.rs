@@ -176,65 +176,56 @@ impl Feeder {
         })
     }
 
-    /// `update` with the size law fed where the merges so far determine
-    /// one (K0 is then the efficiency at V0), and with `per_pair` each
-    /// class pair's pooled efficiency over the law
-    /// ([`crate::estimators::efficiency_models`]; the law for the pairs
-    /// the bed has not made), E1 then such that the fed kernel expects
-    /// the merges counted. As it is before aggregation starts or without
-    /// such a law.
+    /// `update` with the size law fed (K0 then the efficiency at V0),
+    /// and with `per_pair` each class pair's pooled efficiency over the
+    /// law ([`crate::estimators::efficiency_models`]; the law for the
+    /// pairs the bed has not made), E1 then such that the fed kernel
+    /// expects the merges counted. `None` before aggregation starts or
+    /// until the merges so far determine a law.
     fn with_size_law(
         &self,
-        mut update: KernelUpdate,
+        update: &KernelUpdate,
         eta: &EtaFit,
         per_pair: bool,
-    ) -> KernelUpdate {
+    ) -> Option<KernelUpdate> {
         if update.t0_s < self.aggregation_from_s {
-            return update;
+            return None;
         }
-        let Some((fed, counted)) = self.size_law(eta) else {
-            return update;
-        };
+        let (fed, counted) = self.size_law(eta)?;
+        let mut update = update.clone();
         update.k0 = K0Model::constant(fed.e1);
         update.k0_size_exponent = fed.alpha;
         if !per_pair {
-            return update;
+            return Some(update);
         }
         use crate::estimators::efficiency_models::{fit_kappa, pair_efficiencies};
         let (kappa, _, _) = fit_kappa(&self.tally, counted.e1, counted.alpha);
-        let factors: Vec<PairFactor> =
+        let factors: std::collections::BTreeMap<(u32, u32), f64> =
             pair_efficiencies(&self.tally, counted.e1, counted.alpha, kappa)
                 .iter()
-                .map(|p| PairFactor {
-                    i: p.i,
-                    j: p.j,
-                    factor: p.pooled / p.law,
-                })
+                .map(|p| ((p.i, p.j), p.pooled / p.law))
                 .collect();
         // E1 such that the fed kernel, law times factors, expects the merges
-        let factor = |i, j| {
-            factors
-                .iter()
-                .find(|f| (f.i, f.j) == (i, j))
-                .map_or(1.0, |f| f.factor)
-        };
         let per_e1: f64 = self
             .tally
             .pairs
             .iter()
-            .map(|(&(i, j), p)| {
+            .map(|(ij, p)| {
                 eta.ml_per_s
-                    * shear_kernel_m3(i, j, self.v0_m3)
+                    * shear_kernel_m3(ij.0, ij.1, self.v0_m3)
                     * p.active_exposure_per_volume
-                    * ((i + j) as f64).powf(-fed.alpha)
-                    * factor(i, j)
+                    * f64::from(ij.0 + ij.1).powf(-fed.alpha)
+                    * factors.get(ij).copied().unwrap_or(1.0)
             })
             .sum();
         if per_e1 > 0.0 {
             update.k0 = K0Model::constant(fed.merges as f64 / per_e1);
-            update.pair_efficiency = factors;
+            update.pair_efficiency = factors
+                .into_iter()
+                .map(|((i, j), factor)| PairFactor { i, j, factor })
+                .collect();
         }
-        update
+        Some(update)
     }
 
     /// `update` (this window's, from [`Feeder::window`], one K0 for every
@@ -243,38 +234,36 @@ impl Feeder {
     /// times each pair's pooled efficiency, fed as `"constant"`,
     /// `"power-law"` and `"per-pair"` feed them. The second value says
     /// which was fed and why, with every candidate's AICc.
-    pub fn with_auto_efficiency(&self, update: KernelUpdate) -> (KernelUpdate, String) {
+    pub fn with_auto_efficiency(
+        &self,
+        update: KernelUpdate,
+        eta: &EtaFit,
+    ) -> (KernelUpdate, String) {
         use crate::estimators::efficiency_models::{EfficiencyModel, compare};
         if update.t0_s < self.aggregation_from_s {
             return (update, "constant: aggregation is not on yet".to_owned());
         }
         let fits = compare(&self.tally);
-        let scores = fits
-            .iter()
-            .filter(|f| f.aicc.is_finite())
-            .map(|f| format!("{} {:.1}", f.model.name(), f.aicc))
-            .collect::<Vec<_>>()
-            .join(", ");
+        let scores = aicc_scores(fits.iter().map(|f| (f.model.name(), f.aicc)));
         let Some(best) = fits.first().filter(|f| f.aicc.is_finite()) else {
             return (
                 update,
                 "constant: too few merges to compare the efficiencies".to_owned(),
             );
         };
-        let eta = fit_eta(&self.tally, self.v0_m3);
-        let fed = match best.model {
+        let per_pair = match best.model {
             EfficiencyModel::Constant => {
                 return (update, format!("constant: the lowest AICc ({scores})"));
             }
-            EfficiencyModel::MergedSize => self.with_size_law(update.clone(), &eta, false),
-            _ => self.with_size_law(update.clone(), &eta, true),
+            EfficiencyModel::MergedSize => false,
+            _ => true,
         };
-        if fed == update {
+        let Some(fed) = self.with_size_law(&update, eta, per_pair) else {
             return (
                 update,
                 format!("constant: the size law is not determined yet ({scores})"),
             );
-        }
+        };
         let alpha = fed.k0_size_exponent;
         let what = match best.kappa {
             Some((k, _)) if best.model == EfficiencyModel::Pooled => format!(
@@ -343,12 +332,7 @@ impl Feeder {
         else {
             return (update, "shear: no collisions counted yet".to_owned());
         };
-        let scores = fits
-            .iter()
-            .filter(|f| f.aicc.is_finite())
-            .map(|f| format!("{} {:.1}", f.model.name(), f.aicc))
-            .collect::<Vec<_>>()
-            .join(", ");
+        let scores = aicc_scores(fits.iter().map(|f| (f.model.name(), f.aicc)));
         let unfed = match fits.first() {
             Some(f) if f.model == CollisionModel::Kinetic => {
                 "; kinetic theory's shape fits best, but the macro solver takes the power family only"
@@ -409,6 +393,7 @@ impl Feeder {
     ) -> (KernelUpdate, Estimates, Vec<String>) {
         use schemas::scene::CollisionKernel;
         let (update, estimates) = self.window(w);
+        let eta = estimates.eta;
         let mut lines = Vec::new();
         let update = match spec.collision_kernel {
             CollisionKernel::Shear => update,
@@ -423,7 +408,7 @@ impl Feeder {
             }
         };
         let update = if spec.k0_size == K0Size::Auto {
-            let (update, why) = self.with_auto_efficiency(update);
+            let (update, why) = self.with_auto_efficiency(update, &eta);
             lines.push(format!(
                 "window {} (t = {} s): efficiency {why}",
                 update.window, update.t1_s
@@ -543,8 +528,8 @@ impl Feeder {
         // scene asks for it and the merges so far determine one
         let update = match self.k0_size {
             K0Size::Constant | K0Size::Auto => update,
-            K0Size::PowerLaw => self.with_size_law(update, &eta, false),
-            K0Size::PerPair => self.with_size_law(update, &eta, true),
+            K0Size::PowerLaw => self.with_size_law(&update, &eta, false).unwrap_or(update),
+            K0Size::PerPair => self.with_size_law(&update, &eta, true).unwrap_or(update),
         };
         (
             update,
@@ -556,6 +541,15 @@ impl Feeder {
             },
         )
     }
+}
+
+/// "name AICc, …" of the candidates with a finite AICc, in their order:
+/// what an `auto` choice's log line lists.
+fn aicc_scores<'a>(fits: impl Iterator<Item = (&'a str, f64)>) -> String {
+    fits.filter(|(_, a)| a.is_finite())
+        .map(|(name, a)| format!("{name} {a:.1}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The model times a constant.
@@ -757,7 +751,7 @@ mod tests {
     fn auto_efficiency_feeds_as_the_named_feeds_do() {
         let (f, u) = merged_by(off_law, K0Size::Auto, 4);
         assert!(u.pair_efficiency.is_empty() && u.k0_size_exponent == 0.0);
-        let (fed, why) = f.with_auto_efficiency(u);
+        let (fed, why) = f.with_auto_efficiency(u, &fit_eta(f.tally(), V0));
         assert!(
             why.starts_with("per-pair (pooled toward the size law, κ = "),
             "{why}"
@@ -769,7 +763,7 @@ mod tests {
         assert_eq!(fed, merged_by(off_law, K0Size::PerPair, 4).1, "{why}");
 
         let (f, u) = merged_by(law, K0Size::Auto, 4);
-        let (fed, why) = f.with_auto_efficiency(u.clone());
+        let (fed, why) = f.with_auto_efficiency(u.clone(), &fit_eta(f.tally(), V0));
         let named = if why.starts_with("per-pair") {
             K0Size::PerPair
         } else if why.starts_with("power-law") {
@@ -782,7 +776,7 @@ mod tests {
         assert_eq!(fed, merged_by(law, named, 4).1, "{why}");
 
         let (f, u) = merged_by(|_, _| 0.0, K0Size::Auto, 2);
-        let (fed, why) = f.with_auto_efficiency(u.clone());
+        let (fed, why) = f.with_auto_efficiency(u.clone(), &fit_eta(f.tally(), V0));
         assert_eq!(fed, u);
         assert!(why.starts_with("constant: "), "{why}");
     }

@@ -20,7 +20,7 @@ use self::aggregation::{aggregation_rate, efficiency_by_size};
 use self::collisions::{collision_surface, eta_over_time};
 pub use self::compare::compare;
 use self::plot::Plot;
-pub(crate) use self::plot::{chart_on, font, legend_at, log_axis};
+pub(crate) use self::plot::{TAB10, chart_on, font, legend_at, log_axis};
 use self::populations::{distributions, moments};
 use self::recording::{Data, enduring_contacts, last_time, load};
 use self::summary::page_head;

@@ -5,6 +5,20 @@ use plotters::prelude::*;
 
 pub(super) type Plot<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
 
+/// The tab10 palette, in its order: one colour a series.
+pub(crate) const TAB10: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
 pub(crate) fn font() -> Result<()> {
     let bytes = schemas::chart::font_bytes().map_err(anyhow::Error::msg)?;
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
