@@ -146,7 +146,7 @@ pub fn live(
     let by_hand = schemas::lifecycle::started_by_hand();
     if by_hand {
         eprintln!(
-            "macro-pbe: scene {} (run id {run_id}): waiting for the coupler (`coupler live SCENE --run-id {run_id} --attach`)",
+            "macro-pbe: scene {} (run id {run_id}): waiting for the coupler (`coupler live SCENE --run-id {run_id} --attach`, or a recording played with `coupler play RUN.mcap --run-id {run_id}`)",
             scene.scene.name
         );
     }

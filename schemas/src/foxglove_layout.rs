@@ -39,9 +39,98 @@ pub fn fitted_to_bed(size_m: [f64; 3]) -> Option<Value> {
     Some(layout)
 }
 
+/// The panels that show a bed: its particles and gas, its pressure drop
+/// and its mean height. A well-mixed scene has none of them.
+pub const BED_PANELS: [&str; 3] = [BED_PANEL, "Plot!pressure", "Plot!height"];
+
+/// The layout for a scene without a bed (well mixed): the committed one
+/// without [`BED_PANELS`], each split that held one replaced by its other
+/// side, so the remaining panels take the room. `None` where the layout
+/// is not the committed one's shape (a layout file edited by hand).
+pub fn without_bed() -> Option<Value> {
+    let mut layout: Value = serde_json::from_str(LAYOUT_JSON).ok()?;
+    let tree = without(layout.get("layout")?, &BED_PANELS)?;
+    layout["layout"] = tree;
+    let config = layout.get_mut("configById")?.as_object_mut()?;
+    for id in BED_PANELS {
+        config.remove(id);
+    }
+    Some(layout)
+}
+
+/// A layout tree (a panel id, or a split with `first` and `second`)
+/// without the panels `drop`; `None` if none of it is left.
+fn without(node: &Value, drop: &[&str]) -> Option<Value> {
+    match node {
+        Value::String(id) => (!drop.contains(&id.as_str())).then(|| node.clone()),
+        Value::Object(split) => {
+            let first = without(split.get("first")?, drop);
+            let second = without(split.get("second")?, drop);
+            match (first, second) {
+                (Some(a), Some(b)) => {
+                    let mut kept = node.clone();
+                    kept["first"] = a;
+                    kept["second"] = b;
+                    Some(kept)
+                }
+                (Some(one), None) | (None, Some(one)) => Some(one),
+                (None, None) => None,
+            }
+        }
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn placed(node: &Value, out: &mut Vec<String>) {
+        match node {
+            Value::String(id) => out.push(id.clone()),
+            Value::Object(m) => {
+                placed(&m["first"], out);
+                placed(&m["second"], out);
+            }
+            other => panic!("not a layout node: {other}"),
+        }
+    }
+
+    /// Without the bed, the layout places exactly the configured panels,
+    /// none of them a bed's, every other panel of the committed layout
+    /// kept as it was.
+    #[test]
+    fn a_layout_without_a_bed_keeps_every_other_panel() {
+        let committed: Value = serde_json::from_str(LAYOUT_JSON).unwrap();
+        let wm = without_bed().unwrap();
+        let mut ids = Vec::new();
+        placed(&wm["layout"], &mut ids);
+        let mut configured: Vec<String> = wm["configById"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        ids.sort();
+        configured.sort();
+        assert_eq!(ids, configured);
+        let mut want: Vec<String> = committed["configById"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .filter(|k| !BED_PANELS.contains(&k.as_str()))
+            .cloned()
+            .collect();
+        want.sort();
+        assert_eq!(ids, want);
+        assert_eq!(
+            ids.len() + BED_PANELS.len(),
+            committed["configById"].as_object().unwrap().len()
+        );
+        for id in &ids {
+            assert_eq!(wm["configById"][id], committed["configById"][id], "{id}");
+        }
+    }
 
     fn bed_camera(layout: &Value) -> &Value {
         &layout["configById"][BED_PANEL]["cameraState"]

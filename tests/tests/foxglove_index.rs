@@ -4,7 +4,8 @@
 //! timeline at its first message (a chunk of channel declarations alone
 //! spans t = 0 and used to start every later segment at 0), every payload
 //! must parse, a run split by duration holds each span in its own segment,
-//! and a well-mixed run declares no bed channel.
+//! and a well-mixed run declares no bed channel (and its layout shows no
+//! bed panel).
 
 mod common;
 
@@ -89,5 +90,24 @@ fn a_well_mixed_recording_declares_no_bed_channel() {
         );
     }
     assert!(v.declared.iter().any(|t| t == "/micro/stats"));
+    // nor does its layout show a bed: no bed panel placed or configured,
+    // and every panel it places reads a channel the recording has
+    let layout: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("foxglove-layout.json")).unwrap()).unwrap();
+    let text = layout.to_string();
+    for bed in schemas::foxglove_layout::BED_PANELS {
+        assert!(
+            !text.contains(&format!("\"{bed}\"")),
+            "{bed} in the well-mixed layout"
+        );
+    }
+    for topic in [
+        "/micro/particles",
+        "/micro/gas",
+        "/micro/stats.pressure_drop_pa",
+    ] {
+        assert!(!text.contains(topic), "{topic} in the well-mixed layout");
+    }
+    assert!(text.contains("Plot!eta") && text.contains("3D!collisions"));
     let _ = std::fs::remove_dir_all(&dir);
 }

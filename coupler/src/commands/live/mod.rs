@@ -129,16 +129,17 @@ fn percentile(v: &mut [u64], p: f64) -> u64 {
 }
 
 /// The run's Foxglove layout, `DIR/foxglove-layout.json`: the committed
-/// one with the bed panel's camera fitted to the scene's bed (a
-/// well-mixed scene's is the committed one).
+/// one with the bed panel's camera fitted to the scene's bed, or without
+/// the bed's panels for a well-mixed scene.
 fn write_layout(dir: &std::path::Path, scene: &schemas::scene::Scene) -> Result<()> {
-    use schemas::foxglove_layout::{LAYOUT_JSON, fitted_to_bed};
-    let text = match scene.bed.as_ref() {
-        Some(b) => fitted_to_bed([b.width_m, b.depth_m, b.height_m])
-            .map(|v| serde_json::to_string_pretty(&v).expect("a JSON value prints"))
-            .unwrap_or_else(|| LAYOUT_JSON.to_owned()),
-        None => LAYOUT_JSON.to_owned(),
+    use schemas::foxglove_layout::{LAYOUT_JSON, fitted_to_bed, without_bed};
+    let layout = match scene.bed.as_ref() {
+        Some(b) => fitted_to_bed([b.width_m, b.depth_m, b.height_m]),
+        None => without_bed(),
     };
+    let text = layout
+        .map(|v| serde_json::to_string_pretty(&v).expect("a JSON value prints"))
+        .unwrap_or_else(|| LAYOUT_JSON.to_owned());
     let path = dir.join(LAYOUT_FILE);
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
 }
@@ -360,9 +361,14 @@ fn summarise(
                 schemas::terminal::message(&e.to_string())
             );
         }
+        let layout_note = if args.scene.scene.bed.is_some() {
+            "its bed camera fitted to this bed"
+        } else {
+            "a well-mixed scene's: no bed panels"
+        };
         let dir = dir.display();
         eprintln!(
-            "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with the layout {dir}/{LAYOUT_FILE} (its bed camera fitted to this bed)"
+            "coupler: next: `coupler report {dir}` (figures into {dir}/report), or open the recording in Foxglove with the layout {dir}/{LAYOUT_FILE} ({layout_note})"
         );
     }
     summary

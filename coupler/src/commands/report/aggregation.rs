@@ -54,7 +54,7 @@ pub(super) fn aggregation_rate(d: &Data, area: &Plot) -> Result<()> {
         {
             let chosen = n as u32 == k.rate_fit_chosen;
             let label = format!(
-                "{}: rel. error {:.3}{}",
+                "{}: relative residual {:.3}{}",
                 f.rate,
                 f.rel_err,
                 if chosen { " (chosen, AICc)" } else { "" }
