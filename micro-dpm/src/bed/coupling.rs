@@ -46,22 +46,33 @@ type Axis = ([usize; 2], [f64; 2]);
 
 /// Bilinear weights on a lattice of `n` points spaced `h` with the first at
 /// `offset·h`; points off the lattice fold onto the end points.
+/// The two points are clamped as integers (the floor kept as an `i64`
+/// beside its `f64`): the same points as clamping the floats, in fewer
+/// instructions (a float-to-`usize` cast and a float `max` per point were
+/// a few percent of a bed's run).
 #[inline]
 fn axis(pos: f64, h: f64, offset: f64, n: usize) -> Axis {
     let s = pos / h - offset;
-    let i0 = floor(s);
-    let f = s - i0;
-    let clamp = |k: f64| (k.max(0.0) as usize).min(n - 1);
-    ([clamp(i0), clamp(i0 + 1.0)], [1.0 - f, f])
+    let (i0, lower) = floor(s);
+    let f = s - lower;
+    let last = n as i64 - 1;
+    let clamp = |k: i64| k.clamp(0, last) as usize;
+    ([clamp(i0), clamp(i0.saturating_add(1))], [1.0 - f, f])
 }
 
-/// `x.floor()` for |x| < 2⁶³, inlined: on the x86-64 baseline (no SSE4.1)
-/// `f64::floor` is a call into libm, and three stencils per particle per
-/// step made it a few percent of a bed's run.
+/// `x.floor()` for |x| < 2⁶³, as an integer and as a float, inlined: on
+/// the x86-64 baseline (no SSE4.1) `f64::floor` is a call into libm, and
+/// three stencils per particle per step made it a few percent of a bed's
+/// run. NaN gives 0.
 #[inline]
-fn floor(x: f64) -> f64 {
-    let t = x as i64 as f64;
-    if t > x { t - 1.0 } else { t }
+fn floor(x: f64) -> (i64, f64) {
+    let k = x as i64;
+    let t = k as f64;
+    if t > x {
+        (k.saturating_sub(1), t - 1.0)
+    } else {
+        (k, t)
+    }
 }
 
 /// The weights on a lattice of points numbered (k · deep + j) · row + i,
@@ -360,7 +371,41 @@ mod tests {
             2.999_999,
             1e15 + 0.5,
         ] {
-            assert_eq!(floor(x), x.floor(), "{x}");
+            let (k, t) = floor(x);
+            assert_eq!(t, x.floor(), "{x}");
+            assert_eq!(k as f64, x.floor(), "{x}");
+        }
+    }
+
+    /// The axis's points and weights are those of clamping the floats (the
+    /// form they had before), bit for bit, inside the lattice, off both its
+    /// ends, on its points and for NaN.
+    #[test]
+    fn the_axis_clamps_as_the_floats_did() {
+        fn by_floats(pos: f64, h: f64, offset: f64, n: usize) -> Axis {
+            let s = pos / h - offset;
+            let t = s as i64 as f64;
+            let i0 = if t > s { t - 1.0 } else { t };
+            let f = s - i0;
+            let clamp = |k: f64| (k.max(0.0) as usize).min(n - 1);
+            ([clamp(i0), clamp(i0 + 1.0)], [1.0 - f, f])
+        }
+        let h = 0.005;
+        let mut positions: Vec<f64> = (-40..=440).map(|k| k as f64 * 2.5e-4 + 1e-7).collect();
+        positions.extend((0..=20).map(|k| k as f64 * h));
+        positions.extend([f64::NAN, -1e300, 1e300, -0.0]);
+        for n in [1, 2, 20, 21] {
+            for offset in [0.0, 0.5] {
+                for &p in &positions {
+                    let (a, b) = (axis(p, h, offset, n), by_floats(p, h, offset, n));
+                    assert_eq!(a.0, b.0, "points at {p}, offset {offset}, n {n}");
+                    assert_eq!(
+                        a.1.map(f64::to_bits),
+                        b.1.map(f64::to_bits),
+                        "weights at {p}, offset {offset}, n {n}"
+                    );
+                }
+            }
         }
     }
 
