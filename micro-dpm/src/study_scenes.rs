@@ -75,9 +75,12 @@ struct Run<'a> {
     /// [`TC_S`] in the scenes, other values and 0 (no remedies, no
     /// freezing) in named variants.
     tc_s: f64,
-    /// `coupler.k0_size = "power-law"`: the efficiency by merged size
-    /// (not in the study) in a named variant of an aggregation run.
-    size_law: bool,
+    /// What the coupler feeds, where not the study's kernel (K0 times the
+    /// shear kernel): a named variant of an aggregation run.
+    feed: Feed,
+    /// Added to the scenes' seed: another trajectory of the same scene
+    /// (the DPM's seed-to-seed scatter).
+    seed_offset: u64,
     /// `particles.smallest_diameter_m` in place of the bed's (the
     /// diameter series).
     d0_m: Option<String>,
@@ -93,6 +96,23 @@ struct Run<'a> {
 /// a 30 s run; nine in 0.4 s of the N0 = 15000 bed changed its wall time
 /// by less than the run-to-run noise.
 const SNAPSHOT_EVERY_S: f64 = 0.1;
+
+/// The scenes' seed.
+const SEED: u64 = 20261212;
+
+/// The coupler's feed of an aggregation run.
+#[derive(Clone, Copy, PartialEq)]
+enum Feed {
+    /// The study's: K0 times the shear kernel (the scene says nothing).
+    Study,
+    /// `coupler.k0_size = "power-law"`: the efficiency by merged size.
+    SizeLaw,
+    /// `coupler.k0_size = "auto"`: the efficiency chosen each window by
+    /// AICc (one K0, by merged size, or per class pair) with the shear
+    /// kernel (an automatic collision shape feeds one efficiency for every
+    /// pair, which the per-pair efficiency would not be).
+    Auto,
+}
 
 /// The scenes' TC contact duration, s.
 const TC_S: f64 = 1.0e-5;
@@ -218,7 +238,7 @@ fn render(r: &Run) -> String {
 [scene]
 name = \"{name}\"
 model = \"{model}\"
-seed = 20261212
+seed = {seed}
 
 [time]
 end_s = {end:?}
@@ -251,16 +271,27 @@ tangential_restitution = {b0:?}{walls}
 method = \"exact-discrete\"
 {coupler}",
         comment = r.comment,
-        coupler = if r.size_law {
-            "
+        coupler = match r.feed {
+            Feed::Study => "",
+            Feed::SizeLaw => {
+                "
 # the coupler feeds an efficiency falling with the merged volume, K0 (v/V0)^-α,
 # α fitted each window (not in the study: docs/model.md §2.5)
 [coupler]
 k0_size = \"power-law\"
 "
-        } else {
-            ""
+            }
+            Feed::Auto => {
+                "
+# the coupler chooses the efficiency it feeds with the shear kernel each window
+# by AICc: one K0, K0 by merged size, or per class pair (not in the study:
+# docs/model.md §2.7)
+[coupler]
+k0_size = \"auto\"
+"
+            }
         },
+        seed = SEED + r.seed_offset,
         name = r.name,
         criterion = r
             .criterion
@@ -338,7 +369,8 @@ fn statistics_run(
         drag: BEETSTRA,
         walls: DEFAULT_WALLS,
         tc_s: TC_S,
-        size_law: false,
+        feed: Feed::Study,
+        seed_offset: 0,
         d0_m: None,
         snapshot_every_s: 0.0,
     }
@@ -517,9 +549,37 @@ pub fn scene_files() -> Vec<(String, String)> {
     runs.push(Run {
         name: "pseudo3d-aggregation-n15000-i10-equal-number-size-law".into(),
         comment: "Aggregation run: N0 = 15000, 10 classes, equal number, as pseudo3d-aggregation-n15000-i10-equal-number, with the efficiency by merged size fed to the PBE (coupler.k0_size = \"power-law\"); p = 0.001 from 3 s to 30 s (docs/model.md §2.5).".into(),
-        size_law: true,
+        feed: Feed::SizeLaw,
         ..aggregation_run(Geometry::Pseudo3d, "equal-number", 0)
     });
+    // the efficiency chosen online by AICc: both aggregation runs, and the
+    // equal-number one with two more seeds (the DPM's seed-to-seed scatter)
+    for (criterion, k, seeds) in [("equal-number", 0, 3), ("equal-volume", 3, 1)] {
+        for seed_offset in 0..seeds {
+            let suffix = if seed_offset == 0 {
+                String::new()
+            } else {
+                format!("-seed{}", seed_offset + 1)
+            };
+            let base = aggregation_run(Geometry::Pseudo3d, criterion, k);
+            runs.push(Run {
+                name: format!("{}-auto{suffix}", base.name),
+                comment: format!(
+                    "Aggregation run: N0 = 15000, 10 classes, {}, as {}{}, with the efficiency the coupler feeds chosen each window by AICc (coupler.k0_size = \"auto\"); p = 0.001 from 3 s to 30 s (docs/model.md §2.5, §2.7).",
+                    criterion.replace('-', " "),
+                    base.name,
+                    if seed_offset == 0 {
+                        String::new()
+                    } else {
+                        format!(", seed {} (scene.seed + {seed_offset})", seed_offset + 1)
+                    }
+                ),
+                feed: Feed::Auto,
+                seed_offset,
+                ..base
+            });
+        }
+    }
     // and from the log-normal start
     runs.push(Run {
         name: "pseudo3d-aggregation-n15000-i14-lognormal".into(),

@@ -219,5 +219,47 @@ fn the_aggregation_runs_write_snapshots_and_the_statistics_runs_none() {
             assert_eq!(every, 0.0, "{name}");
         }
     }
-    assert_eq!(aggregation, 8);
+    assert_eq!(aggregation, 12);
+}
+
+/// The runs that feed the efficiency chosen by AICc are their aggregation
+/// run but for name, seed and `coupler.k0_size = "auto"`; the equal-number
+/// one has three seeds, each its own, and the seed runs are the first one
+/// but for name and seed (what `coupler refeed --seed-runs` takes).
+#[test]
+fn the_auto_feed_runs_are_their_aggregation_runs_with_seeds_of_their_own() {
+    use schemas::scene::K0Size;
+    let files = generated();
+    let mut seeds = Vec::new();
+    for (criterion, copies) in [("equal-number", 3), ("equal-volume", 1)] {
+        let base_name = format!("pseudo3d-aggregation-n15000-i10-{criterion}");
+        let base = scene_of(&files, &base_name);
+        assert_eq!(base.coupler.k0_size, K0Size::Constant);
+        let first = scene_of(&files, &format!("{base_name}-auto"));
+        for k in 0..copies {
+            let suffix = if k == 0 {
+                String::new()
+            } else {
+                format!("-seed{}", k + 1)
+            };
+            let name = format!("{base_name}-auto{suffix}");
+            let s = scene_of(&files, &name);
+            assert_eq!(s.scene.name, name);
+            assert_eq!(s.coupler.k0_size, K0Size::Auto, "{name}");
+            assert_eq!(s.scene.seed, base.scene.seed + k, "{name}");
+            seeds.push(s.scene.seed);
+            let mut as_base = s.clone();
+            as_base.scene.name.clone_from(&base.scene.name);
+            as_base.scene.seed = base.scene.seed;
+            as_base.coupler.k0_size = K0Size::Constant;
+            assert_eq!(as_base, base, "{name}");
+            let mut as_first = s.clone();
+            as_first.scene.name.clone_from(&first.scene.name);
+            as_first.scene.seed = first.scene.seed;
+            assert_eq!(as_first, first, "{name}");
+        }
+    }
+    seeds.sort();
+    seeds.dedup();
+    assert_eq!(seeds.len(), 3, "{seeds:?}");
 }
