@@ -1191,3 +1191,125 @@ fn the_kernel_tables_are_their_refeeds() {
     );
     assert!(prose.contains("in four of the five beds (1.40, 0.94, 0.37, 1.25)"));
 }
+
+/// ln η = c + a ln N0 + b ln I by least squares over (N0, I, η): (a, b),
+/// as `scripts/study-compare`'s fit over rows where both N0 and I vary.
+fn power_fit(points: &[(f64, f64, f64)]) -> (f64, f64) {
+    // normal equations of the three columns 1, ln N0, ln I
+    let mut m = [[0.0f64; 4]; 3];
+    for &(n0, classes, eta) in points {
+        let x = [1.0, n0.ln(), classes.ln()];
+        for r in 0..3 {
+            for c in 0..3 {
+                m[r][c] += x[r] * x[c];
+            }
+            m[r][3] += x[r] * eta.ln();
+        }
+    }
+    for p in 0..3 {
+        for r in 0..3 {
+            if r != p {
+                let f = m[r][p] / m[p][p];
+                for c in 0..4 {
+                    m[r][c] -= f * m[p][c];
+                }
+            }
+        }
+    }
+    (m[1][3] / m[1][1], m[2][3] / m[2][2])
+}
+
+/// docs/results/study/README.md, "What still disagrees": the N0
+/// exponents of η, of η at kinetic theory's rate (η over counted/Enskog)
+/// and of the study's, each over the criteria; the range of the
+/// counted/Enskog ratio; and the spreads across the criteria of the
+/// blocks that are whole: all from comparison.csv and eta-table.csv.
+#[test]
+fn what_still_disagrees_is_its_rows() {
+    let text = study_text_from("### What still disagrees");
+    let prose = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let rows = table("docs/results/study/pseudo3d/comparison.csv");
+    let etas = table("docs/results/study/pseudo3d/eta-table.csv");
+    let mut ratio_range = (f64::INFINITY, 0f64);
+    for r in &rows {
+        let e = etas
+            .iter()
+            .find(|e| e["scene"] == r["scene"])
+            .unwrap_or_else(|| panic!("{} not in eta-table.csv", r["scene"]));
+        let ratio = num(e, "counted_over_enskog");
+        let kinetic = num(r, "eta_ls_per_s") / ratio;
+        assert!(
+            // comparison.csv's η is rounded to 0.01 1/s
+            (num(r, "eta_kinetic_per_s") - kinetic).abs() < 2e-4 * kinetic,
+            "{}: {} against {kinetic}",
+            r["scene"],
+            r["eta_kinetic_per_s"]
+        );
+        ratio_range = (ratio_range.0.min(ratio), ratio_range.1.max(ratio));
+    }
+    let exponents = |key: &str| {
+        printed_range(
+            MAIN.iter().map(|c| {
+                let pts: Vec<(f64, f64, f64)> = rows
+                    .iter()
+                    .filter(|r| r["criterion"] == *c)
+                    .map(|r| (num(r, "n0"), num(r, "classes"), num(r, key)))
+                    .collect();
+                power_fit(&pts).0
+            }),
+            2,
+        )
+    };
+    let (a_lo, a_hi) = exponents("eta_ls_per_s");
+    let (s_lo, s_hi) = exponents("eta_study_per_s");
+    let (k_lo, k_hi) = exponents("eta_kinetic_per_s");
+    for said in [
+        format!("the project's a = {a_lo}–{a_hi} against the study's {s_lo}–{s_hi}"),
+        format!("the same beds give a = {k_lo}–{k_hi}"),
+        format!(
+            "counted/Enskog {:.2} in the smallest beds, N0 = 5000, I = 5, to {:.2} in the largest so far",
+            ratio_range.0, ratio_range.1
+        ),
+    ] {
+        assert!(prose.contains(&said), "{said}");
+    }
+    // the spreads of the whole blocks
+    let mut blocks: BTreeMap<(String, String), Vec<&BTreeMap<String, String>>> = BTreeMap::new();
+    for r in &rows {
+        blocks
+            .entry((r["n0"].clone(), r["classes"].clone()))
+            .or_default()
+            .push(r);
+    }
+    let whole: Vec<_> = blocks.values().filter(|b| b.len() == 4).collect();
+    assert!(whole.len() >= 5, "{} whole blocks", whole.len());
+    let spreads = |key: &str| {
+        printed_range(
+            whole.iter().map(|b| {
+                let v: Vec<f64> = b.iter().map(|r| num(r, key)).collect();
+                v.iter().cloned().fold(0.0, f64::max) / v.iter().cloned().fold(f64::MAX, f64::min)
+            }),
+            2,
+        )
+    };
+    let (e_lo, e_hi) = spreads("eta_ls_per_s");
+    let (k_lo, k_hi) = spreads("eta_kinetic_per_s");
+    let (s_lo, s_hi) = spreads("eta_study_per_s");
+    for said in [
+        format!("η spreads by a factor {e_lo}–{e_hi} (max/min over the four criteria)"),
+        format!("the study's spreads by {s_lo}–{s_hi} the other way"),
+        format!("flat across the criteria ({k_lo}–{k_hi})"),
+    ] {
+        assert!(prose.contains(&said), "{said}");
+    }
+    // the study's rises from equal number to equal volume in every block
+    for b in &whole {
+        let study = |c: &str| {
+            num(
+                b.iter().find(|r| r["criterion"] == c).unwrap(),
+                "eta_study_per_s",
+            )
+        };
+        assert!(study("equal-number") < study("equal-volume"));
+    }
+}
