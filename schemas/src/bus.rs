@@ -274,24 +274,42 @@ impl Bus {
     /// all (another survivor removed the dead one first, or the peer ended
     /// normally: callers ask only while they expect the peer to be there).
     pub fn peer_gone(&self, peer: Process) -> Option<&'static str> {
-        let name = format!("{}-{}", peer.name(), self.run_id);
-        let mut state: Option<&'static str> = Some("gone");
+        self.peers_gone(&[peer])[0]
+    }
+
+    /// [`Bus::peer_gone`] of each of `peers`, from one listing of the
+    /// machine's nodes (each listing reads every node's files: the
+    /// coupler's peer checks were a fifth of its CPU at two listings a
+    /// check).
+    pub fn peers_gone(&self, peers: &[Process]) -> Vec<Option<&'static str>> {
+        let names: Vec<String> = peers
+            .iter()
+            .map(|p| format!("{}-{}", p.name(), self.run_id))
+            .collect();
+        let mut state: Vec<Option<&'static str>> = vec![Some("gone"); peers.len()];
+        let mut left = peers.len();
         let _ = Node::<Ipc>::list(Config::global_config(), |node| {
             let (details, alive) = match &node {
                 NodeState::Alive(v) => (v.details().clone(), true),
                 NodeState::Dead(v) => (v.details().clone(), false),
                 _ => (None, true),
             };
-            if details.is_some_and(|d| d.name().to_string() == name) {
+            let name = details.map(|d| d.name().to_string());
+            if let Some(k) = names.iter().position(|n| Some(n) == name.as_ref())
+                && state[k] == Some("gone")
+            {
                 if alive {
-                    state = None;
+                    state[k] = None;
                 } else {
                     if let NodeState::Dead(v) = node {
                         let _ = v.try_remove_stale_resources();
                     }
-                    state = Some("dead");
+                    state[k] = Some("dead");
                 }
-                return CallbackProgression::Stop;
+                left -= 1;
+                if left == 0 {
+                    return CallbackProgression::Stop;
+                }
             }
             CallbackProgression::Continue
         });
@@ -314,7 +332,8 @@ impl Bus {
         *last = Instant::now();
         let found = peers
             .iter()
-            .find_map(|&p| self.peer_gone(p).map(|how| (p, how)));
+            .zip(self.peers_gone(peers))
+            .find_map(|(&p, how)| how.map(|how| (p, how)));
         match found {
             Some((p, "gone")) if self.suspect.get() != Some(p) => {
                 self.suspect.set(Some(p));

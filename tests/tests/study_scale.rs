@@ -3,7 +3,9 @@
 //! through the live loop (three processes), recorded and replayed. Each
 //! window holds ~1e7 collisions and thousands of aggregation attempts: the
 //! counts at which the coupler's K0 interval used to hang (statrs'
-//! inverse beta). Takes ~5 min of two cores.
+//! inverse beta). Its η is held to the committed catalogue row of the same
+//! bed, its K0 to the aggregation probability, and the coupler's CPU to a
+//! small share of its children's. Takes ~12 min of two cores.
 
 use schemas::messages::{KernelUpdate, StatsWindow};
 use schemas::reader::Recording;
@@ -39,6 +41,8 @@ fn the_study_aggregation_bed_runs_two_windows_through_the_live_loop() {
     let windows: Vec<StatsWindow> = rec.payloads(STATS).unwrap();
     let updates: Vec<KernelUpdate> = rec.payloads(KERNEL).unwrap();
     assert_eq!((windows.len(), updates.len()), (2, 2));
+    let (eta_lo, eta_hi) = committed_window_band();
+    let p = short_scene_probability(&scene);
     for (w, u) in windows.iter().zip(&updates) {
         let collisions: u64 = w.pairs.iter().map(|p| p.collisions).sum();
         let aggregations: u64 = w.pairs.iter().map(|p| p.aggregations).sum();
@@ -57,7 +61,68 @@ fn the_study_aggregation_bed_runs_two_windows_through_the_live_loop() {
             "{u:?}"
         );
         assert!(u.eta_ci95.lo < u.eta_per_s && u.eta_per_s < u.eta_ci95.hi);
+        // the bed's η: inside the committed catalogue row's scatter of a
+        // window (the same bed without aggregation, statistics over 5–15 s)
+        assert!(
+            eta_lo < u.eta_per_s && u.eta_per_s < eta_hi,
+            "window {}: η = {} 1/s outside the committed row's window band [{eta_lo:.1}, {eta_hi:.1}]",
+            w.window,
+            u.eta_per_s
+        );
+        // a collision merges with probability p at most (room refusals
+        // take most attempts): K0 in (0, p]
+        let fed = u.k0.at(u.t1_s);
+        assert!(
+            fed > 0.0 && fed <= p,
+            "window {}: K0 = {fed:e}, p = {p}",
+            w.window
+        );
     }
+    // the coupler's work beside the micro side's at the study's scale
+    let summary = &rec.metadata["summary"];
+    let cpu = |key: &str| -> f64 { summary[key].parse().unwrap() };
+    let (coupler, children) = (cpu("coupler_cpu_s"), cpu("children_cpu_s"));
+    eprintln!(
+        "CPU: coupler {coupler:.2} s, micro-dpm and macro-pbe {children:.2} s ({:.2} %)",
+        100.0 * coupler / children
+    );
+    assert!(
+        coupler < COUPLER_CPU_SHARE * children,
+        "the coupler took {coupler} s of CPU against its children's {children} s"
+    );
     common::assert_replays_bit_for_bit(&mcap);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The coupler's CPU at most this share of its two children's (README).
+const COUPLER_CPU_SHARE: f64 = 0.05;
+
+/// The committed catalogue row of the same bed (no aggregation,
+/// statistics over 5–15 s in 1 s windows): its mean η ± 3 standard
+/// deviations of one window, the deviation from its batch-means 95 %
+/// interval (half-width t₀.₉₇₅ σ/√n over n windows), 1/s.
+fn committed_window_band() -> (f64, f64) {
+    let path = repo().join("docs/results/study/pseudo3d/eta-table.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let row: Vec<&str> = lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .find(|r| r[col("scene")] == "pseudo3d-n15000-i10-equal-number")
+        .expect("the committed row of pseudo3d-n15000-i10-equal-number");
+    let num = |name: &str| -> f64 { row[col(name)].parse().unwrap() };
+    let n = num("windows");
+    assert_eq!(n, 10.0, "the row's windows");
+    let t975_9 = 2.262;
+    let sd = (num("eta_batch_hi") - num("eta_batch_lo")) / (2.0 * t975_9) * n.sqrt();
+    let mean = 0.5 * (num("eta_batch_hi") + num("eta_batch_lo"));
+    (mean - 3.0 * sd, mean + 3.0 * sd)
+}
+
+/// The short scene's aggregation probability.
+fn short_scene_probability(scene: &std::path::Path) -> f64 {
+    let text = std::fs::read_to_string(scene).unwrap();
+    let s = schemas::scene::Scene::from_toml("study-short", &text).unwrap();
+    s.bed.unwrap().aggregation_probability
 }

@@ -70,7 +70,10 @@ pub fn info(path: &Path) -> Result<()> {
         for (k, v) in summary {
             let shown = printed.get(k) == Some(v);
             if !shown
-                && (k.ends_with("_version") || k == "wall_s" || k.starts_with("stats_latency"))
+                && (k.ends_with("_version")
+                    || k == "wall_s"
+                    || k.ends_with("_cpu_s")
+                    || k.starts_with("stats_latency"))
             {
                 println!(
                     "{}: {}",

@@ -5,11 +5,13 @@ use super::*;
 
 use schemas::messages::{Comparison, KernelUpdate};
 
-/// The coupler's poll interval while messages come, and once none has
-/// come for [`IDLE_AFTER`].
+/// The coupler's poll interval while messages come, once none has come
+/// for [`IDLE_AFTER`], and once none has come for [`ASLEEP_AFTER`].
 pub(super) const POLL_BUSY: Duration = Duration::from_micros(100);
 pub(super) const POLL_IDLE: Duration = Duration::from_millis(2);
+pub(super) const POLL_ASLEEP: Duration = Duration::from_millis(10);
 pub(super) const IDLE_AFTER: Duration = Duration::from_millis(20);
+pub(super) const ASLEEP_AFTER: Duration = Duration::from_millis(100);
 
 /// Runs the coupled run to its end (or its failure, or Ctrl-C).
 pub(super) fn run_loop(
@@ -35,15 +37,21 @@ pub(super) fn run_loop(
             break;
         }
         // polls every 100 µs while messages come (the exchanges of a fast
-        // scene are lock-step), every 2 ms once nothing has come for 20 ms
-        // (a bed sends a window a minute; polling at 100 µs throughout
-        // cost a tenth of a core)
+        // scene are lock-step), every 2 ms once nothing has come for 20 ms,
+        // every 10 ms once nothing has come for 0.1 s (a bed sends
+        // a window a minute: polling at 100 µs throughout cost a tenth of
+        // a core, at 2 ms ~3 % of one, each poll asking every channel)
+        // (and every 100 µs while the run stops: its peers' exits are
+        // waited for)
+        let idle = last_work.elapsed();
         if worked {
             last_work = Instant::now();
-        } else if last_work.elapsed() < IDLE_AFTER {
+        } else if idle < IDLE_AFTER || run.stopping() {
             std::thread::sleep(POLL_BUSY);
-        } else {
+        } else if idle < ASLEEP_AFTER {
             std::thread::sleep(POLL_IDLE);
+        } else {
+            std::thread::sleep(POLL_ASLEEP);
         }
     }
     progress.finish_and_clear();
@@ -359,6 +367,11 @@ impl<'a> Coupling<'a> {
             self.notice_crashed_peer()?;
         }
         Ok(false)
+    }
+
+    /// Interrupted or failed: the run is on its way out.
+    fn stopping(&self) -> bool {
+        self.interrupted_at.is_some() || self.failed_at.is_some()
     }
 
     fn peers_done(&mut self) -> bool {
