@@ -1043,6 +1043,44 @@ fn the_n10000_catalogue_reading_is_its_rows() {
         num(number, "eta_study_per_s")
     );
     assert!(prose.contains(&said), "{said}");
+    // the I = 15 block: its ratios, η beside the study's, verdicts, order
+    let i15 = ["number", "length", "surface", "volume"]
+        .map(|c| row(&format!("pseudo3d-n10000-i15-equal-{c}")));
+    let [n15, l15, s15, v15] = i15;
+    for said in [
+        format!(
+            "equal number {:.2} and equal length {:.2} of the study's, both off-theory by the kinetic test: η {:.0} and {:.0} 1/s where the study's is {:.0} and {:.0}",
+            num(n15, "ratio"),
+            num(l15, "ratio"),
+            eta(n15),
+            eta(l15),
+            num(n15, "eta_study_per_s"),
+            num(l15, "eta_study_per_s")
+        ),
+        format!(
+            "Equal surface {:.2} and equal volume {:.2} of the study's, off-theory too (η {:.0} and {:.0} 1/s against {:.0} and {:.0})",
+            num(s15, "ratio"),
+            num(v15, "ratio"),
+            eta(s15),
+            eta(v15),
+            num(s15, "eta_study_per_s"),
+            num(v15, "eta_study_per_s")
+        ),
+    ] {
+        assert!(prose.contains(&said), "{said}");
+    }
+    assert!(i15.iter().all(|r| r["verdict"] == "off-theory"));
+    // "volume < number < surface < length", 2 of 6 pairs as the study's
+    assert!(eta(v15) < eta(n15) && eta(n15) < eta(s15) && eta(s15) < eta(l15));
+    let agree = (0..4)
+        .flat_map(|i| (i + 1..4).map(move |j| (i, j)))
+        .filter(|&(i, j)| {
+            (eta(i15[i]) < eta(i15[j]))
+                == (num(i15[i], "eta_study_per_s") < num(i15[j], "eta_study_per_s"))
+        })
+        .count();
+    assert_eq!(agree, 2);
+    assert!(prose.contains("length, agrees with the study's in 2 of 6 pairs"));
 }
 
 /// The well-mixed policies table (docs/results/policies) is its
@@ -1198,20 +1236,21 @@ fn power_fit(points: &[(f64, f64, f64)]) -> (f64, f64) {
     // normal equations of the three columns 1, ln N0, ln I
     let mut m = [[0.0f64; 4]; 3];
     for &(n0, classes, eta) in points {
-        let x = [1.0, n0.ln(), classes.ln()];
-        for r in 0..3 {
-            for c in 0..3 {
-                m[r][c] += x[r] * x[c];
+        let x = [1.0, n0.ln(), classes.ln(), eta.ln()];
+        for (row, xr) in m.iter_mut().zip(x) {
+            for (cell, xc) in row.iter_mut().zip(x) {
+                *cell += xr * xc;
             }
-            m[r][3] += x[r] * eta.ln();
         }
     }
+    // Gauss–Jordan on the augmented rows
     for p in 0..3 {
-        for r in 0..3 {
+        let pivot = m[p];
+        for (r, row) in m.iter_mut().enumerate() {
             if r != p {
-                let f = m[r][p] / m[p][p];
-                for c in 0..4 {
-                    m[r][c] -= f * m[p][c];
+                let f = row[p] / pivot[p];
+                for (cell, pc) in row.iter_mut().zip(pivot) {
+                    *cell -= f * pc;
                 }
             }
         }
