@@ -58,6 +58,20 @@ pub fn without_bed() -> Option<Value> {
     Some(layout)
 }
 
+/// The panel ids a layout tree places, in tree order (a panel id, or a
+/// split with `first` and `second`; anything else places nothing).
+pub fn placed(node: &Value) -> Vec<String> {
+    match node {
+        Value::String(id) => vec![id.clone()],
+        Value::Object(split) => [split.get("first"), split.get("second")]
+            .into_iter()
+            .flatten()
+            .flat_map(placed)
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
 /// A layout tree (a panel id, or a split with `first` and `second`)
 /// without the panels `drop`; `None` if none of it is left.
 fn without(node: &Value, drop: &[&str]) -> Option<Value> {
@@ -85,17 +99,6 @@ fn without(node: &Value, drop: &[&str]) -> Option<Value> {
 mod tests {
     use super::*;
 
-    fn placed(node: &Value, out: &mut Vec<String>) {
-        match node {
-            Value::String(id) => out.push(id.clone()),
-            Value::Object(m) => {
-                placed(&m["first"], out);
-                placed(&m["second"], out);
-            }
-            other => panic!("not a layout node: {other}"),
-        }
-    }
-
     /// Without the bed, the layout places exactly the configured panels,
     /// none of them a bed's, every other panel of the committed layout
     /// kept as it was.
@@ -103,8 +106,7 @@ mod tests {
     fn a_layout_without_a_bed_keeps_every_other_panel() {
         let committed: Value = serde_json::from_str(LAYOUT_JSON).unwrap();
         let wm = without_bed().unwrap();
-        let mut ids = Vec::new();
-        placed(&wm["layout"], &mut ids);
+        let mut ids = placed(&wm["layout"]);
         let mut configured: Vec<String> = wm["configById"]
             .as_object()
             .unwrap()

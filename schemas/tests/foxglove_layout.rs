@@ -14,17 +14,6 @@ fn layout() -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
-fn placed(node: &Value, out: &mut Vec<String>) {
-    match node {
-        Value::String(id) => out.push(id.clone()),
-        Value::Object(m) => {
-            placed(&m["first"], out);
-            placed(&m["second"], out);
-        }
-        other => panic!("not a layout node: {other}"),
-    }
-}
-
 /// Does `path` (fields separated by '.', `[k]`/`[:]` indexing arrays)
 /// exist in the JSON schema `schema`?
 fn has_path(schema: &Value, path: &str) -> bool {
@@ -87,8 +76,7 @@ fn window_of(i: u32, j: u32, counts: Vec<ClassCount>) -> StatsWindow {
 fn the_foxglove_layout_matches_the_channels() {
     let l = layout();
     let config = l["configById"].as_object().unwrap();
-    let mut ids = Vec::new();
-    placed(&l["layout"], &mut ids);
+    let mut ids = schemas::foxglove_layout::placed(&l["layout"]);
     let mut configured: Vec<String> = config.keys().cloned().collect();
     ids.sort();
     configured.sort();
